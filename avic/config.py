@@ -1,0 +1,323 @@
+"""Validated, frozen configuration dataclasses.
+
+Every configuration object in the project is a ``@dataclass(frozen=True, kw_only=True)``
+that derives from :class:`Config` and declares its fields with :func:`param`. The field
+metadata (range, allowed values, unit, one-line doc) drives three things at once:
+
+* validation in ``__post_init__`` (wrong type, NaN, out of range -> :class:`ConfigError`
+  naming the field and the allowed range);
+* loading from plain dictionaries (TOML) with :func:`from_dict`, where unknown keys are
+  errors that list the allowed keys;
+* the field-by-field documentation of scenarios (:func:`describe`).
+
+Tagged unions (a surface is a plane *or* a slope ...) are classes that carry a
+``KIND: ClassVar[str]``; in a dictionary they are chosen by the ``kind`` key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from typing import Any, ClassVar, Literal, TypeVar, get_args, get_origin
+
+from avic.errors import ConfigError
+
+T = TypeVar("T")
+
+_MISSING = dataclasses.MISSING
+
+
+def param(
+    default: Any = _MISSING,
+    *,
+    default_factory: Any = _MISSING,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    hi_open: bool = False,
+    choices: tuple[Any, ...] | None = None,
+    allow_inf: bool = False,
+    unit: str = "",
+    doc: str = "",
+) -> Any:
+    """A dataclass field with validation metadata.
+
+    Args:
+        default: default value (or use ``default_factory``).
+        lo, hi: inclusive bounds unless ``lo_open``/``hi_open``; for tuples, per element.
+        choices: allowed values.
+        allow_inf: accept +-inf for floats (NaN is never accepted).
+        unit: SI unit shown in messages and docs, e.g. ``"N"``, ``"m"``, ``"s"``.
+        doc: one line for the scenario documentation.
+    """
+    meta = {
+        "lo": lo,
+        "hi": hi,
+        "lo_open": lo_open,
+        "hi_open": hi_open,
+        "choices": choices,
+        "allow_inf": allow_inf,
+        "unit": unit,
+        "doc": doc,
+    }
+    if default_factory is not _MISSING:
+        return dataclasses.field(default_factory=default_factory, metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def range_text(meta: Mapping[str, Any]) -> str:
+    """Human-readable allowed range of a field, e.g. ``"(0, inf) N"``."""
+    if meta.get("choices"):
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi = meta.get("lo"), meta.get("hi")
+    if lo is None and hi is None:
+        return "any finite value" + (f" [{meta['unit']}]" if meta.get("unit") else "")
+    left = "(" if (lo is None or meta.get("lo_open")) else "["
+    right = ")" if (hi is None or meta.get("hi_open")) else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    unit = f" {meta['unit']}" if meta.get("unit") else ""
+    return f"{left}{lo_s}, {hi_s}{right}{unit}"
+
+
+class Config:
+    """Mixin: validates every field declared with :func:`param` after construction."""
+
+    KIND: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        validate(self)
+        self.check()
+
+    def check(self) -> None:
+        """Cross-field checks; subclasses override and raise :class:`ConfigError`."""
+
+    def replace(self: T, **changes: Any) -> T:
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)  # type: ignore[type-var]
+
+
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
+def _hints(cls: type) -> dict[str, Any]:
+    if cls not in _HINTS:
+        _HINTS[cls] = typing.get_type_hints(cls)
+    return _HINTS[cls]
+
+
+def _type_name(tp: Any) -> str:
+    if isinstance(tp, type):
+        if dataclasses.is_dataclass(tp):
+            return "a table"
+        return {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string"}.get(
+            tp.__name__, tp.__name__
+        )
+    origin = get_origin(tp)
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    if origin is tuple:
+        return "a list"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in get_args(tp))
+    return str(tp)
+
+
+def _check_scalar(name: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> None:
+    """Type and range check of one scalar value."""
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"expected a number, got {value!r}", field=name)
+        v = float(value)
+        if math.isnan(v) or (math.isinf(v) and not meta.get("allow_inf")):
+            raise ConfigError(f"must be finite, got {value!r}; allowed {range_text(meta)}", field=name)
+    elif tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"expected an integer, got {value!r}", field=name)
+        v = float(value)
+    elif tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"expected true or false, got {value!r}", field=name)
+        return
+    elif tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"expected a string, got {value!r}", field=name)
+        if meta.get("choices") and value not in meta["choices"]:
+            raise ConfigError(f"got {value!r}; allowed {range_text(meta)}", field=name)
+        return
+    else:
+        return
+    if meta.get("choices") and value not in meta["choices"]:
+        raise ConfigError(f"got {value!r}; allowed {range_text(meta)}", field=name)
+    lo, hi = meta.get("lo"), meta.get("hi")
+    bad = (
+        (lo is not None and (v < lo or (meta.get("lo_open") and v == lo)))
+        or (hi is not None and (v > hi or (meta.get("hi_open") and v == hi)))
+    )
+    if bad:
+        raise ConfigError(f"{value!r} is out of range; allowed {range_text(meta)}", field=name)
+
+
+def _check_value(name: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> None:
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                _check_value(name, value, a, meta)
+                return
+            except ConfigError as e:
+                errors.append(e)
+        raise errors[0] if len(errors) == 1 else ConfigError(
+            f"expected {_type_name(tp)}, got {value!r}", field=name
+        )
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise ConfigError(f"got {value!r}; allowed {_type_name(tp)}", field=name)
+        return
+    if origin is tuple:
+        if not isinstance(value, tuple):
+            raise ConfigError(f"expected a list, got {value!r}", field=name)
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            for i, v in enumerate(value):
+                _check_value(f"{name}[{i}]", v, args[0], meta)
+        else:
+            if len(value) != len(args):
+                raise ConfigError(f"expected {len(args)} values, got {len(value)}", field=name)
+            for i, (v, a) in enumerate(zip(value, args, strict=True)):
+                _check_value(f"{name}[{i}]", v, a, meta)
+        return
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        if not isinstance(value, tp):
+            raise ConfigError(f"expected {tp.__name__}, got {type(value).__name__}", field=name)
+        return
+    _check_scalar(name, value, tp, meta)
+
+
+def validate(obj: Any) -> None:
+    """Check every field of a dataclass instance against its type and metadata."""
+    hints = _hints(type(obj))
+    for f in dataclasses.fields(obj):
+        _check_value(f.name, getattr(obj, f.name), hints[f.name], f.metadata)
+
+
+# ----------------------------------------------------------------------------------------
+# dictionaries (TOML) <-> dataclasses
+
+
+def _union_members(tp: Any) -> list[type]:
+    return [a for a in get_args(tp) if isinstance(a, type) and dataclasses.is_dataclass(a)]
+
+
+def _convert(name: str, value: Any, tp: Any) -> Any:
+    origin = get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        members = _union_members(tp)
+        if value is None and type(None) in get_args(tp):
+            return None
+        if members:
+            if not isinstance(value, Mapping):
+                raise ConfigError(f"expected a table, got {value!r}", field=name)
+            kinds = {m.KIND: m for m in members}
+            kind = value.get("kind")
+            if kind not in kinds:
+                raise ConfigError(
+                    f"'kind' must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}",
+                    field=name,
+                )
+            body = {k: v for k, v in value.items() if k != "kind"}
+            return from_dict(kinds[kind], body, prefix=name)
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"expected a list, got {value!r}", field=name)
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(f"{name}[{i}]", v, args[0]) for i, v in enumerate(value))
+        return tuple(value)
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"expected a table, got {value!r}", field=name)
+        body = dict(value)
+        if getattr(tp, "KIND", "") and "kind" in body:
+            if body.pop("kind") != tp.KIND:
+                raise ConfigError(f"'kind' must be {tp.KIND!r}", field=name)
+        return from_dict(tp, body, prefix=name)
+    if tp is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def from_dict(cls: type[T], data: Mapping[str, Any], *, prefix: str = "") -> T:
+    """Build a validated ``cls`` from a plain mapping (as parsed from TOML).
+
+    Unknown keys, wrong types and out-of-range values raise :class:`ConfigError` whose
+    field is the dotted path (``prefix.key``).
+    """
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"expected a table, got {data!r}", field=prefix)
+    hints = _hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    unknown = [k for k in data if k not in fields]
+    if unknown:
+        where = f"{prefix}.{unknown[0]}" if prefix else str(unknown[0])
+        raise ConfigError(
+            f"unknown key; allowed keys: {', '.join(sorted(fields)) or '(none)'}", field=where
+        )
+    kwargs = {}
+    for key, value in data.items():
+        name = f"{prefix}.{key}" if prefix else key
+        kwargs[key] = _convert(name, value, hints[key])
+    try:
+        return cls(**kwargs)
+    except ConfigError as e:
+        raise (e.within(prefix) if prefix else e) from None
+    except TypeError as e:  # a missing required field
+        raise ConfigError(str(e), field=prefix) from None
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    """Plain-data form of a config dataclass (tuples as lists, unions tagged by ``kind``)."""
+    out: dict[str, Any] = {}
+    if getattr(obj, "KIND", ""):
+        out["kind"] = obj.KIND
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        out[f.name] = _plain(v)
+    return out
+
+
+def _plain(v: Any) -> Any:
+    if dataclasses.is_dataclass(v) and not isinstance(v, type):
+        return to_dict(v)
+    if isinstance(v, tuple):
+        return [_plain(x) for x in v]
+    return v
+
+
+def describe(cls: type) -> list[tuple[str, str, str, str]]:
+    """Rows ``(field, type, default, allowed range and doc)`` for documentation."""
+    hints = _hints(cls)
+    rows = []
+    for f in dataclasses.fields(cls):
+        if f.default is not _MISSING:
+            default = repr(f.default)
+        elif f.default_factory is not _MISSING:
+            default = "(see below)"
+        else:
+            default = "(required)"
+        allowed = range_text(f.metadata) if f.metadata else ""
+        doc = f.metadata.get("doc", "") if f.metadata else ""
+        rows.append((f.name, _type_name(hints[f.name]), default, f"{allowed}. {doc}".strip(". ")))
+    return rows
