@@ -113,9 +113,12 @@ def _type_name(tp: Any) -> str:
     if isinstance(tp, type):
         if dataclasses.is_dataclass(tp):
             return "a table"
-        return {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string"}.get(
-            tp.__name__, tp.__name__
-        )
+        return {
+            "float": "a number",
+            "int": "an integer",
+            "bool": "true or false",
+            "str": "a string",
+        }.get(tp.__name__, tp.__name__)
     origin = get_origin(tp)
     if origin is Literal:
         return "one of " + ", ".join(repr(a) for a in get_args(tp))
@@ -133,7 +136,9 @@ def _check_scalar(name: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> No
             raise ConfigError(f"expected a number, got {value!r}", field=name)
         v = float(value)
         if math.isnan(v) or (math.isinf(v) and not meta.get("allow_inf")):
-            raise ConfigError(f"must be finite, got {value!r}; allowed {range_text(meta)}", field=name)
+            raise ConfigError(
+                f"must be finite, got {value!r}; allowed {range_text(meta)}", field=name
+            )
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"expected an integer, got {value!r}", field=name)
@@ -153,9 +158,8 @@ def _check_scalar(name: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> No
     if meta.get("choices") and value not in meta["choices"]:
         raise ConfigError(f"got {value!r}; allowed {range_text(meta)}", field=name)
     lo, hi = meta.get("lo"), meta.get("hi")
-    bad = (
-        (lo is not None and (v < lo or (meta.get("lo_open") and v == lo)))
-        or (hi is not None and (v > hi or (meta.get("hi_open") and v == hi)))
+    bad = (lo is not None and (v < lo or (meta.get("lo_open") and v == lo))) or (
+        hi is not None and (v > hi or (meta.get("hi_open") and v == hi))
     )
     if bad:
         raise ConfigError(f"{value!r} is out of range; allowed {range_text(meta)}", field=name)
@@ -176,8 +180,10 @@ def _check_value(name: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Non
                 return
             except ConfigError as e:
                 errors.append(e)
-        raise errors[0] if len(errors) == 1 else ConfigError(
-            f"expected {_type_name(tp)}, got {value!r}", field=name
+        raise (
+            errors[0]
+            if len(errors) == 1
+            else ConfigError(f"expected {_type_name(tp)}, got {value!r}", field=name)
         )
     if origin is Literal:
         if value not in get_args(tp):
@@ -250,9 +256,8 @@ def _convert(name: str, value: Any, tp: Any) -> Any:
         if not isinstance(value, Mapping):
             raise ConfigError(f"expected a table, got {value!r}", field=name)
         body = dict(value)
-        if getattr(tp, "KIND", "") and "kind" in body:
-            if body.pop("kind") != tp.KIND:
-                raise ConfigError(f"'kind' must be {tp.KIND!r}", field=name)
+        if getattr(tp, "KIND", "") and "kind" in body and body.pop("kind") != tp.KIND:
+            raise ConfigError(f"'kind' must be {tp.KIND!r}", field=name)
         return from_dict(tp, body, prefix=name)
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)

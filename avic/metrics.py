@@ -1,0 +1,151 @@
+"""Force-tracking metrics, defined once for both levels (see docs/metrics.md).
+
+All take a time vector t [s] (uniform step), the raw desired force f_d [N], a force f [N]
+(measured or true), and a contact flag; switching times of the force or stiffness profile
+split the run into segments. The first segment starts at t = 0, so its settling time
+includes the approach.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+SETTLE_BAND_REL = 0.02  # settling band: 2 % of the segment's mean |f_d| ...
+SETTLE_BAND_MIN = 0.1  # ... but at least 0.1 N [N]
+SS_WINDOW = 0.2  # steady-state window: the last 0.2 s of each segment [s]
+
+
+@dataclass(frozen=True, slots=True)
+class SegmentMetrics:
+    """Metrics of one segment [t_start, t_end) of a run."""
+
+    t_start: float  # [s]
+    t_end: float  # [s]
+    overshoot: float  # max(f − f_d) over the segment, >= 0 [N]
+    settling_time: float  # from t_start until |f − f_d| stays in the band; NaN: never [s]
+    ss_error: float  # mean |f − f_d| over the segment's last SS_WINDOW [N]
+    ss_bias: float  # mean (f − f_d) over the same window [N]
+
+
+@dataclass(frozen=True, slots=True)
+class Metrics:
+    """Metrics of a whole run (forces in N, times in s)."""
+
+    overshoot: float  # max over the segments' overshoots (each in its step's direction)
+    settling_time: float  # of the first segment, from t = 0
+    ss_error: float  # mean |f − f_d| over the last SS_WINDOW of the run
+    ss_bias: float  # signed mean over the same window
+    rmse: float  # sqrt(mean (f − f_d)^2) from first contact to the end
+    iae: float  # ∫ |f − f_d| dt from first contact to the end [N s]
+    peak_force: float  # max f
+    t_first_contact: float  # NaN when there was no contact
+    t_out_of_contact: float  # time out of contact after first contact
+    segments: tuple[SegmentMetrics, ...] = field(default_factory=tuple)
+
+    def as_dict(self, prefix: str = "") -> dict[str, float]:
+        """Flat mapping for tables: run metrics, then ``seg{i}_{name}`` per segment."""
+        d = {f"{prefix}{k}": v for k, v in asdict(self).items() if k != "segments"}
+        for i, s in enumerate(self.segments):
+            for k, v in asdict(s).items():
+                d[f"{prefix}seg{i}_{k}"] = v
+        return d
+
+
+def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
+    """Time from t[0] after which |err| <= band until the end; NaN if the last sample is out.
+
+    Args:
+        t: (n,) times [s]; err: (n,) error [N]; band: half-width [N].
+    """
+    out = np.abs(err) > band
+    if out.size == 0 or out[-1]:
+        return math.nan
+    idx = np.flatnonzero(out)
+    if idx.size == 0:
+        return 0.0
+    return float(t[idx[-1] + 1] - t[0])
+
+
+def segment_metrics(t: np.ndarray, f_d: np.ndarray, f: np.ndarray, t0: float, t1: float,
+                    after: float = -math.inf, direction: float = 1.0) -> SegmentMetrics:  # fmt: skip
+    """Metrics on [t0, t1).
+
+    Overshoot is taken in the direction of the change that opened the segment
+    (``direction`` +1: the force rose to f_d, so overshoot is max(f − f_d); −1: it fell, so
+    max(f_d − f)), and only on samples at or after ``after`` [s] (first contact).
+    """
+    sel = (t >= t0) & (t < t1)
+    ts, e = t[sel], f[sel] - f_d[sel]
+    if ts.size == 0:
+        nan = math.nan
+        return SegmentMetrics(t0, t1, nan, nan, nan, nan)
+    ov_sel = ts >= after
+    overshoot = float(max(0.0, (direction * e[ov_sel]).max())) if ov_sel.any() else 0.0
+    band = max(SETTLE_BAND_REL * float(np.mean(np.abs(f_d[sel]))), SETTLE_BAND_MIN)
+    ts_settle = settling_time(ts, e, band)
+    w = ts >= ts[-1] - SS_WINDOW
+    return SegmentMetrics(
+        t_start=t0,
+        t_end=t1,
+        overshoot=overshoot,
+        settling_time=ts_settle + (ts[0] - t0) if not math.isnan(ts_settle) else math.nan,
+        ss_error=float(np.mean(np.abs(e[w]))),
+        ss_bias=float(np.mean(e[w])),
+    )
+
+
+def _direction(t: np.ndarray, f_d: np.ndarray, t0: float) -> float:
+    """+1 if f_d stepped up (or did not step) at t0, −1 if it stepped down; +1 at t = 0."""
+    i = int(np.searchsorted(t, t0))
+    if i < 2 or i >= t.size:
+        return 1.0
+    jump = f_d[i] - f_d[i - 1]
+    drift = abs(f_d[i - 1] - f_d[i - 2])  # the change a smooth profile makes in one sample
+    return -1.0 if jump < -(10.0 * drift + 1e-9) else 1.0
+
+
+def compute(t: np.ndarray, f_d: np.ndarray, f: np.ndarray, contact: np.ndarray,
+            breakpoints: tuple[float, ...] = ()) -> Metrics:  # fmt: skip
+    """All metrics of a run.
+
+    Args:
+        t: (n,) uniform times [s]; f_d: (n,) raw desired force [N]; f: (n,) force [N];
+        contact: (n,) bool; breakpoints: switching times of f_d or k_e [s].
+    """
+    t = np.asarray(t, dtype=float)
+    f_d = np.asarray(f_d, dtype=float)
+    f = np.asarray(f, dtype=float)
+    contact = np.asarray(contact, dtype=bool)
+    n = t.size
+    dt = float(t[1] - t[0]) if n > 1 else 0.0
+    t_end = float(t[-1]) + dt if n else 0.0
+    if contact.any():
+        i0 = int(np.argmax(contact))
+        t_c = float(t[i0])
+    else:
+        i0, t_c = n, math.nan
+    edges = [0.0, *[b for b in breakpoints if 0.0 < b < t_end], t_end]
+    after = t_c if not math.isnan(t_c) else math.inf
+    segs = tuple(
+        segment_metrics(t, f_d, f, a, b, after=after, direction=_direction(t, f_d, a))
+        for a, b in itertools.pairwise(edges)
+    )
+    e = (f - f_d)[i0:]
+    nan = math.nan
+    whole = segment_metrics(t, f_d, f, 0.0, t_end, after=after)
+    return Metrics(
+        overshoot=max((s.overshoot for s in segs if not math.isnan(s.overshoot)), default=nan),
+        settling_time=segs[0].settling_time if segs else nan,
+        ss_error=whole.ss_error,
+        ss_bias=whole.ss_bias,
+        rmse=float(np.sqrt(np.mean(e**2))) if e.size else nan,
+        iae=float(np.sum(np.abs(e)) * dt) if e.size else nan,
+        peak_force=float(f.max()) if n else nan,
+        t_first_contact=t_c,
+        t_out_of_contact=float(np.count_nonzero(~contact[i0:]) * dt) if e.size else nan,
+        segments=segs,
+    )

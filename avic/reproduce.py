@@ -1,0 +1,214 @@
+"""Reproduce the paper's Figure 2 and Tables 2-7 on the 1-D model; write a Markdown report.
+
+``avic reproduce --out DIR`` writes ``DIR/report.md`` and PNG plots in the style of
+Figures 2 and 6-11. It runs in seconds.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from avic import metrics as M
+from avic import paper
+from avic.io import write_text
+from controllers import CONFIG_KINDS, ImpedanceConfig, NTDConfig, build
+from envs.oned import Trace, simulate
+
+
+@dataclass(frozen=True)
+class CellResult:
+    """One cell of a reproduced table."""
+
+    table: str
+    case: str
+    label: str
+    row: str
+    force_kind: str
+    controller: str
+    ours: float  # [N]
+    paper: float | None  # [N]
+    settling_time: float  # [s]
+    ss_error: float  # [N]
+
+
+@dataclass(frozen=True)
+class Fig2Result:
+    """One curve of Figure 2."""
+
+    sweep: str
+    label: str
+    overshoot: float  # [N], max over both steps
+    overshoot_step1: float
+    overshoot_step2: float
+    paper: float | None
+    closed_form: float | None
+
+
+def available_controllers() -> list[str]:
+    """Table controllers that exist in this build, in the paper's column order."""
+    return [c for c in paper.TABLE_CONTROLLERS if c in CONFIG_KINDS]
+
+
+def controller_config(name: str, dt: float, **overrides: object) -> ImpedanceConfig:
+    """The paper's config of a controller kind with the loop period ``dt`` [s]."""
+    if name in paper.TABLE_NTD and "ntd" not in overrides:
+        overrides["ntd"] = NTDConfig(enabled=paper.TABLE_NTD[name])
+    return CONFIG_KINDS[name](dt=dt, **overrides)  # type: ignore[arg-type]
+
+
+def second_order_overshoot(m: float, b: float, k_e: float, step: float) -> float:
+    """Peak overshoot [N] of m ë + b ė + k_e e = step (k = 0 impedance on a spring)."""
+    zeta = b / (2.0 * math.sqrt(m * k_e))
+    return step * math.exp(-math.pi * zeta / math.sqrt(1.0 - zeta * zeta))
+
+
+def run_fig2() -> tuple[list[Fig2Result], dict[str, Trace]]:
+    """Every curve of Figure 2 (impedance m = 1, b = 50, k = 0; k_e = 3000 N/m)."""
+    cfg = paper.fig2_config()
+    results, traces = [], {}
+    for sweep, label, ntd in paper.fig2_settings():
+        ctl = ImpedanceConfig(m=1.0, b=50.0, k=0.0, T=paper.FIG2_T, dt=cfg.dt, ntd=ntd)
+        tr = simulate(cfg, build(ctl))
+        met = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact | (tr.t >= 0), tr.breakpoints)
+        closed = second_order_overshoot(1.0, 50.0, 3000.0, 10.0) if not ntd.enabled else None
+        results.append(
+            Fig2Result(sweep, label, met.overshoot, met.segments[0].overshoot,
+                       met.segments[1].overshoot, paper.FIG2_PAPER.get(label), closed)
+        )  # fmt: skip
+        traces[label] = tr
+    return results, traces
+
+
+def run_tables(controllers: list[str] | None = None) -> tuple[list[CellResult], dict]:
+    """Every cell of Tables 2-7 for the given controllers (default: all available)."""
+    names = controllers or available_controllers()
+    cells: list[CellResult] = []
+    traces: dict[tuple[str, str, str], Trace] = {}
+    for case in paper.table_cases():
+        for name in names:
+            tr = simulate(case.config, build(controller_config(name, case.config.dt)))
+            met = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+            flat = met.as_dict()
+            traces[(case.name, case.force_kind, name)] = tr
+            for row, key in case.cells:
+                cells.append(
+                    CellResult(case.table, case.name, case.label, row, case.force_kind, name,
+                               flat[key], paper.paper_value(case, row, name),
+                               met.settling_time, met.ss_error)
+                )  # fmt: skip
+    return cells, traces
+
+
+# ----------------------------------------------------------------------------------------
+# report
+
+
+def _fmt(v: float | None, nd: int = 2) -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, float) and math.isnan(v):
+        return "n/a"
+    return f"{v:.{nd}f}"
+
+
+WHY = {
+    "aic": "the paper gives AIC only in words (ref. 25); our law (docs/paper-choices.md) and the "
+    "approach (gap, speed set by the free-space impedance) set the impact overshoot",
+    "avic": "the paper gives AVIC only in words (ref. 22, Duan: k = 0); the impact overshoot "
+    "follows from the approach speed f_d / b, which the paper does not state",
+    "pid_p_avic": "the surface profiles, x_e magnitude and gap are not given in the paper; the "
+    "overshoot is set by the penetration at impact and by η x_e",
+    "pid_p_anfis_avic": "the ANFIS training data are not given; ours is generated from this model "
+    "(docs/anfis-training.md)",
+}
+
+
+def _why(cell: CellResult) -> str:
+    if cell.paper is None:
+        return ""
+    diff = abs(cell.ours - cell.paper)
+    if diff <= 0.2 * abs(cell.paper) or diff < 0.02:
+        return ""
+    base = WHY.get(cell.controller, "")
+    if cell.case == "stiffness_change":
+        return (
+            "a jump of k_e at penetration p raises the force at once by Δk_e p (4000 N/m × 2 mm "
+            "= 8 N at 20 N), before any controller can act; the paper's smaller numbers suggest "
+            "its change is not instantaneous or its force passes a sensor filter"
+        )
+    return base
+
+
+def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float) -> str:
+    """The reproduction report as Markdown."""
+    out = ["# Reproduction of the seed paper on the 1-D contact model", ""]
+    out += [
+        "Generated by `avic reproduce`. Each cell shows **ours** beside the paper's number. "
+        "Overshoot is max(f_e − f_d) against the raw desired force after first contact; for the "
+        "change scenarios it is taken on the segment after each switch (docs/metrics.md). "
+        "Where ours differs from the paper's by more than 20 % the last column says why we think so. "
+        f"Wall time of the whole run: {wall:.1f} s.",
+        "",
+        "## Figure 2: NTD on a step (m = 1, b = 50, k = 0, k_e = 3000 N/m, T = 1 ms)",
+        "",
+        "| curve | overshoot, ours [N] | step 10 N | step 20 N | paper [N] | second-order closed form [N] |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in fig2:
+        out.append(
+            f"| {r.label} | **{_fmt(r.overshoot, 3)}** | {_fmt(r.overshoot_step1, 3)} | "
+            f"{_fmt(r.overshoot_step2, 3)} | {_fmt(r.paper)} | {_fmt(r.closed_form, 3)} |"
+        )
+    out += [
+        "",
+        "The paper reports the trends (smaller r, larger h: less overshoot) and three numbers; "
+        "the other curves are shown as plots only (`fig2_r.png`, `fig2_h.png`).",
+        "",
+    ]
+    controllers = sorted({c.controller for c in cells}, key=paper.TABLE_CONTROLLERS.index)
+    tables = sorted({c.table for c in cells}, key=lambda s: int(s.split()[1]))
+    for table in tables:
+        tc = [c for c in cells if c.table == table]
+        out += [f"## {table}: {tc[0].label} — maximum overshoot [N]", ""]
+        head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
+        out += [head, "|---|---|---|---|---|---|---|---|---|"]
+        rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
+        for row in rows:
+            for ctl in controllers:
+                const = next((c for c in tc if c.row == row and c.controller == ctl
+                              and c.force_kind == "constant"), None)  # fmt: skip
+                sine = next((c for c in tc if c.row == row and c.controller == ctl
+                             and c.force_kind == "sinusoidal"), None)  # fmt: skip
+                if const is None or sine is None:
+                    continue
+                why = "; ".join(dict.fromkeys(w for w in (_why(const), _why(sine)) if w))
+                out.append(
+                    f"| {row or tc[0].label} | {ctl} | **{_fmt(const.ours)}** | {_fmt(const.paper)} | "
+                    f"**{_fmt(sine.ours)}** | {_fmt(sine.paper)} | {_fmt(const.settling_time)} | "
+                    f"{_fmt(sine.ss_error, 3)} | {why} |"
+                )
+        out.append("")
+    missing = [c for c in paper.TABLE_CONTROLLERS if c not in controllers]
+    if missing:
+        out += [f"Not yet available (no column): {', '.join(missing)}.", ""]
+    return "\n".join(out) + "\n"
+
+
+def write_report(out_dir: Path, controllers: list[str] | None = None, plots: bool = True) -> Path:
+    """Run everything and write ``report.md`` (and PNGs) into ``out_dir``; return its path."""
+    t0 = time.perf_counter()
+    fig2, fig2_traces = run_fig2()
+    cells, traces = run_tables(controllers)
+    wall = time.perf_counter() - t0
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / "report.md"
+    write_text(path, report_markdown(fig2, cells, wall))
+    if plots:
+        from avic import plots as P
+
+        P.plot_fig2(fig2_traces, out_dir)
+        P.plot_tables(traces, out_dir)
+    return path

@@ -1,0 +1,323 @@
+"""Position-based impedance force controllers: fixed, AIC, AVIC and PID-P-AVIC.
+
+All controllers share one law (EQUATIONS.md section 3, paper Eqs. 4-6):
+
+    m ê̈ + b ê̇ + k ê = k_p Δf + k_i ∫Δf dt + k_d Δḟ − (b Γ_b + k Γ_k)
+    Γ_b(t) = Γ_b(t − T) − σ g Δf(t − T) / b     (if damping is adapted)
+    Γ_k(t) = Γ_k(t − T) − σ g Δf(t − T) / k     (if stiffness is adapted)
+
+with Δf = f_d − f_e [N] (f_d smoothed by the NTD when it is on). ``b Γ_b + k Γ_k`` is the
+paper's Δb ê̇ + Δk ê (Δb = b Γ_b/(ê̇ + λ), Δk = k Γ_k/(ê + λ)): the paper's own expansion
+(Eq. 6) writes the adaptive terms this way, and it keeps the filter linear (the division by
+ê̇ + λ, with λ = 1e-8, is never taken in the loop; Δb and Δk are reported for logging).
+
+How the variants differ (the paper describes the baselines only in words; see
+docs/paper-choices.md):
+
+=================  =========================  =========  ===========================
+kind               adapted                    g          force law u
+=================  =========================  =========  ===========================
+impedance          nothing                    -          k_p Δf (k_p = 1)
+aic                damping and stiffness      1          Δf
+avic               damping (k = 0, Duan 2018) 1          Δf
+pid_p_avic         damping and stiffness      k_p        k_p Δf + k_i ∫Δf + k_d Δḟ
+=================  =========================  =========  ===========================
+
+Two rates. The loop runs every ``dt`` [s] (the force-sensor/servo rate): the PID terms, the
+integral and the filter (exact ZOH, :mod:`controllers.filter`). The NTD, the adaptive law
+and the update-rate source step every ``T`` [s] (the paper's sampling time). With Table 1's
+gains the closed loop has a pole near −(b + k_e k_d)/m ≈ −2·10⁴ s⁻¹, so the loop itself must
+be closed much faster than T = 5 ms (the paper's Simulink loop is continuous); the 1-D model
+defaults to dt = T/100.
+
+The derivative Δḟ = ḟ_d − ḟ_e uses the NTD's v2 for ḟ_d (or the backward difference of the
+raw f_d over T without the NTD) and the backward difference of f_e over dt, optionally
+low-passed (``derivative_cutoff``), which a noisy sensor needs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import ClassVar
+
+from avic.config import Config, param
+from avic.errors import ConfigError, StabilityError
+from controllers.filter import ImpedanceFilter
+from controllers.ntd import NTD, NTDConfig
+from controllers.rate import ConstantRate, RateSource
+from controllers.stability import SigmaBounds, sigma_bounds
+
+LAMBDA = 1e-8  # λ of Eq. 5: keeps the Δb, Δk denominators off zero (logging only)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ImpedanceConfig(Config):
+    """Fixed position-based impedance: m ê̈ + b ê̇ + k ê = k_p Δf (Table 1 impedance)."""
+
+    KIND: ClassVar[str] = "impedance"
+    ADAPT_DAMPING: ClassVar[bool] = False
+    ADAPT_STIFFNESS: ClassVar[bool] = False
+
+    m: float = param(1.0, lo=0.0, lo_open=True, unit="kg", doc="impedance mass m")
+    b: float = param(120.0, lo=0.0, unit="N s/m", doc="impedance damping b")
+    k: float = param(800.0, lo=0.0, unit="N/m", doc="impedance stiffness k")
+    k_p: float = param(1.0, lo=0.0, lo_open=True, doc="proportional gain on the force error")
+    k_i: float = param(0.0, lo=0.0, unit="1/s", doc="integral gain on the force error")
+    k_d: float = param(0.0, lo=0.0, unit="s", doc="derivative gain on the force error")
+    T: float = param(0.005, lo=1e-5, hi=1.0, unit="s", doc="adaptation and NTD period T")
+    dt: float = param(5e-5, lo=1e-6, hi=1.0, unit="s", doc="loop period (T a whole multiple)")
+    derivative_cutoff: float = param(
+        0.0, lo=0.0, unit="Hz", doc="low-pass on the measured-force derivative; 0 = off"
+    )
+    ntd: NTDConfig = param(default_factory=NTDConfig, doc="tracking differentiator")
+
+    def check(self) -> None:
+        ratio = self.T / self.dt
+        if abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise ConfigError(
+                f"T = {self.T:g} s must be a whole multiple of dt = {self.dt:g} s", field="T"
+            )
+        if self.ADAPT_STIFFNESS and self.k <= 0.0:
+            raise ConfigError("must be > 0 when stiffness is adapted (Γ_k divides by k)", field="k")
+        if self.ADAPT_DAMPING and self.b <= 0.0:
+            raise ConfigError("must be > 0 when damping is adapted (Γ_b divides by b)", field="b")
+
+    # -- what distinguishes the variants -------------------------------------------------
+    @property
+    def law_gain(self) -> float:
+        """g in the Γ updates: 1 for the baselines, k_p for PID-P ("P at the update rate")."""
+        return 1.0
+
+    @property
+    def n_adapt(self) -> int:
+        """Number of adapted impedance terms."""
+        return int(self.ADAPT_DAMPING) + int(self.ADAPT_STIFFNESS)
+
+    def bounds(self, k_e: float) -> SigmaBounds:
+        """Routh-Hurwitz interval of σ for environment stiffness ``k_e`` [N/m]."""
+        return sigma_bounds(
+            m=self.m, b=self.b, k=self.k, k_p=self.k_p, k_i=self.k_i, k_d=self.k_d,
+            k_e=k_e, T=self.T, law_gain=self.law_gain, n_adapt=self.n_adapt,
+        )  # fmt: skip
+
+    def rate_source(self) -> RateSource:
+        """The σ source (a constant 0 for the fixed impedance)."""
+        return ConstantRate(0.0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class _AdaptiveConfig(ImpedanceConfig):
+    """Adds a fixed update rate σ checked against the Routh-Hurwitz bounds."""
+
+    sigma: float = param(0.01, lo=-1.0, hi=10.0, doc="fixed update rate σ")
+    k_e_design: float = param(
+        10000.0, lo=0.0, lo_open=True, unit="N/m", doc="environment stiffness for the σ bound"
+    )
+    allow_unstable: bool = param(False, doc="accept σ outside the Routh bounds (studies)")
+
+    def check(self) -> None:
+        super().check()
+        self.check_sigma(self.sigma)
+
+    def check_sigma(self, sigma: float) -> None:
+        """Raise :class:`StabilityError` if ``sigma`` is outside the bounds (unless allowed)."""
+        if self.allow_unstable:
+            return
+        bnd = self.bounds(self.k_e_design)
+        if not bnd.contains(sigma):
+            raise StabilityError(
+                f"{sigma:g} is outside the Routh-Hurwitz bounds {bnd} for k_e_design = "
+                f"{self.k_e_design:g} N/m; set allow_unstable = true to run it anyway",
+                field="sigma",
+            )
+
+    def rate_source(self) -> RateSource:
+        return ConstantRate(self.sigma)
+
+
+@dataclass(frozen=True, kw_only=True)
+class AICConfig(_AdaptiveConfig):
+    """AIC (ref. 25, Song 2022 as the paper describes it): damping and stiffness adapted
+    by a fixed law on a conventional impedance, u = Δf."""
+
+    KIND: ClassVar[str] = "aic"
+    ADAPT_DAMPING: ClassVar[bool] = True
+    ADAPT_STIFFNESS: ClassVar[bool] = True
+
+
+@dataclass(frozen=True, kw_only=True)
+class AVICConfig(_AdaptiveConfig):
+    """AVIC (ref. 22, Duan 2018): damping adapted by a fixed law; k = 0 as in Duan."""
+
+    KIND: ClassVar[str] = "avic"
+    ADAPT_DAMPING: ClassVar[bool] = True
+
+    k: float = param(0.0, lo=0.0, unit="N/m", doc="impedance stiffness k (Duan: 0)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PIDPAVICConfig(_AdaptiveConfig):
+    """PID-P-AVIC (section 3): PID on the force error and P at the update rate, fixed σ."""
+
+    KIND: ClassVar[str] = "pid_p_avic"
+    ADAPT_DAMPING: ClassVar[bool] = True
+    ADAPT_STIFFNESS: ClassVar[bool] = True
+
+    k_p: float = param(4.0, lo=0.0, lo_open=True, doc="proportional gain k_p")
+    k_i: float = param(0.01, lo=0.0, unit="1/s", doc="integral gain k_i")
+    k_d: float = param(2.0, lo=0.0, unit="s", doc="derivative gain k_d")
+
+    @property
+    def law_gain(self) -> float:
+        return self.k_p
+
+
+class ImpedanceController:
+    """The stateful controller: ``reset()``, then ``step(f_d, f_e) -> ê`` every ``dt``.
+
+    Internals after each step, for logging (plain attributes or cheap properties):
+    ``fd_smooth`` [N], ``fd_dot`` [N/s], ``delta_f`` [N], ``sigma`` [-], ``gamma_b``,
+    ``gamma_k`` [m/s, m], ``delta_b`` [N s/m], ``delta_k`` [N/m], ``integral`` [N s],
+    ``u`` [N], ``e`` [m], ``e_dot`` [m/s].
+    """
+
+    RECORD_FIELDS: ClassVar[tuple[str, ...]] = (
+        "fd_smooth", "fd_dot", "delta_f", "sigma", "gamma_b", "gamma_k",
+        "delta_b", "delta_k", "integral", "u",
+    )  # fmt: skip
+
+    def __init__(self, config: ImpedanceConfig, rate: RateSource | None = None) -> None:
+        self.config = config
+        self.rate: RateSource = rate if rate is not None else config.rate_source()
+        c = config
+        self._n = round(c.T / c.dt)
+        self._dt = c.dt
+        self._inv_dt = 1.0 / c.dt
+        self._T = c.T
+        self._filter = ImpedanceFilter(c.m, c.b, c.k, c.dt)
+        self._ntd = NTD(c.ntd.r, c.ntd.h, c.T) if c.ntd.enabled else None
+        self._adapt_b = c.ADAPT_DAMPING
+        self._adapt_k = c.ADAPT_STIFFNESS
+        self._kp, self._ki, self._kd = c.k_p, c.k_i, c.k_d
+        self._g_b = c.law_gain / c.b if c.ADAPT_DAMPING else 0.0
+        self._g_k = c.law_gain / c.k if c.ADAPT_STIFFNESS else 0.0
+        self._alpha = (
+            1.0 - math.exp(-2.0 * math.pi * c.derivative_cutoff * c.dt)
+            if c.derivative_cutoff > 0.0
+            else 1.0
+        )
+        self.reset()
+
+    def reset(self, e0: float = 0.0) -> None:
+        """Start a run with the arm ``e0`` [m] from the reference surface (negative: above)."""
+        self._filter.reset(e0, 0.0)
+        if self._ntd is not None:
+            self._ntd.reset()
+        self.rate.reset()
+        self._tick = 0
+        self._first = True
+        self._fe_prev = 0.0
+        self._fe_dot = 0.0
+        self._fd_prev = 0.0
+        self._df_last = 0.0  # Δf at the last adaptation instant
+        self._sigma_last = 0.0
+        self.fd_smooth = 0.0
+        self.fd_dot = 0.0
+        self.delta_f = 0.0
+        self.delta_r = 0.0
+        self.sigma = 0.0
+        self.gamma_b = 0.0
+        self.gamma_k = 0.0
+        self.compensation = 0.0
+        self.integral = 0.0
+        self.u = 0.0
+
+    # -- the slow part, every T -----------------------------------------------------------
+    def _adapt(self, f_d: float, f_e: float) -> None:
+        if self._ntd is not None:
+            self.fd_smooth, self.fd_dot = self._ntd.step(f_d)
+        else:
+            self.fd_dot = 0.0 if self._first else (f_d - self._fd_prev) / self._T
+            self._fd_prev = f_d
+            self.fd_smooth = f_d
+        df = self.fd_smooth - f_e
+        self.delta_r = 0.0 if self._first else (df - self._df_last) / self._T
+        # Γ(t) = Γ(t − T) − σ(t − T) g Δf(t − T) / (b or k)
+        step = self._sigma_last * self._df_last
+        c = self.config
+        if self._adapt_b:
+            self.gamma_b -= step * self._g_b
+        if self._adapt_k:
+            self.gamma_k -= step * self._g_k
+        self.compensation = c.b * self.gamma_b + c.k * self.gamma_k
+        self.sigma = self.rate(df, self.delta_r)
+        self._sigma_last = self.sigma
+        self._df_last = df
+
+    # -- the loop, every dt ---------------------------------------------------------------
+    def step(self, f_d: float, f_e: float) -> float:
+        """One loop period: desired force ``f_d`` [N], measured normal force ``f_e`` [N].
+
+        Returns:
+            ê [m]: the commanded position relative to the reference surface, along the
+            normal into the surface, to hold for the next ``dt``.
+        """
+        if self._tick == 0:
+            self._adapt(f_d, f_e)
+            self._tick = self._n
+            if self._first:
+                self._fe_prev = f_e
+                self._first = False
+        self._tick -= 1
+        # plain floats and locals: this is the hot path (up to 20 kHz in the 1-D model)
+        fe_dot = self._fe_dot + self._alpha * ((f_e - self._fe_prev) * self._inv_dt - self._fe_dot)
+        self._fe_dot = fe_dot
+        self._fe_prev = f_e
+        df = self.fd_smooth - f_e
+        self.delta_f = df
+        integral = self.integral
+        u = (
+            self._kp * df
+            + self._ki * integral
+            + self._kd * (self.fd_dot - fe_dot)
+            - self.compensation
+        )
+        self.integral = integral + df * self._dt
+        self.u = u
+        flt = self._filter
+        e, v = flt.e, flt.e_dot
+        e_new = flt.a11 * e + flt.a12 * v + flt.b1 * u
+        flt.e_dot = flt.a21 * e + flt.a22 * v + flt.b2 * u
+        flt.e = e_new
+        return e_new
+
+    # -- state for logging ----------------------------------------------------------------
+    @property
+    def e(self) -> float:
+        """ê [m], the filter state."""
+        return self._filter.e
+
+    @property
+    def e_dot(self) -> float:
+        """ê̇ [m/s]."""
+        return self._filter.e_dot
+
+    @property
+    def delta_b(self) -> float:
+        """Δb = b Γ_b / (ê̇ + λ) [N s/m], as the paper defines it (spikes where ê̇ ~ 0)."""
+        return self.config.b * self.gamma_b / (self._filter.e_dot + LAMBDA)
+
+    @property
+    def delta_k(self) -> float:
+        """Δk = k Γ_k / (ê + λ) [N/m]."""
+        return self.config.k * self.gamma_k / (self._filter.e + LAMBDA)
+
+    def record(self) -> tuple[float, ...]:
+        """Current internals in the order of :attr:`RECORD_FIELDS`."""
+        return tuple(getattr(self, name) for name in self.RECORD_FIELDS)
+
+
+CONFIG_KINDS: dict[str, type[ImpedanceConfig]] = {
+    cls.KIND: cls for cls in (ImpedanceConfig, AICConfig, AVICConfig, PIDPAVICConfig)
+}

@@ -1,0 +1,189 @@
+"""The paper's 1-D contact model (EQUATIONS.md section 1), fast.
+
+The tool moves along the surface normal x (growing into the surface). The environment is
+a spring that can lose contact, f_e = k_e(t) max(0, x − x_e(t)) [N]. The controller's
+reference is the perturbed estimate x̂_e = x_e + η x_e (EQUATIONS.md section 3); it returns
+ê and the arm is commanded to x_c = x̂_e + ê, reached either at once (ideal position servo)
+or through a first-order lag x' = (x_c − x)/τ (integrated exactly over each step).
+
+The run starts with the tool at rest at x = x0 (0 by default) and the surface ``gap``
+ahead, so it includes the approach and the moment of contact; the controller starts at
+ê0 = x0 − x̂_e(0). Everything steps at ``dt``; the controller itself runs its adaptive law
+every T (see :mod:`controllers.impedance`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from avic.config import Config, param
+from avic.errors import ConfigError, SimulationError
+from envs.profiles import (
+    ForceProfile,
+    PlaneProfile,
+    StiffnessSchedule,
+    SurfaceProfile,
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ServoConfig(Config):
+    """How the arm follows x_c: ``ideal`` (x = x_c) or a first-order ``lag`` of ``tau``."""
+
+    kind: Literal["ideal", "lag"] = param("ideal", choices=("ideal", "lag"), doc="servo model")
+    tau: float = param(0.002, lo=0.0, lo_open=True, hi=1.0, unit="s", doc="lag time constant")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OneDConfig(Config):
+    """A 1-D run: surface profile, force profile, stiffness schedule, servo, estimate error."""
+
+    surface: SurfaceProfile = param(default_factory=PlaneProfile, doc="surface profile x_e(t)")
+    force: ForceProfile = param(default_factory=ForceProfile, doc="desired force f_d(t)")
+    stiffness: StiffnessSchedule = param(default_factory=StiffnessSchedule, doc="k_e(t)")
+    servo: ServoConfig = param(default_factory=ServoConfig, doc="arm servo model")
+    eta: float = param(0.1, lo=-0.9, hi=10.0, doc="η: surface estimate x̂_e = (1 + η) x_e")
+    x0: float = param(0.0, lo=-1.0, hi=1.0, unit="m", doc="start position of the tool")
+    duration: float = param(2.0, lo=0.0, lo_open=True, hi=600.0, unit="s", doc="run length")
+    dt: float = param(5e-5, lo=1e-7, hi=0.1, unit="s", doc="loop period (controller dt)")
+    record_every: int = param(1, lo=1, doc="keep every n-th sample in the trace")
+
+    def check(self) -> None:
+        if self.duration / self.dt > 5e7:
+            raise ConfigError(
+                f"duration / dt = {self.duration / self.dt:.3g} steps is more than 5e7", field="dt"
+            )
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A run's time series, one row per recorded sample (arrays of shape (n,)).
+
+    Forces [N], positions [m] along the normal (into the surface), time [s]. ``f_meas`` is
+    what the controller saw; ``f_true`` the true contact force (identical in the 1-D model).
+    ``controller`` maps each of the controller's RECORD_FIELDS to its array.
+    """
+
+    t: np.ndarray
+    fd_raw: np.ndarray
+    fd_smooth: np.ndarray
+    f_meas: np.ndarray
+    f_true: np.ndarray
+    x: np.ndarray
+    x_e: np.ndarray
+    x_ref: np.ndarray
+    e_hat: np.ndarray
+    k_e: np.ndarray
+    contact: np.ndarray  # bool
+    controller: dict[str, np.ndarray] = field(default_factory=dict)
+    breakpoints: tuple[float, ...] = ()  # force / stiffness switching times [s]
+    stop_reason: str = ""  # "" when the run completed
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat name -> array view, for tables (controller fields prefixed ``ctl_``)."""
+        cols = {
+            name: getattr(self, name)
+            for name in ("t", "fd_raw", "fd_smooth", "f_meas", "f_true", "x", "x_e", "x_ref",
+                         "e_hat", "k_e", "contact")
+        }  # fmt: skip
+        cols.update({f"ctl_{k}": v for k, v in self.controller.items()})
+        return cols
+
+
+class Controller:  # pragma: no cover - typing aid only
+    """What the 1-D model needs of a controller (see :class:`controllers.ImpedanceController`)."""
+
+    RECORD_FIELDS: tuple[str, ...]
+
+    def reset(self, e0: float = 0.0) -> None: ...
+    def step(self, f_d: float, f_e: float) -> float: ...
+
+
+def simulate(config: OneDConfig, controller: Controller) -> Trace:
+    """Run the 1-D model with ``controller`` (reset here) and return the trace.
+
+    The controller's loop period must equal ``config.dt``.
+    """
+    ctl_dt = getattr(getattr(controller, "config", None), "dt", config.dt)
+    if abs(ctl_dt - config.dt) > 1e-12 * config.dt:
+        raise ConfigError(
+            f"controller dt = {ctl_dt:g} s differs from the model's dt = {config.dt:g} s",
+            field="dt",
+        )
+    n = round(config.duration / config.dt)
+    dt = config.dt
+    t = np.arange(n + 1) * dt  # (n+1,): the command for step i is held on [t_i, t_i+1)
+    x_e_all = config.surface(t)
+    x_ref_all = (1.0 + config.eta) * x_e_all
+    k_e_all = config.stiffness(t)
+    fd_all = config.force(t)
+
+    x_e_l, x_ref_l = x_e_all.tolist(), x_ref_all.tolist()
+    k_e_l, fd_l = k_e_all.tolist(), fd_all.tolist()
+    lag = config.servo.kind == "lag"
+    a_lag = 1.0 - math.exp(-dt / config.servo.tau) if lag else 1.0
+
+    every = config.record_every
+    fields = tuple(getattr(controller, "RECORD_FIELDS", ()))
+    rec_idx = range(0, n, every)
+    m = len(rec_idx)
+    f_rec = np.empty(m)
+    x_rec = np.empty(m)
+    e_rec = np.empty(m)
+    ctl_rec = np.empty((m, len(fields)))
+
+    x = config.x0
+    controller.reset(e0=x - x_ref_l[0])
+    step = controller.step
+    j = 0
+    stop = ""
+    for i in range(n):
+        pen = x - x_e_l[i]
+        f_e = k_e_l[i] * pen if pen > 0.0 else 0.0
+        e_hat = step(fd_l[i], f_e)
+        if i % every == 0:
+            f_rec[j] = f_e
+            x_rec[j] = x
+            e_rec[j] = e_hat
+            if fields:
+                ctl_rec[j] = [getattr(controller, name) for name in fields]
+            j += 1
+        x_c = x_ref_l[i + 1] + e_hat
+        x = x + a_lag * (x_c - x) if lag else x_c
+        if not (-10.0 < x < 10.0):  # NaN fails both comparisons
+            stop = f"diverged at t = {t[i]:.4f} s (x = {x!r} m)"
+            break
+    if stop:
+        keep = j
+        f_rec, x_rec, e_rec, ctl_rec = f_rec[:keep], x_rec[:keep], e_rec[:keep], ctl_rec[:keep]
+        m = keep
+    sel = np.arange(0, n, every)[:m]
+    breaks = tuple(sorted(set(config.force.breakpoints) | set(config.stiffness.breakpoints)))
+    return Trace(
+        t=t[sel],
+        fd_raw=fd_all[sel],
+        fd_smooth=ctl_rec[:, fields.index("fd_smooth")] if "fd_smooth" in fields else fd_all[sel],
+        f_meas=f_rec,
+        f_true=f_rec,
+        x=x_rec,
+        x_e=x_e_all[sel],
+        x_ref=x_ref_all[sel],
+        e_hat=e_rec,
+        k_e=k_e_all[sel],
+        contact=x_rec > x_e_all[sel],
+        controller={name: ctl_rec[:, i] for i, name in enumerate(fields)},
+        breakpoints=breaks,
+        stop_reason=stop,
+    )
+
+
+def simulate_or_raise(config: OneDConfig, controller: Controller) -> Trace:
+    """:func:`simulate`, raising :class:`SimulationError` if the run diverged."""
+    tr = simulate(config, controller)
+    if tr.stop_reason:
+        raise SimulationError(tr.stop_reason, reason=tr.stop_reason)
+    return tr
