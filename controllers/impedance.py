@@ -122,7 +122,9 @@ class _AdaptiveConfig(ImpedanceConfig):
 
     def check_sigma(self, sigma: float) -> None:
         """Raise :class:`StabilityError` if ``sigma`` is outside the bounds (unless allowed)."""
-        if self.allow_unstable:
+        # σ = 0 switches adaptation off; the Routh array then has a root at s = 0 that
+        # belongs to the Γ accumulator, which no longer moves: allowed.
+        if self.allow_unstable or sigma == 0.0:
             return
         bnd = self.bounds(self.k_e_design)
         if not bnd.contains(sigma):
