@@ -50,6 +50,29 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_train_anfis(args: argparse.Namespace) -> int:
+    """Generate σ training data from the 1-D model, train the ANFIS (and the 3/5/7/9-MF
+    study of the paper's Figure 5), write the model, a report and rule surfaces.
+    Deterministic: the same options give the same model file."""
+    from avic.sigma_training import SigmaDataConfig, SigmaModelConfig, write_training
+
+    out = _out_dir(args.out)
+    data_cfg = SigmaDataConfig(workers=args.jobs)
+    if args.quick:  # a smoke run: one run, one sweep, few epochs
+        data_cfg = data_cfg.replace(surfaces=("plane",), forces=("constant",), sweeps=1,
+                                    duration=1.0, sigma_grid=(0.0, 0.01, 0.05))  # fmt: skip
+    model_cfg = SigmaModelConfig(epochs=args.epochs, n_mfs=args.mfs)
+    counts = () if args.no_study else (3, 5, 7, 9)
+    rep = write_training(out, data_cfg, model_cfg, counts, plots=not args.no_plots,
+                         install=args.install)  # fmt: skip
+    sm = rep.models[model_cfg.n_mfs]
+    print(f"wrote {out / 'sigma_anfis.json'} ({model_cfg.n_mfs} x {model_cfg.n_mfs} rules, "
+          f"validation MAE {sm.mae_val:.4f}) and {out / 'report.md'} in {rep.wall:.1f} s")  # fmt: skip
+    if args.install:
+        print("installed it as the built-in model")
+    return 0
+
+
 # ----------------------------------------------------------------------------------------
 # parser
 
@@ -84,6 +107,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controllers", default="", help="comma-separated subset of the columns")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser(
+        "train-anfis",
+        help="train the σ ANFIS from 1-D simulations (about a minute on 2 cores)",
+        description=cmd_train_anfis.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_examples(
+            "avic train-anfis                     # writes results/anfis/",
+            "avic train-anfis --install           # also replace the built-in model",
+            "avic train-anfis --quick --no-study  # a seconds-long smoke run",
+        ),
+    )
+    p.add_argument("--out", default="results/anfis", help="output folder")
+    p.add_argument("--mfs", type=int, default=7, help="MFs per input of the model (default 7)")
+    p.add_argument("--epochs", type=int, default=100, help="hybrid-learning epochs")
+    p.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--install", action="store_true", help="replace the built-in model")
+    p.add_argument("--quick", action="store_true", help="tiny data set (smoke test)")
+    p.add_argument("--no-study", action="store_true", help="skip the 3/5/7/9-MF study")
+    p.add_argument("--no-plots", action="store_true", help="skip the rule surfaces")
+    p.set_defaults(func=cmd_train_anfis)
     return parser
 
 

@@ -20,6 +20,7 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.fchmod(fd, _umask_mode())  # mkstemp makes 0600; give the file the usual mode
     binary = "b" in mode
     try:
         with os.fdopen(
@@ -54,6 +55,7 @@ def write_with(path: str | os.PathLike[str], writer: Callable[[str], None]) -> N
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
+    os.fchmod(fd, _umask_mode())
     os.close(fd)
     try:
         writer(tmp)
@@ -62,6 +64,13 @@ def write_with(path: str | os.PathLike[str], writer: Callable[[str], None]) -> N
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+
+
+def _umask_mode() -> int:
+    """0o666 less the process umask: the mode ``open()`` would give a new file."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
 
 
 def _nan_to_none(x: Any) -> Any:

@@ -146,7 +146,7 @@ def paper_value(case: TableCase, row: str, controller: str) -> float | None:
 FIG2_T = 0.001
 FIG2_DT = 1e-4  # the loop is closed at T/10 (Simulink's loop is continuous)
 FIG2_R_SWEEP = (500.0, 1000.0, 2000.0, 3000.0)  # at h = 0.002
-FIG2_H_SWEEP = (0.002, 0.005, 0.01, 0.05)  # at r = 3000
+FIG2_H_SWEEP = (0.005, 0.01, 0.05)  # at r = 3000 (h = 0.002 is in the r sweep)
 
 
 def fig2_config() -> OneDConfig:

@@ -17,7 +17,8 @@ FIGURE_OF = {"plane": 6, "slope": 7, "sinusoid": 8, "complex": 9, "stiffness_cha
              "force_change": 11}  # fmt: skip
 
 
-def _save(fig: plt.Figure, path: Path) -> None:
+def save_figure(fig: plt.Figure, path: Path) -> None:
+    """Write a PNG atomically and close the figure."""
     write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)
 
@@ -42,7 +43,7 @@ def plot_fig2(traces: Mapping[str, Trace], out_dir: Path) -> list[Path]:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
         p = out_dir / f"fig2_{sweep}.png"
-        _save(fig, p)
+        save_figure(fig, p)
         paths.append(p)
     return paths
 
@@ -58,7 +59,7 @@ def plot_force_overlay(traces: Mapping[str, Trace], title: str, path: Path,
     ax.set(xlabel="t [s]", ylabel="contact force [N]", title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    _save(fig, path)
+    save_figure(fig, path)
     return path
 
 

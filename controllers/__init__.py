@@ -10,6 +10,7 @@ A controller is built from a frozen config and driven by ``step(f_d, f_e) -> ê`
 
 from __future__ import annotations
 
+from controllers.anfis_rate import AnfisRate, PIDPANFISAVICConfig
 from controllers.filter import ImpedanceFilter, zoh_matrices
 from controllers.impedance import (
     CONFIG_KINDS,
@@ -23,16 +24,20 @@ from controllers.ntd import NTD, NTDConfig, fhan, fsg
 from controllers.rate import ConstantRate, RateSource
 from controllers.stability import SigmaBounds, sigma_bounds
 
+CONFIG_KINDS[PIDPANFISAVICConfig.KIND] = PIDPANFISAVICConfig
+
 __all__ = [
     "CONFIG_KINDS",
     "NTD",
     "AICConfig",
     "AVICConfig",
+    "AnfisRate",
     "ConstantRate",
     "ImpedanceConfig",
     "ImpedanceController",
     "ImpedanceFilter",
     "NTDConfig",
+    "PIDPANFISAVICConfig",
     "PIDPAVICConfig",
     "RateSource",
     "SigmaBounds",

@@ -306,6 +306,11 @@ class ImpedanceController:
         return self._filter.e_dot
 
     @property
+    def delta_f_sampled(self) -> float:
+        """Δf [N] at the last adaptation instant (the σ source's first input)."""
+        return self._df_last
+
+    @property
     def delta_b(self) -> float:
         """Δb = b Γ_b / (ê̇ + λ) [N s/m], as the paper defines it (spikes where ê̇ ~ 0)."""
         return self.config.b * self.gamma_b / (self._filter.e_dot + LAMBDA)

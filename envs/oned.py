@@ -15,7 +15,7 @@ every T (see :mod:`controllers.impedance`).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -28,6 +28,7 @@ from envs.profiles import (
     StiffnessSchedule,
     SurfaceProfile,
 )
+from envs.trace import Trace
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -59,41 +60,6 @@ class OneDConfig(Config):
             )
 
 
-@dataclass(frozen=True)
-class Trace:
-    """A run's time series, one row per recorded sample (arrays of shape (n,)).
-
-    Forces [N], positions [m] along the normal (into the surface), time [s]. ``f_meas`` is
-    what the controller saw; ``f_true`` the true contact force (identical in the 1-D model).
-    ``controller`` maps each of the controller's RECORD_FIELDS to its array.
-    """
-
-    t: np.ndarray
-    fd_raw: np.ndarray
-    fd_smooth: np.ndarray
-    f_meas: np.ndarray
-    f_true: np.ndarray
-    x: np.ndarray
-    x_e: np.ndarray
-    x_ref: np.ndarray
-    e_hat: np.ndarray
-    k_e: np.ndarray
-    contact: np.ndarray  # bool
-    controller: dict[str, np.ndarray] = field(default_factory=dict)
-    breakpoints: tuple[float, ...] = ()  # force / stiffness switching times [s]
-    stop_reason: str = ""  # "" when the run completed
-
-    def columns(self) -> dict[str, np.ndarray]:
-        """Flat name -> array view, for tables (controller fields prefixed ``ctl_``)."""
-        cols = {
-            name: getattr(self, name)
-            for name in ("t", "fd_raw", "fd_smooth", "f_meas", "f_true", "x", "x_e", "x_ref",
-                         "e_hat", "k_e", "contact")
-        }  # fmt: skip
-        cols.update({f"ctl_{k}": v for k, v in self.controller.items()})
-        return cols
-
-
 class Controller:  # pragma: no cover - typing aid only
     """What the 1-D model needs of a controller (see :class:`controllers.ImpedanceController`)."""
 
@@ -101,6 +67,21 @@ class Controller:  # pragma: no cover - typing aid only
 
     def reset(self, e0: float = 0.0) -> None: ...
     def step(self, f_d: float, f_e: float) -> float: ...
+
+
+def sample_profiles(config: OneDConfig) -> tuple[np.ndarray, ...]:
+    """(t, x_e, x̂_e, k_e, f_d), each (n + 1,), sampled every dt over the run."""
+    n = round(config.duration / config.dt)
+    t = np.arange(n + 1) * config.dt  # the command for step i is held on [t_i, t_i+1)
+    x_e = config.surface(t)
+    return t, x_e, (1.0 + config.eta) * x_e, config.stiffness(t), config.force(t)
+
+
+def servo_gain(config: OneDConfig) -> float:
+    """Fraction of the command error the servo closes in one dt (1 for the ideal servo)."""
+    if config.servo.kind == "ideal":
+        return 1.0
+    return 1.0 - math.exp(-config.dt / config.servo.tau)
 
 
 def simulate(config: OneDConfig, controller: Controller) -> Trace:
@@ -115,17 +96,10 @@ def simulate(config: OneDConfig, controller: Controller) -> Trace:
             field="dt",
         )
     n = round(config.duration / config.dt)
-    dt = config.dt
-    t = np.arange(n + 1) * dt  # (n+1,): the command for step i is held on [t_i, t_i+1)
-    x_e_all = config.surface(t)
-    x_ref_all = (1.0 + config.eta) * x_e_all
-    k_e_all = config.stiffness(t)
-    fd_all = config.force(t)
-
+    t, x_e_all, x_ref_all, k_e_all, fd_all = sample_profiles(config)
     x_e_l, x_ref_l = x_e_all.tolist(), x_ref_all.tolist()
     k_e_l, fd_l = k_e_all.tolist(), fd_all.tolist()
-    lag = config.servo.kind == "lag"
-    a_lag = 1.0 - math.exp(-dt / config.servo.tau) if lag else 1.0
+    a_lag = servo_gain(config)
 
     every = config.record_every
     fields = tuple(getattr(controller, "RECORD_FIELDS", ()))
@@ -153,7 +127,7 @@ def simulate(config: OneDConfig, controller: Controller) -> Trace:
                 ctl_rec[j] = [getattr(controller, name) for name in fields]
             j += 1
         x_c = x_ref_l[i + 1] + e_hat
-        x = x + a_lag * (x_c - x) if lag else x_c
+        x = x + a_lag * (x_c - x)
         if not (-10.0 < x < 10.0):  # NaN fails both comparisons
             stop = f"diverged at t = {t[i]:.4f} s (x = {x!r} m)"
             break

@@ -1,0 +1,454 @@
+"""Jang's hybrid learning for :class:`~anfis.model.Anfis`, with MATLAB ``anfis`` semantics.
+
+Every epoch, on the whole training set (batch / off-line learning):
+
+1. **Forward pass** (premise fixed): the output is linear in the consequents,
+   y = A θ with A[n, (j, q)] = w̄_nj · [x_n, 1]_q, so θ is the least-squares solution
+   min ‖A θ - y‖² + ridge · ‖θ‖² (:func:`solve_consequents`: by default the scaled normal
+   equations with one refinement step, falling back to QR when they are singular or
+   ill-conditioned; ``solver="lstsq"`` always uses QR). The training RMSE of the epoch
+   is measured here.
+2. **Backward pass** (consequents fixed): gradient g = ∂E/∂θ_premise of
+   E = Σ_n (y_n - ŷ_n)² through the analytic MF derivatives, and a step of *length* equal
+   to the step size: Δθ = -ss · g / ‖g‖ (as MATLAB; no step if g = 0). With
+   ``step_units="span"`` the same is done in parameters divided by their natural scale
+   u_p (input span; 1 for bell exponents): Δθ = -ss · u ⊙ g̃ / ‖g̃‖ with g̃ = u ⊙ g.
+   MF parameters are then projected back to valid shapes
+   (:meth:`anfis.mf.InputMFs.projected`).
+3. **Step-size rule** (MATLAB / Jang 1993): ss ← ss · ``step_increase`` after four
+   consecutive reductions of the training error, ss ← ss · ``step_decrease`` after two
+   consecutive oscillations (error up, down, up, down over the last five epochs); each
+   rule waits at least four epochs after its own last change, and a decrease pre-empts an
+   increase. ``step_increase = step_decrease = 1`` gives a fixed step size.
+
+The returned model is the *snapshot* (premise of epoch k with its LSE consequents) of the
+lowest validation RMSE when validation data are given, else of the lowest training RMSE,
+as MATLAB returns ``chkFIS`` / ``fis``. Reported RMSEs are of the output as
+:meth:`Anfis.predict` returns it (clipped to ``output_bounds`` if the model has any); the
+LSE and the gradient use the unclipped output. Training stops early once the training
+RMSE is ≤ ``error_goal``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike
+
+from anfis.mf import MF_KINDS, FloatArray, InputMFs
+from anfis.model import SUM_EPS, Anfis, grid_product, memberships, normalise, rule_outputs
+from avic.config import Config, param
+from avic.errors import ConfigError
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrainConfig(Config):
+    """Options of :func:`train`; the step-size defaults are MATLAB's ``anfis`` defaults.
+
+    ``step_units="span"`` measures the step length in units of each parameter's natural
+    scale (the input span for centres, widths and vertices, 1 for the bell exponent b):
+    inputs of very different ranges then train alike, and the result depends much less on
+    ``initial_step`` (see docs/anfis.md). ``"absolute"`` is MATLAB's rule.
+    """
+
+    epochs: int = param(100, lo=1, doc="number of epochs (LSE forward pass + gradient step)")
+    error_goal: float = param(0.0, lo=0.0, doc="stop once the training RMSE is <= this")
+    initial_step: float = param(
+        0.01, lo=0.0, doc="initial step size: length of the premise-parameter step; 0 = LSE only"
+    )
+    step_increase: float = param(1.1, lo=1.0, doc="step factor after four error reductions")
+    step_decrease: float = param(
+        0.9, lo=0.0, lo_open=True, hi=1.0, doc="step factor after two error oscillations"
+    )
+    ridge: float = param(0.0, lo=0.0, doc="ridge term of the consequent least squares")
+    solver: str = param(
+        "normal",
+        choices=("normal", "lstsq"),
+        doc="consequent LSE: normal equations (fast, QR fallback) or QR (lstsq)",
+    )
+    step_units: str = param(
+        "absolute",
+        choices=("absolute", "span"),
+        doc="step length in parameter units (MATLAB) or in units of each input's span",
+    )
+    jitter: float = param(
+        0.0,
+        lo=0.0,
+        doc="std of a random initial premise perturbation, in units of each input's span",
+    )
+    seed: int = param(0, lo=0, doc="seed of the random generator (used by jitter)")
+
+
+@dataclass(frozen=True, kw_only=True)
+class GridInit(Config):
+    """An initial grid model whose ranges may come from the training data (``genfis1``)."""
+
+    n_mfs: tuple[int, ...] = param((2,), lo=2, doc="MFs per input: one value for all, or one each")
+    mf: str = param("gaussian", choices=MF_KINDS, doc="MF type of every input")
+    ranges: tuple[tuple[float, float], ...] | None = param(
+        None, doc="(lo, hi) per input; None: min and max of each column of X"
+    )
+    input_names: tuple[str, ...] | None = param(None, doc="input names; default x1, x2, ...")
+    output_bounds: tuple[float, float] | None = param(None, doc="clip the output to (lo, hi)")
+
+    def build(self, X: ArrayLike) -> Anfis:
+        """The initial model for training inputs X ``(n, n_inputs)``."""
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2:
+            raise ConfigError(f"expected shape (n_samples, n_inputs), got {X.shape}", field="X")
+        d = X.shape[1]
+        if self.ranges is not None:
+            ranges = list(self.ranges)
+        else:
+            lo, hi = X.min(axis=0), X.max(axis=0)
+            bad = [i for i in range(d) if not hi[i] > lo[i]]
+            if bad:
+                raise ConfigError(
+                    f"input {bad[0]} is constant in the data; give GridInit.ranges", field="X"
+                )
+            ranges = [(float(lo[i]), float(hi[i])) for i in range(d)]
+        n_mfs = self.n_mfs if len(self.n_mfs) != 1 else self.n_mfs * d
+        return Anfis.grid(
+            ranges,
+            n_mfs,
+            self.mf,
+            input_names=self.input_names,
+            output_bounds=self.output_bounds,
+        )
+
+
+@dataclass(frozen=True)
+class TrainHistory:
+    """What happened in :func:`train`, one entry per epoch run."""
+
+    train_rmse: tuple[float, ...]  # training RMSE after each epoch's LSE
+    val_rmse: tuple[float, ...] | None  # validation RMSE of the same snapshot, if any
+    step_size: tuple[float, ...]  # step size of each epoch's premise step
+    best_epoch: int  # 0-based epoch of the returned snapshot
+    stop_reason: str  # "epochs" or "error_goal"
+    seconds: float  # wall time of the training loop [s]
+
+    @property
+    def epochs(self) -> int:
+        """Number of epochs run."""
+        return len(self.train_rmse)
+
+    @property
+    def best_rmse(self) -> float:
+        """RMSE of the returned snapshot (validation if given, else training)."""
+        errors = self.val_rmse if self.val_rmse is not None else self.train_rmse
+        return errors[self.best_epoch]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data (lists) for JSON."""
+        out = dataclasses.asdict(self)
+        for key in ("train_rmse", "val_rmse", "step_size"):
+            out[key] = None if out[key] is None else list(out[key])
+        return out
+
+
+# ----------------------------------------------------------------------------------------
+# pure pieces
+
+
+def augmented(X: FloatArray) -> FloatArray:
+    """[X | 1], shape ``(n, d + 1)``."""
+    return np.hstack([X, np.ones((X.shape[0], 1))])
+
+
+def design_matrix(wbar: FloatArray, X: FloatArray, out: FloatArray | None = None) -> FloatArray:
+    """A[n, j·(d+1) + q] = w̄_nj · [x_n, 1]_q, shape ``(n, n_rules · (d + 1))``.
+
+    ``out``: an optional preallocated C-contiguous result (reused across epochs).
+    """
+    n, r = wbar.shape
+    xa = augmented(X)
+    if out is None:
+        out = np.empty((n, r * xa.shape[1]))
+    np.multiply(wbar[:, :, None], xa[:, None, :], out=out.reshape(n, r, xa.shape[1]))
+    return out
+
+
+def solve_consequents(
+    A: FloatArray, y: FloatArray, ridge: float = 0.0, solver: str = "normal"
+) -> FloatArray:
+    """θ = argmin ‖A θ - y‖² + ridge ‖θ‖², shape ``(A.shape[1],)``.
+
+    ``"normal"``: Cholesky of the column-scaled AᵀA + ridge·I and one step of iterative
+    refinement (about 6× faster than QR for 10 000 × 147); it falls back to ``"lstsq"``
+    when a column is zero (a rule no sample fires, ridge = 0) or the scaled matrix is
+    too ill-conditioned (a pivot below ``NORMAL_PIVOT_MIN``). ``"lstsq"``: LAPACK
+    ``gelsy`` (QR with column pivoting) on A, augmented by √ridge·I if ridge > 0.
+    """
+    k = A.shape[1]
+    if solver == "normal":
+        theta = _solve_normal(A, y, ridge)
+        if theta is not None:
+            return theta
+    elif solver != "lstsq":
+        raise ConfigError(f"got {solver!r}; allowed 'normal', 'lstsq'", field="solver")
+    if ridge > 0.0:
+        A = np.vstack([A, math.sqrt(ridge) * np.eye(k)])
+        y = np.concatenate([y, np.zeros(k)])
+    theta, *_ = scipy.linalg.lstsq(A, y, lapack_driver="gelsy", check_finite=False)
+    return theta
+
+
+#: Smallest accepted Cholesky pivot of the unit-diagonal (scaled) normal matrix; below it
+#: (condition number beyond ~1e12) :func:`solve_consequents` uses QR instead.
+NORMAL_PIVOT_MIN = 1e-6
+
+
+def _solve_normal(A: FloatArray, y: FloatArray, ridge: float) -> FloatArray | None:
+    """Normal-equation solve with scaling and one refinement step; None if unreliable."""
+    k = A.shape[1]
+    M = A.T @ A  # (k, k)
+    diag = np.diag_indices(k)
+    M[diag] += ridge
+    dg = np.sqrt(M[diag])
+    if not np.all(dg > 0.0) or not np.all(np.isfinite(dg)):
+        return None
+    inv = 1.0 / dg
+    S = M * inv[:, None] * inv[None, :]
+    try:
+        c, lower = scipy.linalg.cho_factor(S, check_finite=False)
+    except np.linalg.LinAlgError:
+        return None
+    if np.min(np.abs(np.diag(c))) < NORMAL_PIVOT_MIN:
+        return None
+
+    def solve(rhs: FloatArray) -> FloatArray:
+        return inv * scipy.linalg.cho_solve((c, lower), inv * rhs, check_finite=False)
+
+    theta = solve(A.T @ y)
+    theta += solve(A.T @ (y - A @ theta) - ridge * theta)  # refinement
+    return theta if np.all(np.isfinite(theta)) else None
+
+
+def _premise_grad(
+    inputs: Sequence[InputMFs],
+    X: FloatArray,
+    bars: Sequence[FloatArray],
+    sums: Sequence[FloatArray],
+    f: FloatArray,
+    dE_dy: FloatArray,
+) -> FloatArray:
+    """∂E/∂θ_premise given ∂E/∂ŷ (n,) and the rule outputs f (n, R) (chain rule).
+
+    ŷ = Σ_j f_j Π_i μ̄_{i,k_i(j)}; ∂ŷ/∂μ̄_{i,k} contracts f over every other input;
+    ∂μ̄_{i,k}/∂μ_{i,l} = (δ_kl - μ̄_{i,k}) / S_i.
+    """
+    n, d = X.shape
+    n_mfs = [b.shape[1] for b in bars]
+    T = (dE_dy[:, None] * f).reshape(n, *n_mfs)  # (n, m_1, ..., m_d)
+    grads = []
+    for i, mfs in enumerate(inputs):
+        if mfs.n_params == 0:
+            continue
+        ops: list[Any] = [T, list(range(d + 1))]
+        for j in range(d):
+            if j != i:
+                ops += [bars[j], [0, j + 1]]
+        gbar = np.einsum(*ops, [0, i + 1], optimize=d > 2)  # ∂E/∂μ̄_i, (n, m_i)
+        s = sums[i]
+        inner = (gbar * bars[i]).sum(axis=1)
+        g_mu = (gbar - inner[:, None]) / np.maximum(s, SUM_EPS)[:, None]
+        guarded = s < SUM_EPS  # μ̄ = μ / SUM_EPS there: no quotient-rule term
+        if np.any(guarded):
+            g_mu[guarded] = gbar[guarded] / SUM_EPS
+        grads.append(mfs.vjp(X[:, i], g_mu))
+    return np.concatenate(grads) if grads else np.zeros(0)
+
+
+def premise_gradient(model: Anfis, X: ArrayLike, y: ArrayLike) -> FloatArray:
+    """∂E/∂θ of E = Σ_n (y_n - ŷ_n)² (unclipped ŷ) w.r.t. :meth:`Anfis.premise_params`."""
+    X = model._check_X(X)
+    y = _check_y(y, X.shape[0])
+    bars, sums = normalise(memberships(model.inputs, X))
+    f = rule_outputs(X, model.consequents)
+    yhat = np.einsum("nj,nj->n", grid_product(bars), f)
+    return _premise_grad(model.inputs, X, bars, sums, f, -2.0 * (y - yhat))
+
+
+def fit_consequents(
+    model: Anfis, X: ArrayLike, y: ArrayLike, *, ridge: float = 0.0, solver: str = "normal"
+) -> Anfis:
+    """The model with consequents fitted by least squares, premise unchanged."""
+    X = model._check_X(X)
+    y = _check_y(y, X.shape[0])
+    A = design_matrix(model.firing_strengths(X), X)
+    theta = solve_consequents(A, y, ridge, solver)
+    return model.with_consequents(theta.reshape(model.n_rules, model.n_inputs + 1))
+
+
+class StepSizeRule:
+    """MATLAB's step-size update (``anfisUpdateStepSize``), one call per epoch."""
+
+    __slots__ = ("dec", "inc", "last_dec", "last_inc", "ss")
+
+    def __init__(self, initial: float, increase: float, decrease: float) -> None:
+        self.ss = float(initial)
+        self.inc = float(increase)
+        self.dec = float(decrease)
+        self.last_inc = 0
+        self.last_dec = 0
+
+    def update(self, errors: Sequence[float]) -> float:
+        """New step size after the epoch whose error is ``errors[-1]``."""
+        i = len(errors) - 1
+        if self.dec != 1.0 and i - self.last_dec >= 4 and _oscillates(errors, i):
+            self.ss *= self.dec
+            self.last_dec = i
+            return self.ss
+        if self.inc != 1.0 and i - self.last_inc >= 4 and _descends(errors, i):
+            self.ss *= self.inc
+            self.last_inc = i
+        return self.ss
+
+
+def _oscillates(e: Sequence[float], i: int) -> bool:
+    """Errors went up, down, up, down over epochs i-4 … i (MATLAB ``anfisCheckDecreaseSs``)."""
+    return e[i - 4] < e[i - 3] > e[i - 2] < e[i - 1] > e[i]
+
+
+def _descends(e: Sequence[float], i: int) -> bool:
+    """Errors fell four times in a row over epochs i-4 … i (``anfisCheckIncreaseSs``)."""
+    return e[i - 4] > e[i - 3] > e[i - 2] > e[i - 1] > e[i]
+
+
+def _rmse(a: FloatArray, b: FloatArray) -> float:
+    return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+def _check_y(y: ArrayLike, n: int, name: str = "y") -> FloatArray:
+    arr = np.asarray(y, dtype=float)
+    if arr.ndim == 2 and arr.shape[1] == 1:
+        arr = arr[:, 0]
+    if arr.shape != (n,):
+        raise ConfigError(f"expected shape ({n},) to match X, got {arr.shape}", field=name)
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError("values must be finite", field=name)
+    return arr
+
+
+# ----------------------------------------------------------------------------------------
+# the training loop
+
+
+def train(
+    model_or_init: Anfis | GridInit,
+    X: ArrayLike,
+    y: ArrayLike,
+    config: TrainConfig | None = None,
+    X_val: ArrayLike | None = None,
+    y_val: ArrayLike | None = None,
+) -> tuple[Anfis, TrainHistory]:
+    """Train by Jang's hybrid rule; returns the best snapshot and the history.
+
+    Args:
+        model_or_init: an initial :class:`Anfis` or a :class:`GridInit` (built on X).
+        X: training inputs ``(n, n_inputs)``; y: targets ``(n,)``.
+        config: options (:class:`TrainConfig`; defaults if None).
+        X_val, y_val: optional validation data; then the returned model is the snapshot
+            with the lowest validation RMSE.
+    """
+    config = TrainConfig() if config is None else config
+    if not isinstance(config, TrainConfig):
+        raise ConfigError(f"expected a TrainConfig, got {type(config).__name__}", field="config")
+    X = np.asarray(X, dtype=float)
+    if isinstance(model_or_init, GridInit):
+        model = model_or_init.build(X)
+    elif isinstance(model_or_init, Anfis):
+        model = model_or_init
+    else:
+        raise ConfigError(
+            f"expected an Anfis or a GridInit, got {type(model_or_init).__name__}",
+            field="model_or_init",
+        )
+    X = model._check_X(X)
+    if X.shape[0] == 0 or not np.all(np.isfinite(X)):
+        raise ConfigError("need at least one sample and finite values", field="X")
+    y = _check_y(y, X.shape[0])
+    if (X_val is None) != (y_val is None):
+        raise ConfigError("give both X_val and y_val, or neither", field="X_val")
+    has_val = X_val is not None
+    if has_val:
+        X_val = model._check_X(X_val, "X_val")
+        y_val = _check_y(y_val, X_val.shape[0], "y_val")
+
+    spans = np.array([hi - lo for lo, hi in model.input_ranges])
+    if config.jitter > 0.0 and model.n_premise_params:
+        rng = np.random.default_rng(config.seed)
+        unit = np.concatenate(
+            [mfs.param_scale(s) for mfs, s in zip(model.inputs, spans, strict=True)]
+        )
+        theta = model.premise_params() + config.jitter * unit * rng.standard_normal(unit.size)
+        model = model.with_premise_params(theta, project=True)
+
+    scale = None
+    if config.step_units == "span":
+        scale = np.concatenate(
+            [mfs.param_scale(s) for mfs, s in zip(model.inputs, spans, strict=True)]
+        )
+    bounds = model.output_bounds
+    d, n_rules = model.n_inputs, model.n_rules
+    rule = StepSizeRule(config.initial_step, config.step_increase, config.step_decrease)
+    train_err: list[float] = []
+    val_err: list[float] = []
+    steps: list[float] = []
+    best: Anfis | None = None
+    best_err, best_epoch, stop = math.inf, 0, "epochs"
+    A_buf = np.empty((X.shape[0], n_rules * (d + 1)))  # design matrix, reused every epoch
+    t0 = time.perf_counter()
+    for epoch in range(config.epochs):
+        # forward pass: premise fixed, consequents by least squares
+        bars, sums = normalise(memberships(model.inputs, X))
+        A = design_matrix(grid_product(bars), X, out=A_buf)
+        theta_c = solve_consequents(A, y, config.ridge, config.solver)
+        y_raw = A @ theta_c
+        cons = theta_c.reshape(n_rules, d + 1)
+        snapshot = model.with_consequents(cons)
+        y_out = y_raw if bounds is None else np.clip(y_raw, bounds[0], bounds[1])
+        train_err.append(_rmse(y_out, y))
+        score = train_err[-1]
+        if has_val:
+            val_err.append(_rmse(snapshot.predict(X_val), y_val))
+            score = val_err[-1]
+        if score < best_err or best is None:
+            best, best_err, best_epoch = snapshot, score, epoch
+        steps.append(rule.ss)
+        if train_err[-1] <= config.error_goal:
+            stop = "error_goal"
+            break
+        if epoch == config.epochs - 1:
+            break
+        # backward pass: consequents fixed, premise by a normalised gradient step
+        model = snapshot
+        if rule.ss > 0.0 and model.n_premise_params:
+            f = rule_outputs(X, cons)
+            g = _premise_grad(model.inputs, X, bars, sums, f, -2.0 * (y - y_raw))
+            if scale is not None:
+                g = g * scale  # gradient w.r.t. the span-scaled parameters
+            norm = float(np.linalg.norm(g))
+            if norm > 0.0 and math.isfinite(norm):
+                step = rule.ss * g / norm
+                theta = model.premise_params() - (step if scale is None else step * scale)
+                model = model.with_premise_params(theta, project=True)
+        rule.update(train_err)
+    history = TrainHistory(
+        train_rmse=tuple(train_err),
+        val_rmse=tuple(val_err) if has_val else None,
+        step_size=tuple(steps),
+        best_epoch=best_epoch,
+        stop_reason=stop,
+        seconds=time.perf_counter() - t0,
+    )
+    assert best is not None  # epochs >= 1
+    return best, history

@@ -1,0 +1,92 @@
+"""The typed trace of a run, the same record for both levels.
+
+One row per recorded sample, arrays of shape (n,) unless noted. Forces [N]; positions along
+the surface normal [m], growing into the surface; time [s]. In the 1-D model the measured
+and true forces are the same; on the arm ``f_meas`` is the F/T sensor's normal force as the
+controller saw it and ``f_true`` the true tool-surface contact force from MuJoCo.
+The arm fields are ``None`` in the 1-D model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+
+CORE_COLUMNS = ("t", "fd_raw", "fd_smooth", "f_meas", "f_true", "x", "x_e", "x_ref", "e_hat",
+                "k_e", "contact")  # fmt: skip
+ARM_COLUMNS = ("q", "p_tool", "p_ref", "n_est", "f_sensor")
+
+
+@dataclass(frozen=True)
+class Trace:
+    """A run's time series.
+
+    Attributes:
+        t: time [s].
+        fd_raw, fd_smooth: desired force, raw and NTD-smoothed [N].
+        f_meas, f_true: measured normal force (what the controller saw), true contact force [N].
+        x, x_e, x_ref: tool, true surface and estimated surface positions along the normal [m].
+        e_hat: the controller's command ê for the next period [m].
+        k_e: environment stiffness [N/m].
+        contact: tool touching the surface (bool).
+        controller: each of the controller's RECORD_FIELDS -> (n,) array.
+        q: (n, 7) joint positions [rad] (arm only).
+        p_tool, p_ref: (n, 3) tool-tip position and its Cartesian target in the world [m].
+        n_est: (n, 3) surface-normal estimate used for the command and the force projection.
+        f_sensor: (n, 3) F/T force after the sensor model, world axes [N].
+        breakpoints: switching times of the force or stiffness profile [s].
+        stop_reason: "" when the run completed, else why it stopped early.
+    """
+
+    t: np.ndarray
+    fd_raw: np.ndarray
+    fd_smooth: np.ndarray
+    f_meas: np.ndarray
+    f_true: np.ndarray
+    x: np.ndarray
+    x_e: np.ndarray
+    x_ref: np.ndarray
+    e_hat: np.ndarray
+    k_e: np.ndarray
+    contact: np.ndarray
+    controller: dict[str, np.ndarray] = field(default_factory=dict)
+    q: np.ndarray | None = None
+    p_tool: np.ndarray | None = None
+    p_ref: np.ndarray | None = None
+    n_est: np.ndarray | None = None
+    f_sensor: np.ndarray | None = None
+    breakpoints: tuple[float, ...] = ()
+    stop_reason: str = ""
+
+    def __len__(self) -> int:
+        return int(self.t.shape[0])
+
+    def columns(self) -> dict[str, np.ndarray]:
+        """Flat name -> 1-D array, for tables: vectors split into ``q0..q6``, ``p_tool_x`` ...;
+        controller fields prefixed ``ctl_``."""
+        cols: dict[str, np.ndarray] = {name: getattr(self, name) for name in CORE_COLUMNS}
+        for name in ARM_COLUMNS:
+            arr = getattr(self, name)
+            if arr is None:
+                continue
+            if name == "q":
+                cols.update({f"q{i}": arr[:, i] for i in range(arr.shape[1])})
+            else:
+                cols.update({f"{name}_{ax}": arr[:, i] for i, ax in enumerate("xyz")})
+        cols.update({f"ctl_{k}": v for k, v in self.controller.items()})
+        return cols
+
+    def equals(self, other: Trace) -> bool:
+        """Bitwise equality of every array and field."""
+        for f in fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None or not np.array_equal(a, b):
+                    return False
+            elif isinstance(a, dict):
+                if a.keys() != b.keys() or not all(np.array_equal(a[k], b[k]) for k in a):
+                    return False
+            elif a != b:
+                return False
+        return True
