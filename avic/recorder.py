@@ -7,7 +7,7 @@ The simulation loops never import this module (nor rerun). A :class:`RerunRecord
 
 Modes (the CLI form, parsed by :func:`parse_mode`):
 
-* ``spawn``: start a Rerun viewer (``rerun`` on the PATH) and stream to it;
+* ``spawn``: start a Rerun viewer (the ``rerun`` executable on the PATH) and stream to it;
 * ``connect`` / ``connect=ADDR``: stream to a running viewer over gRPC; ``ADDR`` is a Rerun
   URL ``rerun+http://HOST:PORT/proxy`` (also ``rerun://``, ``rerun+https://``) or a bare
   ``HOST:PORT``; the default is ``rerun+http://127.0.0.1:9876/proxy``;
