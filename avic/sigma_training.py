@@ -296,7 +296,9 @@ def fit_sigma_model(
     tc = TrainConfig(epochs=cfg.epochs, ridge=cfg.ridge, seed=cfg.seed, step_units="span")
     with threadpool_limits(1):  # multi-threaded BLAS on 2 shared cores is many times slower
         if n_val:
-            model, hist = train(init, data.X[it], data.y[it], tc, X_val=data.X[iv], y_val=data.y[iv])
+            model, hist = train(
+                init, data.X[it], data.y[it], tc, X_val=data.X[iv], y_val=data.y[iv]
+            )
         else:
             model, hist = train(init, data.X, data.y, tc)
     mae_t = float(np.mean(np.abs(model.predict(data.X[it]) - data.y[it])))

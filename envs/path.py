@@ -53,7 +53,7 @@ class PathConfig(Config):
             return p0[None, :]
         if self.kind == "line":
             return np.stack([p0, p0 + self.length * u])
-        n_pass = int(math.floor(self.width / self.pitch + 1e-9)) + 1
+        n_pass = math.floor(self.width / self.pitch + 1e-9) + 1
         pts = []
         for i in range(n_pass):
             a = p0 + i * self.pitch * v

@@ -163,11 +163,16 @@ def test_add_surface_callback(scene: tuple[mujoco.MjModel, mujoco.MjData]) -> No
     assert pairs == {tuple(sorted((tool, table)))}
     assert ra.warning_counts(data) == {}
 
-    def add_free_body(spec: mujoco.MjSpec) -> None:
-        spec.worldbody.add_body(name="ball").add_freejoint()
+    def add_slide_body(spec: mujoco.MjSpec) -> None:  # a surface on a spring mount
+        body = spec.worldbody.add_body(name="mount", pos=[0.0, 0.0, -0.5])
+        body.add_joint(name="mount_slide", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[0, 0, 1])
+        body.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.1, 0.1, 0.01])
 
-    with pytest.raises(AssetError, match="joints"):
-        ra.build_scene_spec(add_surface=add_free_body)
+    model, data = ra.compile_scene(add_surface=add_slide_body)
+    assert model.nq == 8
+    assert [model.joint(i).name for i in range(7)] == list(ra.JOINTS)
+    np.testing.assert_allclose(data.qpos[:7], ra.ArmConfig().home)
+    assert data.qpos[7] == 0.0
 
 
 def test_base_placement_moves_the_arm() -> None:

@@ -3,6 +3,8 @@ RRD reader (``rerun.chunk.RrdReader``); no viewer is spawned."""
 
 from __future__ import annotations
 
+import socket
+import warnings
 from collections import Counter
 from pathlib import Path
 
@@ -10,6 +12,7 @@ import mujoco
 import numpy as np
 import pyarrow as pa
 import pytest
+import rerun as rr
 from rerun.chunk import RrdReader
 
 import robot_assets
@@ -355,11 +358,6 @@ def test_misuse() -> None:
 
 def test_connect_to_a_local_grpc_server() -> None:
     """``connect=HOST:PORT`` streams to a gRPC proxy (here an in-process one, no viewer)."""
-    import socket
-    import warnings
-
-    import rerun as rr
-
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]

@@ -1,0 +1,336 @@
+"""Scenarios: one schema for both levels, serialised as TOML (docs/scenarios.md).
+
+A :class:`Scenario` holds what a run needs: the surface (geometry; the 1-D level takes the
+height change along the path as its x_e(t)), the wiping path, the desired-force profile,
+the stiffness schedule, the controller and its parameters, the surface-estimate error,
+seeds, the duration, and per-level settings (``[oned]``, ``[arm]``). TOML files only
+serialise it: every key is a field of these frozen dataclasses, unknown keys, wrong types and
+out-of-range values are errors that name the file and the field, and nothing runs until the
+whole file is valid.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+from avic import __version__
+from avic.config import Config, from_dict, param, to_dict
+from avic.errors import ConfigError, ScenarioError
+from controllers import (
+    CONFIG_KINDS,
+    AICConfig,
+    AVICConfig,
+    ImpedanceConfig,
+    PIDPANFISAVICConfig,
+    PIDPAVICConfig,
+)
+from envs.arm.sensor import FTSensorConfig
+from envs.arm.surfaces import PlaneSurface, SurfaceKind
+from envs.oned import OneDConfig, ServoConfig
+from envs.path import PathConfig, PathProfile
+from envs.profiles import ForceProfile, StiffnessSchedule
+from robot_assets import ArmConfig
+
+ControllerKind = ImpedanceConfig | AICConfig | AVICConfig | PIDPAVICConfig | PIDPANFISAVICConfig
+LEVELS = ("1d", "arm")
+
+
+@dataclass(frozen=True, kw_only=True)
+class OneDSettings(Config):
+    """Settings of the 1-D level."""
+
+    dt: float = param(5e-5, lo=1e-7, hi=0.01, unit="s", doc="loop period (controller dt)")
+    gap: float = param(0.01, lo=0.0, hi=1.0, unit="m", doc="initial distance to the surface")
+    servo: ServoConfig = param(default_factory=ServoConfig, doc="arm servo model")
+    record_every: int = param(20, lo=1, doc="keep every n-th loop sample in the trace")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ArmSettings(Config):
+    """Settings of the MuJoCo arm level."""
+
+    physics_dt: float = param(0.001, lo=1e-5, hi=0.01, unit="s", doc="MuJoCo time step")
+    control_dt: float = param(
+        0.005, lo=1e-4, hi=0.1, unit="s", doc="control period (a whole multiple of physics_dt)"
+    )
+    gap: float = param(
+        0.01, lo=0.0, hi=0.2, unit="m", doc="start height of the tool above the surface"
+    )
+    estimate: Literal["offset", "plane"] = param(
+        "offset",
+        choices=("offset", "plane"),
+        doc="surface estimate: the true surface shifted along its normal by η·gap, or the plane z = z0 shifted the same",
+    )
+    mass_rule: Literal["auto", "keep"] = param(
+        "auto",
+        choices=("auto", "keep"),
+        doc="auto: raise the impedance mass m to what the control period needs (docs/arm.md); keep: refuse an unstable m",
+    )
+    surface_center: tuple[float, float] = param(
+        (0.5, 0.0), lo=-2.0, hi=2.0, unit="m", doc="world xy of the surface centre"
+    )
+    surface_height: float = param(
+        0.1, lo=-1.0, hi=1.5, unit="m", doc="world z of the surface centre (z0 adds to it)"
+    )
+    record_every: int = param(1, lo=1, doc="keep every n-th control tick in the trace")
+    force_limit: float = param(
+        150.0,
+        lo=0.0,
+        lo_open=True,
+        hi=5000.0,
+        unit="N",
+        doc="safety limit on the true contact force: the run retracts and stops above it",
+    )
+    sensor: FTSensorConfig = param(default_factory=FTSensorConfig, doc="F/T sensor model")
+    robot: ArmConfig = param(default_factory=ArmConfig, doc="the arm: servo gains, tool, home pose")  # fmt: skip
+
+    def check(self) -> None:
+        ratio = self.control_dt / self.physics_dt
+        if abs(ratio - round(ratio)) > 1e-6 * ratio:
+            raise ConfigError(
+                f"control_dt = {self.control_dt:g} s is not a whole multiple of physics_dt = "
+                f"{self.physics_dt:g} s",
+                field="control_dt",
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Scenario(Config):
+    """A run on either level (docs/scenarios.md)."""
+
+    name: str = param("custom", doc="name (used for output folders and tables)")
+    description: str = param("", doc="one line for listings")
+    level: Literal["1d", "arm"] = param("1d", choices=LEVELS, doc="default level")
+    duration: float = param(2.0, lo=0.0, lo_open=True, hi=3600.0, unit="s", doc="simulated time")
+    seed: int = param(
+        0, lo=0, hi=2**63 - 1, doc="seed of every random draw of the run (sensor noise)"
+    )
+    eta: float = param(
+        0.1,
+        lo=-0.9,
+        hi=10.0,
+        doc="η of the surface estimate x̂_e = x_e + η x_e (arm: an offset of η·gap along the normal)",
+    )
+    controller: ControllerKind = param(
+        default_factory=PIDPAVICConfig, doc="controller, chosen by kind"
+    )
+    force: ForceProfile = param(default_factory=ForceProfile, doc="desired normal force f_d(t)")
+    stiffness: StiffnessSchedule = param(
+        default_factory=StiffnessSchedule, doc="environment stiffness k_e(t)"
+    )
+    surface: SurfaceKind = param(default_factory=PlaneSurface, doc="surface, chosen by kind")
+    path: PathConfig = param(default_factory=PathConfig, doc="wiping path")
+    oned: OneDSettings = param(default_factory=OneDSettings, doc="1-D level settings")
+    arm: ArmSettings = param(default_factory=ArmSettings, doc="arm level settings")  # fmt: skip
+
+    def with_level(self, level: str) -> Scenario:
+        """This scenario on ``level``."""
+        if level not in LEVELS:
+            raise ConfigError(f"got {level!r}; allowed {', '.join(LEVELS)}", field="level")
+        return self.replace(level=level)
+
+    def with_controller(self, kind: str) -> Scenario:
+        """This scenario with the default config of controller ``kind``, keeping T and the
+        NTD settings of the current one."""
+        if kind not in CONFIG_KINDS:
+            raise ConfigError(
+                f"unknown controller {kind!r}; allowed {', '.join(CONFIG_KINDS)}",
+                field="controller",
+            )
+        cur = self.controller
+        return self.replace(controller=CONFIG_KINDS[kind](T=cur.T, dt=cur.dt, ntd=cur.ntd))
+
+    def key(self) -> str:
+        """Hash of the resolved scenario and the package version (for --resume)."""
+        blob = json.dumps({"scenario": to_dict(self), "version": __version__}, sort_keys=True)
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+# ----------------------------------------------------------------------------------------
+# level views
+
+
+def oned_config(scn: Scenario) -> tuple[OneDConfig, ImpedanceConfig]:
+    """The 1-D model config and the controller config (dt = the 1-D loop period)."""
+    one = OneDConfig(
+        surface=PathProfile(gap=scn.oned.gap, surface=scn.surface, path=scn.path),
+        force=scn.force,
+        stiffness=scn.stiffness,
+        servo=scn.oned.servo,
+        eta=scn.eta,
+        duration=scn.duration,
+        dt=scn.oned.dt,
+        record_every=scn.oned.record_every,
+    )
+    return one, scn.controller.replace(dt=scn.oned.dt)
+
+
+# ----------------------------------------------------------------------------------------
+# TOML
+
+
+def from_mapping(data: Mapping[str, Any], *, source: str = "<scenario>") -> Scenario:
+    """Validate a parsed TOML document into a scenario; errors name ``source`` and the field."""
+    try:
+        return from_dict(Scenario, data)
+    except ConfigError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def load(path: str | Path) -> Scenario:
+    """Read a scenario TOML file."""
+    p = Path(path)
+    if not p.exists():
+        raise ScenarioError(f"{p}: no such file")
+    if p.is_dir():
+        raise ScenarioError(f"{p}: is a folder, not a scenario file")
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise ScenarioError(f"{p}: cannot read it ({e})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{p}: not valid TOML ({e})") from None
+    return from_mapping(data, source=str(p))
+
+
+def dumps(scn: Scenario) -> str:
+    """The scenario as TOML (every field, resolved)."""
+    import tomli_w
+
+    return tomli_w.dumps(_tomlable(to_dict(scn)))
+
+
+def _tomlable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _tomlable(v) for k, v in x.items() if v is not None}
+    if isinstance(x, list):
+        return [_tomlable(v) for v in x]
+    return x
+
+
+def apply_sets(scn: Scenario, sets: Sequence[str]) -> Scenario:
+    """Apply ``--set key=value`` overrides (dotted keys, TOML values) and revalidate."""
+    data = to_dict(scn)
+    for item in sets:
+        if "=" not in item:
+            raise ScenarioError(f"--set {item!r}: expected key=value")
+        key, raw = (s.strip() for s in item.split("=", 1))
+        try:
+            value = tomllib.loads(f"v = {raw}")["v"]
+        except tomllib.TOMLDecodeError:
+            value = raw  # a bare word is a string
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            if not isinstance(node.get(part), dict):
+                raise ScenarioError(f"--set {key}: {part!r} is not a table of the scenario")
+            node = node[part]
+        if parts[-1] == "kind" and isinstance(value, str):
+            node.clear()  # a new kind starts from its defaults
+        node[parts[-1]] = value
+    return from_mapping(data, source="--set")
+
+
+# ----------------------------------------------------------------------------------------
+# the paper's experiments as built-in scenarios
+
+
+PAPER_SPEED = 0.05  # [m/s] wiping speed of the paper scenarios: maps the 1-D profiles to shapes
+PAPER_START = -0.05  # [m] start of the line along +x from the surface centre
+
+
+def _paper_surface(name: str) -> Any:
+    from envs.arm.surfaces import ComplexSurface, SinusoidSurface, SlopeSurface
+
+    v, u0 = PAPER_SPEED, PAPER_START
+    if name == "plane":
+        return PlaneSurface()
+    if name == "slope":  # x_e rate 5 mm/s: downhill at atan(0.005 / 0.05)
+        return SlopeSurface(angle=-math.degrees(math.atan(0.005 / v)), z0=0.005 * u0 / v)
+    if name == "sinusoid":  # 2 mm at 1 Hz: λ = v / f, phase so that x_e = gap + A sin(2π f t)
+        lam = v / 1.0
+        return SinusoidSurface(
+            amplitude=0.002, wavelength=lam, phase=(360.0 - 360.0 * u0 / lam) % 360.0 - 180.0
+        )
+    if name == "complex":
+        return ComplexSurface.from_time_profile(rate=0.003, a1=0.002, f1=0.5, a2=0.0005, f2=3.0,
+                                                speed=v, u_start=u0)  # fmt: skip
+    raise KeyError(name)
+
+
+def _paper(name: str, table: str, surface: str, force: ForceProfile, force_kind: str,
+           stiffness: StiffnessSchedule | None = None, dt: float = 5e-5) -> Scenario:  # fmt: skip
+    return Scenario(
+        name=name,
+        description=f"{table}: {surface} surface, {force_kind} force (paper section 4)",
+        duration=2.0,
+        controller=PIDPAVICConfig(),
+        force=force,
+        stiffness=stiffness or StiffnessSchedule(),
+        surface=_paper_surface(surface),
+        path=PathConfig(kind="line", speed=PAPER_SPEED, length=0.2, start=(PAPER_START, 0.0), wipe_start=0.0),
+        oned=OneDSettings(dt=dt, record_every=round(1e-3 / dt)),
+    )  # fmt: skip
+
+
+def builtin_scenarios() -> dict[str, Scenario]:
+    """Every case of the paper (Figure 2, Tables 2-7) plus arm demonstrations."""
+    from avic import paper
+
+    out: dict[str, Scenario] = {}
+    for force_kind, force in (("constant", paper.FORCE_CONSTANT), ("sine", paper.FORCE_SINE)):
+        for surf, table in (("plane", "Table 2"), ("slope", "Table 3"), ("sinusoid", "Table 4"),
+                            ("complex", "Table 5")):  # fmt: skip
+            out[f"{surf}-{force_kind}"] = _paper(
+                f"{surf}-{force_kind}", table, surf, force, force_kind
+            )
+        out[f"stiffness-change-{force_kind}"] = _paper(
+            f"stiffness-change-{force_kind}", "Table 6", "complex", force, force_kind,
+            paper.STIFFNESS_STEPS, dt=paper.DT_1D_STIFF,
+        )  # fmt: skip
+        fc = paper.FORCE_STEPS if force_kind == "constant" else paper.FORCE_SINE_STEPS
+        out[f"force-change-{force_kind}"] = _paper(
+            f"force-change-{force_kind}", "Table 7", "complex", fc, force_kind
+        )
+    out["fig2-impedance"] = Scenario(
+        name="fig2-impedance",
+        description="Figure 2: impedance m = 1, b = 50, k = 0 on k_e = 3000 N/m, 10 N then 20 N",
+        duration=1.0,
+        eta=0.0,
+        controller=ImpedanceConfig(m=1.0, b=50.0, k=0.0, T=0.001, ntd=dataclasses.replace(
+            PIDPAVICConfig().ntd, enabled=False)),
+        force=ForceProfile(offset=(10.0, 20.0), times=(0.5,)),
+        stiffness=StiffnessSchedule(values=(3000.0,)),
+        path=PathConfig(kind="hold", start=(0.0, 0.0)),
+        oned=OneDSettings(dt=1e-4, gap=0.0, record_every=1),
+    )  # fmt: skip
+    out["fig2-ntd"] = out["fig2-impedance"].replace(
+        name="fig2-ntd",
+        description="Figure 2: the same with the NTD, r = 500, h = 0.002 (0.1 N overshoot)",
+        controller=ImpedanceConfig(m=1.0, b=50.0, k=0.0, T=0.001, ntd=dataclasses.replace(
+            PIDPAVICConfig().ntd, r=500.0, h=0.002)),
+    )  # fmt: skip
+    return out
+
+
+def resolve(source: str) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path."""
+    builtins = builtin_scenarios()
+    if source in builtins:
+        return builtins[source]
+    p = Path(source)
+    if p.suffix == ".toml" or p.exists():
+        return load(p)
+    raise ScenarioError(
+        f"{source!r} is neither a built-in scenario nor a file; built-in: {', '.join(builtins)}"
+    )

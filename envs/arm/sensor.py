@@ -1,0 +1,296 @@
+"""Model of a 6-axis force/torque sensor between the flange and the cleaning tool.
+
+Pure numpy, no MuJoCo: the environment reads MuJoCo's ideal ``force`` and ``torque``
+sensors at the sensor site and feeds them to :meth:`FTSensor.update`.
+
+Sign convention (checked numerically with a hanging mass, see ``tests/test_sensor.py``):
+MuJoCo's ``force`` sensor at a site reports the interaction force between the site's body
+(the child, here the tool) and its parent, expressed in the site frame, *acting on the
+child*, i.e. the support the parent gives the tool. A tool of mass m hanging at rest reads
+``-m g`` (``+m |g|`` upward in world coordinates); the ``torque`` sensor reads the matching
+moment about the site, ``c × (-m g)``. At rest in contact the reading is therefore
+``-(weight) - (environment force on the tool)``, and after gravity compensation it is the
+wrench the tool exerts *on the environment*, at the sensor origin, in the sensor frame.
+That is the convention of franka_ros' ``O_F_ext_hat_K`` ("forces applied by the robot to
+the environment are positive"): pressing down on a table gives a force pointing down, into
+the surface; :func:`normal_force` turns it into a positive pressing force.
+
+Pipeline at each sensor sample (rate ``rate_hz``, phase locked to the first
+:meth:`FTSensor.update` after :meth:`FTSensor.reset`)::
+
+    ideal reading (MuJoCo convention)
+      + tool weight model (gravity compensation: m Rᵀg and c × m Rᵀg)  -> contact wrench
+      + bias                                                             (constant offset)
+      + Gaussian noise (numpy Generator seeded from ``seed``)
+      -> first-order IIR low-pass  y += α (x - y)   (α = 1: no filter)
+      -> delay line of ``delay_samples`` sensor samples
+      -> held until the next sample (zero-order hold)
+
+MuJoCo's own sensor ``noise`` attribute adds nothing: since MuJoCo 3.1.4 it is only stored
+in ``mjModel.sensor_noise`` for the user, so noise is added here, reproducibly.
+Inertial forces of an accelerating tool are not compensated (as on a real sensor).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from avic.config import Config, param
+from avic.errors import ConfigError
+from envs.arm.wrench import STANDARD_GRAVITY
+
+Vec = NDArray[np.float64]
+
+_NOISE_BLOCK = 1024
+
+
+@dataclass(frozen=True, kw_only=True)
+class FTSensorConfig(Config):
+    """A 6-axis F/T sensor with gravity compensation, bias, noise, low-pass, delay and rate."""
+
+    sensor_frame: str = param("ft_sensor", doc="name of the sensor frame (MuJoCo site)")
+    tool_mass: float = param(
+        0.0, lo=0.0, hi=50.0, unit="kg", doc="mass below the measuring face, for compensation"
+    )
+    tool_com: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), lo=-1.0, hi=1.0, unit="m", doc="tool centre of mass in the sensor frame"
+    )
+    gravity: tuple[float, float, float] = param(
+        STANDARD_GRAVITY, lo=-100.0, hi=100.0, unit="m/s^2", doc="gravity in the world frame"
+    )
+    bias_force: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), lo=-1000.0, hi=1000.0, unit="N", doc="constant force offset"
+    )
+    bias_torque: tuple[float, float, float] = param(
+        (0.0, 0.0, 0.0), lo=-100.0, hi=100.0, unit="N*m", doc="constant torque offset"
+    )
+    noise_force_std: float = param(
+        0.0, lo=0.0, hi=100.0, unit="N", doc="standard deviation of the force noise, per axis"
+    )
+    noise_torque_std: float = param(
+        0.0, lo=0.0, hi=10.0, unit="N*m", doc="standard deviation of the torque noise, per axis"
+    )
+    filter_coefficient: float = param(
+        1.0, lo=0.0, lo_open=True, hi=1.0, doc="IIR low-pass y += a (x - y); 1 = no filter"
+    )
+    delay_samples: int = param(0, lo=0, hi=10000, doc="transport delay in sensor samples")
+    rate_hz: float = param(1000.0, lo=0.0, lo_open=True, hi=1e6, unit="Hz", doc="sample rate")
+    seed: int = param(0, lo=0, hi=2**63 - 1, doc="seed of the noise generator")
+
+    def check(self) -> None:
+        if not self.sensor_frame:
+            raise ConfigError("must not be empty", field="sensor_frame")
+
+    @property
+    def cutoff_hz(self) -> float:
+        """-3 dB frequency of the low-pass at ``rate_hz`` [Hz] (inf when α = 1)."""
+        a = self.filter_coefficient
+        if a >= 1.0:
+            return math.inf
+        # |H(e^{jw})|^2 = 1/2 for H(z) = a / (1 - (1-a) z^-1)
+        c = 1.0 - a
+        cos_w = (1.0 + c * c - 2.0 * a * a) / (2.0 * c)
+        if cos_w <= -1.0:
+            return self.rate_hz / 2.0
+        return math.acos(cos_w) * self.rate_hz / (2.0 * math.pi)
+
+
+class FTSensor:
+    """Stateful sensor model; see the module docstring for the pipeline.
+
+    The per-sample arithmetic runs on plain floats (a 3×3 rotation of g, a cross product,
+    bias, noise, filter, ring buffer): about 5 µs per :meth:`update`, so it can run in a
+    1 kHz loop next to ``mj_step``.
+    """
+
+    def __init__(self, config: FTSensorConfig) -> None:
+        self.config = config
+        self._period = 1.0 / config.rate_hz
+        self._alpha = float(config.filter_coefficient)
+        self._mass = float(config.tool_mass)
+        self._com = tuple(float(v) for v in config.tool_com)
+        self._gravity = tuple(float(v) for v in config.gravity)
+        self._bias = [float(v) for v in config.bias_force + config.bias_torque]
+        self._std = np.array(
+            [config.noise_force_std] * 3 + [config.noise_torque_std] * 3, dtype=float
+        )
+        self._noisy = bool(np.any(self._std > 0.0))
+        a = self._alpha
+        # samples after which the filter has forgotten its state to 1e-12
+        self._memory = 0 if a >= 1.0 else min(100000, math.ceil(math.log(1e-12) / math.log1p(-a)))
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+
+    def reset(self) -> None:
+        """Forget all samples and restart the noise stream from ``seed``."""
+        self._rng = np.random.default_rng(self.config.seed)
+        self._noise: list[list[float]] = []
+        self._noise_i = 0
+        self._t0: float | None = None
+        self._k = -1  # index of the last processed sample
+        self._y = [0.0] * 6  # filter state
+        self._line = [[0.0] * 6 for _ in range(self.config.delay_samples + 1)]  # ring buffer
+        self._head = 0  # slot of the newest sample
+        self._out = np.zeros(6)
+        self._last_time = math.nan
+
+    @property
+    def n_samples(self) -> int:
+        """Number of sensor samples taken since :meth:`reset`."""
+        return self._k + 1
+
+    @property
+    def last_sample_time(self) -> float:
+        """Time of the most recent sensor sample [s] (NaN before the first)."""
+        return self._last_time
+
+    @property
+    def output(self) -> Vec:
+        """The held output ``[fx, fy, fz, tx, ty, tz]`` (copy) [N, N·m]."""
+        return self._out.copy()
+
+    # ------------------------------------------------------------------ update
+
+    def _compensated(
+        self, f_sensor: ArrayLike, tau_sensor: ArrayLike, R_world_sensor: ArrayLike
+    ) -> list[float]:
+        R = np.asarray(R_world_sensor, dtype=float).tolist()
+        f = np.asarray(f_sensor, dtype=float).tolist()
+        tau = np.asarray(tau_sensor, dtype=float).tolist()
+        gx, gy, gz = self._gravity
+        m = self._mass
+        # weight acting on the tool, sensor frame: m Rᵀ g
+        wx = m * (R[0][0] * gx + R[1][0] * gy + R[2][0] * gz)
+        wy = m * (R[0][1] * gx + R[1][1] * gy + R[2][1] * gz)
+        wz = m * (R[0][2] * gx + R[1][2] * gy + R[2][2] * gz)
+        cx, cy, cz = self._com
+        return [
+            f[0] + wx,
+            f[1] + wy,
+            f[2] + wz,
+            tau[0] + cy * wz - cz * wy,
+            tau[1] + cz * wx - cx * wz,
+            tau[2] + cx * wy - cy * wx,
+        ]
+
+    def compensate(
+        self, f_sensor: ArrayLike, tau_sensor: ArrayLike, R_world_sensor: ArrayLike
+    ) -> Vec:
+        """Ideal reading minus the tool's weight, ``reading + (m Rᵀg, c × m Rᵀg)``: the
+        wrench the tool exerts on the environment, at the sensor origin, in the sensor
+        frame (6,) [N, N·m]."""
+        return np.array(self._compensated(f_sensor, tau_sensor, R_world_sensor))
+
+    def update(
+        self, t: float, f_sensor: ArrayLike, tau_sensor: ArrayLike, R_world_sensor: ArrayLike
+    ) -> Vec:
+        """Advance to time ``t`` and return the measured wrench.
+
+        Args:
+            t: simulation time [s], non-decreasing between calls.
+            f_sensor: MuJoCo ``force`` sensor reading in the sensor frame [N] (3,).
+            tau_sensor: MuJoCo ``torque`` sensor reading in the sensor frame [N·m] (3,).
+            R_world_sensor: sensor orientation, ``v_world = R @ v_sensor`` (3, 3).
+
+        Returns:
+            ``[fx, fy, fz, tx, ty, tz]`` in the sensor frame [N, N·m]: the gravity-compensated
+            wrench the tool applies to the environment, with bias, noise, filter, delay, and
+            held between samples. Every sample instant passed since the previous call is
+            processed with the current input (zero-order hold of the input).
+        """
+        t = float(t)
+        if self._t0 is None:
+            self._t0 = t
+            k_now = 0
+        else:
+            k_now = math.floor((t - self._t0) / self._period + 1e-6)
+        if k_now < self._k:
+            raise ValueError(f"time went backwards to t={t}; call reset() to restart the sensor")
+        n_new = k_now - self._k
+        if n_new <= 0:
+            return self._out.copy()
+        x = self._compensated(f_sensor, tau_sensor, R_world_sensor)
+        b = self._bias
+        x = [x[0] + b[0], x[1] + b[1], x[2] + b[2], x[3] + b[3], x[4] + b[4], x[5] + b[5]]
+        first = self._k < 0
+        # samples older than the delay line plus the filter memory cannot show: skip them
+        keep = self.config.delay_samples + self._memory + 1
+        if n_new > keep:
+            self._skip_noise(n_new - keep)
+            first = True
+            n_new = keep
+        a = self._alpha
+        line = self._line
+        n_line = len(line)
+        y = self._y
+        for _ in range(n_new):
+            if self._noisy:
+                e = self._next_noise()
+                xn = [x[0] + e[0], x[1] + e[1], x[2] + e[2], x[3] + e[3], x[4] + e[4], x[5] + e[5]]
+            else:
+                xn = x
+            if first:  # the filter and the delay line start full of the first sample
+                y = list(xn)
+                for i in range(n_line):
+                    line[i] = y
+                first = False
+            elif a >= 1.0:
+                y = xn
+            else:
+                y = [yi + a * (xi - yi) for yi, xi in zip(y, xn, strict=True)]
+            self._head = (self._head + 1) % n_line
+            line[self._head] = y  # lists are never modified in place: sharing is safe
+        self._y = y
+        # oldest slot = the sample delay_samples ago
+        self._out = np.array(line[(self._head + 1) % n_line])
+        self._k = k_now
+        self._last_time = self._t0 + k_now * self._period
+        return self._out.copy()
+
+    # ------------------------------------------------------------------ helpers
+
+    def _next_noise(self) -> list[float]:
+        if self._noise_i >= len(self._noise):
+            self._noise = (self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std).tolist()
+            self._noise_i = 0
+        row = self._noise[self._noise_i]
+        self._noise_i += 1
+        return row
+
+    def _skip_noise(self, n: int) -> None:
+        """Consume ``n`` noise rows, so sample k always gets the k-th row of the stream."""
+        if not self._noisy:
+            return
+        left = len(self._noise) - self._noise_i
+        if n <= left:
+            self._noise_i += n
+            return
+        n -= left
+        full, rest = divmod(n, _NOISE_BLOCK)
+        for _ in range(full):
+            self._rng.standard_normal((_NOISE_BLOCK, 6))
+        self._noise = (self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std).tolist()
+        self._noise_i = rest
+
+
+def normal_force(f_world: ArrayLike, n_world: ArrayLike) -> float:
+    """Pressing force along a surface normal [N], positive when the tool presses in.
+
+    Args:
+        f_world: force the tool exerts on the environment, in world coordinates [N] (3,)
+            (the compensated :class:`FTSensor` force rotated to world: ``R_world_sensor @ f``).
+        n_world: outward surface normal estimate (any positive length) (3,).
+
+    Returns:
+        ``-f · n / |n|``: pressing into the surface pushes it along ``-n``.
+    """
+    n = np.asarray(n_world, dtype=float)
+    norm = math.sqrt(float(n @ n))
+    if not norm > 0.0:
+        raise ValueError(f"surface normal must be non-zero, got {n_world!r}")
+    return -float(np.asarray(f_world, dtype=float) @ n) / norm
