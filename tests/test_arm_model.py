@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import robot_assets as ra
-from avic.errors import AssetError, ConfigError
+from avic.errors import ConfigError
 from robot_assets import names as N
 
 GRAVITY = 9.81
