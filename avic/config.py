@@ -112,7 +112,8 @@ def _hints(cls: type) -> dict[str, Any]:
 def _type_name(tp: Any) -> str:
     if isinstance(tp, type):
         if dataclasses.is_dataclass(tp):
-            return "a table"
+            kind = getattr(tp, "KIND", "")
+            return f"a {kind!r} table" if kind else "a table"
         return {
             "float": "a number",
             "int": "an integer",

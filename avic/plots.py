@@ -74,3 +74,34 @@ def plot_tables(traces: Mapping[tuple[str, str, str], Trace], out_dir: Path) -> 
         title = f"Figure {n}({sub}): {case.replace('_', ' ')}, {force_kind} force (1-D)"
         paths.append(plot_force_overlay(group, title, out_dir / f"fig{n}{sub}_{case}.png"))
     return paths
+
+
+def plot_run(trace: Trace, title: str, out_dir: Path) -> list[Path]:
+    """``force.png`` (desired raw/smoothed, measured, true) and ``controller.png``."""
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.plot(trace.t, trace.fd_raw, "k--", lw=1, label="f_d (raw)")
+    ax.plot(trace.t, trace.fd_smooth, "k:", lw=1, label="f_d (NTD)")
+    if trace.q is not None:
+        ax.plot(trace.t, trace.f_meas, lw=0.8, alpha=0.7, label="measured (F/T)")
+    ax.plot(trace.t, trace.f_true, lw=1.2, label="true contact force")
+    ax.set(xlabel="t [s]", ylabel="normal force [N]", title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    p_force = out_dir / "force.png"
+    save_figure(fig, p_force)
+
+    names = [n for n in ("sigma", "gamma_b", "integral") if n in trace.controller]
+    fig, axes = plt.subplots(len(names) + 1, 1, figsize=(8, 2 + 1.6 * len(names)), sharex=True)
+    axes = list(axes) if len(names) else [axes]
+    axes[0].plot(trace.t, 1e3 * trace.e_hat)
+    axes[0].set_ylabel("ê [mm]")
+    for ax, name in zip(axes[1:], names, strict=True):
+        ax.plot(trace.t, trace.controller[name])
+        ax.set_ylabel(name)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("t [s]")
+    axes[0].set_title(f"{title}: controller internals")
+    p_ctl = out_dir / "controller.png"
+    save_figure(fig, p_ctl)
+    return [p_force, p_ctl]

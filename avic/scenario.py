@@ -32,6 +32,7 @@ from controllers import (
     PIDPANFISAVICConfig,
     PIDPAVICConfig,
 )
+from envs.arm.contact import MountConfig
 from envs.arm.sensor import FTSensorConfig
 from envs.arm.surfaces import PlaneSurface, SurfaceKind
 from envs.oned import OneDConfig, ServoConfig
@@ -59,7 +60,11 @@ class ArmSettings(Config):
 
     physics_dt: float = param(0.001, lo=1e-5, hi=0.01, unit="s", doc="MuJoCo time step")
     control_dt: float = param(
-        0.005, lo=1e-4, hi=0.1, unit="s", doc="control period (a whole multiple of physics_dt)"
+        0.001,
+        lo=1e-4,
+        hi=0.1,
+        unit="s",
+        doc="control period (a whole multiple of physics_dt; T a whole multiple of it)",
     )
     gap: float = param(
         0.01, lo=0.0, hi=0.2, unit="m", doc="start height of the tool above the surface"
@@ -90,6 +95,9 @@ class ArmSettings(Config):
         doc="safety limit on the true contact force: the run retracts and stops above it",
     )
     sensor: FTSensorConfig = param(default_factory=FTSensorConfig, doc="F/T sensor model")
+    mount: MountConfig = param(
+        default_factory=MountConfig, doc="spring mount and contact of the surface"
+    )
     robot: ArmConfig = param(default_factory=ArmConfig, doc="the arm: servo gains, tool, home pose")  # fmt: skip
 
     def check(self) -> None:
@@ -323,9 +331,67 @@ def builtin_scenarios() -> dict[str, Scenario]:
     return out
 
 
+# The arm's default controller. Table 1's gains need the loop closed far faster than a real
+# arm's servo can follow (docs/arm.md): k_d = 2 with k_e = 10 000 N/m puts a pole near
+# −(b + k_e k_d)/m. On the arm we keep Table 1's m, b, k, k_p, k_i, σ and NTD, lower k_d to
+# 0.2, raise m to 20 kg (fastest contact pole 100 rad/s, below the servo's bandwidth), cap
+# the approach at 20 mm/s with anti-windup, and low-pass the measured-force derivative.
+ARM_PID_P_AVIC = PIDPAVICConfig(m=20.0, k_d=0.2, max_rate=0.02, derivative_cutoff=30.0)
+ARM_SENSOR = FTSensorConfig(noise_force_std=0.2, noise_torque_std=0.004)
+
+
+def arm_scenarios() -> dict[str, Scenario]:
+    """Demonstrations on the arm: every surface kind, line and raster paths."""
+    from envs.arm.surfaces import ComplexSurface, FreeformSurface, SinusoidSurface, SlopeSurface
+
+    base = Scenario(
+        level="arm",
+        duration=3.0,
+        controller=ARM_PID_P_AVIC,
+        path=PathConfig(kind="line", speed=0.05, length=0.2, start=(-0.1, 0.0), wipe_start=0.5),
+        arm=ArmSettings(sensor=ARM_SENSOR),
+    )
+    surfaces = {
+        "plane": PlaneSurface(),
+        "slope": SlopeSurface(angle=10.0),
+        "sinusoid": SinusoidSurface(amplitude=0.005, wavelength=0.15),
+        "complex": ComplexSurface(),
+        "freeform": FreeformSurface(),
+    }
+    out = {
+        f"arm-{k}": base.replace(name=f"arm-{k}", surface=v,
+                                 description=f"arm: {k} surface, 20 N, line at 5 cm/s")
+        for k, v in surfaces.items()
+    }  # fmt: skip
+    out["arm-raster"] = base.replace(
+        name="arm-raster",
+        description="arm: freeform surface, 20 N, zigzag raster 10 cm × 4 cm at 5 cm/s",
+        surface=surfaces["freeform"],
+        duration=7.5,
+        path=PathConfig(kind="raster", speed=0.05, length=0.1, width=0.04, pitch=0.02,
+                        start=(-0.05, -0.02), wipe_start=0.5),
+    )  # fmt: skip
+    out["arm-sine-force"] = base.replace(
+        name="arm-sine-force",
+        description="arm: plane, f_d = 20 + 5 sin 2t N (Table 1)",
+        force=ForceProfile(offset=(20.0,), amplitude=(5.0,), omega=(2.0,)),
+    )
+    out["arm-stiffness-change"] = base.replace(
+        name="arm-stiffness-change",
+        description="arm: plane, k_e 10 000 / 14 000 / 18 000 N/m (Eq. 34, shifted by the approach)",
+        stiffness=StiffnessSchedule(values=(10000.0, 14000.0, 18000.0), times=(1.5, 2.2)),
+    )
+    return out
+
+
+def all_scenarios() -> dict[str, Scenario]:
+    """Built-in scenarios: the paper's (1-D by default) and the arm demonstrations."""
+    return {**builtin_scenarios(), **arm_scenarios()}
+
+
 def resolve(source: str) -> Scenario:
     """A built-in scenario by name, or a TOML file by path."""
-    builtins = builtin_scenarios()
+    builtins = all_scenarios()
     if source in builtins:
         return builtins[source]
     p = Path(source)

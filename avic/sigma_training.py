@@ -17,6 +17,8 @@ project's own 1-D model, with no rule written by hand:
 2. **Samples.** With the best table, the runs are repeated and every adaptation instant
    gives a sample (Δf, Δr, σ_table). Δr is the backward difference of Δf over T,
    Δr(t) = (Δf(t) − Δf(t − T)) / T [N/s], as the controller computes it.
+   Cells no run visits get ``fill_samples`` samples of ``sigma_start`` at their centres, so
+   the ANFIS keeps the conservative fixed rate where it has no evidence.
 3. **Noise and bounds.** Gaussian noise of ``noise_share`` of each input's range is added to
    the inputs (the paper adds noise "of the input range"; its share is lost), inputs are
    saturated to their ranges, and targets lie in [0, max(sigma_grid)] by construction.
@@ -91,6 +93,9 @@ class SigmaDataConfig(Config):
     ss_weight: float = param(4.0, lo=0.0, doc="w_ss")
     df_range: tuple[float, float] = param((-2.0, 2.0), unit="N", doc="Δf input range")
     dr_range: tuple[float, float] = param((-100.0, 100.0), unit="N/s", doc="Δr input range")
+    fill_samples: int = param(
+        5, lo=0, hi=1000, doc="samples of σ_start at each unvisited cell centre"
+    )
     spacing: float = param(3.0, lo=1.0, hi=5.0, doc="p of the cell spacing (1: even)")
     noise_share: float = param(0.01, lo=0.0, hi=0.5, doc="input noise std as a share of the range")
     seed: int = param(0, lo=0, doc="seed of the input noise")
@@ -230,6 +235,11 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
         visits = _visits(samples, cfg.n_cells)
     finally:
         ev.close()
+    # cells no run visited keep the fixed rate: a few samples at their centres, so the ANFIS
+    # does not extrapolate freely where the runs never went
+    df_c, dr_c = cfg.centres()
+    fill = [(df_c[i], dr_c[j], i, j) for i, j in zip(*np.nonzero(visits == 0), strict=True)]
+    samples = samples + fill * cfg.fill_samples
     X_clean = np.array([(s[0], s[1]) for s in samples])  # (n, 2)
     y = np.array([table[s[2], s[3]] for s in samples])  # (n,)
     rng = np.random.default_rng(cfg.seed)

@@ -70,6 +70,14 @@ class ImpedanceConfig(Config):
     derivative_cutoff: float = param(
         0.0, lo=0.0, unit="Hz", doc="low-pass on the measured-force derivative; 0 = off"
     )
+    max_rate: float = param(
+        0.0,
+        lo=0.0,
+        hi=10.0,
+        unit="m/s",
+        doc="cap on |dê/dt|, the speed of the commanded motion along the normal (approach "
+        "speed on a real arm); 0 = no cap",
+    )
     ntd: NTDConfig = param(default_factory=NTDConfig, doc="tracking differentiator")
 
     def check(self) -> None:
@@ -202,6 +210,7 @@ class ImpedanceController:
         self._adapt_b = c.ADAPT_DAMPING
         self._adapt_k = c.ADAPT_STIFFNESS
         self._kp, self._ki, self._kd = c.k_p, c.k_i, c.k_d
+        self._vmax = c.max_rate
         self._g_b = c.law_gain / c.b if c.ADAPT_DAMPING else 0.0
         self._g_k = c.law_gain / c.k if c.ADAPT_STIFFNESS else 0.0
         self._alpha = (
@@ -224,6 +233,7 @@ class ImpedanceController:
         self._fd_prev = 0.0
         self._df_last = 0.0  # Δf at the last adaptation instant
         self._sigma_last = 0.0
+        self._capped = False
         self.fd_smooth = 0.0
         self.fd_dot = 0.0
         self.delta_f = 0.0
@@ -245,8 +255,10 @@ class ImpedanceController:
             self.fd_smooth = f_d
         df = self.fd_smooth - f_e
         self.delta_r = 0.0 if self._first else (df - self._df_last) / self._T
-        # Γ(t) = Γ(t − T) − σ(t − T) g Δf(t − T) / (b or k)
-        step = self._sigma_last * self._df_last
+        # Γ(t) = Γ(t − T) − σ(t − T) g Δf(t − T) / (b or k); frozen while the speed cap
+        # held the filter during the last period (anti-windup)
+        step = 0.0 if self._capped else self._sigma_last * self._df_last
+        self._capped = False
         c = self.config
         if self._adapt_b:
             self.gamma_b -= step * self._g_b
@@ -290,7 +302,17 @@ class ImpedanceController:
         flt = self._filter
         e, v = flt.e, flt.e_dot
         e_new = flt.a11 * e + flt.a12 * v + flt.b1 * u
-        flt.e_dot = flt.a21 * e + flt.a22 * v + flt.b2 * u
+        v_new = flt.a21 * e + flt.a22 * v + flt.b2 * u
+        vmax = self._vmax
+        if vmax and (v_new > vmax or v_new < -vmax or abs(e_new - e) > vmax * self._dt):
+            # speed cap: the filter moves at most vmax; while it is capped the integral
+            # and the adaptive law hold still (anti-windup by conditional integration)
+            v_new = max(-vmax, min(vmax, v_new))
+            step = max(-vmax * self._dt, min(vmax * self._dt, e_new - e))
+            e_new = e + step
+            self.integral = integral
+            self._capped = True
+        flt.e_dot = v_new
         flt.e = e_new
         return e_new
 

@@ -22,6 +22,7 @@ import numpy as np
 
 from avic.config import Config, param
 from avic.errors import ConfigError, SimulationError
+from envs.path import PathProfile
 from envs.profiles import (
     ForceProfile,
     PlaneProfile,
@@ -43,7 +44,9 @@ class ServoConfig(Config):
 class OneDConfig(Config):
     """A 1-D run: surface profile, force profile, stiffness schedule, servo, estimate error."""
 
-    surface: SurfaceProfile = param(default_factory=PlaneProfile, doc="surface profile x_e(t)")
+    surface: SurfaceProfile | PathProfile = param(
+        default_factory=PlaneProfile, doc="surface profile x_e(t)"
+    )
     force: ForceProfile = param(default_factory=ForceProfile, doc="desired force f_d(t)")
     stiffness: StiffnessSchedule = param(default_factory=StiffnessSchedule, doc="k_e(t)")
     servo: ServoConfig = param(default_factory=ServoConfig, doc="arm servo model")

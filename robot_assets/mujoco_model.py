@@ -221,9 +221,7 @@ def build_scene_spec(
     if add_surface is not None:
         add_surface(spec)
         if [j.name for j in spec.joints[: len(N.JOINTS)]] != list(N.JOINTS):
-            raise AssetError(
-                "add_surface must add its joints after the arm's: qpos[:7] is the arm"
-            )
+            raise AssetError("add_surface must add its joints after the arm's: qpos[:7] is the arm")
     return spec
 
 

@@ -110,7 +110,7 @@ def test_static_stiffness_within_5_percent(name: str, k_e: float) -> None:
     assert k_tool == pytest.approx(k_e, rel=0.05)
     assert k_spring == pytest.approx(k_e, rel=1e-3)
     residual = 1.0 / k_tool - 1.0 / k_spring  # contact compliance in series [m/N]
-    assert 0.0 <= residual < 5e-7
+    assert 0.0 <= residual < 0.03 / 18000.0  # < 3 % of 1/k_e up to 18 000 N/m
     print(f"{name} k_e={k_e:.0f}: k_tool={k_tool:.1f} N/m, residual={residual:.2e} m/N")
 
 

@@ -73,6 +73,14 @@ class MountConfig(Config):
     contact_impedance: float = param(
         0.995, lo=0.5, hi=0.9999, doc="solimp dmin = dmax of the tool-surface contact"
     )
+    hfield_contact_impedance: float = param(
+        0.9,
+        lo=0.5,
+        hi=0.9999,
+        doc="the same on height fields: 0.9 removes the single-step contact drops where the "
+        "tool rolls over a grid vertex, at 1.35e-6 m/N of compliance (2.4 % of 1/k_e at "
+        "18 000 N/m)",
+    )
     condim: int = param(
         1, choices=(1, 3, 4, 6), doc="contact dimensionality; 1 = frictionless (see module doc)"
     )

@@ -791,7 +791,12 @@ def add_to_spec(
             hfieldname=hname,
             pos=[0.0, 0.0, fmin],
         )
-    style_surface_geom(geom, mount)
+    style_surface_geom(
+        geom,
+        mount.replace(contact_impedance=mount.hfield_contact_impedance)
+        if surface.HFIELD
+        else mount,
+    )
     mount_rec = StiffnessMount(
         body_name=name,
         joint_name=f"{name}_slide",

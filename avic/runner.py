@@ -1,0 +1,198 @@
+"""One run API for both levels: a scenario in, a typed result out; files at the edge.
+
+``run(scenario)`` dispatches on ``scenario.level`` (the 1-D model or the MuJoCo arm) and
+returns a :class:`RunResult`: the trace and the metrics on the measured and the true force.
+``write_run`` turns it into files in an output folder, each written atomically:
+
+* ``trace.parquet`` — one row per recorded sample (Parquet: typed columns, compressed, read
+  by pandas/polars/pyarrow directly; CSV would be several times larger and lose the types);
+* ``metrics.json`` — the metrics, run status and wall time;
+* ``scenario.toml`` — the resolved scenario (every field), which reruns the same run;
+* ``force.png``, ``controller.png`` — force against time, and the controller's internals.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from avic import __version__
+from avic import metrics as M
+from avic.errors import OutputError
+from avic.io import write_json, write_text, write_with
+from avic.scenario import Scenario, dumps, oned_config
+from controllers import build
+from envs.trace import Trace
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What one run produced."""
+
+    scenario: Scenario
+    trace: Trace
+    metrics_meas: M.Metrics  # on the force the controller saw
+    metrics_true: M.Metrics  # on the true contact force
+    wall: float  # [s]
+
+    @property
+    def status(self) -> str:
+        """``ok`` or ``stopped`` (see ``trace.stop_reason``)."""
+        return "stopped" if self.trace.stop_reason else "ok"
+
+    def row(self) -> dict[str, Any]:
+        """A flat record: identity, status, every metric (true_ and meas_), wall time."""
+        s = self.scenario
+        out: dict[str, Any] = {
+            "scenario": s.name,
+            "controller": s.controller.KIND,
+            "level": s.level,
+            "seed": s.seed,
+            "status": self.status,
+            "stop_reason": self.trace.stop_reason,
+            "wall_s": self.wall,
+            "sim_s": float(self.trace.t[-1]) if len(self.trace) else 0.0,
+        }
+        out.update(self.metrics_true.as_dict("true_"))
+        out.update(self.metrics_meas.as_dict("meas_"))
+        return out
+
+
+def run(scn: Scenario, observer: Any = None) -> RunResult:
+    """Run a scenario on its level; ``observer`` (a RunObserver) watches it fill."""
+    t0 = time.perf_counter()
+    if scn.level == "1d":
+        from envs.oned import simulate
+
+        one, ctl_cfg = oned_config(scn)
+        trace = simulate(one, build(ctl_cfg))
+        if observer is not None:
+            _observe_after(observer, scn, trace, one.dt * one.record_every)
+    else:
+        from envs.arm.run import simulate_arm
+
+        trace = simulate_arm(scn, observer=observer)
+    wall = time.perf_counter() - t0
+    return RunResult(
+        scenario=scn,
+        trace=trace,
+        metrics_meas=_metrics(trace, trace.f_meas),
+        metrics_true=_metrics(trace, trace.f_true),
+        wall=wall,
+    )
+
+
+def _metrics(trace: Trace, f: np.ndarray) -> M.Metrics:
+    if len(trace) < 2:
+        nan = math.nan
+        return M.Metrics(nan, nan, nan, nan, nan, nan, nan, nan, nan, ())
+    return M.compute(trace.t, trace.fd_raw, f, trace.contact, trace.breakpoints)
+
+
+def _observe_after(observer: Any, scn: Scenario, trace: Trace, dt_record: float) -> None:
+    from avic.config import to_dict
+    from envs.observer import RunInfo
+
+    observer.start(RunInfo(name=scn.name, level="1d", model=None, scenario=to_dict(scn),
+                           dt_record=dt_record))  # fmt: skip
+    observer.update(trace, 0, len(trace))
+    observer.finish(trace)
+
+
+# ----------------------------------------------------------------------------------------
+# files
+
+
+def trace_table(trace: Trace) -> Any:
+    """The trace as a pyarrow Table (float64 columns, bool contact)."""
+    import pyarrow as pa
+
+    cols = trace.columns()
+    return pa.table({k: pa.array(np.asarray(v)) for k, v in cols.items()})
+
+
+def write_trace(path: Path, trace: Trace) -> None:
+    """Write the trace as Parquet (zstd), atomically."""
+    import pyarrow.parquet as pq
+
+    table = trace_table(trace)
+    write_with(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+
+
+def read_trace_columns(path: Path) -> dict[str, np.ndarray]:
+    """Columns of a written trace file."""
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(path)
+    return {name: t.column(name).to_numpy() for name in t.column_names}
+
+
+def metrics_record(res: RunResult) -> dict[str, Any]:
+    """What ``metrics.json`` holds."""
+    return {
+        "scenario": res.scenario.name,
+        "controller": res.scenario.controller.KIND,
+        "level": res.scenario.level,
+        "seed": res.scenario.seed,
+        "status": res.status,
+        "stop_reason": res.trace.stop_reason,
+        "wall_s": res.wall,
+        "samples": len(res.trace),
+        "version": __version__,
+        "key": res.scenario.key(),
+        "metrics_true": res.metrics_true.as_dict(),
+        "metrics_meas": res.metrics_meas.as_dict(),
+    }
+
+
+def check_out_dir(out: Path) -> Path:
+    """An output folder that exists or can be created (not a file)."""
+    if out.exists() and not out.is_dir():
+        raise OutputError(f"{out}: exists and is not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputError(f"{out}: cannot create the folder ({e.strerror})") from None
+    return out
+
+
+def write_run(res: RunResult, out: Path, plots: bool = True) -> list[Path]:
+    """Write a run's files into ``out``; return their paths (the metrics file last)."""
+    check_out_dir(out)
+    paths = [out / "trace.parquet", out / "scenario.toml"]
+    write_trace(paths[0], res.trace)
+    write_text(paths[1], dumps(res.scenario))
+    if plots:
+        from avic.plots import plot_run
+
+        paths += plot_run(res.trace, res.scenario.name, out)
+    paths.append(out / "metrics.json")
+    write_json(paths[-1], metrics_record(res))  # last: its presence marks a complete run
+    return paths
+
+
+def summary(res: RunResult) -> str:
+    """A short plain-text table of the main metrics."""
+    mt, mm = res.metrics_true, res.metrics_meas
+    rows = [
+        ("overshoot [N]", mt.overshoot, mm.overshoot),
+        ("settling time [s]", mt.settling_time, mm.settling_time),
+        ("steady-state error [N]", mt.ss_error, mm.ss_error),
+        ("RMSE [N]", mt.rmse, mm.rmse),
+        ("peak force [N]", mt.peak_force, mm.peak_force),
+        ("first contact [s]", mt.t_first_contact, mm.t_first_contact),
+        ("out of contact [s]", mt.t_out_of_contact, mm.t_out_of_contact),
+    ]
+    s = res.scenario
+    head = (f"{s.name} · {s.controller.KIND} · {s.level} · seed {s.seed} · "
+            f"{res.trace.t[-1] if len(res.trace) else 0:.2f} s simulated in {res.wall:.2f} s")  # fmt: skip
+    lines = [head, f"{'metric':<24}{'true force':>12}{'measured':>12}"]
+    lines += [f"{name:<24}{a:>12.4g}{b:>12.4g}" for name, a, b in rows]
+    if res.trace.stop_reason:
+        lines.append(f"stopped: {res.trace.stop_reason}")
+    return "\n".join(lines)
