@@ -31,6 +31,75 @@ def _out_dir(path: str) -> Path:
 # commands
 
 
+def _scenario_from_args(args: argparse.Namespace):
+    """The scenario named on the command line with --level, --controller and --set applied."""
+    from avic.scenario import apply_sets, resolve
+
+    scn = resolve(args.scenario)
+    if args.controller:
+        scn = scn.with_controller(args.controller)
+    if args.level:
+        scn = scn.with_level(args.level)
+    if args.set:
+        scn = apply_sets(scn, args.set)
+    return scn
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """Run one scenario (a built-in name or a TOML file) headless; write the trace
+    (Parquet), metrics.json, the resolved scenario and plots; print a summary."""
+    from avic.runner import check_out_dir, run, summary, write_run
+
+    scn = _scenario_from_args(args)
+    out = Path(args.out) if args.out else Path("results") / "runs" / scn.name
+    check_out_dir(out)
+    observer = None
+    if args.rerun:
+        from avic.recorder import RerunRecorder
+
+        observer = RerunRecorder(args.rerun)  # checks the mode and the path before the run
+    res = run(scn, observer=observer)
+    write_run(res, out, plots=not args.no_plots)
+    print(summary(res))
+    print(f"wrote {out}/")
+    return 0 if res.status == "ok" else 1
+
+
+def cmd_list(args: argparse.Namespace) -> int:
+    """List built-in scenarios, controllers and surface kinds."""
+    from avic.scenario import all_scenarios
+    from controllers import CONFIG_KINDS
+    from envs.arm.surfaces import SURFACE_KINDS
+
+    what = args.what
+    if what in ("all", "scenarios"):
+        print("scenarios:")
+        for name, scn in all_scenarios().items():
+            print(f"  {name:<28} [{scn.level:>3}] {scn.description}")
+    if what in ("all", "controllers"):
+        print("controllers:")
+        for kind, cls in CONFIG_KINDS.items():
+            doc = (cls.__doc__ or "").strip().splitlines()[0]
+            print(f"  {kind:<28} {doc}")
+    if what in ("all", "surfaces"):
+        print("surfaces:")
+        for kind, cls in SURFACE_KINDS.items():
+            doc = (cls.__doc__ or "").strip().splitlines()[0]
+            print(f"  {kind:<28} {doc}")
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Check scenario files without running them; print what each resolves to."""
+    from avic.scenario import load
+
+    for f in args.files:
+        scn = load(f)
+        print(f"{f}: ok ({scn.name}: {scn.level}, {scn.controller.KIND}, "
+              f"{scn.surface.KIND} surface, {scn.duration:g} s)")  # fmt: skip
+    return 0
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Figure 2 and Tables 2-7 on the 1-D model, as a Markdown report with plots."""
     from avic.reproduce import available_controllers, write_report
@@ -93,6 +162,51 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     p = sub.add_parser(
+        "run",
+        help="run one scenario headless (optionally streamed to Rerun)",
+        description=cmd_run.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_examples(
+            "avic run plane-constant                       # the paper's plane case, 1-D",
+            "avic run arm-plane --rerun spawn              # the arm, watched live",
+            "avic run plane-constant --level arm --controller pid_p_anfis_avic",
+            "avic run examples/arm-freeform.toml --set force.offset=[30.0] --out /tmp/r",
+            "avic run arm-raster --rerun save=raster.rrd",
+        ),
+    )
+    p.add_argument("scenario", help="built-in scenario name (avic list) or a TOML file")
+    p.add_argument("--controller", default="", help="controller kind (avic list controllers)")
+    p.add_argument("--level", choices=("1d", "arm"), default="", help="simulation level")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. controller.sigma=0.02 (repeatable)")  # fmt: skip
+    p.add_argument("--out", default="", help="output folder (default results/runs/NAME)")
+    p.add_argument("--rerun", default="", metavar="spawn|connect[=ADDR]|save=FILE",
+                   help="stream the run to the Rerun viewer or save a recording")  # fmt: skip
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser(
+        "list",
+        help="list built-in scenarios, controllers and surfaces",
+        description=cmd_list.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_examples("avic list", "avic list controllers"),
+    )
+    p.add_argument("what", nargs="?", default="all",
+                   choices=("all", "scenarios", "controllers", "surfaces"))  # fmt: skip
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser(
+        "validate",
+        help="check scenario files without running them",
+        description=cmd_validate.__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=_examples("avic validate examples/*.toml"),
+    )
+    p.add_argument("files", nargs="+", help="scenario TOML files")
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser(
         "reproduce",
         help="reproduce Figure 2 and Tables 2-7 on the 1-D model (seconds)",
         description=cmd_reproduce.__doc__,
@@ -147,6 +261,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"avic {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `avic list | head`
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -239,9 +239,14 @@ def apply_sets(scn: Scenario, sets: Sequence[str]) -> Scenario:
             value = raw  # a bare word is a string
         node = data
         parts = key.split(".")
-        for part in parts[:-1]:
+        for depth, part in enumerate(parts[:-1]):
             if not isinstance(node.get(part), dict):
-                raise ScenarioError(f"--set {key}: {part!r} is not a table of the scenario")
+                where = ".".join(parts[: depth + 1])
+                tables = sorted(k for k, v in node.items() if isinstance(v, dict))
+                raise ScenarioError(
+                    f"--set {key}: {where!r} is not a table of the scenario; tables here: "
+                    f"{', '.join(tables) or '(none)'}"
+                )
             node = node[part]
         if parts[-1] == "kind" and isinstance(value, str):
             node.clear()  # a new kind starts from its defaults
