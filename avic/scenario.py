@@ -33,6 +33,7 @@ from controllers import (
     PIDPAVICConfig,
 )
 from envs.arm.contact import MountConfig
+from envs.arm.faults import FaultConfig
 from envs.arm.sensor import FTSensorConfig
 from envs.arm.surfaces import PlaneSurface, SurfaceKind
 from envs.oned import OneDConfig, ServoConfig
@@ -97,6 +98,17 @@ class ArmSettings(Config):
     sensor: FTSensorConfig = param(default_factory=FTSensorConfig, doc="F/T sensor model")
     mount: MountConfig = param(
         default_factory=MountConfig, doc="spring mount and contact of the surface"
+    )
+    fd_limit: float = param(
+        100.0,
+        lo=0.0,
+        lo_open=True,
+        hi=5000.0,
+        unit="N",
+        doc="desired forces above this are capped to it",
+    )
+    faults: FaultConfig = param(
+        default_factory=FaultConfig, doc="injected faults (docs/robustness.md)"
     )
     robot: ArmConfig = param(default_factory=ArmConfig, doc="the arm: servo gains, tool, home pose")  # fmt: skip
 

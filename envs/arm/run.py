@@ -32,6 +32,7 @@ import numpy as np
 from avic.errors import ConfigError, SimulationError
 from controllers import ImpedanceConfig, build
 from envs.arm.contact import contact_reading, set_stiffness
+from envs.arm.faults import SensorFaults, surface_shift_at
 from envs.arm.ik import DiffIK
 from envs.arm.kinematics import ArmKinematics
 from envs.arm.sensor import FTSensor, FTSensorConfig, normal_force
@@ -211,10 +212,16 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
         tool_mass=tool_mass, tool_com=tool_com, seed=arm.sensor.seed + scn.seed
     )  # fmt: skip
     sensor = FTSensor(sensor_cfg)
+    faults = arm.faults
+    sensor_faults = SensorFaults(faults, dt) if faults.active else None
+    shift_adr = int(model.jnt_qposadr[scene.mount.joint_id])
+    shift_now = 0.0
 
     # time profiles (sampled once)
     t_ctl = np.arange(n + 1) * dt  # (n+1,)
-    fd_all = scn.force(t_ctl)
+    fd_all = np.minimum(
+        scn.force(t_ctl), arm.fd_limit
+    )  # a desired force beyond the limit is capped
     ke_all = scn.stiffness(t_ctl)
     cx, cy = arm.surface_center
     xy_all = scn.path.xy(t_ctl) + np.array([cx, cy])  # (n+1, 2) world
@@ -275,15 +282,23 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
     j = 0
     last_obs = 0
     p_target = p_start.copy()
+    f_last_good = 0.0
     for i in range(n):
         t = i * dt
         k_e = float(ke_all[i])
         if k_e != k_prev:
             set_stiffness(model, scene.mount, k_e)
             k_prev = k_e
+        if faults.surface_shift:
+            dz = surface_shift_at(faults, t)
+            if dz != shift_now:  # move the spring's rest position: a gap or a lifted section
+                model.qpos_spring[shift_adr] = dz
+                shift_now = dz
         # 1. sensor -> measured normal force along the estimate's normal
         R_ws = site_xmat[s_ft].reshape(3, 3)
         w = sensor.update(t, sd[a_f : a_f + 3], sd[a_t : a_t + 3], R_ws)
+        if sensor_faults is not None:
+            w = sensor_faults.apply(t, w)
         f_world = R_ws @ w[:3]
         xt, yt = float(site_xpos[s_tool][0]), float(site_xpos[s_tool][1])
         p_est, n_est = est.point_normal(xt, yt)
@@ -292,12 +307,14 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
         n_true = np.asarray(truth.normal(xt, yt), dtype=float).reshape(3)
         reading = contact_reading(model, data, scene.tool_geom, scene.surface_geoms, n_true)
         f_true = float(reading.normal_force)
-        if not math.isfinite(f_meas):
-            f_meas_ctl = 0.0  # a NaN reading is never passed on (docs/robustness.md)
-        else:
-            f_meas_ctl = f_meas
+        if math.isfinite(f_meas):
+            f_last_good = f_meas
+        # a NaN reading is never passed on: the last finite one is held (docs/robustness.md)
         # 3. controller
-        e_hat = controller.step(float(fd_all[i]), f_meas_ctl)
+        e_hat = controller.step(float(fd_all[i]), f_last_good)
+        if not math.isfinite(e_hat):
+            stop = f"the controller returned {e_hat!r} at t = {t:.3f} s"
+            break
         # 4. target for the next period: path point on the estimated surface, ê along −n̂
         xn, yn = xy_all[i + 1]
         p_s, n_s = est.point_normal(float(xn), float(yn))
@@ -313,7 +330,7 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
             cols["f_meas"][j] = f_meas
             cols["f_true"][j] = f_true
             cols["x"][j] = z_tool0 - p_now[2]
-            cols["x_e"][j] = z_tool0 - float(truth.height(xt, yt))
+            cols["x_e"][j] = z_tool0 - float(truth.height(xt, yt)) - shift_now
             cols["x_ref"][j] = z_tool0 - float(p_est[2])
             cols["e_hat"][j] = e_hat
             cols["k_e"][j] = k_e
