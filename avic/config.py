@@ -236,7 +236,7 @@ def _convert(name: str, value: Any, tp: Any) -> Any:
                 raise ConfigError(f"expected a table, got {value!r}", field=name)
             kinds = {m.KIND: m for m in members}
             kind = value.get("kind")
-            if kind not in kinds:
+            if not isinstance(kind, str) or kind not in kinds:
                 raise ConfigError(
                     f"'kind' must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}",
                     field=name,

@@ -15,6 +15,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -150,6 +151,21 @@ class Scenario(Config):
     path: PathConfig = param(default_factory=PathConfig, doc="wiping path")
     oned: OneDSettings = param(default_factory=OneDSettings, doc="1-D level settings")
     arm: ArmSettings = param(default_factory=ArmSettings, doc="arm level settings")  # fmt: skip
+
+    def check(self) -> None:
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", self.name):
+            raise ConfigError(
+                f"{self.name!r}: use letters, digits, '.', '_' and '-' (it names output folders)",
+                field="name",
+            )
+        if self.level == "arm" and self.surface.HFIELD:
+            # the height field is checked against the tool before anything runs
+            from envs.arm.surfaces import check_hfield_resolution
+
+            try:
+                check_hfield_resolution(self.surface, tool_radius=self.arm.robot.tool_radius)
+            except ConfigError as e:
+                raise e.within("surface") from None
 
     def with_level(self, level: str) -> Scenario:
         """This scenario on ``level``."""
