@@ -187,7 +187,7 @@ def test_loader_accepts_valid_or_raises_own_error(doc):
     try:
         scn = from_mapping(doc, source="random.toml")
     except ScenarioError as e:
-        assert str(e).startswith("random.toml: ")
+        assert str(e).startswith("random.toml: ")  # noqa: PT017 - either outcome is valid
         return
     assert isinstance(scn, Scenario)
     assert from_mapping(tomllib.loads(dumps(scn))) == scn  # a valid one round-trips
@@ -199,6 +199,6 @@ def test_arbitrary_errors_are_avic_errors(doc):
     try:
         scn = from_mapping({"controller": doc})
     except AvicError as e:
-        assert str(e)  # a message, never a bare error
+        assert str(e)  # noqa: PT017 - a message, never a bare error
     else:
         assert isinstance(scn, Scenario)
