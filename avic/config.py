@@ -113,7 +113,7 @@ def _type_name(tp: Any) -> str:
     if isinstance(tp, type):
         if dataclasses.is_dataclass(tp):
             kind = getattr(tp, "KIND", "")
-            return f"a {kind!r} table" if kind else "a table"
+            return f"{kind!r} table" if kind else "a table"
         return {
             "float": "a number",
             "int": "an integer",
@@ -126,7 +126,10 @@ def _type_name(tp: Any) -> str:
     if origin is tuple:
         return "a list"
     if origin in (typing.Union, types.UnionType):
-        return " or ".join(_type_name(a) for a in get_args(tp))
+        names = [_type_name(a) for a in get_args(tp)]
+        if all(n.endswith(" table") and n != "a table" for n in names):
+            return "a table of kind " + ", ".join(n[: -len(" table")] for n in names)
+        return " or ".join(names)
     return str(tp)
 
 
@@ -312,6 +315,16 @@ def _plain(v: Any) -> Any:
     return v
 
 
+def _is_numeric(tp: Any) -> bool:
+    if tp in (int, float):
+        return True
+    if get_origin(tp) is tuple:
+        return all(_is_numeric(a) for a in get_args(tp) if a is not Ellipsis)
+    if get_origin(tp) in (typing.Union, types.UnionType):
+        return all(_is_numeric(a) for a in get_args(tp) if a is not type(None))
+    return False
+
+
 def describe(cls: type) -> list[tuple[str, str, str, str]]:
     """Rows ``(field, type, default, allowed range and doc)`` for documentation."""
     hints = _hints(cls)
@@ -323,7 +336,10 @@ def describe(cls: type) -> list[tuple[str, str, str, str]]:
             default = "(see below)"
         else:
             default = "(required)"
-        allowed = range_text(f.metadata) if f.metadata else ""
+        numeric = _is_numeric(hints[f.name])
+        allowed = (
+            range_text(f.metadata) if f.metadata and (numeric or f.metadata.get("choices")) else ""
+        )
         doc = f.metadata.get("doc", "") if f.metadata else ""
         rows.append((f.name, _type_name(hints[f.name]), default, f"{allowed}. {doc}".strip(". ")))
     return rows

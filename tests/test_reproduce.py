@@ -34,3 +34,9 @@ def test_cli_error_is_one_line_and_exit_2(tmp_path):
     assert proc.stderr.strip().count("\n") == 0
     assert "not a folder" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_scenario_docs_are_current():
+    proc = subprocess.run([sys.executable, "scripts/gen_scenario_docs.py", "--check"],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout
