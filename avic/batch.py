@@ -445,6 +445,9 @@ class Executor(Protocol):
     def in_flight(self) -> list[int]:
         """Indices of submitted jobs not yet returned by poll."""
 
+    def cancel_pending(self) -> None:
+        """Drop submitted jobs that have not started (they return no row)."""
+
     def abort(self) -> None:
         """Stop the running jobs now (their atomic writes clean up)."""
 
@@ -474,6 +477,9 @@ class InProcess:
 
     def in_flight(self) -> list[int]:
         return [i for i, _ in self._queue]
+
+    def cancel_pending(self) -> None:
+        pass  # the one queued job runs at the next poll: it is the "running" one
 
     def abort(self) -> None:
         self._queue.clear()
@@ -523,7 +529,7 @@ class LocalPool:
 
         ctx = mp.get_context("forkserver")
         ctx.set_forkserver_preload(["avic.batch"])
-        self.capacity = 2 * workers  # keep the workers busy while the parent writes
+        self.capacity = workers + 1  # one queued: no worker waits while the parent writes
         self.out_root, self.plots = out_root, plots
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
                                          initializer=_worker_init)  # fmt: skip
@@ -551,6 +557,8 @@ class LocalPool:
         for fut in done:
             index = self._futures.pop(fut)
             job = self._jobs.pop(index)
+            if fut.cancelled():
+                continue
             try:
                 out.append((index, fut.result()))
             except Exception as e:  # the worker died (BrokenProcessPool) or was cancelled
@@ -559,6 +567,11 @@ class LocalPool:
 
     def in_flight(self) -> list[int]:
         return list(self._futures.values())
+
+    def cancel_pending(self) -> None:
+        for fut in list(self._futures):
+            if fut.cancel():
+                self._jobs.pop(self._futures.pop(fut))
 
     def abort(self) -> None:
         procs = list(getattr(self._pool, "_processes", {}).values())
@@ -637,6 +650,9 @@ class RayExecutor:
 
     def in_flight(self) -> list[int]:
         return list(self._refs.values())
+
+    def cancel_pending(self) -> None:
+        pass  # Ray cannot tell queued from running tasks: the submitted ones finish
 
     def abort(self) -> None:
         for ref in self._refs:
@@ -759,9 +775,7 @@ def run_suite(
     bar = _progress(len(jobs), resumed, quiet)
 
     def stop_message() -> str:
-        n = len(ex.in_flight()) if ex is not None else 0
-        return (f"compare: interrupted: finishing {n} running run(s), then stopping "
-                "(Ctrl-C again aborts them)")  # fmt: skip
+        return "compare: interrupted: letting the running runs finish (Ctrl-C again aborts them)"
 
     try:
         with _Interrupts(stop_message) as sig:
@@ -777,9 +791,10 @@ def run_suite(
                         if row["status"] == "failed" and not quiet:
                             bar.write(f"compare: failed: {jobs[i].label}: {row['error']}",
                                       file=sys.stderr)  # fmt: skip
-                    if sig.stop:
+                    if sig.stop and not interrupted:
                         interrupted = True
                         todo.clear()
+                        ex.cancel_pending()
             except KeyboardInterrupt:  # the second Ctrl-C: abort the running jobs
                 interrupted = True
                 if ex is not None:
@@ -1229,13 +1244,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print(f"compare: interrupted: {len(res.rows)} of {res.total} runs finished "
               f"(in {out / RESULTS_CSV}); run again with --resume to continue", file=sys.stderr)  # fmt: skip
         return 130
-    print(f"compare: {res.line()} -> {out / RESULTS_CSV}, {out / SUMMARY_MD}"
-          + (f", {len(res.plots)} plots" if res.plots else ""))  # fmt: skip
+    n_plots = len(res.plots)
+    plots = f", {n_plots} plot{'s' if n_plots != 1 else ''} in {out / 'plots'}" if n_plots else ""
+    print(f"compare: {res.line()} -> {out / RESULTS_CSV}, {out / SUMMARY_MD}{plots}")
     return 1 if res.count("failed") else 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m avic.batch ARGS`` = ``avic compare ARGS`` (errors: one line, status 2)."""
+    """``avic compare ARGS`` on its own (errors: one line, status 2; Ctrl-C: 130)."""
     parser = argparse.ArgumentParser(prog="avic")
     sub = parser.add_subparsers(dest="command")
     add_compare_parser(sub)
@@ -1249,8 +1265,3 @@ def main(argv: Sequence[str] | None = None) -> int:
         print("avic compare: interrupted", file=sys.stderr)
         return 130
 
-
-if __name__ == "__main__":  # pragma: no cover
-    from avic.batch import main as _main  # the module's own functions, picklable by name
-
-    sys.exit(_main())

@@ -81,6 +81,13 @@ class ArmSettings(Config):
         choices=("auto", "keep"),
         doc="auto: raise the impedance mass m to what the control period needs (docs/arm.md); keep: refuse an unstable m",
     )
+    servo_bandwidth: float = param(
+        100.0,
+        lo=1.0,
+        hi=1e4,
+        unit="rad/s",
+        doc="fastest contact pole the arm's position servo follows (mass rule, docs/arm.md)",
+    )
     surface_center: tuple[float, float] = param(
         (0.5, 0.0), lo=-2.0, hi=2.0, unit="m", doc="world xy of the surface centre"
     )

@@ -101,8 +101,10 @@ def test_mass_rule_keeps_the_contact_pole_resolved():
     m = loop_mass(cfg, 1e4, 0.005)
     assert m > cfg.m
     assert fastest_pole(cfg, 1e4, m) * 0.005 == pytest.approx(POLE_STEP_LIMIT, rel=1e-6)
+    m_bw = loop_mass(cfg, 1e4, 0.005, bandwidth=50.0)  # the servo is the tighter limit
+    assert fastest_pole(cfg, 1e4, m_bw) == pytest.approx(50.0, rel=1e-6)
     slow = PIDPAVICConfig(dt=0.001, m=50.0, k_d=0.2)
-    assert loop_mass(slow, 1e4, 0.001) == 50.0
+    assert loop_mass(slow, 1e4, 0.001, bandwidth=100.0) == 50.0
 
 
 def test_mass_rule_keep_refuses_an_unresolvable_mass():

@@ -51,18 +51,20 @@ def fastest_pole(cfg: ImpedanceConfig, k_e: float, m: float | None = None) -> fl
     return float(np.max(np.abs(roots)))
 
 
-def loop_mass(cfg: ImpedanceConfig, k_e: float, dt: float) -> float:
-    """Smallest impedance mass m >= cfg.m [kg] whose fastest contact pole satisfies
-    |s| dt <= POLE_STEP_LIMIT at loop period ``dt`` [s]. The slow dynamics,
+def loop_mass(cfg: ImpedanceConfig, k_e: float, dt: float, bandwidth: float = math.inf) -> float:
+    """Smallest impedance mass m >= cfg.m [kg] whose fastest contact pole is resolved by the
+    loop period ``dt`` [s] (|s| dt <= POLE_STEP_LIMIT) and slower than ``bandwidth``
+    [rad/s], what the arm's position servo can follow. The slow dynamics,
     −(k + k_e k_p)/(b + k_e k_d), do not depend on m."""
-    if fastest_pole(cfg, k_e) * dt <= POLE_STEP_LIMIT:
+    limit = min(POLE_STEP_LIMIT / dt, bandwidth)
+    if fastest_pole(cfg, k_e) <= limit:
         return cfg.m
     lo, hi = cfg.m, cfg.m
-    while fastest_pole(cfg, k_e, hi) * dt > POLE_STEP_LIMIT:
+    while fastest_pole(cfg, k_e, hi) > limit:
         hi *= 2.0
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if fastest_pole(cfg, k_e, mid) * dt > POLE_STEP_LIMIT:
+        if fastest_pole(cfg, k_e, mid) > limit:
             lo = mid
         else:
             hi = mid
@@ -186,13 +188,14 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
     k_e_max = float(max(scn.stiffness.values))
     if controller is None:
         cfg = scn.controller.replace(dt=dt)
-        m_need = loop_mass(cfg, k_e_max, dt)
+        m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
         if m_need > cfg.m:
             if arm.mass_rule == "keep":
                 raise ConfigError(
                     f"m = {cfg.m:g} kg is too small for control_dt = {dt:g} s with k_e up to "
-                    f"{k_e_max:g} N/m (fastest pole × dt = {fastest_pole(cfg, k_e_max) * dt:.3g} > "
-                    f"{POLE_STEP_LIMIT}); use m >= {m_need:.4g} kg or mass_rule = 'auto'",
+                    f"{k_e_max:g} N/m (fastest contact pole {fastest_pole(cfg, k_e_max):.4g} rad/s, "
+                    f"above min({POLE_STEP_LIMIT} / control_dt, servo_bandwidth)); use "
+                    f"m >= {m_need:.4g} kg or mass_rule = 'auto'",
                     field="controller.m",
                 )
             cfg = cfg.replace(m=m_need)
