@@ -44,6 +44,8 @@ from robot_assets import ArmConfig
 
 ControllerKind = ImpedanceConfig | AICConfig | AVICConfig | PIDPAVICConfig | PIDPANFISAVICConfig
 LEVELS = ("1d", "arm")
+# controller settings that belong to the loop, not to a controller's law
+LOOP_FIELDS = frozenset({"T", "dt", "ntd", "max_rate", "derivative_cutoff", "k_e_design"})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -181,15 +183,26 @@ class Scenario(Config):
         return self.replace(level=level)
 
     def with_controller(self, kind: str) -> Scenario:
-        """This scenario with the default config of controller ``kind``, keeping T and the
-        NTD settings of the current one."""
+        """This scenario with controller ``kind``.
+
+        Within one family (PID-P-AVIC and PID-P-ANFIS-AVIC) every shared setting carries
+        over: the same gains, σ from another source. Across families only the loop and
+        safety settings carry over (T, dt, the NTD, the speed cap, the derivative filter,
+        k_e_design); the gains take the new kind's defaults, as its reference defines them.
+        """
         if kind not in CONFIG_KINDS:
             raise ConfigError(
                 f"unknown controller {kind!r}; allowed {', '.join(CONFIG_KINDS)}",
                 field="controller",
             )
         cur = self.controller
-        return self.replace(controller=CONFIG_KINDS[kind](T=cur.T, dt=cur.dt, ntd=cur.ntd))
+        new_cls = CONFIG_KINDS[kind]
+        family = isinstance(cur, PIDPAVICConfig) and issubclass(new_cls, PIDPAVICConfig)
+        shared = {f.name for f in dataclasses.fields(cur)} & {
+            f.name for f in dataclasses.fields(new_cls)
+        }
+        names = shared if family else shared & LOOP_FIELDS
+        return self.replace(controller=new_cls(**{n: getattr(cur, n) for n in names}))
 
     def key(self) -> str:
         """Hash of the resolved scenario and the package version (for --resume)."""
