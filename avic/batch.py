@@ -1264,4 +1264,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("avic compare: interrupted", file=sys.stderr)
         return 130
-
