@@ -1,0 +1,484 @@
+"""`avic compare` (avic.batch): suites, executors, failures, resume, interrupts, outputs.
+
+Small 1-D suites only (a run takes ~0.1-0.2 s). The Ray test starts one local instance for
+the module. Interrupts are real SIGINTs to a `compare` subprocess.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from avic import batch, paper, runner
+from avic import metrics as M
+from avic.errors import AvicError, OutputError, ScenarioError
+from avic.reproduce import CellResult, controller_config, report_markdown
+from avic.scenario import arm_scenarios, builtin_scenarios, dumps
+from controllers import build
+from envs.oned import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SUITE4 = """\
+name = "four"
+scenarios = ["plane-constant", "force-change-sine"]
+controllers = ["aic", "pid_p_avic"]
+paper_ntd = true
+"""
+
+
+# ----------------------------------------------------------------------------------------
+# helpers
+
+
+def _table(out: Path) -> list[dict[str, str]]:
+    """results.csv without the wall-time column."""
+    rows = batch.read_results_csv(out / batch.RESULTS_CSV)
+    for r in rows:
+        del r["wall_s"]
+    return rows
+
+
+def _compare_wired() -> bool:
+    from avic import cli
+
+    for action in cli.build_parser()._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return "compare" in action.choices
+    return False
+
+
+def _cli(*args: str) -> list[str]:
+    """The command line of `avic compare ARGS` (avic.batch.main until the CLI has it)."""
+    if _compare_wired():
+        return [sys.executable, "-m", "avic.cli", "compare", *args]
+    code = "import sys; from avic.batch import main; sys.exit(main(sys.argv[1:]))"
+    return [sys.executable, "-c", code, *args]
+
+
+def _namespace(*args: str) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    batch.add_compare_parser(parser.add_subparsers(dest="command"))
+    return parser.parse_args(["compare", *args])
+
+
+def _same_number(a: float, b: float) -> bool:
+    return (math.isnan(a) and math.isnan(b)) or a == b
+
+
+def _metrics_mtimes(out: Path) -> dict[str, int]:
+    return {p.parent.name: p.stat().st_mtime_ns for p in (out / "runs").glob("*/metrics.json")}
+
+
+def _check_no_partial_files(out: Path) -> None:
+    for p in out.rglob("*"):
+        assert not p.name.startswith("."), f"temporary file left: {p}"
+        assert not p.name.endswith(".tmp"), f"temporary file left: {p}"
+    for d in (out / "runs").iterdir():
+        if (d / "metrics.json").exists():
+            assert (d / "trace.parquet").exists(), d
+            assert (d / "scenario.toml").exists(), d
+
+
+def _wait_for_rows(path: Path, n: int, proc: subprocess.Popen, timeout: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if path.exists() and len(path.read_text().splitlines()) >= n + 1:
+            return
+        assert proc.poll() is None, "compare ended before the first result"
+        time.sleep(0.01)
+    raise AssertionError("no result appeared in results.csv")
+
+
+# ----------------------------------------------------------------------------------------
+# fixtures
+
+
+@pytest.fixture(scope="module")
+def suite4(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    p = tmp_path_factory.mktemp("suite") / "four.toml"
+    p.write_text(SUITE4)
+    return p
+
+
+@pytest.fixture(scope="module")
+def reference(suite4: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The 4-job suite run in this process (-j 1), with plots."""
+    out = tmp_path_factory.mktemp("ref")
+    res = batch.run_suite(batch.load_suite(suite4).jobs(), out, workers=1, suite_name="four")
+    assert not res.interrupted
+    assert res.count("ok") == 4
+    return out
+
+
+@pytest.fixture(scope="module")
+def long_suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """8 jobs of ~0.5 s (an 8-s plane run) for the interrupt tests."""
+    d = tmp_path_factory.mktemp("long")
+    scn = builtin_scenarios()["plane-constant"].replace(name="long-plane", duration=8.0)
+    (d / "long.toml").write_text(dumps(scn))
+    (d / "suite.toml").write_text(
+        'scenarios = ["long.toml"]\n'
+        'controllers = ["aic", "avic", "pid_p_avic", "pid_p_anfis_avic"]\n'
+        "seeds = [0, 1]\n"
+    )
+    return d / "suite.toml"
+
+
+# ----------------------------------------------------------------------------------------
+# suites and jobs
+
+
+def test_paper_suite_is_tables_2_to_7_times_four_controllers() -> None:
+    jobs = batch.paper_suite().jobs()
+    assert len(jobs) == 48
+    names = {j.scenario.name for j in jobs}
+    assert names == set(batch.paper_case_names())
+    assert len(names) == 12
+    assert {j.scenario.controller.KIND for j in jobs} == set(paper.TABLE_CONTROLLERS)
+    assert {j.scenario.level for j in jobs} == {"1d"}
+    assert len({j.key for j in jobs}) == 48
+    for j in jobs:  # the baselines without the NTD, as in the paper's tables
+        kind = j.scenario.controller.KIND
+        assert j.scenario.controller.ntd.enabled == paper.TABLE_NTD.get(kind, True)
+    assert jobs[0].dirname == f"plane-constant__aic__1d__s0__{jobs[0].key}"
+
+
+def test_overrides_and_job_order(suite4: Path) -> None:
+    suite = batch.load_suite(suite4).override(controllers=["avic"], level="1d", seeds=[3, 4])
+    jobs = suite.jobs()
+    assert [(j.scenario.name, j.scenario.seed) for j in jobs] == [
+        ("plane-constant", 3), ("plane-constant", 4),
+        ("force-change-sine", 3), ("force-change-sine", 4),
+    ]  # fmt: skip
+    assert all(j.scenario.controller.KIND == "avic" for j in jobs)
+    # the arm scenario keeps its own (arm-tuned) controller config when the kind matches
+    arm = arm_scenarios()["arm-plane"]
+    same = batch.job_scenario(arm, level=None, controller="pid_p_avic", seed=None)
+    assert same.controller == arm.controller
+
+
+def test_bad_suite_files_name_the_file_and_key(tmp_path: Path) -> None:
+    cases = {
+        "unknown_key.toml": ('scenarios = ["plane-constant"]\ncontrolers = ["aic"]\n', "'controlers'"),
+        "no_scenarios.toml": ('controllers = ["aic"]\n', "scenarios"),
+        "bad_ctl.toml": ('scenarios = ["plane-constant"]\ncontrollers = ["pid"]\n', "controllers"),
+        "bad_seed.toml": ('scenarios = ["plane-constant"]\nseeds = [-1]\n', "seeds"),
+        "bad_level.toml": ('scenarios = ["plane-constant"]\nlevels = ["2d"]\n', "level"),
+        "bad_name.toml": ('scenarios = ["plane-cnstant"]\n', "plane-cnstant"),
+        "missing.toml": ('scenarios = ["nope.toml"]\n', "nope.toml"),
+        "not_toml.toml": ("scenarios = [\n", "not valid TOML"),
+    }  # fmt: skip
+    for name, (text, key) in cases.items():
+        p = tmp_path / name
+        p.write_text(text)
+        with pytest.raises(ScenarioError) as e:
+            batch.cmd_compare(_namespace("--suite", str(p), "--out", str(tmp_path / "o")))
+        assert str(p) in str(e.value), (name, str(e.value))
+        assert key in str(e.value), (name, str(e.value))
+    with pytest.raises(ScenarioError, match="built-in suites: paper"):
+        batch.cmd_compare(_namespace("--suite", "papr"))
+    with pytest.raises(AvicError, match="unknown 'pid'"):
+        batch.cmd_compare(_namespace("--controllers", "aic,pid", "--out", str(tmp_path / "o")))
+    with pytest.raises(AvicError, match="seeds"):
+        batch.cmd_compare(_namespace("--seeds", "0,x", "--out", str(tmp_path / "o")))
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    with pytest.raises(OutputError, match="not a folder"):
+        batch.cmd_compare(_namespace("--out", str(a_file)))
+    assert not (tmp_path / "o").exists()  # nothing ran
+
+
+def test_cli_error_is_one_line_exit_2(tmp_path: Path) -> None:
+    p = tmp_path / "suite.toml"
+    p.write_text('scenarios = ["plane-constant"]\nwhat = 1\n')
+    proc = subprocess.run(_cli("--suite", str(p), "--out", str(tmp_path / "o")),
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert proc.returncode == 2
+    assert proc.stderr.strip().count("\n") == 0
+    assert "Traceback" not in proc.stderr
+    assert str(p) in proc.stderr
+    assert "'what'" in proc.stderr
+
+
+def test_parser_options_and_examples() -> None:
+    parser = argparse.ArgumentParser(prog="avic")
+    p = batch.add_compare_parser(parser.add_subparsers(dest="command"))
+    assert "examples:" in p.epilog
+    assert "avic compare --resume" in p.epilog
+    a = _namespace()
+    assert (a.suite, a.out, a.plots, a.resume, a.jobs, a.executor) == (
+        "paper", "results/compare", True, False, None, None)  # fmt: skip
+    a = _namespace("--no-plots", "-j", "2", "--level", "arm", "--executor", "ray")
+    assert (a.plots, a.jobs, a.level, a.executor) == (False, 2, "arm", "ray")
+
+
+# ----------------------------------------------------------------------------------------
+# results
+
+
+def test_batch_equals_plain_loop(reference: Path, suite4: Path) -> None:
+    rows = {
+        (r["scenario"], r["controller"]): r
+        for r in batch.read_results_csv(reference / "results.csv")
+    }
+    jobs = batch.load_suite(suite4).jobs()
+    assert len(rows) == len(jobs) == 4
+    for job in jobs:
+        res = runner.run(job.scenario)
+        row = rows[(job.scenario.name, job.scenario.controller.KIND)]
+        assert row["status"] == "ok"
+        assert row["error"] == ""
+        assert row["key"] == job.key
+        for prefix, met in (("true_", res.metrics_true), ("meas_", res.metrics_meas)):
+            for k, v in met.as_dict(prefix).items():
+                got = float(row[k]) if row[k] != "" else math.nan
+                assert _same_number(got, v), (k, got, v)
+        assert (reference / row["run_dir"] / "metrics.json").exists()
+
+
+def test_paper_numbers_equal_reproduce(reference: Path) -> None:
+    """The paper suite's rule (baselines without the NTD) gives `avic reproduce`'s numbers."""
+    rows = {
+        (r["scenario"], r["controller"]): r
+        for r in batch.read_results_csv(reference / "results.csv")
+    }
+    names = {v[0].name + v[1]: k for k, v in batch.paper_case_names().items()}
+    for case in paper.table_cases():
+        scn = names[case.name + case.force_kind]
+        for ctl in ("aic", "pid_p_avic"):
+            if (scn, ctl) not in rows:
+                continue
+            tr = simulate(case.config, build(controller_config(ctl, case.config.dt)))
+            met = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints).as_dict()
+            for _row, key in case.cells:
+                # equal to rounding: the scenario's x_e comes through the path and surface
+                assert float(rows[(scn, ctl)][f"true_{key}"]) == pytest.approx(
+                    met[key], rel=1e-9, abs=1e-12
+                )
+
+
+def test_outputs_summary_and_plots(reference: Path) -> None:
+    header = (reference / "results.csv").read_text().splitlines()[0].split(",")
+    assert header[:7] == list(batch.ID_COLUMNS)
+    assert header[-4:] == list(batch.TAIL_COLUMNS)
+    assert "true_overshoot" in header
+    assert "meas_seg1_overshoot" in header
+    assert (
+        header.index("true_overshoot")
+        < header.index("true_seg0_overshoot")
+        < header.index("meas_overshoot")
+    )
+    summary = (reference / "summary.md").read_text()
+    assert "## Table 2: plane — maximum overshoot [N]" in summary
+    assert "## Table 7: force change — maximum overshoot [N]" in summary
+    assert "| plane | aic | **7.91** | 7.65 | — | — |" in summary
+    for scn in ("plane-constant", "force-change-sine"):
+        assert (reference / "plots" / f"{scn}.png").stat().st_size > 10_000
+        assert f"(plots/{scn}.png)" in summary
+    for d in (reference / "runs").iterdir():  # no per-run PNGs by default
+        assert sorted(p.name for p in d.iterdir()) == [
+            "metrics.json",
+            "scenario.toml",
+            "trace.parquet",
+        ]
+
+
+def test_paper_tables_markdown_is_reproduce_layout() -> None:
+    cells = []
+    for case in paper.table_cases():
+        for i, ctl in enumerate(paper.TABLE_CONTROLLERS):
+            for row, _key in case.cells:
+                cells.append(CellResult(case.table, case.name, case.label, row, case.force_kind, ctl,
+                                        0.5 * i + 0.01, paper.paper_value(case, row, ctl), 0.3, 0.05))  # fmt: skip
+    ours = "\n".join(batch.paper_tables_markdown(cells))
+    assert ours.strip() in report_markdown([], cells, 0.0)
+
+
+def test_generic_table_for_other_scenarios() -> None:
+    row = {"scenario": "my-scn", "level": "arm", "controller": "aic", "status": "stopped",
+           "true_overshoot": 1.5, "true_rmse": 0.25, "meas_overshoot": 2.0}  # fmt: skip
+    text = batch.summary_markdown([row, {**row, "status": "failed", "error": "X: y", "seed": 1}])
+    assert "## Other scenarios" in text
+    assert "| my-scn | arm | aic | 2 | 1 stopped, 1 failed | 1.50 |" in text
+    assert "## Failed runs" in text
+    assert "X: y" in text
+
+
+# ----------------------------------------------------------------------------------------
+# executors
+
+
+def test_local_pool_equals_in_process(reference: Path, suite4: Path, tmp_path: Path) -> None:
+    res = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path, workers=2, plots=False)
+    assert res.count("ok") == 4
+    assert _table(tmp_path) == _table(reference)
+
+
+@pytest.fixture(scope="module")
+def ray_local() -> Any:
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
+    yield ray
+    ray.shutdown()
+
+
+def test_ray_equals_local(ray_local: Any, reference: Path, suite4: Path, tmp_path: Path) -> None:
+    jobs = batch.load_suite(suite4).jobs()
+    res = batch.run_suite(jobs, tmp_path, executor="ray", workers=2, plots=False)
+    assert res.count("ok") == 4
+    assert not res.interrupted
+    assert _table(tmp_path) == _table(reference)
+    assert ray_local.is_initialized()  # an instance it did not start is left running
+
+
+# ----------------------------------------------------------------------------------------
+# failures
+
+
+def test_failed_run_is_a_row_and_the_others_go_on(tmp_path: Path) -> None:
+    """A scenario that validates but fails at run time: an arm height field too fine for
+    the tool (SurfaceError when the arm model is built), on the process pool."""
+    arm = arm_scenarios()["arm-sinusoid"]
+    bad = arm.replace(name="too-fine", surface=arm.surface.replace(resolution=(400, 400)))
+    (tmp_path / "too-fine.toml").write_text(dumps(bad))
+    suite = tmp_path / "suite.toml"
+    suite.write_text('scenarios = ["plane-constant", "too-fine.toml", "force-change-constant"]\n')
+    out = tmp_path / "out"
+    rc = batch.cmd_compare(
+        _namespace("--suite", str(suite), "--out", str(out), "-j", "2", "--quiet")
+    )
+    assert rc == 1
+    rows = batch.read_results_csv(out / "results.csv")
+    assert [(r["scenario"], r["status"]) for r in rows] == [
+        ("plane-constant", "ok"), ("too-fine", "failed"), ("force-change-constant", "ok")]  # fmt: skip
+    assert rows[1]["error"].startswith("SurfaceError: resolution: 400 x 400 samples")
+    assert "\n" not in rows[1]["error"]
+    assert rows[1]["run_dir"] == ""
+    assert rows[1]["true_overshoot"] == ""
+    summary = (out / "summary.md").read_text()
+    assert "## Failed runs" in summary
+    assert "too-fine" in summary
+
+
+def test_failed_run_in_process(
+    monkeypatch: pytest.MonkeyPatch, suite4: Path, tmp_path: Path
+) -> None:
+    real = runner.run
+
+    def flaky(scn: Any, observer: Any = None) -> runner.RunResult:
+        if scn.name == "force-change-sine" and scn.controller.KIND == "aic":
+            raise RuntimeError("boom\nsecond line")
+        return real(scn, observer)
+
+    monkeypatch.setattr(runner, "run", flaky)
+    res = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path, workers=1, plots=False)
+    assert [r["status"] for r in res.rows] == ["ok", "ok", "failed", "ok"]
+    assert res.rows[2]["error"] == "RuntimeError: boom second line"
+
+
+# ----------------------------------------------------------------------------------------
+# resume and interrupts
+
+
+def test_resume_reruns_only_what_is_missing_or_stale(
+    reference: Path, suite4: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "out"
+    shutil.copytree(reference, out, copy_function=shutil.copy2)
+    jobs = batch.load_suite(suite4).jobs()
+    stale, gone = batch.run_dir_of(jobs[1], out), batch.run_dir_of(jobs[2], out)
+    text = (stale / "metrics.json").read_text()
+    (stale / "metrics.json").write_text(text.replace('"version": "', '"version": "0.0.0-old'))
+    shutil.rmtree(gone)
+    before = _metrics_mtimes(out)
+    res = batch.run_suite(jobs, out, workers=1, resume=True, plots=False)
+    assert res.resumed == 2
+    assert res.count("ok") == 4
+    after = _metrics_mtimes(out)
+    for name, t in before.items():
+        assert (after[name] == t) == (name != stale.name), name
+    assert _table(out) == _table(reference)
+
+
+def test_sigint_stops_cleanly_and_resume_continues(long_suite: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.Popen(_cli("--suite", str(long_suite), "--out", str(out), "-j", "2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    _wait_for_rows(out / "results.csv", 1, proc)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    last = err.strip().splitlines()[-1]
+    assert "interrupted" in last
+    assert "--resume" in last
+    assert "of 8 runs finished" in last
+    _check_no_partial_files(out)
+    assert not (out / "summary.md").exists()
+    rows = batch.read_results_csv(out / "results.csv")
+    finished = {p.parent.name for p in (out / "runs").glob("*/metrics.json")}
+    assert 1 <= len(rows) < 8
+    assert {Path(r["run_dir"]).name for r in rows} == finished
+    jobs = batch.load_suite(long_suite).jobs()
+    order = [j.key for j in jobs]
+    assert [r["key"] for r in rows] == sorted((r["key"] for r in rows), key=order.index)
+
+    before = _metrics_mtimes(out)
+    rc = batch.cmd_compare(_namespace("--suite", str(long_suite), "--out", str(out), "-j", "2",
+                                      "--resume", "--no-plots", "--quiet"))  # fmt: skip
+    assert rc == 0
+    after = _metrics_mtimes(out)
+    assert all(after[k] == t for k, t in before.items())
+    assert len(after) == 8
+    fresh = tmp_path / "fresh"
+    batch.run_suite(jobs, fresh, workers=2, plots=False)
+    assert _table(out) == _table(fresh)
+
+
+def test_second_sigint_aborts_running_jobs(long_suite: Path, tmp_path: Path) -> None:
+    out = tmp_path / "out"
+    proc = subprocess.Popen(_cli("--suite", str(long_suite), "--out", str(out), "-j", "2"),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    _wait_for_rows(out / "results.csv", 1, proc)
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    _check_no_partial_files(out)
+    rows = batch.read_results_csv(out / "results.csv")
+    assert all(r["status"] == "ok" for r in rows)
+    assert {Path(r["run_dir"]).name for r in rows} == {
+        p.parent.name for p in (out / "runs").glob("*/metrics.json")}  # fmt: skip
+
+
+def test_results_table_is_rewritten_atomically(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every state of results.csv is a table of finished runs (checked after each write)."""
+    seen: list[int] = []
+    real = batch.write_results_csv
+
+    def spy(path: Path, rows: Any) -> None:
+        real(path, rows)
+        seen.append(len(batch.read_results_csv(path)))
+        assert not [p for p in path.parent.iterdir() if p.name.startswith(".")]
+
+    monkeypatch.setattr(batch, "write_results_csv", spy)
+    jobs = batch.paper_suite().override(controllers=["pid_p_avic"]).jobs()[:3]
+    batch.run_suite(jobs, tmp_path, workers=1, plots=False)
+    assert seen == [0, 1, 2, 3, 3]
+    assert os.listdir(tmp_path / "runs")
+    assert (tmp_path / "summary.md").exists()
