@@ -142,7 +142,57 @@ def _why(cell: CellResult) -> str:
     return base
 
 
-def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float) -> str:
+@dataclass(frozen=True)
+class Fig12Result:
+    """One curve of Figure 12: PID-P-ANFIS-AVIC on the plane with one gain changed."""
+
+    gain: str  # "k_p" or "k_d"
+    value: float
+    overshoot: float  # [N]
+    settling_time: float  # [s]
+    ss_error: float  # [N]
+
+
+FIG12 = (("k_p", (3.5, 4.0, 4.5)), ("k_d", (0.6, 0.8, 1.0)))
+
+
+def run_fig12() -> tuple[list[Fig12Result], dict[str, Trace]]:
+    """Figure 12: sensitivity of PID-P-ANFIS-AVIC to k_p and k_d (plane, 20 N)."""
+    case = next(c for c in paper.table_cases() if c.name == "plane" and c.force_kind == "constant")
+    out, traces = [], {}
+    for gain, values in FIG12:
+        for v in values:
+            cfg = controller_config("pid_p_anfis_avic", case.config.dt, **{gain: v})
+            tr = simulate(case.config, build(cfg))
+            m = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+            out.append(Fig12Result(gain, v, m.overshoot, m.settling_time, m.ss_error))
+            traces[f"{gain} = {v:g}"] = tr
+    return out, traces
+
+
+def _fig12_markdown(rows: list[Fig12Result]) -> list[str]:
+    out = [
+        "## Figure 12: sensitivity of PID-P-ANFIS-AVIC (plane, constant 20 N)",
+        "",
+        "| gain | value | overshoot [N] | settling [s] | ss error [N] |",
+        "|---|---|---|---|---|",
+    ]
+    out += [f"| {r.gain} | {r.value:g} | {_fmt(r.overshoot, 3)} | {_fmt(r.settling_time)} | "
+            f"{_fmt(r.ss_error, 3)} |" for r in rows]  # fmt: skip
+    out += [
+        "",
+        "The paper (no numbers): a larger k_p responds faster, settles sooner and overshoots "
+        "less; a larger k_d responds slower and overshoots more. Ours: a larger k_p settles "
+        "sooner, the overshoot does not change. Our k_d trend is the opposite of the paper's: "
+        "the shipped σ ANFIS was trained with Table 1's k_d = 2; at k_d = 0.6–0.8 the loop has "
+        "less damping and the learnt σ (up to 0.2) makes it ring.",
+        "",
+    ]
+    return out
+
+
+def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float,
+                    fig12: list[Fig12Result] | None = None) -> str:  # fmt: skip
     """The reproduction report as Markdown."""
     out = ["# Reproduction of the seed paper on the 1-D contact model", ""]
     out += [
@@ -191,6 +241,8 @@ def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float
                     f"{_fmt(sine.ss_error, 3)} | {why} |"
                 )
         out.append("")
+    if fig12:
+        out += _fig12_markdown(fig12)
     missing = [c for c in paper.TABLE_CONTROLLERS if c not in controllers]
     if missing:
         out += [f"Not yet available (no column): {', '.join(missing)}.", ""]
@@ -202,13 +254,20 @@ def write_report(out_dir: Path, controllers: list[str] | None = None, plots: boo
     t0 = time.perf_counter()
     fig2, fig2_traces = run_fig2()
     cells, traces = run_tables(controllers)
+    with_anfis = controllers is None or "pid_p_anfis_avic" in controllers
+    fig12, fig12_traces = run_fig12() if with_anfis else ([], {})
     wall = time.perf_counter() - t0
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "report.md"
-    write_text(path, report_markdown(fig2, cells, wall))
+    write_text(path, report_markdown(fig2, cells, wall, fig12))
     if plots:
         from avic import plots as P
 
         P.plot_fig2(fig2_traces, out_dir)
         P.plot_tables(traces, out_dir)
+        for gain, _ in FIG12:
+            group = {k: v for k, v in fig12_traces.items() if k.startswith(gain)}
+            if group:
+                P.plot_force_overlay(group, f"Figure 12: PID-P-ANFIS-AVIC, varying {gain}",
+                                     out_dir / f"fig12_{gain}.png")  # fmt: skip
     return path

@@ -375,12 +375,29 @@ def builtin_scenarios() -> dict[str, Scenario]:
         path=PathConfig(kind="hold", start=(0.0, 0.0)),
         oned=OneDSettings(dt=1e-4, gap=0.0, record_every=1),
     )  # fmt: skip
-    out["fig2-ntd"] = out["fig2-impedance"].replace(
-        name="fig2-ntd",
-        description="Figure 2: the same with the NTD, r = 500, h = 0.002 (0.1 N overshoot)",
-        controller=ImpedanceConfig(m=1.0, b=50.0, k=0.0, T=0.001, ntd=dataclasses.replace(
-            PIDPAVICConfig().ntd, r=500.0, h=0.002)),
-    )  # fmt: skip
+    fig2 = out["fig2-impedance"]
+    imp = fig2.controller
+    for _sweep, label, ntd in paper.fig2_settings():
+        if not ntd.enabled:
+            continue
+        name = f"fig2-r{ntd.r:g}-h{ntd.h:g}"
+        out[name] = fig2.replace(
+            name=name,
+            description=f"Figure 2: the same with the NTD, {label}",
+            controller=imp.replace(ntd=ntd),
+        )
+    for k_p in (3.5, 4.0, 4.5):
+        out[f"fig12-kp{k_p:g}"] = out["plane-constant"].replace(
+            name=f"fig12-kp{k_p:g}",
+            description=f"Figure 12(a): plane, constant force, PID-P-ANFIS-AVIC with k_p = {k_p:g}",
+            controller=PIDPANFISAVICConfig(k_p=k_p),
+        )
+    for k_d in (0.6, 0.8, 1.0):
+        out[f"fig12-kd{k_d:g}"] = out["plane-constant"].replace(
+            name=f"fig12-kd{k_d:g}",
+            description=f"Figure 12(b): plane, constant force, PID-P-ANFIS-AVIC with k_d = {k_d:g}",
+            controller=PIDPANFISAVICConfig(k_d=k_d),
+        )
     return out
 
 

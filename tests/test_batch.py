@@ -25,7 +25,7 @@ from avic import metrics as M
 from avic.errors import AvicError, OutputError, ScenarioError
 from avic.reproduce import CellResult, controller_config, report_markdown
 from avic.scenario import arm_scenarios, builtin_scenarios, dumps
-from controllers import build
+from controllers import PIDPANFISAVICConfig, build
 from envs.oned import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -348,28 +348,29 @@ def test_ray_equals_local(ray_local: Any, reference: Path, suite4: Path, tmp_pat
 
 
 def test_failed_run_is_a_row_and_the_others_go_on(tmp_path: Path) -> None:
-    """A scenario that validates but fails at run time: an arm height field too fine for
-    the tool (SurfaceError when the arm model is built), on the process pool."""
-    arm = arm_scenarios()["arm-sinusoid"]
-    bad = arm.replace(name="too-fine", surface=arm.surface.replace(resolution=(400, 400)))
-    (tmp_path / "too-fine.toml").write_text(dumps(bad))
-    suite = tmp_path / "suite.toml"
-    suite.write_text('scenarios = ["plane-constant", "too-fine.toml", "force-change-constant"]\n')
-    out = tmp_path / "out"
-    rc = batch.cmd_compare(
-        _namespace("--suite", str(suite), "--out", str(out), "-j", "2", "--quiet")
+    """A scenario that validates but fails at run time, on the process pool: its ANFIS model
+    file is corrupt (the path is only a string until the controller is built)."""
+    model = tmp_path / "corrupt_model.json"
+    model.write_text('{"schema": "something else"}')
+    scn = builtin_scenarios()["plane-constant"].replace(
+        name="bad-model", controller=PIDPANFISAVICConfig(model=str(model))
     )
-    assert rc == 1
+    (tmp_path / "bad-model.toml").write_text(dumps(scn))
+    suite = tmp_path / "suite.toml"
+    suite.write_text('scenarios = ["plane-constant", "bad-model.toml", "force-change-constant"]\n')
+    out = tmp_path / "out"
+    args = _namespace("--suite", str(suite), "--out", str(out), "-j", "2", "--quiet")
+    assert batch.cmd_compare(args) == 1
     rows = batch.read_results_csv(out / "results.csv")
     assert [(r["scenario"], r["status"]) for r in rows] == [
-        ("plane-constant", "ok"), ("too-fine", "failed"), ("force-change-constant", "ok")]  # fmt: skip
-    assert rows[1]["error"].startswith("SurfaceError: resolution: 400 x 400 samples")
+        ("plane-constant", "ok"), ("bad-model", "failed"), ("force-change-constant", "ok")]  # fmt: skip
+    assert rows[1]["error"].startswith(f"ModelFileError: {model}: ")
     assert "\n" not in rows[1]["error"]
     assert rows[1]["run_dir"] == ""
     assert rows[1]["true_overshoot"] == ""
     summary = (out / "summary.md").read_text()
     assert "## Failed runs" in summary
-    assert "too-fine" in summary
+    assert "bad-model" in summary
 
 
 def test_failed_run_in_process(
