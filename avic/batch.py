@@ -250,7 +250,11 @@ def suite_from_mapping(
             seeds = tuple(check_seeds(data["seeds"]))
     except ConfigError as e:
         raise ScenarioError(f"{source}: {e}") from None
-    scns = [_resolve_entry(entry, i, source, base) for i, entry in enumerate(strings("scenarios"))]
+    builtins = all_scenarios()
+    scns = [
+        _resolve_entry(entry, i, source, base, builtins)
+        for i, entry in enumerate(strings("scenarios"))
+    ]
     return Suite(
         name=name,
         scenarios=_unique(scns, source),
@@ -262,8 +266,9 @@ def suite_from_mapping(
     )
 
 
-def _resolve_entry(entry: str, i: int, source: str, base: Path) -> Scenario:
-    builtins = all_scenarios()
+def _resolve_entry(
+    entry: str, i: int, source: str, base: Path, builtins: Mapping[str, Scenario]
+) -> Scenario:
     if entry in builtins:
         return builtins[entry]
     p = Path(entry)
@@ -771,6 +776,7 @@ def run_suite(
     write_results_csv(table, [r for r in rows if r is not None])
 
     interrupted = False
+    aborted: list[int] = []
     ex = _executor(executor, workers, out, run_plots, address, len(todo)) if todo else None
     bar = _progress(len(jobs), resumed, quiet)
 
@@ -798,15 +804,18 @@ def run_suite(
             except KeyboardInterrupt:  # the second Ctrl-C: abort the running jobs
                 interrupted = True
                 if ex is not None:
-                    running = [run_dir_of(jobs[i], out) for i in ex.in_flight()]
+                    aborted = ex.in_flight()
                     ex.abort()
-                    _sweep_temporaries(running)
             finally:
                 bar.close()
                 if ex is not None:
                     ex.close()
     except KeyboardInterrupt:  # while closing: the table is consistent already
         interrupted = True
+    for i in aborted:  # a job may have finished its files while being aborted
+        _sweep_temporaries([run_dir_of(jobs[i], out)])
+        if rows[i] is None:
+            rows[i] = finished_row(jobs[i], out)
     done = [r for r in rows if r is not None]
     write_results_csv(table, done)
     result = BatchResult(done, len(jobs), resumed, 0.0, interrupted, out)

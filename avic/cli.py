@@ -123,22 +123,29 @@ def cmd_train_anfis(args: argparse.Namespace) -> int:
     """Generate σ training data from the 1-D model, train the ANFIS (and the 3/5/7/9-MF
     study of the paper's Figure 5), write the model, a report and rule surfaces.
     Deterministic: the same options give the same model file."""
-    from avic.sigma_training import SigmaDataConfig, SigmaModelConfig, write_training
+    from avic.sigma_training import (
+        SigmaDataConfig,
+        SigmaModelConfig,
+        arm_sigma_data,
+        write_training,
+    )
 
     out = _out_dir(args.out)
     data_cfg = SigmaDataConfig(workers=args.jobs)
+    if args.loop == "arm":  # the arm scenarios' gains, a 5 ms servo lag, 1 kHz loop
+        data_cfg = arm_sigma_data(data_cfg)
     if args.quick:  # a smoke run: one run, one sweep, few epochs
         data_cfg = data_cfg.replace(surfaces=("plane",), forces=("constant",), sweeps=1,
                                     duration=1.0, sigma_grid=(0.0, 0.01, 0.05))  # fmt: skip
     model_cfg = SigmaModelConfig(epochs=args.epochs, n_mfs=args.mfs)
     counts = () if args.no_study else (3, 5, 7, 9)
     rep = write_training(out, data_cfg, model_cfg, counts, plots=not args.no_plots,
-                         install=args.install)  # fmt: skip
+                         install=args.install, builtin="builtin-arm" if args.loop == "arm" else "builtin")  # fmt: skip
     sm = rep.models[model_cfg.n_mfs]
     print(f"wrote {out / 'sigma_anfis.json'} ({model_cfg.n_mfs} x {model_cfg.n_mfs} rules, "
           f"validation MAE {sm.mae_val:.4f}) and {out / 'report.md'} in {rep.wall:.1f} s")  # fmt: skip
     if args.install:
-        print("installed it as the built-in model")
+        print(f"installed it as the built-in model for the {args.loop} loop")
     return 0
 
 
@@ -230,6 +237,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog=_examples(
             "avic train-anfis                     # writes results/anfis/",
             "avic train-anfis --install           # also replace the built-in model",
+            "avic train-anfis --loop arm --install  # the model the arm uses",
             "avic train-anfis --quick --no-study  # a seconds-long smoke run",
         ),
     )
@@ -238,6 +246,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--epochs", type=int, default=100, help="hybrid-learning epochs")
     p.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
     p.add_argument("--install", action="store_true", help="replace the built-in model")
+    p.add_argument("--loop", choices=("paper", "arm"), default="paper",
+                   help="train for the paper's 1-D loop or the arm's loop (gains, servo lag, 1 kHz)")  # fmt: skip
     p.add_argument("--quick", action="store_true", help="tiny data set (smoke test)")
     p.add_argument("--no-study", action="store_true", help="skip the 3/5/7/9-MF study")
     p.add_argument("--no-plots", action="store_true", help="skip the rule surfaces")

@@ -45,7 +45,7 @@ from avic.config import Config, param
 from avic.io import write_text
 from controllers import PIDPAVICConfig
 from controllers.impedance import ImpedanceController
-from envs.oned import OneDConfig, simulate
+from envs.oned import OneDConfig, ServoConfig, simulate
 from envs.profiles import (
     ComplexProfile,
     ForceProfile,
@@ -99,7 +99,11 @@ class SigmaDataConfig(Config):
     spacing: float = param(3.0, lo=1.0, hi=5.0, doc="p of the cell spacing (1: even)")
     noise_share: float = param(0.01, lo=0.0, hi=0.5, doc="input noise std as a share of the range")
     seed: int = param(0, lo=0, doc="seed of the input noise")
-    workers: int = param(2, lo=1, hi=64, doc="processes (the result does not depend on it)")  # fmt: skip
+    workers: int = param(2, lo=1, hi=64, doc="processes (the result does not depend on it)")
+    controller: PIDPAVICConfig = param(
+        default_factory=PIDPAVICConfig, doc="gains of the runs (σ is what the search sets)"
+    )
+    servo: ServoConfig = param(default_factory=ServoConfig, doc="servo model of the runs")  # fmt: skip
 
     def check(self) -> None:
         for name in ("df_range", "dr_range"):
@@ -154,7 +158,8 @@ def _runs(cfg: SigmaDataConfig) -> list[OneDConfig]:
             stiffness=StiffnessSchedule(values=(k,)),
             duration=cfg.duration,
             dt=cfg.dt,
-            record_every=10,
+            record_every=max(1, round(1e-3 / cfg.dt)),
+            servo=cfg.servo,
         )
         for s in cfg.surfaces
         for f in cfg.forces
@@ -166,7 +171,7 @@ def _cost_one(args: tuple[SigmaDataConfig, OneDConfig, np.ndarray, bool]) -> tup
     cfg, one, table, record = args
     df_c, dr_c = cfg.centres()
     rate = TableRate(table, df_c, dr_c, record=record)
-    ctl_cfg = PIDPAVICConfig(dt=cfg.dt, k_e_design=max(one.stiffness.values))
+    ctl_cfg = cfg.controller.replace(dt=cfg.dt, k_e_design=max(one.stiffness.values))
     tr = simulate(one, ImpedanceController(ctl_cfg, rate))
     if tr.stop_reason:
         return float("inf"), rate.samples
@@ -256,6 +261,19 @@ def _visits(samples: list, shape: tuple[int, int]) -> np.ndarray:
     for _, _, i, j in samples:
         v[i, j] += 1
     return v
+
+
+def arm_sigma_data(cfg: SigmaDataConfig) -> SigmaDataConfig:
+    """The data config for the arm's loop: the arm scenarios' gains (docs/arm.md), a 5 ms
+    first-order servo lag standing in for the position servo, a 1 kHz loop."""
+    from avic.scenario import ARM_PID_P_AVIC
+
+    return cfg.replace(
+        controller=ARM_PID_P_AVIC,
+        servo=ServoConfig(kind="lag", tau=0.005),
+        dt=1e-3,
+        sigma_grid=(0.0, 0.005, 0.01, 0.02, 0.05, 0.1),
+    )
 
 
 # ----------------------------------------------------------------------------------------
@@ -430,10 +448,10 @@ def plot_rule_surfaces(rep: TrainingReport, data_cfg: SigmaDataConfig, out_dir: 
 
 def write_training(out_dir: Path, data_cfg: SigmaDataConfig, model_cfg: SigmaModelConfig,
                    mf_counts: tuple[int, ...] = (3, 5, 7, 9), plots: bool = True,
-                   install: bool = False) -> TrainingReport:  # fmt: skip
+                   install: bool = False, builtin: str = "builtin") -> TrainingReport:  # fmt: skip
     """Run the pipeline; write the model, the report and the rule surfaces into out_dir.
 
-    With ``install`` the model also replaces the one shipped inside the package.
+    With ``install`` the model also replaces the shipped one named ``builtin``.
     """
     rep = run_training(data_cfg, model_cfg, mf_counts)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -445,5 +463,5 @@ def write_training(out_dir: Path, data_cfg: SigmaDataConfig, model_cfg: SigmaMod
     if install:
         from controllers.anfis_rate import builtin_model_path
 
-        model.save(builtin_model_path())
+        model.save(builtin_model_path(builtin))
     return rep

@@ -22,13 +22,14 @@ from avic.config import param
 from controllers.impedance import PIDPAVICConfig
 from controllers.rate import RateSource
 
-BUILTIN = "builtin"
-BUILTIN_FILE = "sigma_anfis.json"
+BUILTIN = "builtin"  # trained on the paper's 1-D loop (Table 1 gains)
+BUILTIN_ARM = "builtin-arm"  # trained on the arm's loop (docs/anfis-training.md)
+BUILTIN_FILES = {BUILTIN: "sigma_anfis.json", BUILTIN_ARM: "sigma_anfis_arm.json"}
 
 
-def builtin_model_path() -> Path:
-    """Path of the trained 7 × 7 model shipped with the package."""
-    return Path(str(resources.files("controllers") / "data" / BUILTIN_FILE))
+def builtin_model_path(name: str = BUILTIN) -> Path:
+    """Path of a trained 7 × 7 model shipped with the package."""
+    return Path(str(resources.files("controllers") / "data" / BUILTIN_FILES[name]))
 
 
 @functools.lru_cache(maxsize=8)
@@ -38,7 +39,7 @@ def _load(path: str, mtime_ns: int) -> Anfis:
 
 def load_model(path: str) -> Anfis:
     """Load (and cache by path and modification time) an ANFIS model file."""
-    p = builtin_model_path() if path == BUILTIN else Path(path)
+    p = builtin_model_path(path) if path in BUILTIN_FILES else Path(path)
     return _load(str(p), p.stat().st_mtime_ns if p.exists() else 0)
 
 
@@ -75,14 +76,18 @@ class PIDPANFISAVICConfig(PIDPAVICConfig):
 
     KIND: ClassVar[str] = "pid_p_anfis_avic"
 
-    model: str = param(BUILTIN, doc='ANFIS model file, or "builtin" for the shipped 7 × 7 model')
+    model: str = param(
+        BUILTIN,
+        doc='ANFIS model file, or "builtin" (trained on the paper\'s 1-D loop; on the arm it '
+        'means "builtin-arm", trained on the arm\'s loop)',
+    )
     sigma_max: float = param(
         0.5, lo=0.0, hi=10.0, doc="upper clip of σ (also clipped to the Routh bound)"
     )
 
     def check(self) -> None:
         super().check()
-        if self.model != BUILTIN and not Path(self.model).is_file():
+        if self.model not in BUILTIN_FILES and not Path(self.model).is_file():
             from avic.errors import ConfigError
 
             raise ConfigError(f"no such file: {self.model}", field="model")

@@ -121,3 +121,14 @@ def test_force_limit_retracts_and_stops_with_a_reason():
     assert "exceeded the limit 12 N" in tr.stop_reason
     assert tr.t[-1] < 1.9
     assert tr.f_true.max() <= 12.0 + 2.0  # stopped within a control period of the crossing
+
+
+def test_pid_p_anfis_avic_on_the_arm_overshoots_less_than_the_fixed_rate(arm_runs):
+    fixed = arm_runs["arm-plane"]
+    anfis = run(ARM["arm-plane"].with_controller("pid_p_anfis_avic"))
+    assert anfis.trace.stop_reason == ""
+    assert anfis.metrics_true.overshoot < 0.5 * fixed.metrics_true.overshoot
+    assert anfis.metrics_true.t_out_of_contact == 0.0
+    tr = anfis.trace
+    last = tr.t > tr.t[-1] - 1.0
+    assert np.abs(tr.f_true[last] - tr.fd_raw[last]).mean() <= 0.2

@@ -188,6 +188,8 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
     k_e_max = float(max(scn.stiffness.values))
     if controller is None:
         cfg = scn.controller.replace(dt=dt)
+        if getattr(cfg, "model", None) == "builtin":  # the built-in σ model of the arm's loop
+            cfg = cfg.replace(model="builtin-arm")
         m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
         if m_need > cfg.m:
             if arm.mass_rule == "keep":
