@@ -76,7 +76,7 @@ def test_rerun_recording_is_read_back(tmp_path):
     out = tmp_path / "out"
     assert main(["run", "arm-plane", "--set", "duration=0.4", "--rerun", f"save={rrd}",
                  "--out", str(out), "--no-plots"]) == 0  # fmt: skip
-    rows, static = read_rows(rrd)
+    rows, _static = read_rows(rrd)
     n = json.loads((out / "metrics.json").read_text())["samples"]
     assert rows["/force/measured"] == n
     assert rows["/force/true"] == n
