@@ -177,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
             "avic run plane-constant                       # the paper's plane case, 1-D",
             "avic run arm-plane --rerun spawn              # the arm, watched live",
             "avic run plane-constant --level arm --controller pid_p_anfis_avic",
-            "avic run examples/arm-freeform.toml --set force.offset=[30.0] --out /tmp/r",
+            "avic run examples/arm/arm-freeform.toml --set force.offset=[30.0] --out /tmp/r",
             "avic run arm-raster --rerun save=raster.rrd",
         ),
     )
@@ -208,7 +208,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="check scenario files without running them",
         description=cmd_validate.__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples("avic validate examples/*.toml"),
+        epilog=_examples("avic validate examples/*/*.toml"),
     )
     p.add_argument("files", nargs="+", help="scenario TOML files")
     p.set_defaults(func=cmd_validate)

@@ -63,7 +63,9 @@ def test_run_with_set_and_controller_and_level(tmp_path):
 
 
 def test_validate_good_and_bad(tmp_path, capsys):
-    assert main(["validate", "examples/arm-plane.toml", "examples/plane-constant.toml"]) == 0
+    assert (
+        main(["validate", "examples/arm/arm-plane.toml", "examples/paper/plane-constant.toml"]) == 0
+    )
     bad = tmp_path / "bad.toml"
     bad.write_text("[controller]\nkind = 'aic'\nsigmaa = 1\n")
     assert main(["validate", str(bad)]) == 2

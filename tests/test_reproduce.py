@@ -40,3 +40,9 @@ def test_scenario_docs_are_current():
     proc = subprocess.run([sys.executable, "scripts/gen_scenario_docs.py", "--check"],
                           capture_output=True, text=True, check=False)  # fmt: skip
     assert proc.returncode == 0, proc.stdout
+
+
+def test_example_files_are_the_builtins():
+    proc = subprocess.run([sys.executable, "scripts/write_examples.py", "--check"],
+                          capture_output=True, text=True, check=False)  # fmt: skip
+    assert proc.returncode == 0, proc.stdout

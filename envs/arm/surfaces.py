@@ -324,6 +324,59 @@ class Surface:
         self._cos, self._sin = math.cos(self.yaw), math.sin(self.yaw)
         self.modes = freeform_modes(config) if isinstance(config, FreeformSurface) else None
         self._curvature: tuple[float, float] | None = None
+        self._init_scalar()
+
+    def _init_scalar(self) -> None:
+        """Precompute the coefficients of :meth:`height_normal_at` (plain floats)."""
+        cfg = self.config
+        self._z0 = float(cfg.z0)
+        self._code = 0  # plane
+        self._t = 0.0  # tan(angle) of a slope / the complex surface's mean slope
+        self._waves: tuple[tuple[float, float, float, float], ...] = ()  # (k, φ, A, A k)
+        if isinstance(cfg, SlopeSurface):
+            self._code = 1
+            self._t = math.tan(math.radians(cfg.angle))
+        elif isinstance(cfg, SinusoidSurface | ComplexSurface):
+            self._code = 2
+            if isinstance(cfg, SinusoidSurface):
+                waves = ((cfg.amplitude, cfg.wavelength, cfg.phase),)
+            else:
+                self._t = math.tan(math.radians(cfg.angle))
+                waves = (
+                    (cfg.amplitude1, cfg.wavelength1, cfg.phase1),
+                    (cfg.amplitude2, cfg.wavelength2, cfg.phase2),
+                )
+            out = []
+            for a, lam, ph in waves:
+                k = 2.0 * math.pi / lam
+                out.append((k, math.radians(ph), a, a * k))
+            self._waves = tuple(out)
+        elif isinstance(cfg, FreeformSurface):
+            self._code = 3
+            m = self.modes
+            assert m is not None
+            n = len(m.kx)
+            self._ff_kx, self._ff_ky, self._ff_phase = m.kx, m.ky, m.phase
+            # [cos | sin] (2n,) @ W (2n, 3) = (f + offset, f_u, f_v)
+            w = np.zeros((2 * n, 3))
+            w[:n, 0] = m.amplitude
+            w[n:, 1] = -(m.amplitude * m.kx)
+            w[n:, 2] = -(m.amplitude * m.ky)
+            self._ff_w = w
+            self._ff_arg = np.empty(n)
+            self._ff_tmp = np.empty(n)
+            self._ff_cs = np.empty(2 * n)
+            self._ff_offset = float(m.offset)
+
+    def __getstate__(self) -> dict:
+        state = self.__dict__.copy()
+        for key in [k for k in state if k.startswith("_ff_")]:
+            del state[key]  # scratch buffers and views: rebuilt on unpickling
+        return state
+
+    def __setstate__(self, state: dict) -> None:
+        self.__dict__.update(state)
+        self._init_scalar()
 
     # ------------------------------------------------------------------ frames
 
@@ -416,6 +469,55 @@ class Surface:
             )
             return huu, huv, hvv
         return zero, zero.copy(), zero.copy()
+
+    def local_height_at(self, u: float, v: float) -> tuple[float, float, float]:
+        """Scalar :meth:`local_height`: ``(f, f_u, f_v)`` at one local point (u, v) [m],
+        plain floats (about 1 µs for the analytic kinds, a few µs for a freeform surface's
+        modes; :meth:`local_height` costs ~20 µs on a scalar)."""
+        code = self._code
+        if code == 0:
+            return 0.0, 0.0, 0.0
+        if code == 1:
+            t = self._t
+            return t * u, t, 0.0
+        if code == 2:
+            t = self._t
+            f = t * u
+            fu = t
+            for k, ph, a, ak in self._waves:
+                arg = k * u + ph
+                f += a * math.sin(arg)
+                fu += ak * math.cos(arg)
+            return f, fu, 0.0
+        arg, tmp, cs = self._ff_arg, self._ff_tmp, self._ff_cs
+        n = arg.shape[0]
+        np.multiply(self._ff_kx, u, out=arg)
+        np.multiply(self._ff_ky, v, out=tmp)
+        arg += tmp
+        arg += self._ff_phase
+        np.cos(arg, out=cs[:n])
+        np.sin(arg, out=cs[n:])
+        f, fu, fv = (cs @ self._ff_w).tolist()
+        return f - self._ff_offset, fu, fv
+
+    def height_normal_at(self, x: float, y: float) -> tuple[float, float, float, float]:
+        """Scalar fast path of :meth:`height` and :meth:`normal` at one world point.
+
+        Args:
+            x, y: world coordinates [m] (plain floats).
+
+        Returns:
+            ``(z [m], n_x, n_y, n_z)``: the height and the unit outward normal, plain floats,
+            equal to ``height(x, y)`` and ``normal(x, y)`` to rounding.
+        """
+        c, s = self._cos, self._sin
+        dx = x - self.center_xy[0]
+        dy = y - self.center_xy[1]
+        f, fu, fv = self.local_height_at(c * dx + s * dy, -s * dx + c * dy)
+        gx = c * fu - s * fv
+        gy = s * fu + c * fv
+        inv = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
+        return self._z0 + f, -gx * inv, -gy * inv, inv
 
     # ------------------------------------------------------------------ world frame
 
