@@ -4,6 +4,7 @@ A *suite* is scenarios × levels × controllers × seeds. It expands into :class
 resolved scenario each, keyed by :meth:`Scenario.key`), which :func:`run_suite` runs on an
 executor and collects into ``results.csv``, ``summary.md`` and overlay plots (docs/batch.md)::
 
+    from pathlib import Path
     from avic.batch import make_jobs, paper_suite, run_suite
 
     result = run_suite(make_jobs(paper_suite()), Path("results/compare"), workers=2)
@@ -21,6 +22,7 @@ import argparse
 import contextlib
 import csv
 import dataclasses
+import functools
 import io
 import json
 import math
@@ -36,15 +38,19 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol
 
-from avic import __version__, paper, runner
-from avic import metrics as M
+from avic import __version__
 from avic.errors import AvicError, ConfigError, OutputError, ScenarioError
 from avic.io import write_text
-from avic.reproduce import CellResult, _fmt, _why
-from avic.scenario import LEVELS, Scenario, all_scenarios, builtin_scenarios, load
-from controllers import CONFIG_KINDS
+
+if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
+    from avic import paper
+    from avic.reproduce import CellResult
+    from avic.scenario import Scenario
+
+# what the forkserver imports once for every pool worker
+WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "envs.oned"]
 
 PAPER_SUITE = "paper"
 BUILTIN_SUITES = (PAPER_SUITE,)
@@ -54,6 +60,7 @@ RESULTS_CSV = "results.csv"
 SUMMARY_MD = "summary.md"
 ID_COLUMNS = ("scenario", "controller", "level", "seed", "status", "error", "stop_reason")
 TAIL_COLUMNS = ("samples", "wall_s", "key", "run_dir")
+TABLE_EVERY_JOB_MAX = 1000  # beyond this many rows the table is rewritten at most once a second
 
 
 # ----------------------------------------------------------------------------------------
@@ -136,6 +143,8 @@ def _safe(name: str) -> str:
 
 def check_controllers(names: Sequence[str]) -> list[str]:
     """Controller kinds, validated against ``CONFIG_KINDS``."""
+    from controllers import CONFIG_KINDS
+
     names = [n.strip() for n in names if n.strip()]
     unknown = [n for n in names if n not in CONFIG_KINDS]
     if unknown:
@@ -150,6 +159,8 @@ def check_controllers(names: Sequence[str]) -> list[str]:
 
 def check_level(level: str) -> str:
     """A level name."""
+    from avic.scenario import LEVELS
+
     if level not in LEVELS:
         raise ConfigError(f"got {level!r}; allowed {', '.join(LEVELS)}", field="level")
     return level
@@ -170,6 +181,9 @@ def check_seeds(seeds: Sequence[Any]) -> list[int]:
 def paper_suite() -> Suite:
     """Every case of Tables 2-7 (constant and sinusoidal force) × the four table controllers
     on the 1-D level, the baselines without the NTD as in the paper (= ``avic reproduce``)."""
+    from avic import paper
+    from avic.scenario import builtin_scenarios
+
     scns = tuple(s for name, s in builtin_scenarios().items() if name in paper_case_names())
     return Suite(
         name=PAPER_SUITE,
@@ -183,6 +197,8 @@ def paper_suite() -> Suite:
 
 def paper_case_names() -> dict[str, tuple[paper.TableCase, str]]:
     """Built-in scenario name -> (table case, ``"constant"``/``"sinusoidal"``)."""
+    from avic import paper
+
     out = {}
     for case in paper.table_cases():
         kind = "constant" if case.force_kind == "constant" else "sine"
@@ -250,6 +266,8 @@ def suite_from_mapping(
             seeds = tuple(check_seeds(data["seeds"]))
     except ConfigError as e:
         raise ScenarioError(f"{source}: {e}") from None
+    from avic.scenario import all_scenarios
+
     builtins = all_scenarios()
     scns = [
         _resolve_entry(entry, i, source, base, builtins)
@@ -278,6 +296,8 @@ def _resolve_entry(
             f"{source}: scenarios[{i}]: {entry!r} is neither a built-in scenario nor a file "
             f"(paths are relative to the suite file's folder); built-in: {', '.join(builtins)}"
         )
+    from avic.scenario import load
+
     try:
         return load(p)
     except ScenarioError as e:
@@ -319,6 +339,8 @@ def job_scenario(
     kind gets that kind's defaults with the scenario's T, dt and NTD (``with_controller``).
     With ``paper_ntd`` the kinds in ``avic.paper.TABLE_NTD`` get their NTD switched as there.
     """
+    from avic import paper
+
     if level is not None:
         scn = scn.with_level(level)
     if controller is not None and controller != scn.controller.KIND:
@@ -374,6 +396,8 @@ def run_job(job: Job, out_root: Path, plots: bool = False) -> dict[str, Any]:
     Never raises for a failing run: an exception becomes a row with status ``failed`` and
     ``error`` = ``"Type: message"`` (one line). ``plots`` adds the per-run PNGs.
     """
+    from avic import runner
+
     run_dir = run_dir_of(job, out_root)
     t0 = time.perf_counter()
     try:
@@ -511,6 +535,15 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
 def _worker_init() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_sigterm)
+    _one_blas_thread()
+
+
+def _one_blas_thread() -> Any:
+    """Limit BLAS/OpenMP pools to one thread in this process (a run is a scalar loop: with a
+    BLAS pool per worker the processes spin against each other, 1.6× slower on 2 cores)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
 
 
 def _pool_job(job: Job, out_root: Path, plots: bool) -> dict[str, Any]:
@@ -533,7 +566,7 @@ class LocalPool:
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(["avic.batch"])
+        ctx.set_forkserver_preload(WORKER_PRELOAD)
         self.capacity = workers + 1  # one queued: no worker waits while the parent writes
         self.out_root, self.plots = out_root, plots
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
@@ -750,14 +783,17 @@ def run_suite(
     Args:
         jobs: from :func:`make_jobs`.
         out: output folder (created; an OutputError if it is a file).
-        workers: processes of the local pool (1: in this process), or Ray tasks in flight
-            / 2 (None: every CPU of the machine or cluster).
+        workers: processes of the local pool (1: every job in this process); for Ray the
+            CPUs to use (twice as many tasks are kept in flight). None: every CPU of the
+            machine (local) or of the cluster (Ray).
         executor: ``"local"`` or ``"ray"``; address: Ray cluster address (None: a local
             instance, or ``RAY_ADDRESS``).
         resume: skip jobs whose complete run (same key and version) is in ``out/runs``.
         plots: write the overlay plots; run_plots: also each run's own PNGs.
         quiet: no progress bar (it is also off when stderr is not a terminal).
     """
+    from avic import runner
+
     t0 = time.perf_counter()
     out = runner.check_out_dir(Path(out))
     if executor not in ("local", "ray"):
@@ -778,7 +814,19 @@ def run_suite(
     interrupted = False
     aborted: list[int] = []
     ex = _executor(executor, workers, out, run_plots, address, len(todo)) if todo else None
+    blas = _one_blas_thread()  # for the in-process jobs; restored at the end
     bar = _progress(len(jobs), resumed, quiet)
+
+    last_write = [0.0]
+
+    def table_due() -> bool:
+        """After every finished job; at most once a second beyond TABLE_EVERY_JOB_MAX rows."""
+        now = time.monotonic()
+        n = sum(r is not None for r in rows)
+        if n <= TABLE_EVERY_JOB_MAX or now - last_write[0] >= 1.0:
+            last_write[0] = now
+            return True
+        return False
 
     def stop_message() -> str:
         return "compare: interrupted: letting the running runs finish (Ctrl-C again aborts them)"
@@ -792,7 +840,8 @@ def run_suite(
                         ex.submit(i, jobs[i])
                     for i, row in ex.poll(0.2):
                         rows[i] = row
-                        write_results_csv(table, [r for r in rows if r is not None])
+                        if table_due():
+                            write_results_csv(table, [r for r in rows if r is not None])
                         bar.update(1)
                         if row["status"] == "failed" and not quiet:
                             bar.write(f"compare: failed: {jobs[i].label}: {row['error']}",
@@ -812,6 +861,8 @@ def run_suite(
                     ex.close()
     except KeyboardInterrupt:  # while closing: the table is consistent already
         interrupted = True
+    finally:
+        blas.restore_original_limits()
     for i in aborted:  # a job may have finished its files while being aborted
         _sweep_temporaries([run_dir_of(jobs[i], out)])
         if rows[i] is None:
@@ -871,18 +922,23 @@ def _progress(total: int, initial: int, quiet: bool) -> Any:
 # results table
 
 
-_RUN_FIELDS = [f.name for f in dataclasses.fields(M.Metrics) if f.name != "segments"]
-_SEG_FIELDS = [f.name for f in dataclasses.fields(M.SegmentMetrics)]
+@functools.cache
+def _metric_fields() -> tuple[list[str], list[str]]:
+    from avic import metrics as M
+
+    run = [f.name for f in dataclasses.fields(M.Metrics) if f.name != "segments"]
+    return run, [f.name for f in dataclasses.fields(M.SegmentMetrics)]
 
 
 def _metric_order(name: str) -> tuple[int, int, int, str]:
+    run_fields, seg_fields = _metric_fields()
     prefix, _, rest = name.partition("_")
     p = ("true", "meas").index(prefix)
     m = re.fullmatch(r"seg(\d+)_(.+)", rest)
     if m:
         f = m.group(2)
-        return p, 1 + int(m.group(1)), _SEG_FIELDS.index(f) if f in _SEG_FIELDS else 99, f
-    return p, 0, _RUN_FIELDS.index(rest) if rest in _RUN_FIELDS else 99, rest
+        return p, 1 + int(m.group(1)), seg_fields.index(f) if f in seg_fields else 99, f
+    return p, 0, run_fields.index(rest) if rest in run_fields else 99, rest
 
 
 def table_columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
@@ -951,71 +1007,12 @@ def _status_text(group: Sequence[Mapping[str, Any]]) -> str:
     return ", ".join(f"{n} {s}" for s, n in counts.items() if n)
 
 
-def paper_tables_markdown(
-    cells: Sequence[CellResult],
-    controllers: Sequence[str] | None = None,
-    *,
-    heading_suffix: str = "",
-    notes: Mapping[tuple[str, str, str], str] | None = None,
-) -> list[str]:
-    """Markdown of Tables 2-7 in the paper's layout: ours beside the paper's overshoot for
-    constant and sinusoidal force (the layout of ``avic reproduce``'s report).
-
-    Args:
-        cells: table cells (either force kind may be missing: shown as —).
-        controllers: column order (default: the paper's, then others as they come).
-        heading_suffix: appended to each table heading (e.g. the level).
-        notes: (case, force_kind, controller) -> text that replaces ours (``failed``) or is
-            appended to it.
-    """
-    notes = notes or {}
-    if controllers is None:
-        seen = list(dict.fromkeys(c.controller for c in cells))
-        order = [c for c in paper.TABLE_CONTROLLERS if c in seen]
-        controllers = order + [c for c in seen if c not in order]
-    out: list[str] = []
-    tables = sorted({c.table for c in cells}, key=lambda s: int(s.split()[1]))
-    for table in tables:
-        tc = [c for c in cells if c.table == table]
-        out += [f"## {table}: {tc[0].label} — maximum overshoot [N]{heading_suffix}", ""]
-        head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
-        out += [head, "|---|---|---|---|---|---|---|---|---|"]
-        rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
-        for row in rows:
-            for ctl in controllers:
-                const = next((c for c in tc if c.row == row and c.controller == ctl
-                              and c.force_kind == "constant"), None)  # fmt: skip
-                sine = next((c for c in tc if c.row == row and c.controller == ctl
-                             and c.force_kind == "sinusoidal"), None)  # fmt: skip
-                if const is None and sine is None:
-                    continue
-
-                def ours(c: CellResult | None) -> str:
-                    if c is None:
-                        return "—"
-                    note = notes.get((c.case, c.force_kind, c.controller), "")
-                    if note == "failed":
-                        return "failed"
-                    return f"**{_fmt(c.ours)}**" + (f" ({note})" if note else "")
-
-                def ppr(c: CellResult | None) -> str:
-                    return _fmt(c.paper if c is not None else None)
-
-                whys = [_why(c) for c in (const, sine) if c is not None and not math.isnan(c.ours)]
-                why = "; ".join(dict.fromkeys(w for w in whys if w))
-                settle = _fmt(const.settling_time) if const is not None else "—"
-                sserr = _fmt(sine.ss_error, 3) if sine is not None else "—"
-                out.append(
-                    f"| {row or tc[0].label} | {ctl} | {ours(const)} | {ppr(const)} | "
-                    f"{ours(sine)} | {ppr(sine)} | {settle} | {sserr} | {why} |"
-                )
-        out.append("")
-    return out
-
-
 def paper_cells(rows: Sequence[Mapping[str, Any]], level: str) -> tuple[list[CellResult], dict]:
     """Table cells (means over seeds) of the rows of paper scenarios on ``level``, and the
     status notes for :func:`paper_tables_markdown`."""
+    from avic import paper
+    from avic.reproduce import CellResult
+
     cases = paper_case_names()
     cells: list[CellResult] = []
     notes: dict[tuple[str, str, str], str] = {}
@@ -1047,6 +1044,8 @@ GENERIC = (("true_overshoot", "overshoot [N]", 2), ("true_settling_time", "settl
 def generic_table_markdown(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     """One line per scenario × level × controller: the main metrics on the true force (means
     over seeds), and the overshoot of the measured force."""
+    from avic.reproduce import fmt_number as _fmt
+
     head = (
         "| scenario | level | controller | runs | status | "
         + " | ".join(h for _, h, _ in GENERIC)
@@ -1100,6 +1099,8 @@ def summary_markdown(
         for level in levels:
             cells, notes = paper_cells(paper_rows, level)
             suffix = f" ({level})" if len(levels) > 1 or level != "1d" else ""
+            from avic.reproduce import paper_tables_markdown
+
             lines += paper_tables_markdown(cells, controllers, heading_suffix=suffix, notes=notes)
     if other:
         lines += ["## Other scenarios", "", *generic_table_markdown(other)]
@@ -1123,6 +1124,7 @@ def summary_markdown(
 
 
 def _trace_from_file(path: Path) -> Any:
+    from avic import runner
     from envs.trace import CORE_COLUMNS, Trace
 
     cols = runner.read_trace_columns(path)
@@ -1191,8 +1193,9 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--suite", default=PAPER_SUITE, metavar="paper|FILE",
                    help="built-in suite 'paper' (default) or a suite TOML file")  # fmt: skip
     p.add_argument("--controllers", default=None, metavar="A,B,...",
-                   help=f"controller kinds for every scenario ({', '.join(CONFIG_KINDS)})")  # fmt: skip
-    p.add_argument("--level", default=None, choices=LEVELS, help="run every job on this level")
+                   help="controller kinds for every scenario (aic, avic, impedance, pid_p_avic, "
+                        "pid_p_anfis_avic; `avic list`)")  # fmt: skip
+    p.add_argument("--level", default=None, metavar="1d|arm", help="run every job on this level")
     p.add_argument("--seeds", default=None, metavar="0,1,...", help="seeds for every scenario")
     p.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
                    help=f"worker processes (default: every CPU, {available_cpus()} here); "

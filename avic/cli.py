@@ -192,6 +192,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=cmd_run)
 
+    from avic.batch import add_compare_parser  # light: heavy modules load when it runs
+
+    add_compare_parser(sub)
+
     p = sub.add_parser(
         "list",
         help="list built-in scenarios, controllers and surfaces",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -106,7 +107,74 @@ def run_tables(controllers: list[str] | None = None) -> tuple[list[CellResult], 
 # report
 
 
-def _fmt(v: float | None, nd: int = 2) -> str:
+def paper_tables_markdown(
+    cells: Sequence[CellResult],
+    controllers: Sequence[str] | None = None,
+    *,
+    heading_suffix: str = "",
+    notes: Mapping[tuple[str, str, str], str] | None = None,
+) -> list[str]:
+    """Markdown of Tables 2-7 in the paper's layout: ours beside the paper's overshoot for
+    constant and sinusoidal force (the layout of ``avic reproduce``'s report).
+
+    Args:
+        cells: table cells (either force kind may be missing: shown as —).
+        controllers: column order (default: the paper's, then others as they come).
+        heading_suffix: appended to each table heading (e.g. the level).
+        notes: (case, force_kind, controller) -> text that replaces ours (``failed``) or is
+            appended to it.
+    """
+    notes = notes or {}
+    if controllers is None:
+        seen = list(dict.fromkeys(c.controller for c in cells))
+        order = [c for c in paper.TABLE_CONTROLLERS if c in seen]
+        controllers = order + [c for c in seen if c not in order]
+    out: list[str] = []
+    tables = sorted({c.table for c in cells}, key=lambda s: int(s.split()[1]))
+    for table in tables:
+        tc = [c for c in cells if c.table == table]
+        out += [f"## {table}: {tc[0].label} — maximum overshoot [N]{heading_suffix}", ""]
+        head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
+        out += [head, "|---|---|---|---|---|---|---|---|---|"]
+        rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
+        for row in rows:
+            for ctl in controllers:
+                const = next((c for c in tc if c.row == row and c.controller == ctl
+                              and c.force_kind == "constant"), None)  # fmt: skip
+                sine = next((c for c in tc if c.row == row and c.controller == ctl
+                             and c.force_kind == "sinusoidal"), None)  # fmt: skip
+                if const is None and sine is None:
+                    continue
+
+                def ours(c: CellResult | None) -> str:
+                    if c is None:
+                        return "—"
+                    note = notes.get((c.case, c.force_kind, c.controller), "")
+                    if note == "failed":
+                        return "failed"
+                    return f"**{fmt_number(c.ours)}**" + (f" ({note})" if note else "")
+
+                def ppr(c: CellResult | None) -> str:
+                    return fmt_number(c.paper if c is not None else None)
+
+                whys = [
+                    why_differs(c)
+                    for c in (const, sine)
+                    if c is not None and not math.isnan(c.ours)
+                ]
+                why = "; ".join(dict.fromkeys(w for w in whys if w))
+                settle = fmt_number(const.settling_time) if const is not None else "—"
+                sserr = fmt_number(sine.ss_error, 3) if sine is not None else "—"
+                out.append(
+                    f"| {row or tc[0].label} | {ctl} | {ours(const)} | {ppr(const)} | "
+                    f"{ours(sine)} | {ppr(sine)} | {settle} | {sserr} | {why} |"
+                )
+        out.append("")
+    return out
+
+
+def fmt_number(v: float | None, nd: int = 2) -> str:
+    """A table cell: — for None, n/a for NaN, else fixed-point."""
     if v is None:
         return "—"
     if isinstance(v, float) and math.isnan(v):
@@ -126,7 +194,8 @@ WHY = {
 }
 
 
-def _why(cell: CellResult) -> str:
+def why_differs(cell: CellResult) -> str:
+    """Why ours differs from the paper's by more than 20 %, or ""."""
     if cell.paper is None:
         return ""
     diff = abs(cell.ours - cell.paper)
@@ -177,8 +246,8 @@ def _fig12_markdown(rows: list[Fig12Result]) -> list[str]:
         "| gain | value | overshoot [N] | settling [s] | ss error [N] |",
         "|---|---|---|---|---|",
     ]
-    out += [f"| {r.gain} | {r.value:g} | {_fmt(r.overshoot, 3)} | {_fmt(r.settling_time)} | "
-            f"{_fmt(r.ss_error, 3)} |" for r in rows]  # fmt: skip
+    out += [f"| {r.gain} | {r.value:g} | {fmt_number(r.overshoot, 3)} | {fmt_number(r.settling_time)} | "
+            f"{fmt_number(r.ss_error, 3)} |" for r in rows]  # fmt: skip
     out += [
         "",
         "The paper (no numbers): a larger k_p responds faster, settles sooner and overshoots "
@@ -209,8 +278,8 @@ def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float
     ]
     for r in fig2:
         out.append(
-            f"| {r.label} | **{_fmt(r.overshoot, 3)}** | {_fmt(r.overshoot_step1, 3)} | "
-            f"{_fmt(r.overshoot_step2, 3)} | {_fmt(r.paper)} | {_fmt(r.closed_form, 3)} |"
+            f"| {r.label} | **{fmt_number(r.overshoot, 3)}** | {fmt_number(r.overshoot_step1, 3)} | "
+            f"{fmt_number(r.overshoot_step2, 3)} | {fmt_number(r.paper)} | {fmt_number(r.closed_form, 3)} |"
         )
     out += [
         "",
@@ -219,28 +288,7 @@ def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float
         "",
     ]
     controllers = sorted({c.controller for c in cells}, key=paper.TABLE_CONTROLLERS.index)
-    tables = sorted({c.table for c in cells}, key=lambda s: int(s.split()[1]))
-    for table in tables:
-        tc = [c for c in cells if c.table == table]
-        out += [f"## {table}: {tc[0].label} — maximum overshoot [N]", ""]
-        head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
-        out += [head, "|---|---|---|---|---|---|---|---|---|"]
-        rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
-        for row in rows:
-            for ctl in controllers:
-                const = next((c for c in tc if c.row == row and c.controller == ctl
-                              and c.force_kind == "constant"), None)  # fmt: skip
-                sine = next((c for c in tc if c.row == row and c.controller == ctl
-                             and c.force_kind == "sinusoidal"), None)  # fmt: skip
-                if const is None or sine is None:
-                    continue
-                why = "; ".join(dict.fromkeys(w for w in (_why(const), _why(sine)) if w))
-                out.append(
-                    f"| {row or tc[0].label} | {ctl} | **{_fmt(const.ours)}** | {_fmt(const.paper)} | "
-                    f"**{_fmt(sine.ours)}** | {_fmt(sine.paper)} | {_fmt(const.settling_time)} | "
-                    f"{_fmt(sine.ss_error, 3)} | {why} |"
-                )
-        out.append("")
+    out += paper_tables_markdown(cells, controllers)
     if fig12:
         out += _fig12_markdown(fig12)
     missing = [c for c in paper.TABLE_CONTROLLERS if c not in controllers]

@@ -306,8 +306,9 @@ def apply_sets(scn: Scenario, sets: Sequence[str]) -> Scenario:
 # the paper's experiments as built-in scenarios
 
 
-PAPER_SPEED = 0.05  # [m/s] wiping speed of the paper scenarios: maps the 1-D profiles to shapes
-PAPER_START = -0.05  # [m] start of the line along +x from the surface centre
+PAPER_SPEED = 0.15  # [m/s] wiping speed of the paper scenarios: maps the 1-D profiles to shapes
+# (at 15 cm/s the complex profile's 3 Hz ripple is 5 cm long, which the 2 cm tool can follow)
+PAPER_START = -0.15  # [m] start of the line along +x from the surface centre
 
 
 def _paper_surface(name: str) -> Any:
@@ -339,7 +340,7 @@ def _paper(name: str, table: str, surface: str, force: ForceProfile, force_kind:
         force=force,
         stiffness=stiffness or StiffnessSchedule(),
         surface=_paper_surface(surface),
-        path=PathConfig(kind="line", speed=PAPER_SPEED, length=0.2, start=(PAPER_START, 0.0), wipe_start=0.0),
+        path=PathConfig(kind="line", speed=PAPER_SPEED, length=2.0 * PAPER_SPEED, start=(PAPER_START, 0.0), wipe_start=0.0),
         oned=OneDSettings(dt=dt, record_every=round(1e-3 / dt)),
     )  # fmt: skip
 

@@ -23,9 +23,9 @@ import pytest
 from avic import batch, paper, runner
 from avic import metrics as M
 from avic.errors import AvicError, OutputError, ScenarioError
-from avic.reproduce import CellResult, controller_config, report_markdown
+from avic.reproduce import CellResult, controller_config
 from avic.scenario import arm_scenarios, builtin_scenarios, dumps
-from controllers import PIDPANFISAVICConfig, build
+from controllers import CONFIG_KINDS, PIDPANFISAVICConfig, build
 from envs.oned import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -193,6 +193,8 @@ def test_bad_suite_files_name_the_file_and_key(tmp_path: Path) -> None:
         batch.cmd_compare(_namespace("--controllers", "aic,pid", "--out", str(tmp_path / "o")))
     with pytest.raises(AvicError, match="seeds"):
         batch.cmd_compare(_namespace("--seeds", "0,x", "--out", str(tmp_path / "o")))
+    with pytest.raises(AvicError, match="--level: got '2d'; allowed 1d, arm"):
+        batch.cmd_compare(_namespace("--level", "2d", "--out", str(tmp_path / "o")))
     a_file = tmp_path / "a_file"
     a_file.write_text("x")
     with pytest.raises(OutputError, match="not a folder"):
@@ -217,6 +219,8 @@ def test_parser_options_and_examples() -> None:
     p = batch.add_compare_parser(parser.add_subparsers(dest="command"))
     assert "examples:" in p.epilog
     assert "avic compare --resume" in p.epilog
+    for kind in CONFIG_KINDS:  # the help lists every controller kind
+        assert kind in p.format_help()
     a = _namespace()
     assert (a.suite, a.out, a.plots, a.resume, a.jobs, a.executor) == (
         "paper", "results/compare", True, False, None, None)  # fmt: skip
@@ -295,15 +299,20 @@ def test_outputs_summary_and_plots(reference: Path) -> None:
         ]
 
 
-def test_paper_tables_markdown_is_reproduce_layout() -> None:
-    cells = []
-    for case in paper.table_cases():
-        for i, ctl in enumerate(paper.TABLE_CONTROLLERS):
-            for row, _key in case.cells:
-                cells.append(CellResult(case.table, case.name, case.label, row, case.force_kind, ctl,
-                                        0.5 * i + 0.01, paper.paper_value(case, row, ctl), 0.3, 0.05))  # fmt: skip
-    ours = "\n".join(batch.paper_tables_markdown(cells))
-    assert ours.strip() in report_markdown([], cells, 0.0)
+def test_paper_tables_show_missing_and_failed_cells() -> None:
+    from avic.reproduce import paper_tables_markdown
+
+    case = next(c for c in paper.table_cases() if c.name == "plane" and c.force_kind == "constant")
+    cells = [CellResult(case.table, case.name, case.label, "", "constant", ctl, 0.25,
+                        paper.paper_value(case, "", ctl), 0.3, 0.05)
+             for ctl in ("aic", "pid_p_avic")]  # fmt: skip
+    text = "\n".join(paper_tables_markdown(cells, notes={("plane", "constant", "aic"): "failed"}))
+    aic = next(line for line in text.splitlines() if "| aic |" in line)
+    pidp = next(line for line in text.splitlines() if "| pid_p_avic |" in line)
+    assert "| failed |" in aic
+    assert "**0.25**" in pidp
+    assert "| — | 0.30 |" in pidp  # no sinusoidal run: a dash beside the paper's number
+    assert "## Table 2: plane" in text
 
 
 def test_generic_table_for_other_scenarios() -> None:

@@ -373,6 +373,64 @@ def contact_reading(
     )
 
 
+def contact_normal_along(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    tool_geom_id: int,
+    surface_geom_ids: frozenset[int] | set[int],
+    nx: float,
+    ny: float,
+    nz: float,
+    buf: NDArray[np.float64],
+) -> tuple[float, bool]:
+    """Fast path of :func:`contact_reading` with ``n_world = (nx, ny, nz)``, for the loop.
+
+    The same sum (``mj_contactForce`` per tool-surface contact, rotated to world, the
+    tool's force on the surface) projected on the normal, on plain floats, without numpy
+    per contact (``tests/test_fastpaths.py`` checks it against :func:`contact_reading`).
+
+    Args:
+        surface_geom_ids: the surface geoms as a set (membership test per contact).
+        nx, ny, nz: outward surface normal (any positive length).
+        buf: a scratch array of 6 floats for ``mj_contactForce``.
+
+    Returns:
+        ``(normal_force [N], in_contact)``: ``-F·n/|n|`` and "at least one contact and a
+        positive pressing force", as ``contact_reading(...).normal_force`` / ``.in_contact``.
+    """
+    fx = fy = fz = 0.0
+    count = 0
+    ncon = data.ncon
+    if ncon:
+        con = data.contact
+        frames = None
+        for i, (g1, g2) in enumerate(con.geom.tolist()):
+            if g1 == tool_geom_id:
+                if g2 not in surface_geom_ids:
+                    continue
+                sign = 1.0
+            elif g2 == tool_geom_id and g1 in surface_geom_ids:
+                sign = -1.0  # tool is geom2: the tool's force on the surface is -f
+            else:
+                continue
+            count += 1
+            mujoco.mj_contactForce(model, data, i, buf)
+            if frames is None:
+                frames = con.frame.tolist()
+            r = frames[i]  # rows: normal, tangent 1, tangent 2 (world)
+            b0, b1, b2, _, _, _ = buf.tolist()
+            f0 = r[0] * b0 + r[3] * b1 + r[6] * b2  # frame.T @ buf[:3]
+            f1 = r[1] * b0 + r[4] * b1 + r[7] * b2
+            f2 = r[2] * b0 + r[5] * b1 + r[8] * b2
+            if sign < 0.0:
+                f0, f1, f2 = -f0, -f1, -f2
+            fx += f0
+            fy += f1
+            fz += f2
+    f_normal = -(fx * nx + fy * ny + fz * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
+    return f_normal, bool(count and f_normal > 0.0)
+
+
 def contact_normal_force(
     model: mujoco.MjModel,
     data: mujoco.MjData,

@@ -81,25 +81,30 @@ class SensorFaults:
     def __init__(self, cfg: FaultConfig, period: float) -> None:
         self.cfg = cfg
         self.period = period  # control period [s]: a spike lasts one reading
-        self._held: np.ndarray | None = None
+        self._held: list[float] | None = None
 
     def reset(self) -> None:
         self._held = None
 
     def apply(self, t: float, wrench: np.ndarray) -> np.ndarray:
         """The faulty wrench (6,) at time ``t`` [s] (sensor frame, z along the tool axis)."""
+        return np.array(self.apply_values(t, np.asarray(wrench, dtype=float).tolist()))
+
+    def apply_values(self, t: float, wrench: list[float]) -> list[float]:
+        """:meth:`apply` on a list of 6 floats (the control loop's form); ``wrench`` is not
+        modified, the result may be it or the held reading (do not modify it either)."""
         c = self.cfg
         w = wrench
         if c.bias_jump_time >= 0.0 and t >= c.bias_jump_time:
-            w = w.copy()
+            w = list(w)
             w[2] += c.bias_jump_force
         if any(abs(t - ts) < 0.5 * self.period for ts in c.spikes):
-            w = w.copy()
+            w = list(w)
             w[2] += c.spike_force
         if _inside(t, c.dropout) and self._held is not None:
             return self._held
         if _inside(t, c.nan):
-            return np.full(6, math.nan)
+            return [math.nan] * 6
         self._held = w
         return w
 

@@ -10,8 +10,8 @@ One :meth:`DiffIK.step` does:
 1. task error ``e`` at the base posture (the last command, or the measured ``q``), with the
    position part limited to ``max_speed * dt`` and the rotation part to
    ``max_angular_speed * dt`` (so a far target is approached at bounded speed);
-2. ``dq_task = J^T (J J^T + lambda^2 I)^-1 (gain * e)`` through an SVD of the weighted task
-   Jacobian, with damping ``lambda`` raised smoothly near singularities;
+2. ``dq_task = J^T (J J^T + lambda^2 I)^-1 (gain * e)`` for the weighted task Jacobian,
+   with damping ``lambda`` raised smoothly near singularities;
 3. a posture step toward the home posture, ``posture_gain * dt * (q_home - q)``, projected
    on the exact null space of the task Jacobian (so it does not disturb the task to first
    order and the iteration converges to the target exactly);
@@ -20,6 +20,17 @@ One :meth:`DiffIK.step` does:
 
 Iterated on a static target it converges to ~1e-12 m (quadratically while far from the
 limits and singularities).
+
+Cost (:class:`LeanDLS`): steps 2 and 3 need ``(J J^T + lambda^2 I)^-1 e`` and the projector
+``I - J^T (J J^T)^-1 J``, so one Cholesky factorisation of a block-diagonal matrix
+``diag(G - t^2 I, G + damping^2 I, G)`` with ``G = J J^T`` (5×5 or 6×6; MuJoCo's
+``mju_cholFactor``) gives both solves, and its first block is the singularity test: it is
+positive definite exactly when the smallest singular value exceeds ``t =
+singular_threshold``, where the damping is the constant ``damping``. Only below it are the
+singular values computed (LAPACK ``dgesdd``, values only) for the raised damping, and only
+below ``LEAN_MIN_SINGULAR`` does the step fall back to the SVD of :func:`dls_solve`. The
+result equals the SVD formulation to rounding (``tests/test_fastpaths.py``); a step costs
+about 15 µs instead of about 60 µs.
 """
 
 from __future__ import annotations
@@ -28,9 +39,12 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
+import mujoco
 import numpy as np
 import pinocchio as pin
+from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import lapack
 
 from avic.config import Config, param
 from avic.errors import ConfigError
@@ -183,6 +197,114 @@ def scale_to_speed(dq: Vec, dq_max: Vec) -> Vec:
     return dq if ratio <= 1.0 else dq / ratio
 
 
+LEAN_MIN_SINGULAR = 1e-3
+"""Smallest singular value [m] of the task Jacobian down to which :class:`LeanDLS` solves by
+Cholesky (the normal equations square the condition number); below it, the SVD."""
+
+_LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+# np.clip's ufunc without the Python wrapper (np.clip costs ~4 µs on a 7-vector, this ~0.7)
+_clip = (getattr(np, "_core", None) or np.core).umath.clip
+_LOCAL = pin.ReferenceFrame.LOCAL
+_MINDIAG = 1e-300  # a Cholesky pivot below this counts as "not positive definite"
+
+
+class LeanDLS:
+    """Damped least squares with a null-space posture term, without an SVD in the common case.
+
+    For a task Jacobian ``A = diag(weights) @ A_hat`` (m × n) and task error
+    ``e = diag(weights) @ e_hat``, ``solve(A_hat, e_hat, dq_post)`` returns
+    ``A^T (A A^T + lambda^2 I)^-1 e + (I - A^T (A A^T)^-1 A) dq_post``, what
+    ``dq, V_r = dls_solve(A, e, ...); dq + dq_post - V_r V_r^T dq_post`` gives (the same
+    damping law), to rounding. The weights (the rotation weight of the angular rows) are
+    folded into the solve: ``A^T (A A^T + lambda^2 I)^-1 e = A_hat^T (G + lambda^2 W^-2)^-1
+    e_hat`` with ``G = A_hat A_hat^T``, and the projector does not depend on them, so
+    ``A_hat`` can be Pinocchio's Jacobian rows as they are. See the module docstring for the
+    method. Not thread-safe (scratch buffers).
+
+    Attributes:
+        damped: number of solves near a singularity (raised damping, singular values computed).
+        fallbacks: number of solves that used the SVD of :func:`dls_solve`.
+    """
+
+    def __init__(
+        self, m: int, n: int, damping: float, damping_max: float, threshold: float,
+        weights: ArrayLike | None = None, rank_tol: float = 1e-9,
+    ) -> None:  # fmt: skip
+        self.m, self.n = m, n
+        self.damping, self.damping_max, self.threshold = damping, damping_max, threshold
+        self.rank_tol = rank_tol
+        self.weights = np.ones(m) if weights is None else np.asarray(weights, dtype=float)
+        self._winv2 = np.diag(1.0 / self.weights**2)  # W^-2
+        self._G = np.zeros((m, m))
+        self._M = np.zeros((3 * m, 3 * m))
+        d = self._M.itemsize
+        # the three diagonal blocks of _M as one (3, m, m) view: filled by one numpy call
+        self._blocks = as_strided(self._M, shape=(3, m, m), strides=((3 * m + 1) * m * d, 3 * m * d, d))
+        w2 = self._winv2
+        self._shift = np.stack([-(threshold**2) * w2, damping**2 * w2, 0.0 * w2])
+        self._M2 = np.zeros((2 * m, 2 * m))
+        self._blocks2 = as_strided(self._M2, shape=(2, m, m), strides=((2 * m + 1) * m * d, 2 * m * d, d))
+        self._rhs = np.zeros(3 * m)
+        self._x = np.zeros(3 * m)
+        self._u = np.zeros(m)
+        self._dq = np.zeros(n)
+        self.damped = 0
+        self.fallbacks = 0
+
+    def solve(self, A_hat: Mat, e_hat: ArrayLike, dq_post: Vec) -> Vec:
+        """The joint step [rad] (n,).
+
+        Args:
+            A_hat: the unweighted task Jacobian (m, n), C-contiguous (a view is fine).
+            e_hat: the unweighted task error (m floats): ``e / weights``.
+            dq_post: the posture step (n,) [rad], projected on the null space.
+
+        Returns:
+            A scratch buffer (n,), overwritten by the next call.
+        """
+        m = self.m
+        G = self._G
+        mujoco.mju_mulMatMatT(G, A_hat, A_hat)  # G = Â Âᵀ
+        rhs = self._rhs
+        rhs[m : 2 * m] = e_hat
+        mujoco.mju_mulMatVec(rhs[2 * m :], A_hat, dq_post)
+        np.add(G, self._shift, out=self._blocks)  # diag(G - t² W⁻², G + damping² W⁻², G)
+        x = self._x
+        if mujoco.mju_cholFactor(self._M, _MINDIAG) == 3 * m:
+            mujoco.mju_cholSolve(x, self._M, rhs)  # first block: x = 0
+        else:  # smallest singular value <= threshold: damping raised
+            A = self.weights[:, None] * A_hat
+            _, sv, _, info = lapack.dgesdd(A, compute_uv=0)
+            s_min = float(sv[-1])
+            if info != 0 or s_min < LEAN_MIN_SINGULAR or s_min <= self.rank_tol:
+                return self._svd(A, e_hat, dq_post)
+            self.damped += 1
+            lam2 = self.damping**2
+            if s_min < self.threshold:
+                lam2 += (1.0 - (s_min / self.threshold) ** 2) * self.damping_max**2
+            blocks2 = self._blocks2
+            blocks2[0] = G
+            blocks2[1] = G
+            blocks2[0] += lam2 * self._winv2
+            if mujoco.mju_cholFactor(self._M2, _MINDIAG) != 2 * m:
+                return self._svd(A, e_hat, dq_post)
+            mujoco.mju_cholSolve(x[m:], self._M2, rhs[m:])
+        u = self._u
+        np.subtract(x[m : 2 * m], x[2 * m :], out=u)  # (G + λ²W⁻²)⁻¹ ê - G⁻¹ Â dq_post
+        dq = self._dq
+        mujoco.mju_mulMatTVec(dq, A_hat, u)
+        dq += dq_post
+        return dq
+
+    def _svd(self, A: Mat, e_hat: ArrayLike, dq_post: Vec) -> Vec:
+        self.fallbacks += 1
+        e = self.weights * np.asarray(e_hat, dtype=float)
+        dq, V_r = dls_solve(A, e, self.damping, self.damping_max, self.threshold, self.rank_tol)
+        dq += dq_post - V_r @ (V_r.T @ dq_post)
+        self._dq[:] = dq
+        return self._dq
+
+
 # ----------------------------------------------------------------------------------------
 
 
@@ -200,14 +322,25 @@ class DiffIK:
 
     def __init__(self, kin: ArmKinematics, cfg: DiffIKConfig | None = None) -> None:
         self.kin = kin
-        self.cfg = cfg or DiffIKConfig()
-        self._qdot_max = self.cfg.velocity_scale * np.asarray(kin.model.velocityLimit, float)
-        self._lo = kin.q_lower + self.cfg.joint_margin
-        self._hi = kin.q_upper - self.cfg.joint_margin
+        self.cfg = c = cfg or DiffIKConfig()
+        self._qdot_max = c.velocity_scale * np.asarray(kin.model.velocityLimit, float)
+        self._lo = kin.q_lower + c.joint_margin
+        self._hi = kin.q_upper - c.joint_margin
         self.q_cmd: Vec = kin.q_home.copy()
         self.qdot_cmd: Vec = np.zeros(kin.nq)
         self.x_ref: Vec = np.array([1.0, 0.0, 0.0])
         self.error: tuple[float, float] = (0.0, 0.0)
+        nq = kin.nq
+        w = c.rotation_weight
+        m = 5 if c.heading == "free" else 6
+        self._dls = LeanDLS(
+            m, nq, c.damping, c.damping_max, c.singular_threshold, (1.0, 1.0, 1.0) + (w,) * (m - 3)
+        )
+        self._dq_post = np.zeros(nq)
+        self._tmp = np.zeros(nq)
+        self._qn = np.zeros(nq)
+        self._qd = np.zeros(nq)
+        self._dt_max: tuple[float, Vec, float] = (0.0, self._qdot_max, 0.0)
         self.reset(kin.q_home)
 
     def reset(self, q: ArrayLike, x_ref: ArrayLike | None = None) -> None:
@@ -217,6 +350,11 @@ class DiffIK:
         _, R = self.kin.tool_pose(self.q_cmd)
         self.x_ref = R[:, 0].copy() if x_ref is None else unit(x_ref, field="x_ref")
         self.error = (0.0, 0.0)
+
+    @property
+    def lean_stats(self) -> tuple[int, int]:
+        """``(damped, fallbacks)`` of the DLS solver since construction (see :class:`LeanDLS`)."""
+        return self._dls.damped, self._dls.fallbacks
 
     def step(self, q: ArrayLike, p_target: ArrayLike, z_target: ArrayLike, dt: float) -> Vec:
         """Next joint command toward tool tip ``p_target`` [m] with tool axis ``z_target``.
@@ -233,30 +371,136 @@ class DiffIK:
         if not dt > 0.0:
             raise ConfigError(f"must be positive, got {dt!r}", field="dt")
         cfg = self.cfg
-        q0 = np.asarray(q, dtype=float) if cfg.use_measured else self.q_cmd
         z_t = unit(z_target, field="z_target")
+        if cfg.heading == "free":
+            px, py, pz = np.asarray(p_target, dtype=float).reshape(3).tolist()
+            zx, zy, zz = z_t.tolist()
+            self._advance_free(q, px, py, pz, zx, zy, zz, dt)
+            self.q_cmd = self._qn.copy()
+            self.qdot_cmd = self._qd.copy()
+            return self.q_cmd.copy()
+        q0 = np.asarray(q, dtype=float) if cfg.use_measured else self.q_cmd
         p, R, J = self.kin.tool_pose_jacobian(q0)
         e_p = np.asarray(p_target, dtype=float) - p
-        w = cfg.rotation_weight
-        if cfg.heading == "free":
-            e_w = tilt_error(R, z_t)
-            B = R[:, :2]
-            A = np.vstack([J[:3], w * (B.T @ J[3:])])
-            rot = B.T @ clip_norm(e_w, cfg.max_angular_speed * dt)
-        else:
-            e_w = pin.log3(frame_from_axis(z_t, self.x_ref) @ R.T)
-            A = np.vstack([J[:3], w * J[3:]])
-            rot = clip_norm(e_w, cfg.max_angular_speed * dt)
+        e_w = pin.log3(frame_from_axis(z_t, self.x_ref) @ R.T)
+        rot = clip_norm(e_w, cfg.max_angular_speed * dt)
         self.error = (norm3(e_p), norm3(e_w))
-        e = np.concatenate([clip_norm(e_p, cfg.max_speed * dt), w * rot])
-        dq, V_r = dls_solve(A, cfg.gain * e, cfg.damping, cfg.damping_max, cfg.singular_threshold)
+        # task [J_v; w J_w], error [e_p; w rot]: the weight w is folded into the solve
+        e_hat = np.concatenate([clip_norm(e_p, cfg.max_speed * dt), rot])
         dq_post = (cfg.posture_gain * dt) * (self.kin.q_home - q0)
-        dq += dq_post - V_r @ (V_r.T @ dq_post)
+        dq = self._dls.solve(J, cfg.gain * e_hat, dq_post).copy()
         dq = scale_to_speed(dq, self._qdot_max * dt)
         q_new = np.clip(q0 + dq, self._lo, self._hi)
         self.qdot_cmd = (q_new - self.q_cmd) / dt
         self.q_cmd = q_new
         return q_new.copy()
+
+    def step_fast(
+        self, q: Vec, px: float, py: float, pz: float, zx: float, zy: float, zz: float,
+        dt: float,
+    ) -> None:  # fmt: skip
+        """:meth:`step` for the control loop: the target as plain floats, no copies.
+
+        Updates :attr:`q_cmd` and :attr:`qdot_cmd` in place-reused buffers (a reference
+        held across calls sees them change). ``heading="hold"`` goes through :meth:`step`.
+
+        Args:
+            q: measured joint positions [rad] (7,) (read when ``cfg.use_measured``).
+            px, py, pz: tool-tip target in the world [m].
+            zx, zy, zz: desired tool axis (non-zero; normalised here).
+            dt: IK period [s] (> 0).
+        """
+        if self.cfg.heading != "free":
+            self.step(q, np.array([px, py, pz]), np.array([zx, zy, zz]), dt)
+            return
+        if not dt > 0.0:
+            raise ConfigError(f"must be positive, got {dt!r}", field="dt")
+        nz = math.sqrt(zx * zx + zy * zy + zz * zz)
+        if not math.isfinite(nz) or nz < 1e-12:
+            raise ConfigError(f"must be a finite non-zero 3-vector, got {(zx, zy, zz)!r}",
+                              field="z_target")  # fmt: skip
+        self._advance_free(q, px, py, pz, zx / nz, zy / nz, zz / nz, dt)
+        # the new command becomes q_cmd; the old buffer is the next step's scratch
+        self.q_cmd, self._qn = self._qn, self.q_cmd
+        self.qdot_cmd, self._qd = self._qd, self.qdot_cmd
+
+    def _advance_free(
+        self, q: ArrayLike, px: float, py: float, pz: float, zx: float, zy: float, zz: float,
+        dt: float,
+    ) -> None:  # fmt: skip
+        """One free-heading step from :attr:`q_cmd` (or ``q``) into ``_qn`` / ``_qd``; the
+        unit tool axis target is (zx, zy, zz). Task error on plain floats, the Jacobian
+        products and solves in :class:`LeanDLS`."""
+        cfg = self.cfg
+        kin = self.kin
+        q0 = np.asarray(q, dtype=float) if cfg.use_measured else self.q_cmd
+        # one kinematics pass (joint Jacobians, tool placement), then the Jacobian in the tool
+        # frame (LOCAL): rows 0-2 the tip velocity in tool axes, rows 3-4 the angular
+        # velocity about the tool's x and y axes, B^T J_w: the 5-D task in tool axes (a
+        # rotation of the world-axes task: the same step)
+        model, data, fid = kin.model, kin.data, kin.fid_tool
+        pin.computeJointJacobians(model, data, q0)
+        J = pin.getFrameJacobian(model, data, fid, _LOCAL)
+        (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = (
+            pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+        )
+        # position error, limited to max_speed * dt
+        ex, ey, ez = px - p0, py - p1, pz - p2
+        n_p = math.sqrt(ex * ex + ey * ey + ez * ez)
+        lim = cfg.max_speed * dt
+        if n_p > lim:
+            k = lim / n_p
+            ex, ey, ez = ex * k, ey * k, ez * k
+        # tilt error (tilt_error): rotation vector turning the tool axis R[:, 2] onto z
+        ax = r12 * zz - r22 * zy
+        ay = r22 * zx - r02 * zz
+        az = r02 * zy - r12 * zx
+        s = math.sqrt(ax * ax + ay * ay + az * az)
+        c = r02 * zx + r12 * zy + r22 * zz
+        if s < 1e-12:
+            wx, wy, wz = (0.0, 0.0, 0.0) if c > 0.0 else (math.pi * r00, math.pi * r10, math.pi * r20)
+        else:
+            k = math.atan2(s, c) / s
+            wx, wy, wz = ax * k, ay * k, az * k
+        n_w = math.sqrt(wx * wx + wy * wy + wz * wz)
+        self.error = (n_p, n_w)
+        lim = cfg.max_angular_speed * dt
+        if n_w > lim:
+            k = lim / n_w
+            wx, wy, wz = wx * k, wy * k, wz * k
+        g = cfg.gain
+        # the errors in tool axes: R^T e_p, and the tilt about x and y, B^T e_w (unweighted:
+        # the rotation weight is in the solver)
+        e = (
+            g * (r00 * ex + r10 * ey + r20 * ez),
+            g * (r01 * ex + r11 * ey + r21 * ez),
+            g * (r02 * ex + r12 * ey + r22 * ez),
+            g * (r00 * wx + r10 * wy + r20 * wz),
+            g * (r01 * wx + r11 * wy + r21 * wz),
+        )
+        dq_post = self._dq_post
+        np.subtract(kin.q_home, q0, out=dq_post)
+        dq_post *= cfg.posture_gain * dt
+        dq = self._dls.solve(J[:5], e, dq_post)
+        # scale to the joint speed limits (scale_to_speed), then clamp to the joint limits
+        dt_max = self._dt_max
+        if dt_max[0] != dt:
+            dt_max = self._dt_max = (dt, self._qdot_max * dt, float(np.min(self._qdot_max * dt)))
+        dql = dq.tolist()
+        s_dq = sum(dql)  # NaN or inf anywhere: the exact test below
+        if max(map(abs, dql)) > dt_max[2] or s_dq - s_dq != 0.0:
+            tmp = self._tmp
+            np.abs(dq, out=tmp)
+            np.divide(tmp, dt_max[1], out=tmp)
+            ratio = float(np.max(tmp))
+            if not ratio <= 1.0:
+                dq /= ratio
+        # (else every |dq_i| <= min(dq_max) <= dq_max_i: ratio <= 1, nothing to scale)
+        qn = self._qn
+        np.add(q0, dq, out=qn)
+        _clip(qn, self._lo, self._hi, out=qn)
+        np.subtract(qn, self.q_cmd, out=self._qd)
+        np.divide(self._qd, dt, out=self._qd)
 
 
 class CommandInterpolator:

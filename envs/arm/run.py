@@ -23,19 +23,22 @@ the trace as it fills.
 from __future__ import annotations
 
 import math
+import operator
 import time
 from dataclasses import dataclass, field
+from types import SimpleNamespace
+from typing import ClassVar
 
 import mujoco
 import numpy as np
 
 from avic.errors import ConfigError, SimulationError
 from controllers import ImpedanceConfig, build
-from envs.arm.contact import contact_reading, set_stiffness
+from envs.arm.contact import contact_normal_along, set_stiffness
 from envs.arm.faults import SensorFaults, surface_shift_at
 from envs.arm.ik import DiffIK
 from envs.arm.kinematics import ArmKinematics
-from envs.arm.sensor import FTSensor, FTSensorConfig, normal_force
+from envs.arm.sensor import FTSensor, FTSensorConfig
 from envs.arm.surfaces import Surface, add_to_spec
 from envs.observer import RunInfo
 from envs.trace import Trace
@@ -141,6 +144,20 @@ class SurfaceEstimate:
         n = np.asarray(self.truth.normal(x, y), dtype=float).reshape(3)
         return np.array([x, y, z]) - self.offset * n, n
 
+    def points_normals(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`point_normal` for arrays ``x``, ``y`` (k,) [m]: points and normals (k, 3),
+        one vectorised evaluation (the loop's targets along the whole path)."""
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        if self.kind == "plane":
+            n = np.zeros((x.shape[0], 3))
+            n[:, 2] = 1.0
+            z = np.full(x.shape[0], self.z_plane)
+        else:
+            z = np.asarray(self.truth.height(x, y), dtype=float)
+            n = np.asarray(self.truth.normal(x, y), dtype=float).reshape(-1, 3)
+        return np.column_stack([x, y, z]) - self.offset * n, n
+
 
 def _tool_calibration(scene: ArmScene) -> tuple[float, tuple[float, float, float]]:
     """Mass [kg] and COM [m] (sensor frame) of what hangs on the F/T site, from the model
@@ -172,7 +189,10 @@ def _start_posture(kin: ArmKinematics, ik: DiffIK, q0: np.ndarray, p: np.ndarray
     return q
 
 
-def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None = None) -> Trace:
+def simulate_arm(
+    scn, controller=None, observer=None, *, scene: ArmScene | None = None,
+    profile: LoopProfile | None = None,
+) -> Trace:  # fmt: skip
     """Run scenario ``scn`` (an ``avic.scenario.Scenario``) on the arm; return the trace.
 
     Args:
@@ -180,6 +200,9 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
             with the loop period ``scn.arm.control_dt`` and the mass rule applied.
         observer: optional ``RunObserver`` (``start``/``update``/``finish``).
         scene: a compiled scene to reuse (it is reset); default: built from the scenario.
+        profile: if given, run the timed replica of the loop (:func:`_loop_profiled`: the
+            same calls with ``perf_counter`` around each station) and add the time per
+            station to it; the trace is the same as without it (``tests/test_fastpaths.py``).
     """
     arm = scn.arm
     dt = arm.control_dt
@@ -220,7 +243,6 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
     faults = arm.faults
     sensor_faults = SensorFaults(faults, dt) if faults.active else None
     shift_adr = int(model.jnt_qposadr[scene.mount.joint_id])
-    shift_now = 0.0
 
     # time profiles (sampled once)
     t_ctl = np.arange(n + 1) * dt  # (n+1,)
@@ -275,100 +297,394 @@ def simulate_arm(scn, controller=None, observer=None, *, scene: ArmScene | None 
 
         observer.start(RunInfo(name=scn.name, level="arm", model=model, scenario=to_dict(scn),
                                dt_record=dt * every))  # fmt: skip
-    obs_every = max(1, round(0.1 / (dt * every)))
 
-    z_tool0 = float(p_start[2])
-    sd = data.sensordata
+    # the targets along the whole path on the estimated surface, evaluated once: row i of
+    # `inputs` is what tick i needs (f_d, k_e, the estimated point and normal at i + 1)
+    p_s_all, n_s_all = est.points_normals(xy_all[:, 0], xy_all[:, 1])
+    inputs = np.column_stack([fd_all[:n], ke_all[:n], p_s_all[1:], n_s_all[1:]])  # (n, 8)
+    fd_mode = "field" if "fd_smooth" in fields else "attr" if hasattr(controller, "fd_smooth") else "raw"  # fmt: skip
+    rec = _Rows(trace, fields, fd_mode, every, t_ctl, fd_all, ke_all, p_s_all, n_s_all,
+                float(p_start[2]))  # fmt: skip
+    ctx = _Loop(
+        scn=scn, model=model, data=data, scene=scene, controller=controller, ik=ik,
+        sensor=sensor, sensor_faults=sensor_faults, faults=faults, shift_adr=shift_adr,
+        truth=truth, est=est, inputs=inputs, rec=rec, observer=observer, trace=trace,
+        n=n, n_sub=n_sub, dt=dt, every=every, robot=robot, k0=float(ke_all[0]),
+        z_tool0=float(p_start[2]),
+        obs_every=max(1, round(0.1 / (dt * every))),
+        get_ctl=_getter(fields + (("fd_smooth",) if fd_mode == "attr" else ())),
+    )  # fmt: skip
+    stop = _loop(ctx) if profile is None else _loop_profiled(ctx, profile)
+    j = rec.flush()
+    if stop:
+        trace = _truncate(trace, j, stop)
+    if observer is not None:
+        if ctx.last_obs < j:
+            observer.update(trace, ctx.last_obs, j)
+        observer.finish(trace)
+    return trace
+
+
+def _getter(names: tuple[str, ...]):
+    """A function ``controller -> tuple`` of the attributes ``names`` (one C call)."""
+    if len(names) > 1:
+        return operator.attrgetter(*names)
+    if names:
+        name = names[0]
+        return lambda c: (getattr(c, name),)
+    return lambda c: ()
+
+
+class _Loop(SimpleNamespace):
+    """What the loop functions need (set up by :func:`simulate_arm`)."""
+
+    last_obs: int = 0
+
+
+_CHUNK = 256  # recorded rows buffered as tuples before they are written to the trace arrays
+
+
+class _Rows:
+    """Recorded rows, buffered as tuples and written to the preallocated trace in chunks.
+
+    A row is ``(f_meas, f_true, x_e, x_ref, e_hat, contact, q0..q6, p_tool (3), n_est (3),
+    f_sensor (3), controller fields...)``; the columns known before the run (t, f_d, k_e)
+    and those that follow from others (x from p_tool, p_ref from the path targets and ê,
+    fd_smooth from the controller field) are filled vectorised at each flush, with the
+    same arithmetic as the loop.
+    """
+
+    def __init__(self, trace: Trace, fields: tuple[str, ...], fd_mode: str, every: int,
+                 t_ctl: np.ndarray, fd_all: np.ndarray, ke_all: np.ndarray,
+                 p_s_all: np.ndarray, n_s_all: np.ndarray, z_tool0: float) -> None:  # fmt: skip
+        self.trace, self.fields, self.fd_mode, self.every = trace, fields, fd_mode, every
+        self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
+        self.p_s_all, self.n_s_all, self.z_tool0 = p_s_all, n_s_all, z_tool0
+        self.rows: list[tuple] = []
+        self.j = 0  # rows written to the trace
+
+    def flush(self) -> int:
+        """Write the buffered rows to the trace; return the number of rows written so far."""
+        rows = self.rows
+        if not rows:
+            return self.j
+        R = np.array(rows, dtype=float)
+        rows.clear()
+        tr = self.trace
+        j0 = self.j
+        j1 = j0 + R.shape[0]
+        tick = self.every * np.arange(j0, j1)
+        e_hat = R[:, 4]
+        tr.f_meas[j0:j1] = R[:, 0]
+        tr.f_true[j0:j1] = R[:, 1]
+        tr.x_e[j0:j1] = R[:, 2]
+        tr.x_ref[j0:j1] = R[:, 3]
+        tr.e_hat[j0:j1] = e_hat
+        tr.contact[j0:j1] = R[:, 5] != 0.0
+        tr.q[j0:j1] = R[:, 6:13]
+        tr.p_tool[j0:j1] = R[:, 13:16]
+        tr.n_est[j0:j1] = R[:, 16:19]
+        tr.f_sensor[j0:j1] = R[:, 19:22]
+        for k, name in enumerate(self.fields):
+            tr.controller[name][j0:j1] = R[:, 22 + k]
+        tr.t[j0:j1] = self.t_ctl[tick]
+        tr.fd_raw[j0:j1] = self.fd_all[tick]
+        tr.k_e[j0:j1] = self.ke_all[tick]
+        tr.x[j0:j1] = self.z_tool0 - R[:, 15]
+        tr.p_ref[j0:j1] = self.p_s_all[tick + 1] - e_hat[:, None] * self.n_s_all[tick + 1]
+        if self.fd_mode == "field":
+            tr.fd_smooth[j0:j1] = tr.controller["fd_smooth"][j0:j1]
+        elif self.fd_mode == "attr":
+            tr.fd_smooth[j0:j1] = R[:, -1]
+        else:
+            tr.fd_smooth[j0:j1] = tr.fd_raw[j0:j1]
+        self.j = j1
+        return j1
+
+
+def _loop(c: _Loop) -> str:
+    """The control loop (module docstring, steps 1-5); returns the stop reason ("" if none).
+
+    Plain floats between the calls that must happen each tick; see docs/performance.md.
+    """
+    import robot_assets as ra
+
+    model, data, controller, ik, sensor = c.model, c.data, c.controller, c.ik, c.sensor
+    sensor_faults, faults, truth, est = c.sensor_faults, c.faults, c.truth, c.est
+    arm = c.scn.arm
+    n, n_sub, dt, every, z_tool0 = c.n, c.n_sub, c.dt, c.every, c.z_tool0
+    rec, observer, trace, get_ctl = c.rec, c.observer, c.trace, c.get_ctl
+    rows = rec.rows
+    inputs = c.inputs
+    scene = c.scene
+    mount, tool_geom = scene.mount, scene.tool_geom
+    surf_geoms = frozenset(scene.surface_geoms)
     a_f, a_t = scene.adr_force, scene.adr_torque
-    site_xmat, site_xpos = data.site_xmat, data.site_xpos
-    s_ft, s_tool = scene.site_ft, scene.site_tool
-    k_prev = float(ke_all[0])
-    stop = ""
-    j = 0
-    last_obs = 0
-    p_target = p_start.copy()
+    sd = data.sensordata
+    xmat_ft = data.site_xmat[scene.site_ft]  # views into MjData: always current
+    xpos_tool = data.site_xpos[scene.site_tool]
+    qpos7 = data.qpos[:7]
+    qpos = data.qpos
+    ctrl7 = data.ctrl[:7]
+    warn = data.warning.number
+    ff = np.asarray(c.robot.kv, dtype=float) / np.asarray(c.robot.kp, dtype=float)
+    cbuf = np.zeros(6)
+    truth_hn = truth.height_normal_at
+    ctl_step = controller.step
+    ik_step = ik.step_fast
+    update = sensor.update_values
+    mj_step = mujoco.mj_step
+    plane_est = est.kind == "plane"
+    offset = est.offset
+    zest_plane = est.z_plane - offset * 1.0
+    force_limit = arm.force_limit
+    obs_every = c.obs_every
+    shifting = bool(faults.surface_shift)
+    shift_now = 0.0
+    k_prev = c.k0
     f_last_good = 0.0
+    j = 0  # rows recorded
+    blk_end = 0
+    blk: list = []
+    blk0 = 0
     for i in range(n):
+        if i == blk_end:  # the per-tick inputs as floats, a chunk at a time
+            blk = inputs[i : i + 1024].tolist()
+            blk0, blk_end = i, i + len(blk)
+        f_d, k_e, tx, ty, tz, nsx, nsy, nsz = blk[i - blk0]
         t = i * dt
-        k_e = float(ke_all[i])
         if k_e != k_prev:
-            set_stiffness(model, scene.mount, k_e)
+            set_stiffness(model, mount, k_e)
             k_prev = k_e
-        if faults.surface_shift:
+        if shifting:
             dz = surface_shift_at(faults, t)
             if dz != shift_now:  # move the spring's rest position: a gap or a lifted section
-                model.qpos_spring[shift_adr] = dz
+                model.qpos_spring[c.shift_adr] = dz
                 shift_now = dz
         # 1. sensor -> measured normal force along the estimate's normal
-        R_ws = site_xmat[s_ft].reshape(3, 3)
-        w = sensor.update(t, sd[a_f : a_f + 3], sd[a_t : a_t + 3], R_ws)
+        sdl = sd.tolist()
+        R = xmat_ft.tolist()
+        w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
         if sensor_faults is not None:
-            w = sensor_faults.apply(t, w)
-        f_world = R_ws @ w[:3]
-        xt, yt = float(site_xpos[s_tool][0]), float(site_xpos[s_tool][1])
-        p_est, n_est = est.point_normal(xt, yt)
-        f_meas = normal_force(f_world, n_est)
+            w = sensor_faults.apply_values(t, w)
+        w0, w1, w2 = w[0], w[1], w[2]
+        fwx = R[0] * w0 + R[1] * w1 + R[2] * w2  # R_ws @ w[:3]
+        fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
+        fwz = R[6] * w0 + R[7] * w1 + R[8] * w2
+        ptx, pty, ptz = xpos_tool.tolist()
+        h, nx, ny, nz = truth_hn(ptx, pty)
+        if plane_est:
+            nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
+        else:
+            nex, ney, nez, zest = nx, ny, nz, h - offset * nz
+        f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
         # 2. ground truth
-        n_true = np.asarray(truth.normal(xt, yt), dtype=float).reshape(3)
-        reading = contact_reading(model, data, scene.tool_geom, scene.surface_geoms, n_true)
-        f_true = float(reading.normal_force)
+        f_true, in_contact = contact_normal_along(model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf)
         if math.isfinite(f_meas):
             f_last_good = f_meas
         # a NaN reading is never passed on: the last finite one is held (docs/robustness.md)
         # 3. controller
-        e_hat = controller.step(float(fd_all[i]), f_last_good)
+        e_hat = ctl_step(f_d, f_last_good)
+        if not math.isfinite(e_hat):
+            return f"the controller returned {e_hat!r} at t = {t:.3f} s"
+        # 4. target for the next period: path point on the estimated surface, ê along −n̂
+        ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
+        ik_step(qpos7, ptgx, ptgy, ptgz, -nsx, -nsy, -nsz, dt)
+        np.multiply(ff, ik.qdot_cmd, out=ctrl7)  # servo_ctrl: q + (kv/kp) qdot
+        ctrl7 += ik.q_cmd
+        if i % every == 0:
+            rows.append((f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, e_hat,
+                         in_contact, *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez,
+                         fwx, fwy, fwz, *get_ctl(controller)))  # fmt: skip
+            j += 1
+            if len(rows) >= _CHUNK:
+                rec.flush()
+            if observer is not None and j - c.last_obs >= obs_every:
+                rec.flush()
+                observer.update(trace, c.last_obs, j)
+                c.last_obs = j
+        # safety: bounded true force, or retract and stop
+        if f_true > force_limit:
+            p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
+            _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
+            return f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
+        # 5. physics
+        mj_step(model, data, nstep=n_sub)
+        if not math.isfinite(qpos[0]) or any(warn.tolist()):
+            return _diverged(data, t)
+    return ""
+
+
+def _diverged(data: mujoco.MjData, t: float) -> str:
+    bad = [mujoco.mjtWarning(k).name for k, wr in enumerate(data.warning) if wr.number]
+    return f"simulation diverged at t = {t:.3f} s ({', '.join(bad) or 'NaN state'})"
+
+
+@dataclass
+class LoopProfile:
+    """Time per station of the arm loop [s], summed over the ticks of a profiled run.
+
+    Stations: ``physics`` (``mj_step`` × n_sub and the divergence check), ``sensor`` (F/T
+    model, faults, rotation to world), ``surface`` (height and normal under the tool, the
+    estimate, the measured normal force), ``contact`` (true force from MuJoCo's
+    contacts), ``controller`` (``controller.step``), ``ik`` (target, Pinocchio DiffIK,
+    servo command), ``record`` (trace row, flushes, observer); ``other`` is the loop's
+    own overhead (the rest of the wall time).
+    """
+
+    physics: float = 0.0
+    sensor: float = 0.0
+    surface: float = 0.0
+    contact: float = 0.0
+    controller: float = 0.0
+    ik: float = 0.0
+    record: float = 0.0
+    other: float = 0.0
+    wall: float = 0.0
+    ticks: int = 0
+
+    STATIONS: ClassVar[tuple[str, ...]] = (
+        "physics", "sensor", "surface", "contact", "controller", "ik", "record", "other",
+    )  # fmt: skip
+
+    def per_tick_us(self) -> dict[str, float]:
+        """Mean time per control tick of each station [µs], and ``total``."""
+        k = max(1, self.ticks)
+        out = {s: getattr(self, s) / k * 1e6 for s in self.STATIONS}
+        out["total"] = self.wall / k * 1e6
+        return out
+
+
+def _loop_profiled(c: _Loop, prof: LoopProfile) -> str:
+    """:func:`_loop` with ``perf_counter`` between the stations (the same calls in the same
+    order, so the same trace); for the benchmark, not for production runs."""
+    import robot_assets as ra
+
+    clock = time.perf_counter
+    model, data, controller, ik, sensor = c.model, c.data, c.controller, c.ik, c.sensor
+    sensor_faults, faults, truth, est = c.sensor_faults, c.faults, c.truth, c.est
+    arm = c.scn.arm
+    n, n_sub, dt, every, z_tool0 = c.n, c.n_sub, c.dt, c.every, c.z_tool0
+    rec, observer, trace, get_ctl = c.rec, c.observer, c.trace, c.get_ctl
+    rows = rec.rows
+    inputs = c.inputs
+    scene = c.scene
+    mount, tool_geom = scene.mount, scene.tool_geom
+    surf_geoms = frozenset(scene.surface_geoms)
+    a_f, a_t = scene.adr_force, scene.adr_torque
+    sd = data.sensordata
+    xmat_ft = data.site_xmat[scene.site_ft]
+    xpos_tool = data.site_xpos[scene.site_tool]
+    qpos7 = data.qpos[:7]
+    qpos = data.qpos
+    ctrl7 = data.ctrl[:7]
+    warn = data.warning.number
+    ff = np.asarray(c.robot.kv, dtype=float) / np.asarray(c.robot.kp, dtype=float)
+    cbuf = np.zeros(6)
+    plane_est = est.kind == "plane"
+    offset = est.offset
+    zest_plane = est.z_plane - offset * 1.0
+    force_limit = arm.force_limit
+    shift_now = 0.0
+    k_prev = c.k0
+    f_last_good = 0.0
+    j = 0
+    blk_end = 0
+    blk: list = []
+    blk0 = 0
+    t_phys = t_sens = t_surf = t_cont = t_ctl = t_ik = t_rec = 0.0
+    stop = ""
+    ticks = 0
+    t_start = clock()
+    for i in range(n):
+        ticks += 1
+        if i == blk_end:
+            blk = inputs[i : i + 1024].tolist()
+            blk0, blk_end = i, i + len(blk)
+        f_d, k_e, tx, ty, tz, nsx, nsy, nsz = blk[i - blk0]
+        t = i * dt
+        if k_e != k_prev:
+            set_stiffness(model, mount, k_e)
+            k_prev = k_e
+        if faults.surface_shift:
+            dz = surface_shift_at(faults, t)
+            if dz != shift_now:
+                model.qpos_spring[c.shift_adr] = dz
+                shift_now = dz
+        c0 = clock()
+        sdl = sd.tolist()
+        R = xmat_ft.tolist()
+        w = sensor.update_values(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
+        if sensor_faults is not None:
+            w = sensor_faults.apply_values(t, w)
+        w0, w1, w2 = w[0], w[1], w[2]
+        fwx = R[0] * w0 + R[1] * w1 + R[2] * w2
+        fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
+        fwz = R[6] * w0 + R[7] * w1 + R[8] * w2
+        c1 = clock()
+        ptx, pty, ptz = xpos_tool.tolist()
+        h, nx, ny, nz = truth.height_normal_at(ptx, pty)
+        if plane_est:
+            nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
+        else:
+            nex, ney, nez, zest = nx, ny, nz, h - offset * nz
+        f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
+        c2 = clock()
+        f_true, in_contact = contact_normal_along(model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf)
+        if math.isfinite(f_meas):
+            f_last_good = f_meas
+        c3 = clock()
+        e_hat = controller.step(f_d, f_last_good)
+        c4 = clock()
+        t_sens += c1 - c0
+        t_surf += c2 - c1
+        t_cont += c3 - c2
+        t_ctl += c4 - c3
         if not math.isfinite(e_hat):
             stop = f"the controller returned {e_hat!r} at t = {t:.3f} s"
             break
-        # 4. target for the next period: path point on the estimated surface, ê along −n̂
-        xn, yn = xy_all[i + 1]
-        p_s, n_s = est.point_normal(float(xn), float(yn))
-        p_target = p_s - e_hat * n_s
-        q_meas = data.qpos[:7]
-        q_cmd = ik.step(q_meas, p_target, -n_s, dt)
-        data.ctrl[:7] = ra.servo_ctrl(q_cmd, ik.qdot_cmd, robot)
+        ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
+        ik.step_fast(qpos7, ptgx, ptgy, ptgz, -nsx, -nsy, -nsz, dt)
+        np.multiply(ff, ik.qdot_cmd, out=ctrl7)
+        ctrl7 += ik.q_cmd
+        c5 = clock()
         if i % every == 0:
-            p_now = site_xpos[s_tool]
-            cols["t"][j] = t
-            cols["fd_raw"][j] = fd_all[i]
-            cols["fd_smooth"][j] = getattr(controller, "fd_smooth", fd_all[i])
-            cols["f_meas"][j] = f_meas
-            cols["f_true"][j] = f_true
-            cols["x"][j] = z_tool0 - p_now[2]
-            cols["x_e"][j] = z_tool0 - float(truth.height(xt, yt)) - shift_now
-            cols["x_ref"][j] = z_tool0 - float(p_est[2])
-            cols["e_hat"][j] = e_hat
-            cols["k_e"][j] = k_e
-            contact[j] = reading.in_contact
-            q_rec[j] = q_meas
-            p_tool[j] = p_now
-            p_ref[j] = p_target
-            n_rec[j] = n_est
-            f_sens[j] = f_world
-            for name in fields:
-                ctl_rec[name][j] = getattr(controller, name)
+            rows.append((f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, e_hat,
+                         in_contact, *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez,
+                         fwx, fwy, fwz, *get_ctl(controller)))  # fmt: skip
             j += 1
-            if observer is not None and j - last_obs >= obs_every:
-                observer.update(trace, last_obs, j)
-                last_obs = j
-        # safety: bounded true force, or retract and stop
-        if f_true > arm.force_limit:
-            stop = f"true contact force {f_true:.1f} N exceeded the limit {arm.force_limit:g} N at t = {t:.3f} s"
-            _retract(model, data, ik, ra, robot, p_target + 0.02 * n_s, -n_s, dt, n_sub)
+            if len(rows) >= _CHUNK:
+                rec.flush()
+            if observer is not None and j - c.last_obs >= c.obs_every:
+                rec.flush()
+                observer.update(trace, c.last_obs, j)
+                c.last_obs = j
+        c6 = clock()
+        t_ik += c5 - c4
+        t_rec += c6 - c5
+        if f_true > force_limit:
+            p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
+            _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
+            stop = f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
             break
-        # 5. physics
         mujoco.mj_step(model, data, nstep=n_sub)
-        if not np.isfinite(data.qpos[0]) or any(wr.number for wr in data.warning):
-            bad = [mujoco.mjtWarning(k).name for k, wr in enumerate(data.warning) if wr.number]
-            stop = f"simulation diverged at t = {t:.3f} s ({', '.join(bad) or 'NaN state'})"
+        bad = not math.isfinite(qpos[0]) or any(warn.tolist())
+        t_phys += clock() - c6
+        if bad:
+            stop = _diverged(data, t)
             break
-    if stop:
-        trace = _truncate(trace, j, stop)
-    if observer is not None:
-        if last_obs < j:
-            observer.update(trace, last_obs, j)
-        observer.finish(trace)
-    return trace
+    wall = clock() - t_start
+    prof.physics += t_phys
+    prof.sensor += t_sens
+    prof.surface += t_surf
+    prof.contact += t_cont
+    prof.controller += t_ctl
+    prof.ik += t_ik
+    prof.record += t_rec
+    prof.other += wall - (t_phys + t_sens + t_surf + t_cont + t_ctl + t_ik + t_rec)
+    prof.wall += wall
+    prof.ticks += ticks
+    return stop
 
 
 def _retract(model, data, ik, ra, robot, p_up, z, dt, n_sub, duration: float = 0.1) -> None:

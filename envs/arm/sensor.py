@@ -34,6 +34,7 @@ Inertial forces of an accelerating tool are not compensated (as on a real sensor
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -122,6 +123,7 @@ class FTSensor:
         a = self._alpha
         # samples after which the filter has forgotten its state to 1e-12
         self._memory = 0 if a >= 1.0 else min(100000, math.ceil(math.log(1e-12) / math.log1p(-a)))
+        self._keep = config.delay_samples + self._memory + 1
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -136,7 +138,7 @@ class FTSensor:
         self._y = [0.0] * 6  # filter state
         self._line = [[0.0] * 6 for _ in range(self.config.delay_samples + 1)]  # ring buffer
         self._head = 0  # slot of the newest sample
-        self._out = np.zeros(6)
+        self._out: list[float] = [0.0] * 6  # held output (never modified in place)
         self._last_time = math.nan
 
     @property
@@ -152,22 +154,28 @@ class FTSensor:
     @property
     def output(self) -> Vec:
         """The held output ``[fx, fy, fz, tx, ty, tz]`` (copy) [N, N·m]."""
-        return self._out.copy()
+        return np.array(self._out)
 
     # ------------------------------------------------------------------ update
 
     def _compensated(
         self, f_sensor: ArrayLike, tau_sensor: ArrayLike, R_world_sensor: ArrayLike
     ) -> list[float]:
-        R = np.asarray(R_world_sensor, dtype=float).tolist()
+        R = np.asarray(R_world_sensor, dtype=float).reshape(9).tolist()
         f = np.asarray(f_sensor, dtype=float).tolist()
         tau = np.asarray(tau_sensor, dtype=float).tolist()
+        return self._compensated_values(f, tau, R)
+
+    def _compensated_values(
+        self, f: Sequence[float], tau: Sequence[float], R: Sequence[float]
+    ) -> list[float]:
+        """:meth:`compensate` on plain floats; ``R`` is the rotation row-major, flat (9,)."""
         gx, gy, gz = self._gravity
         m = self._mass
         # weight acting on the tool, sensor frame: m Rᵀ g
-        wx = m * (R[0][0] * gx + R[1][0] * gy + R[2][0] * gz)
-        wy = m * (R[0][1] * gx + R[1][1] * gy + R[2][1] * gz)
-        wz = m * (R[0][2] * gx + R[1][2] * gy + R[2][2] * gz)
+        wx = m * (R[0] * gx + R[3] * gy + R[6] * gz)
+        wy = m * (R[1] * gx + R[4] * gy + R[7] * gz)
+        wz = m * (R[2] * gx + R[5] * gy + R[8] * gz)
         cx, cy, cz = self._com
         return [
             f[0] + wx,
@@ -203,7 +211,30 @@ class FTSensor:
             held between samples. Every sample instant passed since the previous call is
             processed with the current input (zero-order hold of the input).
         """
-        t = float(t)
+        return np.array(
+            self.update_values(
+                float(t),
+                np.asarray(f_sensor, dtype=float).tolist(),
+                np.asarray(tau_sensor, dtype=float).tolist(),
+                np.asarray(R_world_sensor, dtype=float).reshape(9).tolist(),
+            )
+        )
+
+    def update_values(
+        self, t: float, f_sensor: Sequence[float], tau_sensor: Sequence[float],
+        R_world_sensor: Sequence[float],
+    ) -> list[float]:  # fmt: skip
+        """:meth:`update` on plain floats, for the control loop (~2 µs instead of ~6 µs).
+
+        Args:
+            t: simulation time [s] (a float).
+            f_sensor, tau_sensor: the ideal force [N] and torque [N·m] readings, 3 floats each.
+            R_world_sensor: the sensor orientation, row-major, 9 floats (``site_xmat``).
+
+        Returns:
+            The measured wrench ``[fx, fy, fz, tx, ty, tz]`` as a list; it is the sensor's
+            held output itself: do not modify it.
+        """
         if self._t0 is None:
             self._t0 = t
             k_now = 0
@@ -213,13 +244,28 @@ class FTSensor:
             raise ValueError(f"time went backwards to t={t}; call reset() to restart the sensor")
         n_new = k_now - self._k
         if n_new <= 0:
-            return self._out.copy()
-        x = self._compensated(f_sensor, tau_sensor, R_world_sensor)
-        b = self._bias
-        x = [x[0] + b[0], x[1] + b[1], x[2] + b[2], x[3] + b[3], x[4] + b[4], x[5] + b[5]]
+            return self._out
+        # gravity compensation (as _compensated_values) and bias, inlined: the hot path
+        R = R_world_sensor
+        gx, gy, gz = self._gravity
+        m = self._mass
+        wx = m * (R[0] * gx + R[3] * gy + R[6] * gz)
+        wy = m * (R[1] * gx + R[4] * gy + R[7] * gz)
+        wz = m * (R[2] * gx + R[5] * gy + R[8] * gz)
+        cx, cy, cz = self._com
+        b0, b1, b2, b3, b4, b5 = self._bias
+        f, tau = f_sensor, tau_sensor
+        x = [
+            f[0] + wx + b0,
+            f[1] + wy + b1,
+            f[2] + wz + b2,
+            tau[0] + cy * wz - cz * wy + b3,
+            tau[1] + cz * wx - cx * wz + b4,
+            tau[2] + cx * wy - cy * wx + b5,
+        ]
         first = self._k < 0
         # samples older than the delay line plus the filter memory cannot show: skip them
-        keep = self.config.delay_samples + self._memory + 1
+        keep = self._keep
         if n_new > keep:
             self._skip_noise(n_new - keep)
             first = True
@@ -228,9 +274,15 @@ class FTSensor:
         line = self._line
         n_line = len(line)
         y = self._y
+        noisy = self._noisy
         for _ in range(n_new):
-            if self._noisy:
-                e = self._next_noise()
+            if noisy:
+                i = self._noise_i
+                if i >= len(self._noise):
+                    e = self._next_noise()
+                else:
+                    e = self._noise[i]
+                    self._noise_i = i + 1
                 xn = [x[0] + e[0], x[1] + e[1], x[2] + e[2], x[3] + e[3], x[4] + e[4], x[5] + e[5]]
             else:
                 xn = x
@@ -247,10 +299,10 @@ class FTSensor:
             line[self._head] = y  # lists are never modified in place: sharing is safe
         self._y = y
         # oldest slot = the sample delay_samples ago
-        self._out = np.array(line[(self._head + 1) % n_line])
+        self._out = line[(self._head + 1) % n_line]
         self._k = k_now
         self._last_time = self._t0 + k_now * self._period
-        return self._out.copy()
+        return self._out
 
     # ------------------------------------------------------------------ helpers
 

@@ -356,7 +356,9 @@ class Surface:
             m = self.modes
             assert m is not None
             n = len(m.kx)
-            self._ff_kx, self._ff_ky, self._ff_phase = m.kx, m.ky, m.phase
+            # arg = [kx ky φ] @ (u, v, 1): one matrix-vector product per query
+            self._ff_k = np.ascontiguousarray(np.column_stack([m.kx, m.ky, m.phase]))
+            self._ff_uv = np.ones(3)
             # [cos | sin] (2n,) @ W (2n, 3) = (f + offset, f_u, f_v)
             w = np.zeros((2 * n, 3))
             w[:n, 0] = m.amplitude
@@ -364,14 +366,23 @@ class Surface:
             w[n:, 2] = -(m.amplitude * m.ky)
             self._ff_w = w
             self._ff_arg = np.empty(n)
-            self._ff_tmp = np.empty(n)
             self._ff_cs = np.empty(2 * n)
             self._ff_offset = float(m.offset)
+        if self._code <= 1:
+            # plane and slope: constant normal, height linear in u; one call per query
+            self._n_const = Surface.height_normal_at(self, *self.center_xy)[1:]
+            self.height_normal_at = self._height_normal_flat  # type: ignore[method-assign]
+
+    def _height_normal_flat(self, x: float, y: float) -> tuple[float, float, float, float]:
+        """:meth:`height_normal_at` of a plane or slope (f = t u, constant normal)."""
+        u = self._cos * (x - self.center_xy[0]) + self._sin * (y - self.center_xy[1])
+        nx, ny, nz = self._n_const
+        return self._z0 + self._t * u, nx, ny, nz
 
     def __getstate__(self) -> dict:
         state = self.__dict__.copy()
-        for key in [k for k in state if k.startswith("_ff_")]:
-            del state[key]  # scratch buffers and views: rebuilt on unpickling
+        for key in [k for k in state if k.startswith("_ff_") or k == "height_normal_at"]:
+            del state[key]  # scratch buffers, views, bound methods: rebuilt on unpickling
         return state
 
     def __setstate__(self, state: dict) -> None:
@@ -489,12 +500,11 @@ class Surface:
                 f += a * math.sin(arg)
                 fu += ak * math.cos(arg)
             return f, fu, 0.0
-        arg, tmp, cs = self._ff_arg, self._ff_tmp, self._ff_cs
+        arg, cs, uv = self._ff_arg, self._ff_cs, self._ff_uv
         n = arg.shape[0]
-        np.multiply(self._ff_kx, u, out=arg)
-        np.multiply(self._ff_ky, v, out=tmp)
-        arg += tmp
-        arg += self._ff_phase
+        uv[0] = u
+        uv[1] = v
+        np.dot(self._ff_k, uv, out=arg)  # kx u + ky v + φ
         np.cos(arg, out=cs[:n])
         np.sin(arg, out=cs[n:])
         f, fu, fv = (cs @ self._ff_w).tolist()
