@@ -66,7 +66,7 @@ def test_generation_is_deterministic_and_worker_independent():
     np.testing.assert_array_equal(a.y, b.y)
     np.testing.assert_array_equal(a.table, b.table)
     assert a.cost_best <= a.cost_start
-    assert a.y.size == a.visits.sum()
+    assert a.y.size == a.visits.sum() + QUICK.fill_samples * int((a.visits == 0).sum())
     assert set(np.unique(a.y)) <= set(QUICK.sigma_grid)
 
 
