@@ -60,7 +60,7 @@ RESULTS_CSV = "results.csv"
 SUMMARY_MD = "summary.md"
 ID_COLUMNS = ("scenario", "controller", "level", "seed", "status", "error", "stop_reason")
 TAIL_COLUMNS = ("samples", "wall_s", "key", "run_dir")
-TABLE_EVERY_JOB_MAX = 1000  # beyond this many rows the table is rewritten at most once a second
+TABLE_EVERY_JOB_MAX = 20  # beyond this many rows the table is rewritten at most once a second
 
 
 # ----------------------------------------------------------------------------------------

@@ -116,20 +116,45 @@ def trace_table(trace: Trace) -> Any:
     return pa.table({k: pa.array(np.asarray(v)) for k, v in cols.items()})
 
 
+FILE_FLOAT64 = ("t",)
+"""Trace columns stored as float64 in ``trace.parquet``; every other float column is stored
+as float32 (7 significant digits: 2e-6 N at 20 N, 3e-8 m at 0.5 m), which with the
+byte-stream-split encoding and zstd keeps an arm trace at 200 Hz under 1 MB per simulated
+minute (0.8 MB against 2.7 MB in float64; docs/performance.md)."""
+
+
 def write_trace(path: Path, trace: Trace) -> None:
-    """Write the trace as Parquet (zstd), atomically."""
+    """Write the trace as Parquet, atomically: time in float64, the other float columns in
+    float32, byte-stream-split encoded and zstd-compressed (:data:`FILE_FLOAT64`)."""
+    import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = trace_table(trace)
-    write_with(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+    cols = {}
+    split = []
+    for k, v in trace.columns().items():
+        a = np.asarray(v)
+        if a.dtype.kind == "f":
+            split.append(k)
+            if k not in FILE_FLOAT64:
+                a = a.astype(np.float32)
+        cols[k] = pa.array(a)
+    table = pa.table(cols)
+    write_with(path, lambda tmp: pq.write_table(
+        table, tmp, compression="zstd", use_dictionary=[k for k in cols if k not in split],
+        use_byte_stream_split=split,
+    ))  # fmt: skip
 
 
 def read_trace_columns(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a written trace file."""
+    """Columns of a written trace file (float columns as float64, whatever the file holds)."""
     import pyarrow.parquet as pq
 
     t = pq.read_table(path)
-    return {name: t.column(name).to_numpy() for name in t.column_names}
+    out = {}
+    for name in t.column_names:
+        a = t.column(name).to_numpy()
+        out[name] = a.astype(np.float64) if a.dtype == np.float32 else a
+    return out
 
 
 def metrics_record(res: RunResult) -> dict[str, Any]:

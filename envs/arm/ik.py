@@ -239,11 +239,15 @@ class LeanDLS:
         self._M = np.zeros((3 * m, 3 * m))
         d = self._M.itemsize
         # the three diagonal blocks of _M as one (3, m, m) view: filled by one numpy call
-        self._blocks = as_strided(self._M, shape=(3, m, m), strides=((3 * m + 1) * m * d, 3 * m * d, d))
+        self._blocks = as_strided(
+            self._M, shape=(3, m, m), strides=((3 * m + 1) * m * d, 3 * m * d, d)
+        )
         w2 = self._winv2
         self._shift = np.stack([-(threshold**2) * w2, damping**2 * w2, 0.0 * w2])
         self._M2 = np.zeros((2 * m, 2 * m))
-        self._blocks2 = as_strided(self._M2, shape=(2, m, m), strides=((2 * m + 1) * m * d, 2 * m * d, d))
+        self._blocks2 = as_strided(
+            self._M2, shape=(2, m, m), strides=((2 * m + 1) * m * d, 2 * m * d, d)
+        )
         self._rhs = np.zeros(3 * m)
         self._x = np.zeros(3 * m)
         self._u = np.zeros(m)
@@ -340,7 +344,8 @@ class DiffIK:
         self._tmp = np.zeros(nq)
         self._qn = np.zeros(nq)
         self._qd = np.zeros(nq)
-        self._dt_max: tuple[float, Vec, float] = (0.0, self._qdot_max, 0.0)
+        # per IK period dt: (dt, dq_max, min(dq_max), c q_home, -c), c = posture_gain dt
+        self._per_dt: tuple = (0.0,)
         self.reset(kin.q_home)
 
     def reset(self, q: ArrayLike, x_ref: ArrayLike | None = None) -> None:
@@ -441,9 +446,9 @@ class DiffIK:
         model, data, fid = kin.model, kin.data, kin.fid_tool
         pin.computeJointJacobians(model, data, q0)
         J = pin.getFrameJacobian(model, data, fid, _LOCAL)
-        (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = (
-            pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
-        )
+        (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = pin.updateFramePlacement(
+            model, data, fid
+        ).homogeneous.tolist()
         # position error, limited to max_speed * dt
         ex, ey, ez = px - p0, py - p1, pz - p2
         n_p = math.sqrt(ex * ex + ey * ey + ez * ez)
@@ -458,7 +463,9 @@ class DiffIK:
         s = math.sqrt(ax * ax + ay * ay + az * az)
         c = r02 * zx + r12 * zy + r22 * zz
         if s < 1e-12:
-            wx, wy, wz = (0.0, 0.0, 0.0) if c > 0.0 else (math.pi * r00, math.pi * r10, math.pi * r20)
+            wx, wy, wz = (
+                (0.0, 0.0, 0.0) if c > 0.0 else (math.pi * r00, math.pi * r10, math.pi * r20)
+            )
         else:
             k = math.atan2(s, c) / s
             wx, wy, wz = ax * k, ay * k, az * k
@@ -478,24 +485,29 @@ class DiffIK:
             g * (r00 * wx + r10 * wy + r20 * wz),
             g * (r01 * wx + r11 * wy + r21 * wz),
         )
+        per_dt = self._per_dt
+        if per_dt[0] != dt:  # the constants of this IK period
+            c_post = cfg.posture_gain * dt
+            dq_max = self._qdot_max * dt
+            per_dt = self._per_dt = (
+                dt,
+                dq_max,
+                float(np.min(dq_max)),
+                c_post * kin.q_home,
+                -c_post,
+            )
+        # posture step c (q_home - q0), as c q_home - c q0 in one call
         dq_post = self._dq_post
-        np.subtract(kin.q_home, q0, out=dq_post)
-        dq_post *= cfg.posture_gain * dt
+        mujoco.mju_addScl(dq_post, per_dt[3], q0, per_dt[4])
         dq = self._dls.solve(J[:5], e, dq_post)
         # scale to the joint speed limits (scale_to_speed), then clamp to the joint limits
-        dt_max = self._dt_max
-        if dt_max[0] != dt:
-            dt_max = self._dt_max = (dt, self._qdot_max * dt, float(np.min(self._qdot_max * dt)))
-        dql = dq.tolist()
-        s_dq = sum(dql)  # NaN or inf anywhere: the exact test below
-        if max(map(abs, dql)) > dt_max[2] or s_dq - s_dq != 0.0:
+        if max(map(abs, dq.tolist())) > per_dt[2]:  # else all |dq_i| <= min(dq_max): ratio <= 1
             tmp = self._tmp
             np.abs(dq, out=tmp)
-            np.divide(tmp, dt_max[1], out=tmp)
+            np.divide(tmp, per_dt[1], out=tmp)
             ratio = float(np.max(tmp))
             if not ratio <= 1.0:
                 dq /= ratio
-        # (else every |dq_i| <= min(dq_max) <= dq_max_i: ratio <= 1, nothing to scale)
         qn = self._qn
         np.add(q0, dq, out=qn)
         _clip(qn, self._lo, self._hi, out=qn)

@@ -479,7 +479,9 @@ def _loop(c: _Loop) -> str:
             nex, ney, nez, zest = nx, ny, nz, h - offset * nz
         f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
         # 2. ground truth
-        f_true, in_contact = contact_normal_along(model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf)
+        f_true, in_contact = contact_normal_along(
+            model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf
+        )
         if math.isfinite(f_meas):
             f_last_good = f_meas
         # a NaN reading is never passed on: the last finite one is held (docs/robustness.md)
@@ -630,7 +632,9 @@ def _loop_profiled(c: _Loop, prof: LoopProfile) -> str:
             nex, ney, nez, zest = nx, ny, nz, h - offset * nz
         f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
         c2 = clock()
-        f_true, in_contact = contact_normal_along(model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf)
+        f_true, in_contact = contact_normal_along(
+            model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf
+        )
         if math.isfinite(f_meas):
             f_last_good = f_meas
         c3 = clock()

@@ -1,0 +1,70 @@
+"""scripts/benchmark.py: the quick run completes and reports every figure (nothing timed).
+
+Only what is stable on a loaded 2-core machine: the figures are measured, not compared to
+their targets here.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "benchmark.py"
+
+
+@pytest.fixture(scope="module")
+def quick(tmp_path_factory) -> dict:
+    out = tmp_path_factory.mktemp("bench") / "bench.json"
+    proc = subprocess.run(
+        [sys.executable, str(SCRIPT), "--quick", "--json", str(out)],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "figure" in proc.stdout
+    assert "reached" in proc.stdout
+    return json.loads(out.read_text())
+
+
+def _keys() -> tuple[str, ...]:
+    sys.path.insert(0, str(SCRIPT.parent))
+    try:
+        import benchmark
+    finally:
+        sys.path.remove(str(SCRIPT.parent))
+    return benchmark.FIGURE_KEYS
+
+
+def test_quick_benchmark_writes_every_figure(quick: dict) -> None:
+    figures = quick["figures"]
+    assert tuple(figures) == _keys()
+    for key, f in figures.items():
+        assert {"median", "min", "max", "samples", "unit", "target", "reached", "note"} <= set(f)
+        if key.startswith("ray_") and f["median"] is None:  # Ray is optional
+            assert f["note"], key
+            continue
+        assert f["median"] is not None, key
+        assert f["min"] <= f["median"] <= f["max"], key
+        if f["target"] is not None:
+            assert f["reached"] in (True, False), key
+    assert quick["quick"] is True
+
+
+def test_bare_rate_is_measured_on_the_same_scene(quick: dict) -> None:
+    scene = quick["scene"]
+    for label in ("200hz", "1khz"):
+        assert scene[f"run_{label}"] == scene[f"bare_{label}"]  # the same object and sizes
+        assert scene[f"run_{label}"]["nq"] == 8  # seven arm joints and the surface's slide
+
+
+def test_station_profile_adds_up(quick: dict) -> None:
+    from envs.arm.run import LoopProfile
+
+    for name in ("200hz", "1khz", "200hz_anfis"):
+        st = quick["stations"][name]
+        assert set(st) == {*LoopProfile.STATIONS, "total"}
+        assert all(v["median"] >= 0.0 for v in st.values())

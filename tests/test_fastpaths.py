@@ -1,0 +1,234 @@
+"""The fast paths of the hot loops give what the reference code gives (docs/performance.md).
+
+Each optimisation keeps a slow, plain implementation next to it; these tests pin the two
+together: bit for bit where the arithmetic is the same, to rounding (1e-12 relative) where
+it is reordered (the damped least squares by Cholesky instead of SVD, the scalar surface).
+"""
+
+from __future__ import annotations
+
+import pickle
+
+import mujoco
+import numpy as np
+import pytest
+
+from avic import paper
+from avic.reproduce import controller_config
+from avic.runner import read_trace_columns, write_trace
+from avic.scenario import arm_scenarios
+from controllers import PIDPAVICConfig, build
+from envs.arm.contact import contact_normal_along, contact_reading
+from envs.arm.faults import FaultConfig
+from envs.arm.ik import LEAN_MIN_SINGULAR, DiffIK, DiffIKConfig, LeanDLS, dls_solve
+from envs.arm.kinematics import ArmKinematics
+from envs.arm.run import LoopProfile, build_scene, simulate_arm
+from envs.arm.sensor import FTSensor, FTSensorConfig
+from envs.arm.surfaces import (
+    ComplexSurface,
+    FreeformSurface,
+    PlaneSurface,
+    SinusoidSurface,
+    SlopeSurface,
+    Surface,
+)
+from envs.oned import simulate
+
+ARM = arm_scenarios()
+
+SURFACES = [
+    PlaneSurface(z0=0.1),
+    SlopeSurface(angle=10.0, direction=30.0, z0=0.02),
+    SinusoidSurface(amplitude=0.004, wavelength=0.12, phase=20.0, direction=45.0),
+    ComplexSurface(direction=-20.0),
+    FreeformSurface(seed=3),
+]
+
+
+@pytest.mark.parametrize("cfg", SURFACES, ids=lambda c: c.KIND)
+def test_scalar_surface_equals_the_vectorised_one(cfg) -> None:
+    s = Surface(cfg, (0.5, 0.1))
+    for surf in (s, pickle.loads(pickle.dumps(s))):  # the scratch buffers are rebuilt
+        rng = np.random.default_rng(0)
+        xy = rng.uniform((0.25, -0.15), (0.75, 0.3), size=(200, 2))
+        fast = np.array([surf.height_normal_at(float(x), float(y)) for x, y in xy])
+        z = surf.height(xy[:, 0], xy[:, 1])
+        n = surf.normal(xy[:, 0], xy[:, 1])
+        np.testing.assert_allclose(fast[:, 0], z, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(fast[:, 1:], n, rtol=0, atol=1e-14)
+
+
+class _ContactCheck:
+    """An observer comparing the fast contact sum with contact_reading at each update."""
+
+    def __init__(self, scene) -> None:
+        self.scene = scene
+        self.buf = np.zeros(6)
+        self.ncon: list[int] = []
+
+    def start(self, info) -> None:
+        pass
+
+    def update(self, trace, i0, i1) -> None:
+        sc = self.scene
+        model, data = sc.model, sc.data
+        n = np.array(sc.surface.normal(*data.site_xpos[sc.site_tool][:2]))
+        ref = contact_reading(model, data, sc.tool_geom, sc.surface_geoms, n)
+        f, c = contact_normal_along(
+            model, data, sc.tool_geom, frozenset(sc.surface_geoms), *n.tolist(), self.buf
+        )
+        assert f == pytest.approx(ref.normal_force, rel=1e-12, abs=1e-12)
+        assert c == ref.in_contact
+        self.ncon.append(data.ncon)
+
+    def finish(self, trace) -> None:
+        pass
+
+
+@pytest.mark.parametrize("name", ["arm-plane", "arm-freeform"])
+def test_fast_contact_force_equals_contact_reading(name: str) -> None:
+    """Along whole runs on a box and on a height field (several contacts per step)."""
+    scn = ARM[name].replace(duration=1.5)
+    scene = build_scene(scn)
+    check = _ContactCheck(scene)
+    simulate_arm(scn, observer=check, scene=scene)
+    assert max(check.ncon) >= 1  # it was in contact
+
+
+def test_sensor_update_values_equals_update() -> None:
+    cfg = FTSensorConfig(tool_mass=1.2, tool_com=(0.01, -0.02, 0.05), noise_force_std=0.3,
+                         noise_torque_std=0.01, filter_coefficient=0.4, delay_samples=3,
+                         bias_force=(0.5, 0.0, -1.0), seed=4)  # fmt: skip
+    a, b = FTSensor(cfg), FTSensor(cfg)
+    rng = np.random.default_rng(1)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0]
+    for k in range(300):
+        t = k * 0.0007  # several sensor samples per call now and then
+        f, tau = rng.normal(size=3), rng.normal(size=3)
+        wa = a.update(t, f, tau, R)
+        wb = b.update_values(t, f.tolist(), tau.tolist(), R.ravel().tolist())
+        np.testing.assert_array_equal(wa, np.array(wb))
+
+
+def _reference_dls(A, e, dq_post, cfg):
+    dq, V_r = dls_solve(A, e, cfg.damping, cfg.damping_max, cfg.singular_threshold)
+    return dq + dq_post - V_r @ (V_r.T @ dq_post)
+
+
+def test_lean_dls_equals_the_svd_formulation() -> None:
+    cfg = DiffIKConfig()
+    w = np.array([1.0, 1.0, 1.0, 0.2, 0.2])
+    dls = LeanDLS(5, 7, cfg.damping, cfg.damping_max, cfg.singular_threshold, w)
+    rng = np.random.default_rng(2)
+    regimes = set()
+    for k in range(300):
+        U = np.linalg.qr(rng.normal(size=(5, 5)))[0]
+        V = np.linalg.qr(rng.normal(size=(7, 7)))[0][:5]
+        s = np.sort(rng.uniform(0.05, 1.5, 5))[::-1]
+        s[-1] = [0.5, 0.02, 0.004, 1e-5, 0.0][k % 5]  # far, damped, damped, SVD, rank-deficient
+        A = U @ np.diag(s) @ V  # the weighted task Jacobian
+        A_hat = A / w[:, None]
+        e = rng.normal(size=5) * 1e-3
+        dq_post = rng.normal(size=7) * 1e-3
+        before = (dls.damped, dls.fallbacks)
+        got = dls.solve(A_hat, (e / w).tolist(), dq_post).copy()
+        regimes.add((dls.damped - before[0], dls.fallbacks - before[1]))
+        ref = _reference_dls(A, e, dq_post, cfg)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * max(1.0, np.abs(ref).max()))
+    assert regimes == {(0, 0), (1, 0), (0, 1)}  # every path was taken
+    assert cfg.singular_threshold > LEAN_MIN_SINGULAR
+
+
+@pytest.mark.parametrize("heading", ["free", "hold"])
+def test_diffik_fast_step_equals_step(heading: str) -> None:
+    kin = ArmKinematics()
+    a = DiffIK(kin, DiffIKConfig(heading=heading))
+    b = DiffIK(kin, DiffIKConfig(heading=heading))
+    p0, _ = kin.tool_pose(kin.q_home)
+    for k in range(200):
+        p = p0 + 0.08 * np.sin(0.02 * k + np.arange(3.0))
+        z = np.array([0.3 * np.sin(0.03 * k), 0.1, -1.0])
+        qa = a.step(kin.q_home, p, z, 0.005)
+        b.step_fast(kin.q_home, *p.tolist(), *z.tolist(), 0.005)
+        np.testing.assert_array_equal(qa, b.q_cmd)
+        np.testing.assert_array_equal(a.qdot_cmd, b.qdot_cmd)
+        assert a.error == b.error
+
+
+def test_fused_1d_loop_is_bitwise_the_controller_step() -> None:
+    cases = paper.table_cases()
+    configs = [(cases[0].config, n) for n in ("aic", "avic", "pid_p_avic", "pid_p_anfis_avic")]
+    configs += [(cases[4].config, "pid_p_avic")]  # stiffness changes
+    for cfg, name in configs:
+        c1 = build(controller_config(name, cfg.dt))
+        c2 = build(controller_config(name, cfg.dt))
+        assert simulate(cfg, c1, fused=True).equals(simulate(cfg, c2, fused=False)), name
+        for attr in ("integral", "u", "delta_f", "_tick", "_fe_prev", "_fe_dot", "_capped"):
+            assert getattr(c1, attr) == getattr(c2, attr), attr
+        assert (c1.e, c1.e_dot) == (c2.e, c2.e_dot)
+    cfg = cases[0].config.replace(duration=0.5)
+    for kw in ({"max_rate": 0.005}, {"max_rate": 0.02, "derivative_cutoff": 30.0}):
+        a = simulate(cfg, build(PIDPAVICConfig(dt=cfg.dt, **kw)), fused=True)
+        b = simulate(cfg, build(PIDPAVICConfig(dt=cfg.dt, **kw)), fused=False)
+        assert a.equals(b), kw
+    # a diverging run stops at the same step with the same reason
+    wild = PIDPAVICConfig(dt=cfg.dt, sigma=5.0, allow_unstable=True)
+    a = simulate(cfg, build(wild), fused=True)
+    b = simulate(cfg, build(wild), fused=False)
+    assert a.equals(b)
+
+
+@pytest.mark.parametrize(
+    "faults", [FaultConfig(), FaultConfig(dropout=((0.3, 0.4),), spikes=(0.45,))]
+)
+def test_profiled_arm_loop_gives_the_same_trace(faults: FaultConfig) -> None:
+    scn = ARM["arm-freeform"].replace(duration=0.6)
+    scn = scn.replace(arm=scn.arm.replace(faults=faults))
+    calls: dict[str, list] = {"plain": [], "profiled": []}
+
+    def observer(key):
+        class Obs:
+            def start(self, info):
+                calls[key].append("start")
+
+            def update(self, trace, i0, i1):
+                calls[key].append((i0, i1, float(trace.f_true[i1 - 1])))
+
+            def finish(self, trace):
+                calls[key].append(("finish", len(trace)))
+
+        return Obs()
+
+    plain = simulate_arm(scn, observer=observer("plain"))
+    prof = LoopProfile()
+    timed = simulate_arm(scn, observer=observer("profiled"), profile=prof)
+    assert plain.equals(timed)
+    assert calls["plain"] == calls["profiled"]
+    assert prof.ticks == round(scn.duration / scn.arm.control_dt)
+    per = prof.per_tick_us()
+    assert set(per) == {*LoopProfile.STATIONS, "total"}
+    assert sum(per[s] for s in LoopProfile.STATIONS) == pytest.approx(per["total"], rel=1e-9)
+
+
+def test_trace_file_float32_roundtrip(tmp_path) -> None:
+    tr = simulate_arm(ARM["arm-plane"].replace(duration=0.3))
+    path = tmp_path / "trace.parquet"
+    write_trace(path, tr)
+    cols = read_trace_columns(path)
+    mem = tr.columns()
+    assert cols.keys() == mem.keys()
+    np.testing.assert_array_equal(cols["t"], tr.t)  # time is kept in float64
+    for k, v in mem.items():
+        assert cols[k].dtype == np.asarray(v).dtype, k
+        if cols[k].dtype.kind == "f":
+            np.testing.assert_allclose(cols[k], v, rtol=2**-24, atol=0.0, err_msg=k)
+        else:
+            np.testing.assert_array_equal(cols[k], v, err_msg=k)
+
+
+def test_warning_counters_are_a_live_view() -> None:
+    """The loop checks MuJoCo's warnings through a view taken once."""
+    scene = build_scene(ARM["arm-plane"])
+    view = scene.data.warning.number
+    scene.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 3
+    assert any(view.tolist())
