@@ -17,8 +17,8 @@ Figures (arm: the built-in ``arm-plane`` scene, 1 kHz physics):
 * ``bare_rtf``: ``mj_step`` alone on the same scene and the same states (snapshots taken
   during a run of this process, each stepped as far as the run did), and
   ``bare_ratio_200hz`` / ``bare_ratio_1khz``: full-stack rate over bare rate;
-* ``stations``: time per control tick by station (``simulate_arm(profile=...)``, a timed
-  replica of the loop), at 200 Hz and 1 kHz, and with the PID-P-ANFIS-AVIC controller;
+* ``stations``: time per control tick by station (``simulate_arm(profile=...)``: the loop with
+  ``perf_counter`` marks between its stations), at 200 Hz and 1 kHz, and with the PID-P-ANFIS-AVIC controller;
 * ``rerun_ratio``: the 200 Hz run recording to an ``.rrd`` file, over the run without;
 * ``oned_suite_s``: ``avic.reproduce.run_fig2()`` + ``run_tables()`` (every controller);
 * ``anfis_eval_us``, ``anfis_train_s``: scripts/bench_anfis.py's figures (its functions);

@@ -200,9 +200,9 @@ def simulate_arm(
             with the loop period ``scn.arm.control_dt`` and the mass rule applied.
         observer: optional ``RunObserver`` (``start``/``update``/``finish``).
         scene: a compiled scene to reuse (it is reset); default: built from the scenario.
-        profile: if given, run the timed replica of the loop (:func:`_loop_profiled`: the
-            same calls with ``perf_counter`` around each station) and add the time per
-            station to it; the trace is the same as without it (``tests/test_fastpaths.py``).
+        profile: if given, the loop marks its stations with ``perf_counter`` and adds the
+            time per station to it; the trace is the same as without it
+            (``tests/test_fastpaths.py``).
     """
     arm = scn.arm
     dt = arm.control_dt
@@ -314,7 +314,7 @@ def simulate_arm(
         obs_every=max(1, round(0.1 / (dt * every))),
         get_ctl=_getter(fields + (("fd_smooth",) if fd_mode == "attr" else ())),
     )  # fmt: skip
-    stop = _loop(ctx) if profile is None else _loop_profiled(ctx, profile)
+    stop = _loop(ctx, profile)
     j = rec.flush()
     if stop:
         trace = _truncate(trace, j, stop)
@@ -402,12 +402,20 @@ class _Rows:
         return j1
 
 
-def _loop(c: _Loop) -> str:
+def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
     """The control loop (module docstring, steps 1-5); returns the stop reason ("" if none).
 
     Plain floats between the calls that must happen each tick; see docs/performance.md.
+    With ``prof``, ``perf_counter`` marks the stations and their times add up in it (the
+    same calls in the same order, so the same trace); otherwise the marks are a no-op.
     """
     import robot_assets as ra
+
+    clock = time.perf_counter if prof is not None else _no_clock
+    t_phys = t_sens = t_surf = t_cont = t_ctl = t_ik = t_rec = 0.0
+    t_start = clock()
+    stop = ""
+    ticks = 0
 
     model, data, controller, ik, sensor = c.model, c.data, c.controller, c.ik, c.sensor
     sensor_faults, faults, truth, est = c.sensor_faults, c.faults, c.truth, c.est
@@ -448,6 +456,7 @@ def _loop(c: _Loop) -> str:
     blk: list = []
     blk0 = 0
     for i in range(n):
+        ticks += 1
         if i == blk_end:  # the per-tick inputs as floats, a chunk at a time
             blk = inputs[i : i + 1024].tolist()
             blk0, blk_end = i, i + len(blk)
@@ -462,6 +471,7 @@ def _loop(c: _Loop) -> str:
                 model.qpos_spring[c.shift_adr] = dz
                 shift_now = dz
         # 1. sensor -> measured normal force along the estimate's normal
+        c0 = clock()
         sdl = sd.tolist()
         R = xmat_ft.tolist()
         w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
@@ -471,6 +481,7 @@ def _loop(c: _Loop) -> str:
         fwx = R[0] * w0 + R[1] * w1 + R[2] * w2  # R_ws @ w[:3]
         fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
         fwz = R[6] * w0 + R[7] * w1 + R[8] * w2
+        c1 = clock()
         ptx, pty, ptz = xpos_tool.tolist()
         h, nx, ny, nz = truth_hn(ptx, pty)
         if plane_est:
@@ -479,6 +490,7 @@ def _loop(c: _Loop) -> str:
             nex, ney, nez, zest = nx, ny, nz, h - offset * nz
         f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
         # 2. ground truth
+        c2 = clock()
         f_true, in_contact = contact_normal_along(
             model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf
         )
@@ -486,14 +498,22 @@ def _loop(c: _Loop) -> str:
             f_last_good = f_meas
         # a NaN reading is never passed on: the last finite one is held (docs/robustness.md)
         # 3. controller
+        c3 = clock()
         e_hat = ctl_step(f_d, f_last_good)
+        c4 = clock()
+        t_sens += c1 - c0
+        t_surf += c2 - c1
+        t_cont += c3 - c2
+        t_ctl += c4 - c3
         if not math.isfinite(e_hat):
-            return f"the controller returned {e_hat!r} at t = {t:.3f} s"
+            stop = f"the controller returned {e_hat!r} at t = {t:.3f} s"
+            break
         # 4. target for the next period: path point on the estimated surface, ê along −n̂
         ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
         ik_step(qpos7, ptgx, ptgy, ptgz, -nsx, -nsy, -nsz, dt)
         np.multiply(ff, ik.qdot_cmd, out=ctrl7)  # servo_ctrl: q + (kv/kp) qdot
         ctrl7 += ik.q_cmd
+        c5 = clock()
         if i % every == 0:
             rows.append((f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, e_hat,
                          in_contact, *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez,
@@ -505,16 +525,35 @@ def _loop(c: _Loop) -> str:
                 rec.flush()
                 observer.update(trace, c.last_obs, j)
                 c.last_obs = j
+        c6 = clock()
+        t_ik += c5 - c4
+        t_rec += c6 - c5
         # safety: bounded true force, or retract and stop
         if f_true > force_limit:
             p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
             _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
-            return f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
+            stop = f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
+            break
         # 5. physics
         mj_step(model, data, nstep=n_sub)
-        if not math.isfinite(qpos[0]) or any(warn.tolist()):
-            return _diverged(data, t)
-    return ""
+        bad = not math.isfinite(qpos[0]) or any(warn.tolist())
+        t_phys += clock() - c6
+        if bad:
+            stop = _diverged(data, t)
+            break
+    if prof is not None:
+        wall = clock() - t_start
+        prof.physics += t_phys
+        prof.sensor += t_sens
+        prof.surface += t_surf
+        prof.contact += t_cont
+        prof.controller += t_ctl
+        prof.ik += t_ik
+        prof.record += t_rec
+        prof.other += wall - (t_phys + t_sens + t_surf + t_cont + t_ctl + t_ik + t_rec)
+        prof.wall += wall
+        prof.ticks += ticks
+    return stop
 
 
 def _diverged(data: mujoco.MjData, t: float) -> str:
@@ -557,138 +596,9 @@ class LoopProfile:
         return out
 
 
-def _loop_profiled(c: _Loop, prof: LoopProfile) -> str:
-    """:func:`_loop` with ``perf_counter`` between the stations (the same calls in the same
-    order, so the same trace); for the benchmark, not for production runs."""
-    import robot_assets as ra
-
-    clock = time.perf_counter
-    model, data, controller, ik, sensor = c.model, c.data, c.controller, c.ik, c.sensor
-    sensor_faults, faults, truth, est = c.sensor_faults, c.faults, c.truth, c.est
-    arm = c.scn.arm
-    n, n_sub, dt, every, z_tool0 = c.n, c.n_sub, c.dt, c.every, c.z_tool0
-    rec, observer, trace, get_ctl = c.rec, c.observer, c.trace, c.get_ctl
-    rows = rec.rows
-    inputs = c.inputs
-    scene = c.scene
-    mount, tool_geom = scene.mount, scene.tool_geom
-    surf_geoms = frozenset(scene.surface_geoms)
-    a_f, a_t = scene.adr_force, scene.adr_torque
-    sd = data.sensordata
-    xmat_ft = data.site_xmat[scene.site_ft]
-    xpos_tool = data.site_xpos[scene.site_tool]
-    qpos7 = data.qpos[:7]
-    qpos = data.qpos
-    ctrl7 = data.ctrl[:7]
-    warn = data.warning.number
-    ff = np.asarray(c.robot.kv, dtype=float) / np.asarray(c.robot.kp, dtype=float)
-    cbuf = np.zeros(6)
-    plane_est = est.kind == "plane"
-    offset = est.offset
-    zest_plane = est.z_plane - offset * 1.0
-    force_limit = arm.force_limit
-    shift_now = 0.0
-    k_prev = c.k0
-    f_last_good = 0.0
-    j = 0
-    blk_end = 0
-    blk: list = []
-    blk0 = 0
-    t_phys = t_sens = t_surf = t_cont = t_ctl = t_ik = t_rec = 0.0
-    stop = ""
-    ticks = 0
-    t_start = clock()
-    for i in range(n):
-        ticks += 1
-        if i == blk_end:
-            blk = inputs[i : i + 1024].tolist()
-            blk0, blk_end = i, i + len(blk)
-        f_d, k_e, tx, ty, tz, nsx, nsy, nsz = blk[i - blk0]
-        t = i * dt
-        if k_e != k_prev:
-            set_stiffness(model, mount, k_e)
-            k_prev = k_e
-        if faults.surface_shift:
-            dz = surface_shift_at(faults, t)
-            if dz != shift_now:
-                model.qpos_spring[c.shift_adr] = dz
-                shift_now = dz
-        c0 = clock()
-        sdl = sd.tolist()
-        R = xmat_ft.tolist()
-        w = sensor.update_values(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
-        if sensor_faults is not None:
-            w = sensor_faults.apply_values(t, w)
-        w0, w1, w2 = w[0], w[1], w[2]
-        fwx = R[0] * w0 + R[1] * w1 + R[2] * w2
-        fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
-        fwz = R[6] * w0 + R[7] * w1 + R[8] * w2
-        c1 = clock()
-        ptx, pty, ptz = xpos_tool.tolist()
-        h, nx, ny, nz = truth.height_normal_at(ptx, pty)
-        if plane_est:
-            nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
-        else:
-            nex, ney, nez, zest = nx, ny, nz, h - offset * nz
-        f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
-        c2 = clock()
-        f_true, in_contact = contact_normal_along(
-            model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf
-        )
-        if math.isfinite(f_meas):
-            f_last_good = f_meas
-        c3 = clock()
-        e_hat = controller.step(f_d, f_last_good)
-        c4 = clock()
-        t_sens += c1 - c0
-        t_surf += c2 - c1
-        t_cont += c3 - c2
-        t_ctl += c4 - c3
-        if not math.isfinite(e_hat):
-            stop = f"the controller returned {e_hat!r} at t = {t:.3f} s"
-            break
-        ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
-        ik.step_fast(qpos7, ptgx, ptgy, ptgz, -nsx, -nsy, -nsz, dt)
-        np.multiply(ff, ik.qdot_cmd, out=ctrl7)
-        ctrl7 += ik.q_cmd
-        c5 = clock()
-        if i % every == 0:
-            rows.append((f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, e_hat,
-                         in_contact, *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez,
-                         fwx, fwy, fwz, *get_ctl(controller)))  # fmt: skip
-            j += 1
-            if len(rows) >= _CHUNK:
-                rec.flush()
-            if observer is not None and j - c.last_obs >= c.obs_every:
-                rec.flush()
-                observer.update(trace, c.last_obs, j)
-                c.last_obs = j
-        c6 = clock()
-        t_ik += c5 - c4
-        t_rec += c6 - c5
-        if f_true > force_limit:
-            p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
-            _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
-            stop = f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
-            break
-        mujoco.mj_step(model, data, nstep=n_sub)
-        bad = not math.isfinite(qpos[0]) or any(warn.tolist())
-        t_phys += clock() - c6
-        if bad:
-            stop = _diverged(data, t)
-            break
-    wall = clock() - t_start
-    prof.physics += t_phys
-    prof.sensor += t_sens
-    prof.surface += t_surf
-    prof.contact += t_cont
-    prof.controller += t_ctl
-    prof.ik += t_ik
-    prof.record += t_rec
-    prof.other += wall - (t_phys + t_sens + t_surf + t_cont + t_ctl + t_ik + t_rec)
-    prof.wall += wall
-    prof.ticks += ticks
-    return stop
+def _no_clock() -> float:
+    """The clock of an unprofiled run: station marks cost a call and nothing else."""
+    return 0.0
 
 
 def _retract(model, data, ik, ra, robot, p_up, z, dt, n_sub, duration: float = 0.1) -> None:
