@@ -1170,12 +1170,10 @@ def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Pa
 # command line
 
 
-def _examples(*lines: str) -> str:
-    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
-
-
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``compare`` subcommand to an ``add_subparsers()`` object."""
+    from avic.cli import examples_epilog as _examples
+
     p = subparsers.add_parser(
         "compare",
         help="run a suite of scenarios × controllers (× levels × seeds) in parallel; tables and plots",

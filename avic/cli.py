@@ -16,7 +16,8 @@ from avic import __version__
 from avic.errors import AvicError, OutputError
 
 
-def _examples(*lines: str) -> str:
+def examples_epilog(*lines: str) -> str:
+    """The ``examples:`` block under a command's --help."""
     return "examples:\n" + "\n".join(f"  {line}" for line in lines)
 
 
@@ -163,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
             paper's 1-D contact model and on a MuJoCo Franka Panda cleaning surfaces."""
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples("avic reproduce --out report", "avic reproduce --help"),
+        epilog=examples_epilog("avic reproduce --out report", "avic reproduce --help"),
     )
     parser.add_argument("--version", action="version", version=f"avic {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -173,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="run one scenario headless (optionally streamed to Rerun)",
         description=cmd_run.__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples(
+        epilog=examples_epilog(
             "avic run plane-constant                       # the paper's plane case, 1-D",
             "avic run arm-plane --rerun spawn              # the arm, watched live",
             "avic run plane-constant --level arm --controller pid_p_anfis_avic",
@@ -201,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="list built-in scenarios, controllers and surfaces",
         description=cmd_list.__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples("avic list", "avic list controllers"),
+        epilog=examples_epilog("avic list", "avic list controllers"),
     )
     p.add_argument("what", nargs="?", default="all",
                    choices=("all", "scenarios", "controllers", "surfaces"))  # fmt: skip
@@ -212,7 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="check scenario files without running them",
         description=cmd_validate.__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples("avic validate examples/*/*.toml"),
+        epilog=examples_epilog("avic validate examples/*/*.toml"),
     )
     p.add_argument("files", nargs="+", help="scenario TOML files")
     p.set_defaults(func=cmd_validate)
@@ -222,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="reproduce Figure 2 and Tables 2-7 on the 1-D model (seconds)",
         description=cmd_reproduce.__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples(
+        epilog=examples_epilog(
             "avic reproduce                       # writes results/reproduce/report.md",
             "avic reproduce --out /tmp/rep --controllers aic,pid_p_avic",
             "avic reproduce --no-plots",
@@ -238,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="train the σ ANFIS from 1-D simulations (about a minute on 2 cores)",
         description=cmd_train_anfis.__doc__,
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples(
+        epilog=examples_epilog(
             "avic train-anfis                     # writes results/anfis/",
             "avic train-anfis --install           # also replace the built-in model",
             "avic train-anfis --loop arm --install  # the model the arm uses",
