@@ -90,3 +90,32 @@ class Trace:
             elif a != b:
                 return False
         return True
+
+    def allclose(self, other: Trace, *, rtol: float = 1e-12, atol: float = 1e-12) -> bool:
+        """Equality within a tolerance of every float array (others exactly): for two code
+        paths that compute the same run in other orders (``rtol``, ``atol`` in the arrays'
+        units). Shapes, booleans, breakpoints and the stop reason must match exactly."""
+        for f in fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, dict):
+                if not isinstance(b, dict) or a.keys() != b.keys():
+                    return False
+                pairs = [(a[k], b[k]) for k in a]
+            elif isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                if a is None or b is None:
+                    return False
+                pairs = [(a, b)]
+            else:
+                if a != b:
+                    return False
+                continue
+            for x, y in pairs:
+                x, y = np.asarray(x), np.asarray(y)
+                if x.shape != y.shape:
+                    return False
+                if x.dtype.kind == "f" or y.dtype.kind == "f":
+                    if not np.allclose(x, y, rtol=rtol, atol=atol, equal_nan=True):
+                        return False
+                elif not np.array_equal(x, y):
+                    return False
+        return True

@@ -104,9 +104,10 @@ def test_pose_jacobian_combined_and_mass_matrix_properties(kin: ArmKinematics) -
     q = kin.random_configuration(np.random.default_rng(3))
     p, R, J = kin.tool_pose_jacobian(q)
     p2, R2 = kin.tool_pose(q)
-    np.testing.assert_array_equal(p, p2)
-    np.testing.assert_array_equal(R, R2)
-    np.testing.assert_array_equal(J, kin.tool_jacobian(q))
+    # atol 1e-14: one Pinocchio pass against two separate calls (same formulas, other order)
+    np.testing.assert_allclose(p, p2, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(R, R2, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(J, kin.tool_jacobian(q), rtol=0, atol=1e-13)
     M = kin.mass_matrix(q)
     np.testing.assert_array_equal(M, M.T)
     assert np.linalg.eigvalsh(M).min() > 0.0
