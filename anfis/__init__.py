@@ -1,8 +1,8 @@
-"""anfis: a small, fast first-order Takagi–Sugeno ANFIS (Jang 1993). No robot knowledge.
+"""avic.anfis: a small, fast first-order Takagi–Sugeno ANFIS (Jang 1993). No robot knowledge.
 
 Build, train, use, save::
 
-    from anfis import Anfis, TrainConfig, train
+    from avic.anfis import Anfis, TrainConfig, train
 
     init = Anfis.grid(ranges=[(-1, 1), (-5, 5)], n_mfs=(7, 7), mf="gaussian",
                       input_names=("df", "dr"), output_bounds=(0.0, 0.5))
@@ -12,13 +12,13 @@ Build, train, use, save::
     model.save("sigma.anfis.json")
     same = Anfis.load("sigma.anfis.json")
 
-Modules: :mod:`anfis.mf` (membership functions and their derivatives), :mod:`anfis.model`
-(the network and its forward passes), :mod:`anfis.train` (hybrid learning),
-:mod:`anfis.fileformat` (versioned JSON files).
+Modules: :mod:`avic.anfis.mf` (membership functions and their derivatives), :mod:`avic.anfis.model`
+(the network and its forward passes), :mod:`avic.anfis.train` (hybrid learning),
+:mod:`avic.anfis.fileformat` (versioned JSON files).
 """
 
-from anfis.fileformat import SCHEMA, VERSION
-from anfis.mf import (
+from avic.anfis.fileformat import SCHEMA, VERSION
+from avic.anfis.mf import (
     MF_KINDS,
     BellMFs,
     GaussianMFs,
@@ -31,8 +31,8 @@ from anfis.mf import (
     ruspini,
     ruspini_grads,
 )
-from anfis.model import SUM_EPS, Anfis
-from anfis.train import (
+from avic.anfis.model import SUM_EPS, Anfis
+from avic.anfis.train import (
     GridInit,
     StepSizeRule,
     TrainConfig,

@@ -33,12 +33,14 @@ import os
 import re
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from anfis.mf import MF_CLASSES, MF_KINDS, InputMFs
-from anfis.model import Anfis
-from avic.errors import ConfigError, ModelFileError
-from avic.io import write_json
+from avic.anfis.mf import MF_CLASSES, MF_KINDS, InputMFs
+from avic.core.errors import ConfigError, ModelFileError
+from avic.core.io import write_json
+
+if TYPE_CHECKING:  # the model imports this module, never the other way round
+    from avic.anfis.model import Anfis
 
 SCHEMA = "avic-anfis"
 VERSION = 1
@@ -168,8 +170,10 @@ def _message(e: ConfigError) -> str:
     return text[len(e.field) + 2 :] if e.field else text
 
 
-def model_from_dict(data: Any) -> Anfis:
-    """Rebuild a model from :func:`model_to_dict` output; ModelFileError if it does not fit."""
+def parse_model_dict(data: Any) -> tuple[list[InputMFs], list[list[float]], dict[str, Any]]:
+    """Check :func:`model_to_dict` output strictly: ``(inputs, consequents, keyword
+    arguments)`` of the :class:`~avic.anfis.model.Anfis` constructor; ModelFileError naming
+    the key path if it does not fit (:meth:`Anfis.from_dict` builds the model)."""
     if not isinstance(data, Mapping):
         raise _fail("", f"expected a JSON object at the top level, got {_kind(data)}")
     schema = data.get("schema")
@@ -215,17 +219,18 @@ def model_from_dict(data: Any) -> Anfis:
     why = " (p_1 … p_d, r for d inputs)"
     cons = [_numbers(r, f"consequents[{j}]", d + 1, why) for j, r in enumerate(rows)]
 
-    try:
-        return Anfis(
-            inputs,
-            cons,
-            input_ranges=ranges,
-            input_names=names,
-            output_name=out_name,
-            output_bounds=bounds,
-        )
-    except ConfigError as e:
-        raise _fail(_file_field(e.field), _message(e)) from None
+    kwargs = {
+        "input_ranges": ranges,
+        "input_names": names,
+        "output_name": out_name,
+        "output_bounds": bounds,
+    }
+    return inputs, cons, kwargs
+
+
+def constructor_error(e: ConfigError) -> ModelFileError:
+    """The ModelFileError for a constructor's ConfigError, naming the file's key path."""
+    return _fail(_file_field(e.field), _message(e))
 
 
 def _file_field(field: str) -> str:
@@ -245,8 +250,8 @@ def save(model: Anfis, path: str | os.PathLike[str]) -> None:
     write_json(path, model_to_dict(model))
 
 
-def load(path: str | os.PathLike[str]) -> Anfis:
-    """Read a model file; every problem is a ModelFileError that names the file."""
+def read_model_json(path: str | os.PathLike[str]) -> Any:
+    """The parsed JSON of a model file; every problem is a ModelFileError naming the file."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -265,7 +270,4 @@ def load(path: str | os.PathLike[str]) -> Anfis:
         ) from None
     except ValueError as e:
         raise ModelFileError(f"{path}: not valid JSON: {e}") from None
-    try:
-        return model_from_dict(data)
-    except ModelFileError as e:
-        raise ModelFileError(f"{path}: {e}") from None
+    return data

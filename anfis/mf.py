@@ -44,9 +44,8 @@ from collections.abc import Callable
 from typing import Any, ClassVar, Self
 
 import numpy as np
+from avic.core.errors import ConfigError
 from numpy.typing import ArrayLike, NDArray
-
-from avic.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 

@@ -2,7 +2,7 @@
 
 Layers as in Jang (1993), for inputs x = (x_1 … x_d) and rules j = 1 … R:
 
-1. membership μ_{i,k}(x_i) of MF k on input i (:mod:`anfis.mf`);
+1. membership μ_{i,k}(x_i) of MF k on input i (:mod:`avic.anfis.mf`);
 2. firing strength w_j = Π_i μ_{i,k_i(j)} (product T-norm) over the rule's MF indices;
 3. normalisation w̄_j = w_j / Σ_l w_l;
 4. consequent w̄_j f_j with f_j = p_j · x + r_j;
@@ -32,10 +32,10 @@ from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
+from avic.anfis import fileformat
+from avic.anfis.mf import MF_CLASSES, MF_KINDS, FloatArray, InputMFs
+from avic.core.errors import ConfigError, ModelFileError
 from numpy.typing import ArrayLike, NDArray
-
-from anfis.mf import MF_CLASSES, MF_KINDS, FloatArray, InputMFs
-from avic.errors import ConfigError
 
 #: Guard on each per-input membership sum S_i (see the module docstring).
 SUM_EPS = 1e-300
@@ -383,30 +383,31 @@ class Anfis:
     # ---- files ---------------------------------------------------------------------
 
     def to_dict(self) -> dict[str, Any]:
-        """The versioned plain-data form (see :mod:`anfis.fileformat`)."""
-        from anfis.fileformat import model_to_dict
-
-        return model_to_dict(self)
+        """The versioned plain-data form (see :mod:`avic.anfis.fileformat`)."""
+        return fileformat.model_to_dict(self)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Anfis:
-        """Inverse of :meth:`to_dict`; :class:`~avic.errors.ModelFileError` if it does not fit."""
-        from anfis.fileformat import model_from_dict
-
-        return model_from_dict(data)
+        """Inverse of :meth:`to_dict`; :class:`~avic.core.errors.ModelFileError` if it does
+        not fit."""
+        inputs, cons, kwargs = fileformat.parse_model_dict(data)
+        try:
+            return cls(inputs, cons, **kwargs)
+        except ConfigError as e:
+            raise fileformat.constructor_error(e) from None
 
     def save(self, path: str | os.PathLike[str]) -> None:
         """Write the model as JSON, atomically (floats at repr precision: exact round trip)."""
-        from anfis.fileformat import save
-
-        save(self, path)
+        fileformat.save(self, path)
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> Anfis:
         """Read a model written by :meth:`save`; ModelFileError names what is wrong."""
-        from anfis.fileformat import load
-
-        return load(path)
+        data = fileformat.read_model_json(path)
+        try:
+            return cls.from_dict(data)
+        except ModelFileError as e:
+            raise ModelFileError(f"{path}: {e}") from None
 
     def __repr__(self) -> str:
         mfs = " × ".join(f"{m} {mf.kind}" for m, mf in zip(self.n_mfs, self.inputs, strict=True))

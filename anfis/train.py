@@ -14,7 +14,7 @@ Every epoch, on the whole training set (batch / off-line learning):
    ``step_units="span"`` the same is done in parameters divided by their natural scale
    u_p (input span; 1 for bell exponents): Δθ = -ss · u ⊙ g̃ / ‖g̃‖ with g̃ = u ⊙ g.
    MF parameters are then projected back to valid shapes
-   (:meth:`anfis.mf.InputMFs.projected`).
+   (:meth:`avic.anfis.mf.InputMFs.projected`).
 3. **Step-size rule** (MATLAB / Jang 1993): ss ← ss · ``step_increase`` after four
    consecutive reductions of the training error, ss ← ss · ``step_decrease`` after two
    consecutive oscillations (error up, down, up, down over the last five epochs); each
@@ -40,12 +40,11 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
+from avic.anfis.mf import MF_KINDS, FloatArray, InputMFs
+from avic.anfis.model import SUM_EPS, Anfis, grid_product, memberships, normalise, rule_outputs
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
 from numpy.typing import ArrayLike
-
-from anfis.mf import MF_KINDS, FloatArray, InputMFs
-from anfis.model import SUM_EPS, Anfis, grid_product, memberships, normalise, rule_outputs
-from avic.config import Config, param
-from avic.errors import ConfigError
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -2,7 +2,7 @@
 
 A controller is built from a frozen config and driven by ``step(f_d, f_e) -> ê``::
 
-    from controllers import PIDPAVICConfig, build
+    from avic.controllers import PIDPAVICConfig, build
     ctl = build(PIDPAVICConfig(sigma=0.01))
     ctl.reset(e0=-0.01)
     e_hat = ctl.step(20.0, 0.0)
@@ -10,9 +10,9 @@ A controller is built from a frozen config and driven by ``step(f_d, f_e) -> ê`
 
 from __future__ import annotations
 
-from controllers.anfis_rate import AnfisRate, PIDPANFISAVICConfig
-from controllers.filter import ImpedanceFilter, zoh_matrices
-from controllers.impedance import (
+from avic.controllers.anfis_rate import AnfisRate, PIDPANFISAVICConfig
+from avic.controllers.filter import ImpedanceFilter, zoh_matrices
+from avic.controllers.impedance import (
     CONFIG_KINDS,
     AICConfig,
     AVICConfig,
@@ -20,9 +20,9 @@ from controllers.impedance import (
     ImpedanceController,
     PIDPAVICConfig,
 )
-from controllers.ntd import NTD, NTDConfig, fhan, fsg
-from controllers.rate import ConstantRate, RateSource
-from controllers.stability import SigmaBounds, sigma_bounds
+from avic.controllers.ntd import NTD, NTDConfig, fhan, fsg
+from avic.controllers.rate import ConstantRate, RateSource
+from avic.controllers.stability import SigmaBounds, sigma_bounds
 
 CONFIG_KINDS[PIDPANFISAVICConfig.KIND] = PIDPANFISAVICConfig
 

@@ -17,10 +17,10 @@ from importlib import resources
 from pathlib import Path
 from typing import ClassVar
 
-from anfis import Anfis
-from avic.config import param
-from controllers.impedance import PIDPAVICConfig
-from controllers.rate import RateSource
+from avic.anfis import Anfis
+from avic.controllers.impedance import PIDPAVICConfig
+from avic.controllers.rate import RateSource
+from avic.core.config import param
 
 BUILTIN = "builtin"  # trained on the paper's 1-D loop (Table 1 gains)
 BUILTIN_ARM = "builtin-arm"  # trained on the arm's loop (docs/anfis-training.md)
@@ -29,7 +29,7 @@ BUILTIN_FILES = {BUILTIN: "sigma_anfis.json", BUILTIN_ARM: "sigma_anfis_arm.json
 
 def builtin_model_path(name: str = BUILTIN) -> Path:
     """Path of a trained 7 × 7 model shipped with the package."""
-    return Path(str(resources.files("controllers") / "data" / BUILTIN_FILES[name]))
+    return Path(str(resources.files("avic.controllers") / "data" / BUILTIN_FILES[name]))
 
 
 @functools.lru_cache(maxsize=8)
@@ -50,7 +50,7 @@ class AnfisRate:
 
     def __init__(self, model: Anfis, lo: float, hi: float) -> None:
         if model.n_inputs != 2:
-            from avic.errors import ModelFileError
+            from avic.core.errors import ModelFileError
 
             raise ModelFileError(
                 f"the σ model needs 2 inputs (Δf, Δr), this one has {model.n_inputs}"
@@ -88,7 +88,7 @@ class PIDPANFISAVICConfig(PIDPAVICConfig):
     def check(self) -> None:
         super().check()
         if self.model not in BUILTIN_FILES and not Path(self.model).is_file():
-            from avic.errors import ConfigError
+            from avic.core.errors import ConfigError
 
             raise ConfigError(f"no such file: {self.model}", field="model")
 

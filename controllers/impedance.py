@@ -24,7 +24,7 @@ pid_p_avic         damping and stiffness      k_p        k_p Δf + k_i ∫Δf + 
 =================  =========================  =========  ===========================
 
 Two rates. The loop runs every ``dt`` [s] (the force-sensor/servo rate): the PID terms, the
-integral and the filter (exact ZOH, :mod:`controllers.filter`). The NTD, the adaptive law
+integral and the filter (exact ZOH, :mod:`avic.controllers.filter`). The NTD, the adaptive law
 and the update-rate source step every ``T`` [s] (the paper's sampling time). With Table 1's
 gains the closed loop has a pole near −(b + k_e k_d)/m ≈ −2·10⁴ s⁻¹, so the loop itself must
 be closed much faster than T = 5 ms (the paper's Simulink loop is continuous); the 1-D model
@@ -41,12 +41,12 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
-from avic.config import Config, param
-from avic.errors import ConfigError, StabilityError
-from controllers.filter import ImpedanceFilter
-from controllers.ntd import NTD, NTDConfig
-from controllers.rate import ConstantRate, RateSource
-from controllers.stability import SigmaBounds, sigma_bounds
+from avic.controllers.filter import ImpedanceFilter
+from avic.controllers.ntd import NTD, NTDConfig
+from avic.controllers.rate import ConstantRate, RateSource
+from avic.controllers.stability import SigmaBounds, sigma_bounds
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError, StabilityError
 
 LAMBDA = 1e-8  # λ of Eq. 5: keeps the Δb, Δk denominators off zero (logging only)
 

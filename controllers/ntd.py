@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from avic.config import Config, param
+from avic.core.config import Config, param
 
 
 def _sign(x: float) -> float:

@@ -1,4 +1,4 @@
-"""Sources of the update rate sigma: a constant now, the ANFIS in :mod:`controllers.anfis_rate`.
+"""Sources of the update rate sigma: a constant now, the ANFIS in :mod:`avic.controllers.anfis_rate`.
 
 A rate source is any object with ``reset()`` and ``__call__(delta_f, delta_r) -> sigma``,
 called once per adaptation period T with the force error Δf [N] and its rate Δr [N/s].

@@ -1,6 +1,6 @@
 """What a simulation loop tells an observer (a live viewer, a recorder) while it runs.
 
-The loops (:mod:`envs.oned`, the arm) import this module only; it imports nothing heavy
+The loops (:mod:`avic.envs.oned`, the arm) import this module only; it imports nothing heavy
 (no rerun, no MuJoCo), so a run without a viewer costs nothing. An observer is any object
 with the three methods of :class:`RunObserver` (duck typing; no base class needed). The
 loop calls them with plain data:
@@ -23,7 +23,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 if TYPE_CHECKING:
-    from envs.trace import Trace
+    from avic.core.trace import Trace
 
 Level = Literal["1d", "arm"]
 LEVELS: tuple[str, ...] = ("1d", "arm")

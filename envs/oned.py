@@ -9,7 +9,7 @@ or through a first-order lag x' = (x_c − x)/τ (integrated exactly over each s
 The run starts with the tool at rest at x = x0 (0 by default) and the surface ``gap``
 ahead, so it includes the approach and the moment of contact; the controller starts at
 ê0 = x0 − x̂_e(0). Everything steps at ``dt``; the controller itself runs its adaptive law
-every T (see :mod:`controllers.impedance`).
+every T (see :mod:`avic.controllers.impedance`).
 """
 
 from __future__ import annotations
@@ -19,17 +19,16 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-
-from avic.config import Config, param
-from avic.errors import ConfigError, SimulationError
-from envs.path import PathProfile
-from envs.profiles import (
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError, SimulationError
+from avic.core.trace import Trace
+from avic.geometry.path import PathProfile
+from avic.geometry.profiles import (
     ForceProfile,
     PlaneProfile,
     StiffnessSchedule,
     SurfaceProfile,
 )
-from envs.trace import Trace
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,7 +63,7 @@ class OneDConfig(Config):
 
 
 class Controller:  # pragma: no cover - typing aid only
-    """What the 1-D model needs of a controller (see :class:`controllers.ImpedanceController`)."""
+    """What the 1-D model needs of a controller (see :class:`avic.controllers.ImpedanceController`)."""
 
     RECORD_FIELDS: tuple[str, ...]
 
@@ -95,7 +94,7 @@ def simulate(config: OneDConfig, controller: Controller, *, fused: bool | None =
     Args:
         fused: run the controller's per-``dt`` law inline (:func:`_run_fused`, about 3×
             faster, the same trace bit for bit: ``tests/test_fastpaths.py``); ``None``
-            (default) fuses an :class:`controllers.ImpedanceController` whose ``step`` is
+            (default) fuses an :class:`avic.controllers.ImpedanceController` whose ``step`` is
             the stock one, ``False`` always calls ``controller.step``.
     """
     ctl_dt = getattr(getattr(controller, "config", None), "dt", config.dt)
@@ -182,7 +181,7 @@ def _trace(config: OneDConfig, t, x_e_all, x_ref_all, k_e_all, fd_all, fields, n
 
 def _fusable(controller: object) -> bool:
     """Whether ``controller`` is an ImpedanceController with the stock per-dt law."""
-    from controllers.impedance import ImpedanceController
+    from avic.controllers.impedance import ImpedanceController
 
     return isinstance(controller, ImpedanceController) and (
         type(controller).step is ImpedanceController.step

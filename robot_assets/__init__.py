@@ -1,9 +1,9 @@
 """The simulated robot: example-robot-data Panda + F/T sensor + spherical cleaning tool.
 
-* :mod:`robot_assets.urdf` locates the Panda URDF and derives the 7-DoF arm URDF;
-* :mod:`robot_assets.tool` holds the sensor/tool geometry and inertia;
-* :mod:`robot_assets.mujoco_model` builds the MuJoCo robot and scene (``MjSpec``);
-* :mod:`robot_assets.names` lists every element name.
+* :mod:`avic.robot_assets.urdf` locates the Panda URDF and derives the 7-DoF arm URDF;
+* :mod:`avic.robot_assets.tool` holds the sensor/tool geometry and inertia;
+* :mod:`avic.robot_assets.mujoco_model` builds the MuJoCo robot and scene (``MjSpec``);
+* :mod:`avic.robot_assets.names` lists every element name.
 
 The MuJoCo-dependent names (``build_robot_spec``, ``build_scene_spec``, ...) are imported
 lazily, so that ``import robot_assets`` (e.g. for the Pinocchio model) does not load MuJoCo.
@@ -14,8 +14,8 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-from robot_assets.config import HOME_Q, PANDA_Q_LOWER, PANDA_Q_UPPER, ArmConfig
-from robot_assets.names import (
+from avic.robot_assets.config import HOME_Q, PANDA_Q_LOWER, PANDA_Q_UPPER, ArmConfig
+from avic.robot_assets.names import (
     ACTUATORS,
     BODY_BASE,
     BODY_FLANGE,
@@ -32,12 +32,12 @@ from robot_assets.names import (
     SITE_FT,
     SITE_TOOL,
 )
-from robot_assets.servo import servo_ctrl
-from robot_assets.tool import ToolGeometry, tool_geometry
-from robot_assets.urdf import arm_urdf_text, panda_mesh_dir, panda_urdf_path
+from avic.robot_assets.servo import servo_ctrl
+from avic.robot_assets.tool import ToolGeometry, tool_geometry
+from avic.robot_assets.urdf import arm_urdf_text, panda_mesh_dir, panda_urdf_path
 
 if TYPE_CHECKING:
-    from robot_assets.mujoco_model import (
+    from avic.robot_assets.mujoco_model import (
         build_robot_spec,
         build_scene_spec,
         check_warnings,
@@ -60,8 +60,8 @@ _LAZY = {
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        return getattr(importlib.import_module("robot_assets.mujoco_model"), name)
-    raise AttributeError(f"module 'robot_assets' has no attribute {name!r}")
+        return getattr(importlib.import_module("avic.robot_assets.mujoco_model"), name)
+    raise AttributeError(f"module 'avic.robot_assets' has no attribute {name!r}")
 
 
 __all__ = [

@@ -5,8 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from avic.config import Config, param
-from avic.errors import ConfigError
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
 
 #: The Panda's usual "ready" posture [rad]; with it the tool points straight down.
 HOME_Q: tuple[float, ...] = (0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785)
@@ -29,7 +29,7 @@ class ArmConfig(Config):
     ``tau_i = kp_i (ctrl_i - q_i) - kv_i qdot_i``, integrated with ``implicitfast`` so that the
     velocity term (and joint damping) is implicit. The defaults give a vertical Cartesian
     stiffness at the tool of about 1.8e5 N/m in the home posture (see
-    :func:`robot_assets.measure_tool_stiffness`); ``kv`` is close to critical damping of each
+    :func:`avic.robot_assets.measure_tool_stiffness`); ``kv`` is close to critical damping of each
     joint with the home-posture joint inertia (armature included).
     """
 

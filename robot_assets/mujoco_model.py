@@ -1,7 +1,7 @@
 """The MuJoCo model of the Panda with F/T sensor and spherical cleaning tool (MjSpec).
 
 :func:`build_robot_spec` plays the role of mujoco_menagerie's ``panda.xml``: MuJoCo's own
-URDF importer reads the arm URDF of :mod:`robot_assets.urdf` (collision STL meshes, the
+URDF importer reads the arm URDF of :mod:`avic.robot_assets.urdf` (collision STL meshes, the
 URDF inertials, joint ranges and effort limits); the hand-written part then adds the
 ``panda``/``visual``/``collision`` default classes, visual twins of the collision meshes, the
 sensor and tool bodies, the F/T sensors, the position actuators and the ``home`` keyframe.
@@ -25,13 +25,12 @@ from collections.abc import Callable
 
 import mujoco
 import numpy as np
+from avic.core.errors import AssetError, SimulationError
+from avic.robot_assets import names as N
+from avic.robot_assets.config import ArmConfig
+from avic.robot_assets.tool import BodyInertia, tool_geometry
+from avic.robot_assets.urdf import ARM_LINKS, mujoco_urdf_text
 from numpy.typing import NDArray
-
-from avic.errors import AssetError, SimulationError
-from robot_assets import names as N
-from robot_assets.config import ArmConfig
-from robot_assets.tool import BodyInertia, tool_geometry
-from robot_assets.urdf import ARM_LINKS, mujoco_urdf_text
 
 SurfaceCallback = Callable[[mujoco.MjSpec], None]
 
@@ -136,9 +135,9 @@ def _add_tool(
 def build_robot_spec(cfg: ArmConfig | None = None) -> mujoco.MjSpec:
     """The arm with sensor, tool, actuators and ``home`` keyframe, as an editable MjSpec.
 
-    Element names are the constants of :mod:`robot_assets.names`. Inertias are the URDF
+    Element names are the constants of :mod:`avic.robot_assets.names`. Inertias are the URDF
     inertials (mesh geoms carry no mass) plus the sensor/tool inertias of
-    :func:`robot_assets.tool.tool_geometry`.
+    :func:`avic.robot_assets.tool.tool_geometry`.
 
     Raises:
         AssetError: the URDF or its meshes cannot be found or imported.

@@ -5,7 +5,7 @@ Other modules must refer to model elements through these constants only.
 
 from __future__ import annotations
 
-from robot_assets.urdf import ARM_JOINTS, FLANGE_LINK
+from avic.robot_assets.urdf import ARM_JOINTS, FLANGE_LINK
 
 MODEL_NAME = "panda"
 

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
+from avic.robot_assets.config import ArmConfig
 from numpy.typing import ArrayLike, NDArray
-
-from robot_assets.config import ArmConfig
 
 
 def servo_ctrl(q_cmd: ArrayLike, qdot_cmd: ArrayLike | None, cfg: ArmConfig) -> NDArray[np.float64]:

@@ -28,9 +28,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from avic.robot_assets.config import ArmConfig
 from numpy.typing import NDArray
-
-from robot_assets.config import ArmConfig
 
 Vec3 = NDArray[np.float64]
 Mat3 = NDArray[np.float64]

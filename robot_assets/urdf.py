@@ -7,7 +7,7 @@ number by construction.
 The upstream ``panda.urdf`` (franka_ros, via example-robot-data) describes the arm, a
 zero-mass flange link ``panda_link8`` and the Franka Hand with two prismatic fingers. The
 arm URDF used in this project keeps ``panda_link0`` ... ``panda_link8`` and drops the hand,
-its TCP frame and the fingers: the cleaning tool (see :mod:`robot_assets.tool`) is mounted on
+its TCP frame and the fingers: the cleaning tool (see :mod:`avic.robot_assets.tool`) is mounted on
 the flange instead. ``<visual>`` elements are dropped too (their meshes are COLLADA ``.dae``
 files, which MuJoCo cannot read); the collision STL meshes serve as visual geometry as well.
 """
@@ -21,7 +21,7 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from avic.errors import AssetError
+from avic.core.errors import AssetError
 
 #: Path of the Panda URDF below example-robot-data's ``share`` folder.
 _URDF_SUFFIX = ("example-robot-data", "robots", "panda_description", "urdf", "panda.urdf")

@@ -52,8 +52,7 @@ def _quartiles(values: list[float]) -> tuple[float, float, float]:
 
 def _model_and_data(seed: int = 0) -> tuple[Any, Any, Any]:
     import numpy as np
-
-    from anfis import Anfis
+    from avic.anfis import Anfis
 
     rng = np.random.default_rng(seed)
     X = rng.uniform(-1.0, 1.0, (N_TRAIN, 2))  # (n_samples, 2)
@@ -114,7 +113,7 @@ def bench_predict(model: Any) -> dict[str, float]:
 
 def bench_train(init: Any, X: Any, y: Any, repeats: int) -> dict[str, Any]:
     """Wall time of ``train`` for N_TRAIN samples × N_EPOCHS epochs [s]."""
-    from anfis import TrainConfig, train
+    from avic.anfis import TrainConfig, train
 
     cfg = TrainConfig(epochs=N_EPOCHS, error_goal=0.0)
     times, rmse = [], 0.0
@@ -155,9 +154,8 @@ def main(argv: list[str] | None = None) -> int:
             os.environ[var] = str(args.blas_threads)
 
     import numpy as np
-
-    from anfis import TrainConfig, train
-    from avic.io import write_json
+    from avic.anfis import TrainConfig, train
+    from avic.core.io import write_json
 
     init, X, y = _model_and_data()
     model, _ = train(init, X, y, TrainConfig(epochs=5))  # a realistic, non-trivial model

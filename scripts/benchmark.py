@@ -6,13 +6,13 @@ Usage::
 
 Prints one table (figure, median, spread min–max over the repeats, target, reached) and,
 with ``--json PATH``, writes every figure, its samples and the environment atomically
-(``avic.io.write_json``). ``--quick`` shrinks every workload to a smoke run (about a
+(``avic.core.io.write_json``). ``--quick`` shrinks every workload to a smoke run (about a
 minute; ``tests/test_benchmark.py``): the figures are then not comparable to the targets.
 
 Figures (arm: the built-in ``arm-plane`` scene, 1 kHz physics):
 
 * ``arm_rtf_200hz``, ``arm_rtf_1khz``: real-time factor (simulated s / wall s) of
-  ``envs.arm.run.simulate_arm`` on a compiled scene, full stack (sensor model, controller,
+  ``avic.envs.arm.run.simulate_arm`` on a compiled scene, full stack (sensor model, controller,
   Pinocchio DiffIK, MuJoCo, trace), no viewer, control at 200 Hz and at 1 kHz;
 * ``bare_rtf``: ``mj_step`` alone on the same scene and the same states (snapshots taken
   during a run of this process, each stepped as far as the run did), and
@@ -231,7 +231,7 @@ def avic_cmd(*args: str) -> list[str]:
 
 def bench_arm(quick: bool, repeats: int) -> tuple[dict[str, Any], dict[str, Any]]:
     """Real-time factors, the bare-step rate on the same scene and states, the stations."""
-    from envs.arm.run import LoopProfile, build_scene, simulate_arm
+    from avic.envs.arm.run import LoopProfile, build_scene, simulate_arm
 
     duration = 1.0 if quick else 3.0
     figs: dict[str, Any] = {}
@@ -286,8 +286,8 @@ def bench_arm(quick: bool, repeats: int) -> tuple[dict[str, Any], dict[str, Any]
 
 def bench_rerun(quick: bool, repeats: int) -> dict[str, Any]:
     """The 200 Hz arm run recording to an .rrd file, over the same run without."""
+    from avic.envs.arm.run import build_scene, simulate_arm
     from avic.recorder import RerunRecorder
-    from envs.arm.run import build_scene, simulate_arm
 
     duration = 1.0 if quick else 3.0
     scn = arm_scenario(0.005, duration)
@@ -327,7 +327,7 @@ def bench_anfis(quick: bool, repeats: int) -> dict[str, Any]:
     spec.loader.exec_module(mod)
     if quick:
         mod.N_BLOCKS, mod.N_EPOCHS = 20, 2
-    from anfis import TrainConfig, train
+    from avic.anfis import TrainConfig, train
 
     init, X, y = mod._model_and_data()
     model, _ = train(init, X, y, TrainConfig(epochs=5 if not quick else 1))
@@ -576,7 +576,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(table(result))
     if args.json is not None:
-        from avic.io import write_json
+        from avic.core.io import write_json
 
         write_json(args.json, result)
         print(f"figures written to {args.json}")

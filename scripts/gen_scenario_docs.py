@@ -13,8 +13,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from avic.config import describe  # noqa: E402
-from avic.io import write_text  # noqa: E402
+from avic.core.config import describe  # noqa: E402
+from avic.core.io import write_text  # noqa: E402
 
 INTRO = """# Scenario files
 
@@ -52,16 +52,16 @@ speed = 0.05
 
 
 def sections() -> list[tuple[str, type]]:
+    from avic.controllers import CONFIG_KINDS, NTDConfig
+    from avic.envs.arm.contact import MountConfig
+    from avic.envs.arm.faults import FaultConfig
+    from avic.envs.arm.sensor import FTSensorConfig
+    from avic.envs.oned import ServoConfig
+    from avic.geometry.path import PathConfig
+    from avic.geometry.profiles import ForceProfile, StiffnessSchedule
+    from avic.geometry.surfaces import SURFACE_KINDS
+    from avic.robot_assets import ArmConfig
     from avic.scenario import ArmSettings, OneDSettings, Scenario
-    from controllers import CONFIG_KINDS, NTDConfig
-    from envs.arm.contact import MountConfig
-    from envs.arm.faults import FaultConfig
-    from envs.arm.sensor import FTSensorConfig
-    from envs.arm.surfaces import SURFACE_KINDS
-    from envs.oned import ServoConfig
-    from envs.path import PathConfig
-    from envs.profiles import ForceProfile, StiffnessSchedule
-    from robot_assets import ArmConfig
 
     out: list[tuple[str, type]] = [("top level", Scenario)]
     out += [(f'[controller] kind = "{k}"', c) for k, c in CONFIG_KINDS.items()]

@@ -13,7 +13,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from avic.io import write_text  # noqa: E402
+from avic.core.io import write_text  # noqa: E402
 from avic.scenario import all_scenarios, dumps  # noqa: E402
 
 HEADER = "# The built-in scenario {name!r} (`avic run {name}` runs the same); edit freely.\n"

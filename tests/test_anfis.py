@@ -9,10 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
-
-from anfis import (
+from avic.anfis import (
     SCHEMA,
     VERSION,
     Anfis,
@@ -30,8 +27,10 @@ from anfis import (
     ruspini_grads,
     train,
 )
-from anfis.mf import MIN_GAP_FRACTION, bell, gaussian
-from avic.errors import ConfigError, ModelFileError
+from avic.anfis.mf import MIN_GAP_FRACTION, bell, gaussian
+from avic.core.errors import ConfigError, ModelFileError
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 KINDS = ("gaussian", "bell", "triangular")
 

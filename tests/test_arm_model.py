@@ -7,10 +7,9 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-import robot_assets as ra
-from avic.errors import ConfigError
-from robot_assets import names as N
+from avic import robot_assets as ra
+from avic.core.errors import ConfigError
+from avic.robot_assets import names as N
 
 GRAVITY = 9.81
 

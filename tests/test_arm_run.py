@@ -2,13 +2,12 @@
 
 import numpy as np
 import pytest
-
-from avic.errors import ConfigError
+from avic.controllers import PIDPAVICConfig
+from avic.core.errors import ConfigError
+from avic.envs.arm.run import POLE_STEP_LIMIT, fastest_pole, loop_mass, simulate_arm
+from avic.geometry.path import PathConfig
 from avic.runner import run
 from avic.scenario import ArmSettings, all_scenarios, arm_scenarios
-from controllers import PIDPAVICConfig
-from envs.arm.run import POLE_STEP_LIMIT, fastest_pole, loop_mass, simulate_arm
-from envs.path import PathConfig
 
 ARM = arm_scenarios()
 

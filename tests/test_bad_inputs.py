@@ -11,13 +11,12 @@ from pathlib import Path
 
 import pytest
 import tomli_w
+from avic.cli import main
+from avic.core.config import to_dict
+from avic.core.errors import AvicError, ScenarioError
+from avic.scenario import Scenario, all_scenarios, dumps, from_mapping
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-from avic.cli import main
-from avic.config import to_dict
-from avic.errors import AvicError, ScenarioError
-from avic.scenario import Scenario, all_scenarios, dumps, from_mapping
 
 GOOD = to_dict(all_scenarios()["plane-constant"])
 GOOD_ARM = to_dict(all_scenarios()["arm-sinusoid"])
@@ -86,7 +85,7 @@ def test_bad_scenario_file(tmp_path, capsys, case, text, extra, needle):
 
 
 def _model_file(tmp_path: Path, change) -> Path:
-    from controllers.anfis_rate import builtin_model_path
+    from avic.controllers.anfis_rate import builtin_model_path
 
     data = json.loads(builtin_model_path().read_text())
     text = change(data)

@@ -19,14 +19,13 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-
 from avic import batch, paper, runner
 from avic import metrics as M
-from avic.errors import AvicError, OutputError, ScenarioError
+from avic.controllers import CONFIG_KINDS, PIDPANFISAVICConfig, build
+from avic.core.errors import AvicError, OutputError, ScenarioError
+from avic.envs.oned import simulate
 from avic.reproduce import CellResult, controller_config
 from avic.scenario import arm_scenarios, builtin_scenarios, dumps
-from controllers import CONFIG_KINDS, PIDPANFISAVICConfig, build
-from envs.oned import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -62,7 +62,7 @@ def test_bare_rate_is_measured_on_the_same_scene(quick: dict) -> None:
 
 
 def test_station_profile_adds_up(quick: dict) -> None:
-    from envs.arm.run import LoopProfile
+    from avic.envs.arm.run import LoopProfile
 
     for name in ("200hz", "1khz", "200hz_anfis"):
         st = quick["stations"][name]

@@ -5,10 +5,9 @@ import subprocess
 import sys
 
 import pytest
-
 from avic.cli import main
 from avic.runner import read_trace_columns
-from tests.test_recorder import read_rows
+from rrd import read_rows
 
 
 def test_list_names_scenarios_controllers_surfaces(capsys):

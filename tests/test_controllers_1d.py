@@ -4,11 +4,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-
 from avic import metrics
-from avic.errors import ConfigError, StabilityError
-from avic.reproduce import second_order_overshoot
-from controllers import (
+from avic.controllers import (
     AICConfig,
     AVICConfig,
     ImpedanceConfig,
@@ -16,8 +13,10 @@ from controllers import (
     PIDPAVICConfig,
     build,
 )
-from envs.oned import OneDConfig, ServoConfig, simulate
-from envs.profiles import ForceProfile, PlaneProfile, StiffnessSchedule
+from avic.core.errors import ConfigError, StabilityError
+from avic.envs.oned import OneDConfig, ServoConfig, simulate
+from avic.geometry.profiles import ForceProfile, PlaneProfile, StiffnessSchedule
+from avic.reproduce import second_order_overshoot
 
 SECTION2 = OneDConfig(
     surface=PlaneProfile(gap=0.0),

@@ -12,19 +12,16 @@ import pickle
 import mujoco
 import numpy as np
 import pytest
-
 from avic import paper
-from avic.reproduce import controller_config
-from avic.runner import read_trace_columns, write_trace
-from avic.scenario import arm_scenarios
-from controllers import PIDPAVICConfig, build
-from envs.arm.contact import contact_normal_along, contact_reading
-from envs.arm.faults import FaultConfig
-from envs.arm.ik import LEAN_MIN_SINGULAR, DiffIK, DiffIKConfig, LeanDLS, dls_solve
-from envs.arm.kinematics import ArmKinematics
-from envs.arm.run import LoopProfile, build_scene, simulate_arm
-from envs.arm.sensor import FTSensor, FTSensorConfig
-from envs.arm.surfaces import (
+from avic.controllers import PIDPAVICConfig, build
+from avic.envs.arm.contact import contact_normal_along, contact_reading
+from avic.envs.arm.faults import FaultConfig
+from avic.envs.arm.ik import LEAN_MIN_SINGULAR, DiffIK, DiffIKConfig, LeanDLS, dls_solve
+from avic.envs.arm.kinematics import ArmKinematics
+from avic.envs.arm.run import LoopProfile, build_scene, simulate_arm
+from avic.envs.arm.sensor import FTSensor, FTSensorConfig
+from avic.envs.oned import simulate
+from avic.geometry.surfaces import (
     ComplexSurface,
     FreeformSurface,
     PlaneSurface,
@@ -32,7 +29,9 @@ from envs.arm.surfaces import (
     SlopeSurface,
     Surface,
 )
-from envs.oned import simulate
+from avic.reproduce import controller_config
+from avic.runner import read_trace_columns, write_trace
+from avic.scenario import arm_scenarios
 
 ARM = arm_scenarios()
 
@@ -180,7 +179,8 @@ def test_fused_1d_loop_is_bitwise_the_controller_step() -> None:
     wild = PIDPAVICConfig(dt=cfg.dt, sigma=5.0, allow_unstable=True)
     a = simulate(cfg, build(wild), fused=True)
     b = simulate(cfg, build(wild), fused=False)
-    assert a.allclose(b) and len(a) == len(b)
+    assert a.allclose(b)
+    assert len(a) == len(b)
 
 
 @pytest.mark.parametrize(

@@ -6,11 +6,10 @@ import math
 
 import numpy as np
 import pytest
-
+from avic.envs.arm.faults import FaultConfig, SensorFaults
+from avic.geometry.profiles import ForceProfile, StiffnessSchedule
 from avic.runner import run, write_run
 from avic.scenario import arm_scenarios
-from envs.arm.faults import FaultConfig, SensorFaults
-from envs.profiles import ForceProfile, StiffnessSchedule
 
 BASE = arm_scenarios()
 

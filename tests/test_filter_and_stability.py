@@ -5,8 +5,7 @@ import math
 import numpy as np
 import pytest
 import scipy.signal
-
-from controllers import ImpedanceFilter, PIDPAVICConfig, sigma_bounds, zoh_matrices
+from avic.controllers import ImpedanceFilter, PIDPAVICConfig, sigma_bounds, zoh_matrices
 
 
 def test_zoh_matches_scipy_cont2discrete():

@@ -8,10 +8,9 @@ import mujoco
 import numpy as np
 import pinocchio as pin
 import pytest
-
-import robot_assets as ra
-from avic.errors import ConfigError
-from envs.arm.ik import (
+from avic import robot_assets as ra
+from avic.core.errors import ConfigError
+from avic.envs.arm.ik import (
     CommandInterpolator,
     DiffIK,
     DiffIKConfig,
@@ -19,7 +18,7 @@ from envs.arm.ik import (
     frame_from_axis,
     tilt_error,
 )
-from envs.arm.kinematics import ArmKinematics
+from avic.envs.arm.kinematics import ArmKinematics
 
 TOL = 1e-9
 CONFIGS = {

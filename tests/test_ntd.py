@@ -4,8 +4,7 @@ import math
 
 import numpy as np
 import pytest
-
-from controllers import NTD, fhan, fsg
+from avic.controllers import NTD, fhan, fsg
 
 
 def test_fsg_is_window():

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import socket
 import warnings
-from collections import Counter
 from pathlib import Path
 
 import mujoco
@@ -13,10 +12,10 @@ import numpy as np
 import pyarrow as pa
 import pytest
 import rerun as rr
-from rerun.chunk import RrdReader
-
-import robot_assets
-from avic.errors import AvicError, ConfigError, OutputError
+from avic import robot_assets
+from avic.core.errors import AvicError, ConfigError, OutputError
+from avic.core.trace import Trace
+from avic.envs.observer import RunInfo, RunObserver
 from avic.recorder import (
     DEFAULT_URL,
     ArmKinematics,
@@ -26,8 +25,8 @@ from avic.recorder import (
     record_trace,
     world_meshes,
 )
-from envs.observer import RunInfo, RunObserver
-from envs.trace import Trace
+from rerun.chunk import RrdReader
+from rrd import read_rows
 
 HOME_Q = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
 CTL_FIELDS = ("fd_smooth", "fd_dot", "delta_f", "sigma", "gamma_b", "gamma_k", "delta_b",
@@ -56,18 +55,6 @@ def make_trace(n: int, *, arm: bool, dt: float = DT) -> Trace:
     return Trace(t=t, fd_raw=fd, fd_smooth=fd, f_meas=f, f_true=f, x=1e-3 * f, x_e=0.0 * t,
                  x_ref=0.0 * t, e_hat=1e-3 * f, k_e=1e4 + 0.0 * t, contact=f > 9.0,
                  controller=ctl, **arm_fields)  # fmt: skip
-
-
-def read_rows(path: Path) -> tuple[Counter[str], set[str]]:
-    """Temporal rows per entity path, and the entity paths with static data."""
-    rows: Counter[str] = Counter()
-    static: set[str] = set()
-    for chunk in RrdReader(path).stream():
-        if chunk.is_static:
-            static.add(chunk.entity_path)
-        else:
-            rows[chunk.entity_path] += chunk.num_rows
-    return rows, static
 
 
 def column(path: Path, entity: str, name: str) -> np.ndarray:

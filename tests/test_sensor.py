@@ -9,12 +9,11 @@ import time
 import mujoco
 import numpy as np
 import pytest
-
-from avic.config import from_dict
-from avic.errors import ConfigError
-from envs.arm.contact import contact_normal_force
-from envs.arm.sensor import FTSensor, FTSensorConfig, normal_force
-from envs.arm.wrench import (
+from avic.core.config import from_dict
+from avic.core.errors import ConfigError
+from avic.envs.arm.contact import contact_normal_force
+from avic.envs.arm.sensor import FTSensor, FTSensorConfig, normal_force
+from avic.envs.arm.wrench import (
     STANDARD_GRAVITY,
     gravity_wrench,
     shift_wrench,

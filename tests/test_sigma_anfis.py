@@ -2,9 +2,12 @@
 
 import numpy as np
 import pytest
-
 from avic import metrics
-from avic.errors import ConfigError, ModelFileError
+from avic.controllers import PIDPANFISAVICConfig, PIDPAVICConfig, build
+from avic.controllers.anfis_rate import AnfisRate, builtin_model_path, load_model
+from avic.core.errors import ConfigError, ModelFileError
+from avic.envs.oned import OneDConfig, simulate
+from avic.geometry.profiles import ForceProfile
 from avic.sigma_training import (
     SigmaDataConfig,
     SigmaModelConfig,
@@ -13,10 +16,6 @@ from avic.sigma_training import (
     generate,
     principle_check,
 )
-from controllers import PIDPANFISAVICConfig, PIDPAVICConfig, build
-from controllers.anfis_rate import AnfisRate, builtin_model_path, load_model
-from envs.oned import OneDConfig, simulate
-from envs.profiles import ForceProfile
 
 QUICK = SigmaDataConfig(
     surfaces=("plane",), forces=("constant",), sweeps=1, duration=0.6,

@@ -11,9 +11,8 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-from avic.errors import ConfigError
-from envs.arm.contact import (
+from avic.core.errors import ConfigError
+from avic.envs.arm.contact import (
     MountConfig,
     contact_compliance,
     contact_normal_force,
@@ -24,12 +23,12 @@ from envs.arm.contact import (
     surface_displacement,
     tool_in_contact,
 )
-from envs.arm.surfaces import (
+from avic.envs.arm.surface_mount import add_to_spec
+from avic.geometry.surfaces import (
     PlaneSurface,
     SinusoidSurface,
     SlopeSurface,
     SurfaceConfig,
-    add_to_spec,
 )
 
 R_TOOL = 0.02

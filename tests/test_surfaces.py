@@ -9,11 +9,11 @@ import math
 import mujoco
 import numpy as np
 import pytest
-
-from avic.config import Config, from_dict, param, to_dict
-from avic.errors import ConfigError, SurfaceError
-from envs.arm.contact import contact_reading
-from envs.arm.surfaces import (
+from avic.core.config import Config, from_dict, param, to_dict
+from avic.core.errors import ConfigError, SurfaceError
+from avic.envs.arm.contact import contact_reading
+from avic.envs.arm.surface_mount import add_to_spec
+from avic.geometry.surfaces import (
     MAX_CONTACTS_PER_PAIR,
     ComplexSurface,
     FreeformSurface,
@@ -24,7 +24,6 @@ from envs.arm.surfaces import (
     Surface,
     SurfaceConfig,
     SurfaceKind,
-    add_to_spec,
     check_hfield_resolution,
     hfield_samples,
     make_surface,

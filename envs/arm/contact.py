@@ -45,10 +45,9 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
 from numpy.typing import NDArray
-
-from avic.config import Config, param
-from avic.errors import ConfigError
 
 Vec3 = NDArray[np.float64]
 

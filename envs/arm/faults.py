@@ -20,9 +20,8 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-from avic.config import Config, param
-from avic.errors import ConfigError
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
 
 
 def _check_intervals(name: str, spans: tuple[tuple[float, ...], ...], width: int) -> None:

@@ -42,13 +42,12 @@ from typing import Literal
 import mujoco
 import numpy as np
 import pinocchio as pin
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
+from avic.envs.arm.kinematics import ArmKinematics
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
-
-from avic.config import Config, param
-from avic.errors import ConfigError
-from envs.arm.kinematics import ArmKinematics
 
 Vec = NDArray[np.float64]
 Mat = NDArray[np.float64]

@@ -1,9 +1,9 @@
 """Kinematics and rigid-body dynamics of the arm with Pinocchio.
 
 The model is built from the same 7-DoF URDF text as the MuJoCo model
-(:func:`robot_assets.arm_urdf_text`: hand and fingers removed), with the same base
+(:func:`avic.robot_assets.arm_urdf_text`: hand and fingers removed), with the same base
 placement, the same joint armature and the sensor/tool inertias of
-:func:`robot_assets.tool_geometry` appended to joint 7 at the flange, so the mass matrix and
+:func:`avic.robot_assets.tool_geometry` appended to joint 7 at the flange, so the mass matrix and
 the gravity torques agree with MuJoCo's ``mj_fullM`` and ``qfrc_bias`` (to ~1e-13 in the
 tests).
 
@@ -27,10 +27,8 @@ import math
 
 import numpy as np
 import pinocchio as pin
-from numpy.typing import ArrayLike, NDArray
-
-from avic.errors import AssetError
-from robot_assets import (
+from avic.core.errors import AssetError
+from avic.robot_assets import (
     BODY_FLANGE,
     BODY_SENSOR,
     BODY_TOOL,
@@ -42,7 +40,8 @@ from robot_assets import (
     arm_urdf_text,
     tool_geometry,
 )
-from robot_assets.tool import BodyInertia
+from avic.robot_assets.tool import BodyInertia
+from numpy.typing import ArrayLike, NDArray
 
 Vec = NDArray[np.float64]
 Mat = NDArray[np.float64]
@@ -55,7 +54,7 @@ def _pin_inertia(b: BodyInertia) -> pin.Inertia:
 
 
 def build_pin_model(cfg: ArmConfig | None = None) -> pin.Model:
-    """The 7-DoF Pinocchio model matching :func:`robot_assets.build_robot_spec` for ``cfg``.
+    """The 7-DoF Pinocchio model matching :func:`avic.robot_assets.build_robot_spec` for ``cfg``.
 
     Raises:
         AssetError: the URDF does not yield the seven Panda joints.

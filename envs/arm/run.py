@@ -16,7 +16,7 @@ The trace's normal coordinates are vertical offsets from the tool's start height
 model's x grows into the surface): x = z_tool(0) − z_tool, x_e = z_tool(0) − z_surface under
 the tool, x_ref = the same for the estimated surface.
 
-The loop never imports Rerun: an optional observer (``envs.observer.RunObserver``) is given
+The loop never imports Rerun: an optional observer (``avic.envs.observer.RunObserver``) is given
 the trace as it fills.
 """
 
@@ -31,17 +31,19 @@ from typing import ClassVar
 
 import mujoco
 import numpy as np
-
-from avic.errors import ConfigError, SimulationError
-from controllers import ImpedanceConfig, build
-from envs.arm.contact import contact_normal_along, set_stiffness
-from envs.arm.faults import SensorFaults, surface_shift_at
-from envs.arm.ik import DiffIK
-from envs.arm.kinematics import ArmKinematics
-from envs.arm.sensor import FTSensor, FTSensorConfig
-from envs.arm.surfaces import Surface, add_to_spec
-from envs.observer import RunInfo
-from envs.trace import Trace
+from avic.controllers import ImpedanceConfig, build
+from avic.core.errors import ConfigError, SimulationError
+from avic.core.trace import Trace
+from avic.envs.arm.contact import contact_normal_along, set_stiffness
+from avic.envs.arm.faults import SensorFaults, surface_shift_at
+from avic.envs.arm.ik import DiffIK
+from avic.envs.arm.kinematics import ArmKinematics
+from avic.envs.arm.sensor import FTSensor, FTSensorConfig
+from avic.envs.arm.surface_mount import add_to_spec
+from avic.envs.observer import RunInfo
+from avic.geometry.surfaces import (
+    Surface,
+)
 
 POLE_STEP_LIMIT = 0.5  # |s_fastest| · control_dt allowed for the impedance loop (mass rule)
 
@@ -92,7 +94,7 @@ class ArmScene:
 
 def build_scene(scn) -> ArmScene:  # scn: avic.scenario.Scenario
     """Compile the arm and the scenario's surface (world placement from ``scn.arm``)."""
-    import robot_assets as ra
+    from avic import robot_assets as ra
 
     arm = scn.arm
     robot = (
@@ -227,7 +229,7 @@ def simulate_arm(
         controller = build(cfg)
     scene = scene or build_scene(scn)
     model, data = scene.model, scene.data
-    import robot_assets as ra
+    from avic import robot_assets as ra
 
     robot = arm.robot
     ra.reset_home(model, data)
@@ -293,7 +295,7 @@ def simulate_arm(
                   controller=ctl_rec, q=q_rec, p_tool=p_tool, p_ref=p_ref, n_est=n_rec,
                   f_sensor=f_sens, breakpoints=breaks)  # fmt: skip
     if observer is not None:
-        from avic.config import to_dict
+        from avic.core.config import to_dict
 
         observer.start(RunInfo(name=scn.name, level="arm", model=model, scenario=to_dict(scn),
                                dt_record=dt * every))  # fmt: skip
@@ -409,7 +411,7 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
     With ``prof``, ``perf_counter`` marks the stations and their times add up in it (the
     same calls in the same order, so the same trace); otherwise the marks are a no-op.
     """
-    import robot_assets as ra
+    from avic import robot_assets as ra
 
     clock = time.perf_counter if prof is not None else _no_clock
     t_phys = t_sens = t_surf = t_cont = t_ctl = t_ik = t_rec = 0.0

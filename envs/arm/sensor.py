@@ -38,11 +38,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
+from avic.envs.arm.wrench import STANDARD_GRAVITY
 from numpy.typing import ArrayLike, NDArray
-
-from avic.config import Config, param
-from avic.errors import ConfigError
-from envs.arm.wrench import STANDARD_GRAVITY
 
 Vec = NDArray[np.float64]
 

@@ -99,7 +99,7 @@ def gravity_wrench(
         ``(f_sensor, tau_sensor)``: the gravity force acting *on the tool*
         ``m Rᵀ g`` [N] and its torque about the sensor origin ``c × f`` [N·m].
         A MuJoCo ``force``/``torque`` sensor on a tool at rest in free space reads the
-        negative of this (the support the parent gives the tool), see ``envs.arm.sensor``.
+        negative of this (the support the parent gives the tool), see ``avic.envs.arm.sensor``.
     """
     R = np.asarray(R_world_sensor, dtype=float)
     f = float(mass) * (R.T @ np.asarray(gravity_world, dtype=float))

@@ -23,7 +23,7 @@ import typing
 from collections.abc import Mapping
 from typing import Any, ClassVar, Literal, TypeVar, get_args, get_origin
 
-from avic.errors import ConfigError
+from avic.core.errors import ConfigError
 
 T = TypeVar("T")
 

@@ -14,9 +14,9 @@ from pathlib import Path
 
 from avic import metrics as M
 from avic import paper
-from avic.io import write_text
-from controllers import CONFIG_KINDS, ImpedanceConfig, NTDConfig, build
-from envs.oned import Trace, simulate
+from avic.controllers import CONFIG_KINDS, ImpedanceConfig, NTDConfig, build
+from avic.core.io import write_text
+from avic.envs.oned import Trace, simulate
 
 
 @dataclass(frozen=True)

@@ -1,10 +1,7 @@
-"""Scenarios: one schema for both levels, serialised as TOML (docs/scenarios.md).
+"""Scenario files and the built-in scenarios (docs/scenarios.md).
 
-A :class:`Scenario` holds what a run needs: the surface (geometry; the 1-D level takes the
-height change along the path as its x_e(t)), the wiping path, the desired-force profile,
-the stiffness schedule, the controller and its parameters, the surface-estimate error,
-seeds, the duration, and per-level settings (``[oned]``, ``[arm]``). TOML files only
-serialise it: every key is a field of these frozen dataclasses, unknown keys, wrong types and
+The schema itself is :mod:`avic.envs.scenario` (re-exported here). TOML files only serialise
+it: every key is a field of its frozen dataclasses, unknown keys, wrong types and
 out-of-range values are errors that name the file and the field, and nothing runs until the
 whole file is valid.
 """
@@ -12,221 +9,46 @@ whole file is valid.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import math
-import re
 import tomllib
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
-from avic import __version__
-from avic.config import Config, from_dict, param, to_dict
-from avic.errors import ConfigError, ScenarioError
-from controllers import (
-    CONFIG_KINDS,
-    AICConfig,
-    AVICConfig,
-    ImpedanceConfig,
-    PIDPANFISAVICConfig,
-    PIDPAVICConfig,
+from avic.controllers import ImpedanceConfig, PIDPANFISAVICConfig, PIDPAVICConfig
+from avic.core.config import from_dict, to_dict
+from avic.core.errors import ConfigError, ScenarioError
+from avic.envs.arm.config import ArmSettings
+from avic.envs.arm.sensor import FTSensorConfig
+from avic.envs.scenario import (
+    LEVELS,
+    LOOP_FIELDS,
+    ControllerKind,
+    OneDSettings,
+    Scenario,
+    oned_config,
 )
-from envs.arm.contact import MountConfig
-from envs.arm.faults import FaultConfig
-from envs.arm.sensor import FTSensorConfig
-from envs.arm.surfaces import PlaneSurface, SurfaceKind
-from envs.oned import OneDConfig, ServoConfig
-from envs.path import PathConfig, PathProfile
-from envs.profiles import ForceProfile, StiffnessSchedule
-from robot_assets import ArmConfig
+from avic.geometry.path import PathConfig
+from avic.geometry.profiles import ForceProfile, StiffnessSchedule
+from avic.geometry.surfaces import PlaneSurface
 
-ControllerKind = ImpedanceConfig | AICConfig | AVICConfig | PIDPAVICConfig | PIDPANFISAVICConfig
-LEVELS = ("1d", "arm")
-# controller settings that belong to the loop, not to a controller's law
-LOOP_FIELDS = frozenset({"T", "dt", "ntd", "max_rate", "derivative_cutoff", "k_e_design"})
-
-
-@dataclass(frozen=True, kw_only=True)
-class OneDSettings(Config):
-    """Settings of the 1-D level."""
-
-    dt: float = param(5e-5, lo=1e-7, hi=0.01, unit="s", doc="loop period (controller dt)")
-    gap: float = param(0.01, lo=0.0, hi=1.0, unit="m", doc="initial distance to the surface")
-    servo: ServoConfig = param(default_factory=ServoConfig, doc="arm servo model")
-    record_every: int = param(20, lo=1, doc="keep every n-th loop sample in the trace")
-
-
-@dataclass(frozen=True, kw_only=True)
-class ArmSettings(Config):
-    """Settings of the MuJoCo arm level."""
-
-    physics_dt: float = param(0.001, lo=1e-5, hi=0.01, unit="s", doc="MuJoCo time step")
-    control_dt: float = param(
-        0.001,
-        lo=1e-4,
-        hi=0.1,
-        unit="s",
-        doc="control period (a whole multiple of physics_dt; T a whole multiple of it)",
-    )
-    gap: float = param(
-        0.01, lo=0.0, hi=0.2, unit="m", doc="start height of the tool above the surface"
-    )
-    estimate: Literal["offset", "plane"] = param(
-        "offset",
-        choices=("offset", "plane"),
-        doc="surface estimate: the true surface shifted along its normal by η·gap, or the plane z = z0 shifted the same",
-    )
-    mass_rule: Literal["auto", "keep"] = param(
-        "auto",
-        choices=("auto", "keep"),
-        doc="auto: raise the impedance mass m to what the control period needs (docs/arm.md); keep: refuse an unstable m",
-    )
-    servo_bandwidth: float = param(
-        100.0,
-        lo=1.0,
-        hi=1e4,
-        unit="rad/s",
-        doc="fastest contact pole the arm's position servo follows (mass rule, docs/arm.md)",
-    )
-    surface_center: tuple[float, float] = param(
-        (0.5, 0.0), lo=-2.0, hi=2.0, unit="m", doc="world xy of the surface centre"
-    )
-    surface_height: float = param(
-        0.1, lo=-1.0, hi=1.5, unit="m", doc="world z of the surface centre (z0 adds to it)"
-    )
-    record_every: int = param(1, lo=1, doc="keep every n-th control tick in the trace")
-    force_limit: float = param(
-        150.0,
-        lo=0.0,
-        lo_open=True,
-        hi=5000.0,
-        unit="N",
-        doc="safety limit on the true contact force: the run retracts and stops above it",
-    )
-    sensor: FTSensorConfig = param(default_factory=FTSensorConfig, doc="F/T sensor model")
-    mount: MountConfig = param(
-        default_factory=MountConfig, doc="spring mount and contact of the surface"
-    )
-    fd_limit: float = param(
-        100.0,
-        lo=0.0,
-        lo_open=True,
-        hi=5000.0,
-        unit="N",
-        doc="desired forces above this are capped to it",
-    )
-    faults: FaultConfig = param(
-        default_factory=FaultConfig, doc="injected faults (docs/robustness.md)"
-    )
-    robot: ArmConfig = param(default_factory=ArmConfig, doc="the arm: servo gains, tool, home pose")  # fmt: skip
-
-    def check(self) -> None:
-        ratio = self.control_dt / self.physics_dt
-        if abs(ratio - round(ratio)) > 1e-6 * ratio:
-            raise ConfigError(
-                f"control_dt = {self.control_dt:g} s is not a whole multiple of physics_dt = "
-                f"{self.physics_dt:g} s",
-                field="control_dt",
-            )
-
-
-@dataclass(frozen=True, kw_only=True)
-class Scenario(Config):
-    """A run on either level (docs/scenarios.md)."""
-
-    name: str = param("custom", doc="name (used for output folders and tables)")
-    description: str = param("", doc="one line for listings")
-    level: Literal["1d", "arm"] = param("1d", choices=LEVELS, doc="default level")
-    duration: float = param(2.0, lo=0.0, lo_open=True, hi=3600.0, unit="s", doc="simulated time")
-    seed: int = param(
-        0, lo=0, hi=2**63 - 1, doc="seed of every random draw of the run (sensor noise)"
-    )
-    eta: float = param(
-        0.1,
-        lo=-0.9,
-        hi=10.0,
-        doc="η of the surface estimate x̂_e = x_e + η x_e (arm: an offset of η·gap along the normal)",
-    )
-    controller: ControllerKind = param(
-        default_factory=PIDPAVICConfig, doc="controller, chosen by kind"
-    )
-    force: ForceProfile = param(default_factory=ForceProfile, doc="desired normal force f_d(t)")
-    stiffness: StiffnessSchedule = param(
-        default_factory=StiffnessSchedule, doc="environment stiffness k_e(t)"
-    )
-    surface: SurfaceKind = param(default_factory=PlaneSurface, doc="surface, chosen by kind")
-    path: PathConfig = param(default_factory=PathConfig, doc="wiping path")
-    oned: OneDSettings = param(default_factory=OneDSettings, doc="1-D level settings")
-    arm: ArmSettings = param(default_factory=ArmSettings, doc="arm level settings")  # fmt: skip
-
-    def check(self) -> None:
-        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", self.name):
-            raise ConfigError(
-                f"{self.name!r}: use letters, digits, '.', '_' and '-' (it names output folders)",
-                field="name",
-            )
-        if self.level == "arm" and self.surface.HFIELD:
-            # the height field is checked against the tool before anything runs
-            from envs.arm.surfaces import check_hfield_resolution
-
-            try:
-                check_hfield_resolution(self.surface, tool_radius=self.arm.robot.tool_radius)
-            except ConfigError as e:
-                raise e.within("surface") from None
-
-    def with_level(self, level: str) -> Scenario:
-        """This scenario on ``level``."""
-        if level not in LEVELS:
-            raise ConfigError(f"got {level!r}; allowed {', '.join(LEVELS)}", field="level")
-        return self.replace(level=level)
-
-    def with_controller(self, kind: str) -> Scenario:
-        """This scenario with controller ``kind``.
-
-        Within one family (PID-P-AVIC and PID-P-ANFIS-AVIC) every shared setting carries
-        over: the same gains, σ from another source. Across families only the loop and
-        safety settings carry over (T, dt, the NTD, the speed cap, the derivative filter,
-        k_e_design); the gains take the new kind's defaults, as its reference defines them.
-        """
-        if kind not in CONFIG_KINDS:
-            raise ConfigError(
-                f"unknown controller {kind!r}; allowed {', '.join(CONFIG_KINDS)}",
-                field="controller",
-            )
-        cur = self.controller
-        new_cls = CONFIG_KINDS[kind]
-        family = isinstance(cur, PIDPAVICConfig) and issubclass(new_cls, PIDPAVICConfig)
-        shared = {f.name for f in dataclasses.fields(cur)} & {
-            f.name for f in dataclasses.fields(new_cls)
-        }
-        names = shared if family else shared & LOOP_FIELDS
-        return self.replace(controller=new_cls(**{n: getattr(cur, n) for n in names}))
-
-    def key(self) -> str:
-        """Hash of the resolved scenario and the package version (for --resume)."""
-        blob = json.dumps({"scenario": to_dict(self), "version": __version__}, sort_keys=True)
-        return hashlib.sha256(blob.encode()).hexdigest()[:16]
-
-
-# ----------------------------------------------------------------------------------------
-# level views
-
-
-def oned_config(scn: Scenario) -> tuple[OneDConfig, ImpedanceConfig]:
-    """The 1-D model config and the controller config (dt = the 1-D loop period)."""
-    one = OneDConfig(
-        surface=PathProfile(gap=scn.oned.gap, surface=scn.surface, path=scn.path),
-        force=scn.force,
-        stiffness=scn.stiffness,
-        servo=scn.oned.servo,
-        eta=scn.eta,
-        duration=scn.duration,
-        dt=scn.oned.dt,
-        record_every=scn.oned.record_every,
-    )
-    return one, scn.controller.replace(dt=scn.oned.dt)
+__all__ = [
+    "LEVELS",
+    "LOOP_FIELDS",
+    "ArmSettings",
+    "ControllerKind",
+    "OneDSettings",
+    "Scenario",
+    "all_scenarios",
+    "apply_sets",
+    "arm_scenarios",
+    "builtin_scenarios",
+    "dumps",
+    "from_mapping",
+    "load",
+    "oned_config",
+    "resolve",
+]
 
 
 # ----------------------------------------------------------------------------------------
@@ -312,7 +134,7 @@ PAPER_START = -0.15  # [m] start of the line along +x from the surface centre
 
 
 def _paper_surface(name: str) -> Any:
-    from envs.arm.surfaces import ComplexSurface, SinusoidSurface, SlopeSurface
+    from avic.geometry.surfaces import ComplexSurface, SinusoidSurface, SlopeSurface
 
     v, u0 = PAPER_SPEED, PAPER_START
     if name == "plane":
@@ -413,7 +235,12 @@ ARM_SENSOR = FTSensorConfig(noise_force_std=0.2, noise_torque_std=0.004)
 
 def arm_scenarios() -> dict[str, Scenario]:
     """Demonstrations on the arm: every surface kind, line and raster paths."""
-    from envs.arm.surfaces import ComplexSurface, FreeformSurface, SinusoidSurface, SlopeSurface
+    from avic.geometry.surfaces import (
+        ComplexSurface,
+        FreeformSurface,
+        SinusoidSurface,
+        SlopeSurface,
+    )
 
     base = Scenario(
         level="arm",

@@ -9,9 +9,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-
-from avic.io import write_with
-from envs.oned import Trace
+from avic.core.io import write_with
+from avic.envs.oned import Trace
 
 FIGURE_OF = {"plane": 6, "slope": 7, "sinusoid": 8, "complex": 9, "stiffness_change": 10,
              "force_change": 11}  # fmt: skip

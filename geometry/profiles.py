@@ -13,9 +13,8 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 import numpy as np
-
-from avic.config import Config, param
-from avic.errors import ConfigError
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
 
 
 def _check_times(times: tuple[float, ...], n_values: int, what: str) -> None:

@@ -37,16 +37,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from threadpoolctl import threadpool_limits
-
-from anfis import Anfis, TrainConfig, TrainHistory, train
 from avic import metrics as M
-from avic.config import Config, param
-from avic.io import write_text
-from controllers import PIDPAVICConfig
-from controllers.impedance import ImpedanceController
-from envs.oned import OneDConfig, ServoConfig, simulate
-from envs.profiles import (
+from avic.anfis import Anfis, TrainConfig, TrainHistory, train
+from avic.controllers import PIDPAVICConfig
+from avic.controllers.impedance import ImpedanceController
+from avic.core.config import Config, param
+from avic.core.io import write_text
+from avic.envs.oned import OneDConfig, ServoConfig, simulate
+from avic.geometry.profiles import (
     ComplexProfile,
     ForceProfile,
     PlaneProfile,
@@ -54,6 +52,7 @@ from envs.profiles import (
     SlopeProfile,
     StiffnessSchedule,
 )
+from threadpoolctl import threadpool_limits
 
 SURFACES = {
     "plane": PlaneProfile(),
@@ -109,7 +108,7 @@ class SigmaDataConfig(Config):
         for name in ("df_range", "dr_range"):
             lo, hi = getattr(self, name)
             if not hi > lo:
-                from avic.errors import ConfigError
+                from avic.core.errors import ConfigError
 
                 raise ConfigError(f"needs lo < hi, got {(lo, hi)}", field=name)
 
@@ -461,7 +460,7 @@ def write_training(out_dir: Path, data_cfg: SigmaDataConfig, model_cfg: SigmaMod
     if plots:
         plot_rule_surfaces(rep, data_cfg, out_dir)
     if install:
-        from controllers.anfis_rate import builtin_model_path
+        from avic.controllers.anfis_rate import builtin_model_path
 
         model.save(builtin_model_path(builtin))
     return rep

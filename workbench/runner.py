@@ -20,14 +20,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-
 from avic import __version__
 from avic import metrics as M
-from avic.errors import OutputError
-from avic.io import write_json, write_text, write_with
+from avic.controllers import build
+from avic.core.errors import OutputError
+from avic.core.io import write_json, write_text, write_with
+from avic.core.trace import Trace
 from avic.scenario import Scenario, dumps, oned_config
-from controllers import build
-from envs.trace import Trace
 
 
 @dataclass(frozen=True)
@@ -67,14 +66,14 @@ def run(scn: Scenario, observer: Any = None) -> RunResult:
     """Run a scenario on its level; ``observer`` (a RunObserver) watches it fill."""
     t0 = time.perf_counter()
     if scn.level == "1d":
-        from envs.oned import simulate
+        from avic.envs.oned import simulate
 
         one, ctl_cfg = oned_config(scn)
         trace = simulate(one, build(ctl_cfg))
         if observer is not None:
             _observe_after(observer, scn, trace, one.dt * one.record_every)
     else:
-        from envs.arm.run import simulate_arm
+        from avic.envs.arm.run import simulate_arm
 
         trace = simulate_arm(scn, observer=observer)
     wall = time.perf_counter() - t0
@@ -95,8 +94,8 @@ def _metrics(trace: Trace, f: np.ndarray) -> M.Metrics:
 
 
 def _observe_after(observer: Any, scn: Scenario, trace: Trace, dt_record: float) -> None:
-    from avic.config import to_dict
-    from envs.observer import RunInfo
+    from avic.core.config import to_dict
+    from avic.envs.observer import RunInfo
 
     observer.start(RunInfo(name=scn.name, level="1d", model=None, scenario=to_dict(scn),
                            dt_record=dt_record))  # fmt: skip

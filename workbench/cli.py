@@ -1,6 +1,6 @@
 """The ``avic`` command line.
 
-Every user mistake is an :class:`avic.errors.AvicError`; it is printed as one line and the
+Every user mistake is an :class:`avic.core.errors.AvicError`; it is printed as one line and the
 command exits with status 2. Anything else is a bug and keeps its traceback.
 """
 
@@ -13,12 +13,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from avic import __version__
-from avic.errors import AvicError, OutputError
-
-
-def examples_epilog(*lines: str) -> str:
-    """The ``examples:`` block under a command's --help."""
-    return "examples:\n" + "\n".join(f"  {line}" for line in lines)
+from avic.core.errors import AvicError, OutputError
+from avic.helptext import examples_epilog
 
 
 def _out_dir(path: str) -> Path:
@@ -68,9 +64,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def cmd_list(args: argparse.Namespace) -> int:
     """List built-in scenarios, controllers and surface kinds."""
+    from avic.controllers import CONFIG_KINDS
+    from avic.geometry.surfaces import SURFACE_KINDS
     from avic.scenario import all_scenarios
-    from controllers import CONFIG_KINDS
-    from envs.arm.surfaces import SURFACE_KINDS
 
     what = args.what
     if what in ("all", "scenarios"):

@@ -41,8 +41,8 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any, Protocol
 
 from avic import __version__
-from avic.errors import AvicError, ConfigError, OutputError, ScenarioError
-from avic.io import write_text
+from avic.core.errors import AvicError, ConfigError, OutputError, ScenarioError
+from avic.core.io import write_text
 
 if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
     from avic import paper
@@ -50,7 +50,7 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
     from avic.scenario import Scenario
 
 # what the forkserver imports once for every pool worker
-WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "envs.oned"]
+WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "avic.envs.oned"]
 
 PAPER_SUITE = "paper"
 BUILTIN_SUITES = (PAPER_SUITE,)
@@ -143,7 +143,7 @@ def _safe(name: str) -> str:
 
 def check_controllers(names: Sequence[str]) -> list[str]:
     """Controller kinds, validated against ``CONFIG_KINDS``."""
-    from controllers import CONFIG_KINDS
+    from avic.controllers import CONFIG_KINDS
 
     names = [n.strip() for n in names if n.strip()]
     unknown = [n for n in names if n not in CONFIG_KINDS]
@@ -1125,7 +1125,7 @@ def summary_markdown(
 
 def _trace_from_file(path: Path) -> Any:
     from avic import runner
-    from envs.trace import CORE_COLUMNS, Trace
+    from avic.core.trace import CORE_COLUMNS, Trace
 
     cols = runner.read_trace_columns(path)
     return Trace(**{k: cols[k] for k in CORE_COLUMNS})
@@ -1172,7 +1172,7 @@ def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Pa
 
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``compare`` subcommand to an ``add_subparsers()`` object."""
-    from avic.cli import examples_epilog as _examples
+    from avic.helptext import examples_epilog as _examples
 
     p = subparsers.add_parser(
         "compare",

@@ -13,10 +13,9 @@ from dataclasses import dataclass
 from typing import ClassVar, Literal
 
 import numpy as np
-
-from avic.config import Config, param
-from avic.errors import ConfigError
-from envs.arm.surfaces import SurfaceKind, make_surface
+from avic.core.config import Config, param
+from avic.core.errors import ConfigError
+from avic.geometry.surfaces import SurfaceKind, make_surface
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,7 +1,7 @@
 """Runs streamed to the Rerun viewer (rerun-sdk 0.41): live, or saved to an ``.rrd`` file.
 
 The simulation loops never import this module (nor rerun). A :class:`RerunRecorder` is an
-*observer* (:class:`envs.observer.RunObserver`): the loop calls ``start(info)``, then
+*observer* (:class:`avic.envs.observer.RunObserver`): the loop calls ``start(info)``, then
 ``update(trace, i0, i1)`` as rows are filled, then ``finish(trace)``, with plain numpy data.
 :func:`record_trace` does the three at once for a finished run.
 
@@ -88,12 +88,11 @@ import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
+from avic.core.errors import AssetError, ConfigError, OutputError
+from avic.core.trace import Trace
+from avic.envs.observer import RunInfo
+from avic.robot_assets.names import JOINTS
 from numpy.typing import NDArray
-
-from avic.errors import AssetError, ConfigError, OutputError
-from envs.observer import RunInfo
-from envs.trace import Trace
-from robot_assets.names import JOINTS
 
 Array = NDArray[np.float64]
 
@@ -495,7 +494,7 @@ class ArmKinematics:
     """World poses of the model's bodies for joint positions of the 7 arm joints.
 
     Args:
-        model: the compiled scene; must have the joints :data:`robot_assets.names.JOINTS`.
+        model: the compiled scene; must have the joints :data:`avic.robot_assets.names.JOINTS`.
 
     Raises:
         AssetError: a joint is missing or is not a hinge or slide joint.
@@ -563,7 +562,7 @@ def _times(t: Any) -> rr.TimeColumn:
 
 
 class RerunRecorder:
-    """Stream a run to Rerun; a :class:`envs.observer.RunObserver`.
+    """Stream a run to Rerun; a :class:`avic.envs.observer.RunObserver`.
 
     Args:
         mode: ``spawn``, ``connect``, ``connect=ADDR`` or ``save=FILE.rrd`` (see

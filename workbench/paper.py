@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from controllers import NTDConfig
-from envs.oned import OneDConfig
-from envs.profiles import (
+from avic.controllers import NTDConfig
+from avic.envs.oned import OneDConfig
+from avic.geometry.profiles import (
     ComplexProfile,
     ForceProfile,
     PlaneProfile,
