@@ -49,21 +49,9 @@ def _table(out: Path) -> list[dict[str, str]]:
     return rows
 
 
-def _compare_wired() -> bool:
-    from avic import cli
-
-    for action in cli.build_parser()._actions:
-        if isinstance(action, argparse._SubParsersAction):
-            return "compare" in action.choices
-    return False
-
-
 def _cli(*args: str) -> list[str]:
-    """The command line of `avic compare ARGS` (avic.batch.main until the CLI has it)."""
-    if _compare_wired():
-        return [sys.executable, "-m", "avic.cli", "compare", *args]
-    code = "import sys; from avic.batch import main; sys.exit(main(sys.argv[1:]))"
-    return [sys.executable, "-c", code, *args]
+    """The command line of `avic compare ARGS` (the CLI's own entry point, no fallback)."""
+    return [sys.executable, "-m", "avic.cli", "compare", *args]
 
 
 def _namespace(*args: str) -> argparse.Namespace:
@@ -485,7 +473,7 @@ def test_results_table_is_rewritten_atomically(
         seen.append(len(batch.read_results_csv(path)))
         assert not [p for p in path.parent.iterdir() if p.name.startswith(".")]
 
-    monkeypatch.setattr(batch, "write_results_csv", spy)
+    monkeypatch.setattr(batch.driver, "write_results_csv", spy)  # where the driver looks it up
     jobs = batch.paper_suite().override(controllers=["pid_p_avic"]).jobs()[:3]
     batch.run_suite(jobs, tmp_path, workers=1, plots=False)
     assert seen == [0, 1, 2, 3, 3]

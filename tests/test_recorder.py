@@ -18,7 +18,7 @@ from avic.core.trace import Trace
 from avic.envs.observer import RunInfo, RunObserver
 from avic.recorder import (
     DEFAULT_URL,
-    ArmKinematics,
+    BodyPoses,
     RerunRecorder,
     hfield_mesh,
     parse_mode,
@@ -209,7 +209,7 @@ def test_arm_recording_has_world(tmp_path: Path, arm_model: mujoco.MjModel) -> N
 def test_geometry_and_transforms_match_mujoco(arm_model: mujoco.MjModel) -> None:
     """Body-local meshes placed by the logged (x, y, z, w) body poses land where MuJoCo puts
     the geoms."""
-    kin = ArmKinematics(arm_model)
+    kin = BodyPoses(arm_model)
     q = HOME_Q + 0.3
     pos, quat = kin.poses(q[None])
     data = mujoco.MjData(arm_model)

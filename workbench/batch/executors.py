@@ -1,0 +1,277 @@
+"""Executors of a batch: in-process, a local process pool, a Ray cluster."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+from collections import deque
+from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING, Any, Protocol
+
+from avic.batch.jobs import failed_row, run_job
+from avic.batch.suite import Job
+from avic.core.errors import AvicError
+
+if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
+    pass
+
+
+# what the forkserver imports once for every pool worker
+WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "avic.envs.oned"]
+# ----------------------------------------------------------------------------------------
+# executors
+
+
+class Executor(Protocol):
+    """Runs jobs; the driver keeps at most ``capacity`` in flight."""
+
+    capacity: int
+
+    def submit(self, index: int, job: Job) -> None:
+        """Start a job."""
+
+    def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
+        """Finished jobs (index, row), waiting up to ``timeout`` s for the first."""
+
+    def in_flight(self) -> list[int]:
+        """Indices of submitted jobs not yet returned by poll."""
+
+    def cancel_pending(self) -> None:
+        """Drop submitted jobs that have not started (they return no row)."""
+
+    def abort(self) -> None:
+        """Stop the running jobs now (their atomic writes clean up)."""
+
+    def close(self) -> None:
+        """Release the workers (after the last poll)."""
+
+
+class InProcess:
+    """``-j 1``: each job runs in this process when polled."""
+
+    capacity = 1
+
+    def __init__(self, out_root: Path, plots: bool) -> None:
+        self.out_root, self.plots = out_root, plots
+        self._queue: deque[tuple[int, Job]] = deque()
+
+    def submit(self, index: int, job: Job) -> None:
+        self._queue.append((index, job))
+
+    def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
+        if not self._queue:
+            return []
+        index, job = self._queue[0]
+        row = run_job(job, self.out_root, self.plots)
+        self._queue.popleft()
+        return [(index, row)]
+
+    def in_flight(self) -> list[int]:
+        return [i for i, _ in self._queue]
+
+    def cancel_pending(self) -> None:
+        pass  # the one queued job runs at the next poll: it is the "running" one
+
+    def abort(self) -> None:
+        self._queue.clear()
+
+    def close(self) -> None:
+        pass
+
+
+# worker side of the local pool: SIGINT is the parent's; SIGTERM (abort) exits after the
+# running job's atomic writes have removed their temporary files
+_IN_JOB = False
+
+
+class _Terminated(BaseException):
+    pass
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    if _IN_JOB:
+        raise _Terminated
+    os._exit(128 + signum)
+
+
+def _worker_init() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    _one_blas_thread()
+
+
+def _one_blas_thread() -> Any:
+    """Limit BLAS/OpenMP pools to one thread in this process (a run is a scalar loop: with a
+    BLAS pool per worker the processes spin against each other, 1.6× slower on 2 cores)."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1)
+
+
+def _pool_job(job: Job, out_root: Path, plots: bool) -> dict[str, Any]:
+    global _IN_JOB
+    _IN_JOB = True
+    try:
+        return run_job(job, out_root, plots)
+    except _Terminated:
+        os._exit(128 + signal.SIGTERM)
+    finally:
+        _IN_JOB = False
+
+
+class LocalPool:
+    """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes (forkserver:
+    safe when the parent has threads; ``avic.batch`` is preloaded once)."""
+
+    def __init__(self, workers: int, out_root: Path, plots: bool) -> None:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(WORKER_PRELOAD)
+        self.capacity = workers + 1  # one queued: no worker waits while the parent writes
+        self.out_root, self.plots = out_root, plots
+        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                         initializer=_worker_init)  # fmt: skip
+        self._futures: dict[Any, int] = {}
+        self._jobs: dict[int, Job] = {}
+
+    def submit(self, index: int, job: Job) -> None:
+        self._jobs[index] = job
+        try:
+            fut = self._pool.submit(_pool_job, job, self.out_root, self.plots)
+        except Exception as e:  # a broken pool: the job fails, the others too
+            from concurrent.futures import Future
+
+            fut = Future()
+            fut.set_exception(e)
+        self._futures[fut] = index
+
+    def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        if not self._futures:
+            return []
+        done, _ = wait(list(self._futures), timeout=timeout, return_when=FIRST_COMPLETED)
+        out = []
+        for fut in done:
+            index = self._futures.pop(fut)
+            job = self._jobs.pop(index)
+            if fut.cancelled():
+                continue
+            try:
+                out.append((index, fut.result()))
+            except Exception as e:  # the worker died (BrokenProcessPool) or was cancelled
+                out.append((index, failed_row(job, e)))
+        return out
+
+    def in_flight(self) -> list[int]:
+        return list(self._futures.values())
+
+    def cancel_pending(self) -> None:
+        for fut in list(self._futures):
+            if fut.cancel():
+                self._jobs.pop(self._futures.pop(fut))
+
+    def abort(self) -> None:
+        procs = list(getattr(self._pool, "_processes", {}).values())
+        for fut in self._futures:
+            fut.cancel()
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.terminate()
+        for p in procs:
+            with contextlib.suppress(Exception):
+                p.join(timeout=10)
+        self._pool.shutdown(wait=False, cancel_futures=True)
+        self._futures.clear()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class RayExecutor:
+    """One Ray task per job on a local instance (``address=None``) or a cluster.
+
+    Connects with ``ray.init`` unless Ray is already initialised in this process (then it
+    uses that instance and leaves it running). On a cluster the output folder must be on a
+    file system every node sees under the same path.
+    """
+
+    def __init__(self, workers: int | None, out_root: Path, plots: bool,
+                 address: str | None = None) -> None:  # fmt: skip
+        try:
+            import ray
+        except ImportError:
+            raise AvicError("--executor ray needs Ray: pip install 'avic-sim[ray]'") from None
+        import logging
+
+        self._ray = ray
+        self._owner = not ray.is_initialized()
+        if self._owner:
+            kwargs: dict[str, Any] = {"include_dashboard": False, "logging_level": logging.ERROR,
+                                      "log_to_driver": False, "configure_logging": True}  # fmt: skip
+            if address:
+                kwargs["address"] = address
+            else:
+                kwargs["num_cpus"] = workers or available_cpus()
+            try:
+                ray.init(**kwargs)
+            except ConnectionError as e:
+                raise AvicError(f"--address {address}: cannot connect to Ray ({e})") from None
+        cpus = int(ray.cluster_resources().get("CPU", 1)) or 1
+        n = workers if workers else cpus
+        self.capacity = 2 * max(1, n)
+        self.out_root, self.plots = out_root, plots
+        self._task = ray.remote(num_cpus=1, max_retries=0)(run_job)
+        self._refs: dict[Any, int] = {}
+        self._jobs: dict[int, Job] = {}
+
+    def submit(self, index: int, job: Job) -> None:
+        self._jobs[index] = job
+        self._refs[self._task.remote(job, self.out_root, self.plots)] = index
+
+    def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
+        if not self._refs:
+            return []
+        ready, _ = self._ray.wait(list(self._refs), num_returns=len(self._refs),
+                                  timeout=timeout, fetch_local=True)  # fmt: skip
+        if not ready:
+            return []
+        out = []
+        for ref in ready:
+            index = self._refs.pop(ref)
+            job = self._jobs.pop(index)
+            try:
+                out.append((index, self._ray.get(ref)))
+            except Exception as e:  # a worker crashed or the task was cancelled
+                out.append((index, failed_row(job, e)))
+        return out
+
+    def in_flight(self) -> list[int]:
+        return list(self._refs.values())
+
+    def cancel_pending(self) -> None:
+        pass  # Ray cannot tell queued from running tasks: the submitted ones finish
+
+    def abort(self) -> None:
+        for ref in self._refs:
+            with contextlib.suppress(Exception):
+                self._ray.cancel(ref, force=False)  # KeyboardInterrupt in the task
+        with contextlib.suppress(Exception):
+            self._ray.wait(list(self._refs), num_returns=len(self._refs), timeout=10)
+        self._refs.clear()
+
+    def close(self) -> None:
+        if self._owner:
+            self._ray.shutdown()
+
+
+def available_cpus() -> int:
+    """CPUs this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
