@@ -1,6 +1,6 @@
 """The position-based impedance filter m ê̈ + b ê̇ + k ê = u, discretised exactly.
 
-Choice (EQUATIONS.md section 8 hint): **exact zero-order-hold** discretisation. Over one
+Choice (docs/equations.md section 8 hint): **exact zero-order-hold** discretisation. Over one
 loop period dt the input u [N] is held, and the state (ê [m], ê̇ [m/s]) is advanced by the
 matrix exponential of the continuous system, computed once per configuration with scipy.
 The update is exact for any dt, so it is stable for every positive m, b, k and every dt

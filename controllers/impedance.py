@@ -1,6 +1,6 @@
 """Position-based impedance force controllers: fixed, AIC, AVIC and PID-P-AVIC.
 
-All controllers share one law (EQUATIONS.md section 3, paper Eqs. 4-6):
+All controllers share one law (docs/equations.md section 3, paper Eqs. 4-6):
 
     m ê̈ + b ê̇ + k ê = k_p Δf + k_i ∫Δf dt + k_d Δḟ − (b Γ_b + k Γ_k)
     Γ_b(t) = Γ_b(t − T) − σ g Δf(t − T) / b     (if damping is adapted)
@@ -326,11 +326,6 @@ class ImpedanceController:
     def e_dot(self) -> float:
         """ê̇ [m/s]."""
         return self._filter.e_dot
-
-    @property
-    def delta_f_sampled(self) -> float:
-        """Δf [N] at the last adaptation instant (the σ source's first input)."""
-        return self._df_last
 
     @property
     def delta_b(self) -> float:

@@ -1,8 +1,8 @@
-"""Han's nonlinear tracking differentiator (NTD), EQUATIONS.md section 2 (paper Eqs. 2-3).
+"""Han's nonlinear tracking differentiator (NTD), docs/equations.md section 2 (paper Eqs. 2-3).
 
 The NTD smooths the desired force f_d [N] into v1 [N] and gives its derivative v2 [N/s].
 It steps at the sample time T [s]; ``fhan`` is the time-optimal synthesis function of
-Han (2007), written exactly as EQUATIONS.md gives it.
+Han (2007), written exactly as docs/equations.md gives it.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Routh-Hurwitz bounds on the update rate sigma (EQUATIONS.md section 4, paper Eqs. 19-25).
+"""Routh-Hurwitz bounds on the update rate sigma (docs/equations.md section 4, paper Eqs. 19-25).
 
 The characteristic equation of the sampled PID-P-AVIC loop, after e^{-Ts} ~ 1 - Ts, is
 

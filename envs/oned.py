@@ -1,8 +1,8 @@
-"""The paper's 1-D contact model (EQUATIONS.md section 1), fast.
+"""The paper's 1-D contact model (docs/equations.md section 1), fast.
 
 The tool moves along the surface normal x (growing into the surface). The environment is
 a spring that can lose contact, f_e = k_e(t) max(0, x − x_e(t)) [N]. The controller's
-reference is the perturbed estimate x̂_e = x_e + η x_e (EQUATIONS.md section 3); it returns
+reference is the perturbed estimate x̂_e = x_e + η x_e (docs/equations.md section 3); it returns
 ê and the arm is commanded to x_c = x̂_e + ê, reached either at once (ideal position servo)
 or through a first-order lag x' = (x_c − x)/τ (integrated exactly over each step).
 
@@ -20,7 +20,7 @@ from typing import Literal
 
 import numpy as np
 from avic.core.config import Config, param
-from avic.core.errors import ConfigError, SimulationError
+from avic.core.errors import ConfigError
 from avic.core.trace import Trace
 from avic.geometry.path import PathProfile
 from avic.geometry.profiles import (
@@ -281,11 +281,3 @@ def _sync(ctl, flt, tick, first, fe_prev, fe_dot, integral, capped, df, u, e, v)
     ctl._tick, ctl._first, ctl._fe_prev, ctl._fe_dot = tick, first, fe_prev, fe_dot
     ctl.integral, ctl._capped, ctl.delta_f, ctl.u = integral, capped, df, u
     flt.e, flt.e_dot = e, v
-
-
-def simulate_or_raise(config: OneDConfig, controller: Controller) -> Trace:
-    """:func:`simulate`, raising :class:`SimulationError` if the run diverged."""
-    tr = simulate(config, controller)
-    if tr.stop_reason:
-        raise SimulationError(tr.stop_reason, reason=tr.stop_reason)
-    return tr

@@ -529,7 +529,7 @@ class Surface:
 
     def displaced_height(self, x: ArrayLike, y: ArrayLike, displacement: float) -> Array:
         """Height [m] of the surface after its mount moved by ``displacement`` [m] along
-        :attr:`mount_axis_world` (``surface_displacement`` in ``avic.envs.arm.contact``; negative
+        :attr:`mount_axis_world` (``surface_displacement`` in ``avic.envs.arm.mount``; negative
         when pressed in): the shape translated by ``displacement · axis``."""
         a = self.mount_axis_world
         q = float(displacement)

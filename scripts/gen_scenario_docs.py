@@ -53,8 +53,8 @@ speed = 0.05
 
 def sections() -> list[tuple[str, type]]:
     from avic.controllers import CONFIG_KINDS, NTDConfig
-    from avic.envs.arm.contact import MountConfig
     from avic.envs.arm.faults import FaultConfig
+    from avic.envs.arm.mount import MountConfig
     from avic.envs.arm.sensor import FTSensorConfig
     from avic.envs.oned import ServoConfig
     from avic.geometry.path import PathConfig

@@ -37,7 +37,7 @@ def test_filter_is_stable_where_explicit_euler_is_not():
     Ad, _ = zoh_matrices(m, b, k, dt)
     assert max(abs(np.linalg.eigvals(Ad))) < 1.0
     euler = np.eye(2) + dt * np.array([[0.0, 1.0], [-k / m, -b / m]])
-    assert max(abs(np.linalg.eigvals(euler))) > 1.0  # the hint in EQUATIONS.md section 8
+    assert max(abs(np.linalg.eigvals(euler))) > 1.0  # the hint in docs/equations.md section 8
 
 
 def test_routh_bounds_table1_by_hand():

@@ -1,4 +1,4 @@
-"""fhan and the NTD against the formula and closed-form behaviour (EQUATIONS.md section 2)."""
+"""fhan and the NTD against the formula and closed-form behaviour (docs/equations.md section 2)."""
 
 import math
 

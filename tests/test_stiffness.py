@@ -12,16 +12,14 @@ import mujoco
 import numpy as np
 import pytest
 from avic.core.errors import ConfigError
-from avic.envs.arm.contact import (
+from avic.envs.arm.contact import contact_normal_force, contact_reading, tool_in_contact
+from avic.envs.arm.mount import (
     MountConfig,
     contact_compliance,
-    contact_normal_force,
-    contact_reading,
     get_stiffness,
     mount_damping,
     set_stiffness,
     surface_displacement,
-    tool_in_contact,
 )
 from avic.envs.arm.surface_mount import add_to_spec
 from avic.geometry.surfaces import (

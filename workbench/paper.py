@@ -106,7 +106,7 @@ def table_cases() -> list[TableCase]:
     return cases
 
 
-# Reported maximum overshoot [N], EQUATIONS.md section 7: (case, row) -> controller -> (const, sine)
+# Reported maximum overshoot [N], docs/equations.md section 7: (case, row) -> controller -> (const, sine)
 PAPER_OVERSHOOT: dict[tuple[str, str], dict[str, tuple[float, float]]] = {
     ("plane", ""): {"aic": (7.65, 7.24), "avic": (11.24, 10.40), "pid_p_avic": (0.32, 0.30),
                     "pid_p_anfis_avic": (0.03, 0.02)},

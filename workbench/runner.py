@@ -44,23 +44,6 @@ class RunResult:
         """``ok`` or ``stopped`` (see ``trace.stop_reason``)."""
         return "stopped" if self.trace.stop_reason else "ok"
 
-    def row(self) -> dict[str, Any]:
-        """A flat record: identity, status, every metric (true_ and meas_), wall time."""
-        s = self.scenario
-        out: dict[str, Any] = {
-            "scenario": s.name,
-            "controller": s.controller.KIND,
-            "level": s.level,
-            "seed": s.seed,
-            "status": self.status,
-            "stop_reason": self.trace.stop_reason,
-            "wall_s": self.wall,
-            "sim_s": float(self.trace.t[-1]) if len(self.trace) else 0.0,
-        }
-        out.update(self.metrics_true.as_dict("true_"))
-        out.update(self.metrics_meas.as_dict("meas_"))
-        return out
-
 
 def run(scn: Scenario, observer: Any = None) -> RunResult:
     """Run a scenario on its level; ``observer`` (a RunObserver) watches it fill."""
@@ -105,14 +88,6 @@ def _observe_after(observer: Any, scn: Scenario, trace: Trace, dt_record: float)
 
 # ----------------------------------------------------------------------------------------
 # files
-
-
-def trace_table(trace: Trace) -> Any:
-    """The trace as a pyarrow Table (float64 columns, bool contact)."""
-    import pyarrow as pa
-
-    cols = trace.columns()
-    return pa.table({k: pa.array(np.asarray(v)) for k, v in cols.items()})
 
 
 FILE_FLOAT64 = ("t",)

@@ -9,8 +9,8 @@ from typing import Literal
 
 from avic.core.config import Config, param
 from avic.core.errors import ConfigError
-from avic.envs.arm.contact import MountConfig
 from avic.envs.arm.faults import FaultConfig
+from avic.envs.arm.mount import MountConfig
 from avic.envs.arm.sensor import FTSensorConfig
 from avic.robot_assets import ArmConfig
 

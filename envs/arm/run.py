@@ -32,12 +32,13 @@ from typing import ClassVar
 import mujoco
 import numpy as np
 from avic.controllers import ImpedanceConfig, build
-from avic.core.errors import ConfigError, SimulationError
+from avic.core.errors import ConfigError
 from avic.core.trace import Trace
-from avic.envs.arm.contact import contact_normal_along, set_stiffness
+from avic.envs.arm.contact import contact_normal_along
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
 from avic.envs.arm.ik import DiffIK
 from avic.envs.arm.kinematics import ArmKinematics
+from avic.envs.arm.mount import set_stiffness
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig
 from avic.envs.arm.surface_mount import add_to_spec
 from avic.envs.observer import RunInfo
@@ -83,7 +84,7 @@ class ArmScene:
     model: mujoco.MjModel
     data: mujoco.MjData
     surface: Surface  # ground truth (world frame, undeflected)
-    mount: object  # envs.arm.contact.MountHandle
+    mount: object  # avic.envs.arm.mount.MountHandle
     tool_geom: int
     site_ft: int
     site_tool: int
@@ -623,18 +624,3 @@ def _truncate(tr: Trace, m: int, reason: str) -> Trace:
         p_tool=cut(tr.p_tool), p_ref=cut(tr.p_ref), n_est=cut(tr.n_est),
         f_sensor=cut(tr.f_sensor), breakpoints=tr.breakpoints, stop_reason=reason,
     )  # fmt: skip
-
-
-def simulate_arm_or_raise(scn, controller=None) -> Trace:
-    """:func:`simulate_arm`, raising :class:`SimulationError` if the run stopped early."""
-    tr = simulate_arm(scn, controller)
-    if tr.stop_reason:
-        raise SimulationError(tr.stop_reason, reason=tr.stop_reason)
-    return tr
-
-
-def timed(scn) -> tuple[Trace, float]:
-    """(trace, wall seconds) of one arm run."""
-    t0 = time.perf_counter()
-    tr = simulate_arm(scn)
-    return tr, time.perf_counter() - t0

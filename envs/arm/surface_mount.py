@@ -1,5 +1,5 @@
 """The MuJoCo build of a surface: the geometry of :mod:`avic.geometry.surfaces` on a spring
-mount (:mod:`avic.envs.arm.contact`), as a tilted box (plane, slope) or a height field.
+mount (:mod:`avic.envs.arm.mount`), as a tilted box (plane, slope) or a height field.
 """
 
 from __future__ import annotations
@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 from avic.core.errors import ConfigError
-from avic.envs.arm.contact import (
+from avic.envs.arm.mount import (
     MountConfig,
     MountHandle,
     StiffnessMount,
@@ -46,7 +46,7 @@ class SurfaceMount:
     hfield_name: str
 
     def bind(self, model: mujoco.MjModel) -> MountHandle:
-        """Ids in the compiled model (see :class:`avic.envs.arm.contact.MountHandle`)."""
+        """Ids in the compiled model (see :class:`avic.envs.arm.mount.MountHandle`)."""
         return self.mount.bind(model)
 
 
