@@ -25,7 +25,7 @@ from avic.controllers import CONFIG_KINDS, PIDPANFISAVICConfig, build
 from avic.core.errors import AvicError, OutputError, ScenarioError
 from avic.envs.oned import simulate
 from avic.reproduce import CellResult, controller_config
-from avic.scenario import arm_scenarios, builtin_scenarios, dumps
+from avic.scenario import arm_scenarios, dumps, paper_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -113,7 +113,7 @@ def reference(suite4: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
 def long_suite(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """8 jobs of ~0.5 s (an 8-s plane run) for the interrupt tests."""
     d = tmp_path_factory.mktemp("long")
-    scn = builtin_scenarios()["plane-constant"].replace(name="long-plane", duration=8.0)
+    scn = paper_scenarios()["plane-constant"].replace(name="long-plane", duration=8.0)
     (d / "long.toml").write_text(dumps(scn))
     (d / "suite.toml").write_text(
         'scenarios = ["long.toml"]\n'
@@ -348,7 +348,7 @@ def test_failed_run_is_a_row_and_the_others_go_on(tmp_path: Path) -> None:
     file is corrupt (the path is only a string until the controller is built)."""
     model = tmp_path / "corrupt_model.json"
     model.write_text('{"schema": "something else"}')
-    scn = builtin_scenarios()["plane-constant"].replace(
+    scn = paper_scenarios()["plane-constant"].replace(
         name="bad-model", controller=PIDPANFISAVICConfig(model=str(model))
     )
     (tmp_path / "bad-model.toml").write_text(dumps(scn))

@@ -42,11 +42,11 @@ __all__ = [
     "all_scenarios",
     "apply_sets",
     "arm_scenarios",
-    "builtin_scenarios",
     "dumps",
     "from_mapping",
     "load",
     "oned_config",
+    "paper_scenarios",
     "resolve",
 ]
 
@@ -167,8 +167,10 @@ def _paper(name: str, table: str, surface: str, force: ForceProfile, force_kind:
     )  # fmt: skip
 
 
-def builtin_scenarios() -> dict[str, Scenario]:
-    """Every case of the paper (Figure 2, Tables 2-7) plus arm demonstrations."""
+def paper_scenarios() -> dict[str, Scenario]:
+    """The paper's experiments as scenarios (1-D by default): every case of Tables 2-7,
+    Figure 2 (the NTD sweep) and Figure 12 (the k_p and k_d sensitivity); the arm
+    demonstrations are :func:`arm_scenarios`, both together :func:`all_scenarios`."""
     from avic import paper
 
     out: dict[str, Scenario] = {}
@@ -284,7 +286,7 @@ def arm_scenarios() -> dict[str, Scenario]:
 
 def all_scenarios() -> dict[str, Scenario]:
     """Built-in scenarios: the paper's (1-D by default) and the arm demonstrations."""
-    return {**builtin_scenarios(), **arm_scenarios()}
+    return {**paper_scenarios(), **arm_scenarios()}
 
 
 def resolve(source: str) -> Scenario:

@@ -142,9 +142,9 @@ def paper_suite() -> Suite:
     """Every case of Tables 2-7 (constant and sinusoidal force) × the four table controllers
     on the 1-D level, the baselines without the NTD as in the paper (= ``avic reproduce``)."""
     from avic import paper
-    from avic.scenario import builtin_scenarios
+    from avic.scenario import paper_scenarios
 
-    scns = tuple(s for name, s in builtin_scenarios().items() if name in paper_case_names())
+    scns = tuple(s for name, s in paper_scenarios().items() if name in paper_case_names())
     return Suite(
         name=PAPER_SUITE,
         scenarios=scns,
