@@ -246,7 +246,8 @@ def _convert(name: str, value: Any, tp: Any) -> Any:
                 )
             body = {k: v for k, v in value.items() if k != "kind"}
             return from_dict(kinds[kind], body, prefix=name)
-        return value
+        others = [a for a in get_args(tp) if a is not type(None)]
+        return _convert(name, value, others[0]) if len(others) == 1 else value
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"expected a list, got {value!r}", field=name)

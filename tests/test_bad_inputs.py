@@ -31,7 +31,14 @@ def _doc(base: dict, **changes) -> str:
         for part in parts[:-1]:
             node = node.setdefault(part, {})
         node[parts[-1]] = value
-    return tomli_w.dumps(d)
+    return tomli_w.dumps(_no_none(d))
+
+
+def _no_none(x):
+    """TOML has no null: an unset optional field (None) is left out, as ``dumps`` does."""
+    if isinstance(x, dict):
+        return {k: _no_none(v) for k, v in x.items() if v is not None}
+    return [_no_none(v) for v in x] if isinstance(x, list) else x
 
 
 # (id, scenario text, extra CLI args, substring the message must contain)

@@ -39,7 +39,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from avic.core.config import Config, param
-from avic.core.errors import ConfigError
 from avic.envs.arm.wrench import STANDARD_GRAVITY
 from numpy.typing import ArrayLike, NDArray
 
@@ -52,13 +51,16 @@ _NOISE_BLOCK = 1024
 class FTSensorConfig(Config):
     """A 6-axis F/T sensor with gravity compensation, bias, noise, low-pass, delay and rate."""
 
-    sensor_frame: str = param("ft_sensor", doc="name of the sensor frame (MuJoCo site)")
-    tool_mass: float = param(
-        0.0, lo=0.0, hi=50.0, unit="kg", doc="mass below the measuring face, for compensation"
-    )
-    tool_com: tuple[float, float, float] = param(
-        (0.0, 0.0, 0.0), lo=-1.0, hi=1.0, unit="m", doc="tool centre of mass in the sensor frame"
-    )
+    tool_mass: float | None = param(
+        None, lo=0.0, hi=50.0, unit="kg",
+        doc="tool mass the gravity compensation assumes (the controller's calibration); "
+        "unset: the identified mass of everything below the measuring face (the true tool)",
+    )  # fmt: skip
+    tool_com: tuple[float, float, float] | None = param(
+        None, lo=-1.0, hi=1.0, unit="m",
+        doc="tool centre of mass in the sensor frame the compensation assumes; unset: the "
+        "identified one (the true tool)",
+    )  # fmt: skip
     gravity: tuple[float, float, float] = param(
         STANDARD_GRAVITY, lo=-100.0, hi=100.0, unit="m/s^2", doc="gravity in the world frame"
     )
@@ -81,9 +83,15 @@ class FTSensorConfig(Config):
     rate_hz: float = param(1000.0, lo=0.0, lo_open=True, hi=1e6, unit="Hz", doc="sample rate")
     seed: int = param(0, lo=0, hi=2**63 - 1, doc="seed of the noise generator")
 
-    def check(self) -> None:
-        if not self.sensor_frame:
-            raise ConfigError("must not be empty", field="sensor_frame")
+    def calibrated(self, mass: float, com: Sequence[float]) -> FTSensorConfig:
+        """This config with the unset calibration fields taken from an identification:
+        ``mass`` [kg] and ``com`` [m] (sensor frame) of what hangs below the measuring face.
+        Set fields stay as they are: a mis-set ``tool_mass`` then shows up as a force
+        offset of (tool_mass − mass)·g along gravity, as on a real robot."""
+        return self.replace(
+            tool_mass=float(mass) if self.tool_mass is None else self.tool_mass,
+            tool_com=tuple(float(v) for v in com) if self.tool_com is None else self.tool_com,
+        )
 
     @property
     def cutoff_hz(self) -> float:
@@ -111,8 +119,9 @@ class FTSensor:
         self.config = config
         self._period = 1.0 / config.rate_hz
         self._alpha = float(config.filter_coefficient)
-        self._mass = float(config.tool_mass)
-        self._com = tuple(float(v) for v in config.tool_com)
+        # an unset calibration compensates nothing here; the arm fills it in (calibrated())
+        self._mass = float(config.tool_mass or 0.0)
+        self._com = tuple(float(v) for v in (config.tool_com or (0.0, 0.0, 0.0)))
         self._gravity = tuple(float(v) for v in config.gravity)
         self._bias = [float(v) for v in config.bias_force + config.bias_torque]
         self._std = np.array(
