@@ -1,22 +1,26 @@
 """Versioned JSON files for :class:`~anfis.model.Anfis` (no pickle).
 
-Schema ``"avic-anfis"``, version 1::
+Schema ``"avic-anfis"``, version 2::
 
     {
       "schema": "avic-anfis",
-      "version": 1,
+      "version": 2,
       "partition": "grid",              # rules = all MF combinations, last input fastest
       "inputs": [                       # one entry per input, in order
         {"name": "df", "range": [lo, hi],
          "mf": {"kind": "gaussian", "c": [...], "sigma": [...]}},
         {"name": "dr", "range": [lo, hi],
-         "mf": {"kind": "bell", "a": [...], "b": [...], "c": [...]}},
+         "mf": {"kind": "gbell", "a": [...], "b": [...], "c": [...]}},
         {"name": "z", "range": [lo, hi],
          "mf": {"kind": "triangular", "vertices": [...]}}
       ],
       "output": {"name": "sigma", "bounds": [lo, hi] | null},
       "consequents": [[p_1, ..., p_d, r], ...]   # (n_rules, n_inputs + 1)
     }
+
+Version history: version 1 named the generalised bell ``"bell"``; version 2 names it
+``"gbell"`` (MATLAB's ``gbellmf``). The reader reads both (``READ_VERSIONS``) and takes each
+version's own name only; the writer writes version 2.
 
 Floats are written by Python's ``json`` at ``repr`` precision, so a save/load round trip is
 bit-exact. Reading is strict: unknown or missing keys, wrong types or shapes, non-finite
@@ -43,7 +47,12 @@ if TYPE_CHECKING:  # the model imports this module, never the other way round
     from avic.anfis.model import Anfis
 
 SCHEMA = "avic-anfis"
-VERSION = 1
+VERSION = 2
+#: Versions the reader understands, with the MF kind names each one uses.
+READ_VERSIONS: dict[int, dict[str, str]] = {
+    1: {"gaussian": "gaussian", "bell": "gbell", "triangular": "triangular"},
+    2: {k: k for k in MF_KINDS},
+}
 PARTITION = "grid"
 
 _TOP_KEYS = ("schema", "version", "partition", "inputs", "output", "consequents")
@@ -141,16 +150,18 @@ def _pair(value: Any, where: str) -> tuple[float, float]:
     return lo, hi
 
 
-def _mfs(value: Any, where: str) -> InputMFs:
+def _mfs(value: Any, where: str, version: int = VERSION) -> InputMFs:
     if not isinstance(value, Mapping):
         raise _fail(where, f"expected an object, got {_kind(value)}")
     kind = value.get("kind")
-    if kind not in MF_CLASSES:
+    names = READ_VERSIONS[version]
+    if not isinstance(kind, str) or kind not in names:
         raise _fail(
             _join(where, "kind"),
-            f"got {_kind(kind)}; allowed {', '.join(repr(k) for k in MF_KINDS)}",
+            f"got {_kind(kind)}; allowed {', '.join(repr(k) for k in names)}"
+            + (f" (version {version} file)" if version != VERSION else ""),
         )
-    cls = MF_CLASSES[kind]
+    cls = MF_CLASSES[names[kind]]
     body = _table(value, where, ("kind", *cls.param_names))
     first = cls.param_names[0]
     params = {first: _numbers(body[first], _join(where, first))}
@@ -181,11 +192,12 @@ def parse_model_dict(data: Any) -> tuple[list[InputMFs], list[list[float]], dict
         raise _fail("schema", f"expected {SCHEMA!r}, got {_kind(schema)}")
     version = data.get("version")
     if isinstance(version, bool) or not isinstance(version, int):
-        raise _fail("version", f"expected the integer {VERSION}, got {_kind(version)}")
-    if version != VERSION:
+        raise _fail("version", f"expected an integer version, got {_kind(version)}")
+    if version not in READ_VERSIONS:
         newer = " (written by a newer library)" if version > VERSION else ""
+        readable = ", ".join(str(v) for v in READ_VERSIONS)
         raise _fail(
-            "version", f"unsupported version {version}{newer}; this library reads {VERSION}"
+            "version", f"unsupported version {version}{newer}; this library reads {readable}"
         )
     _table(data, "", _TOP_KEYS)
     if data["partition"] != PARTITION:
@@ -200,7 +212,7 @@ def parse_model_dict(data: Any) -> tuple[list[InputMFs], list[list[float]], dict
         body = _table(raw, where, _INPUT_KEYS)
         names.append(_string(body["name"], f"{where}.name"))
         ranges.append(_pair(body["range"], f"{where}.range"))
-        inputs.append(_mfs(body["mf"], f"{where}.mf"))
+        inputs.append(_mfs(body["mf"], f"{where}.mf", version))
 
     out = _table(data["output"], "output", _OUTPUT_KEYS)
     out_name = _string(out["name"], "output.name")

@@ -6,7 +6,7 @@ Every input of an ANFIS carries one *family* of MFs, all of the same type:
     μ_k(x) = exp(-½ ((x - c_k) / σ_k)²), σ_k > 0. Trainable parameters, in this order:
     ``[c_0 … c_{m-1}, σ_0 … σ_{m-1}]``.
 
-``BellMFs(a, b, c)``
+``BellMFs(a, b, c)`` (kind ``"gbell"``, MATLAB's ``gbellmf``; ``"bell"`` is an alias)
     The generalised bell μ_k(x) = 1 / (1 + |(x - c_k) / a_k|^{2 b_k}), a_k > 0, b_k > 0.
     Trainable parameters: ``[a_0 … a_{m-1}, b_0 … b_{m-1}, c_0 … c_{m-1}]``.
 
@@ -58,7 +58,9 @@ MIN_BELL_B = 0.5
 #: spacing span / (m - 1).
 MIN_GAP_FRACTION = 0.01
 
-MF_KINDS = ("gaussian", "bell", "triangular")
+MF_KINDS = ("gaussian", "gbell", "triangular")
+#: Other accepted names of MF kinds (in code and in version-1 model files).
+MF_ALIASES = {"bell": "gbell"}
 
 
 # ----------------------------------------------------------------------------------------
@@ -384,7 +386,7 @@ class BellMFs(InputMFs):
         c: centres (m,) [unit of x].
     """
 
-    kind: ClassVar[str] = "bell"
+    kind: ClassVar[str] = "gbell"
     param_names: ClassVar[tuple[str, ...]] = ("a", "b", "c")
     __slots__ = ("a", "b", "c")
 
@@ -582,3 +584,11 @@ class TriangularPartition(InputMFs):
 MF_CLASSES: dict[str, type[InputMFs]] = {
     cls.kind: cls for cls in (GaussianMFs, BellMFs, TriangularPartition)
 }
+
+
+def mf_kind(name: object) -> str | None:
+    """The canonical MF kind for ``name`` (an alias resolves), or None if unknown."""
+    if not isinstance(name, str):
+        return None
+    name = MF_ALIASES.get(name, name)
+    return name if name in MF_CLASSES else None

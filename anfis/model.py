@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 from avic.anfis import fileformat
-from avic.anfis.mf import MF_CLASSES, MF_KINDS, FloatArray, InputMFs
+from avic.anfis.mf import MF_ALIASES, MF_CLASSES, MF_KINDS, FloatArray, InputMFs, mf_kind
 from avic.core.errors import ConfigError, ModelFileError
 from numpy.typing import ArrayLike, NDArray
 
@@ -91,6 +91,22 @@ def _as_float_pair(value: Any, name: str) -> tuple[float, float]:
     if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
         raise ConfigError(f"expected finite lo < hi, got {value!r}", field=name)
     return lo, hi
+
+
+def _per_input(value: Any, d: int, field: str, noun: str, scalar: tuple[type, ...]) -> list[Any]:
+    """One value per input from a scalar, a sequence of one (broadcast) or of d."""
+    if isinstance(value, scalar):
+        return [value] * d
+    try:
+        items = list(value)
+    except TypeError:
+        raise ConfigError(f"expected one value or a sequence, got {value!r}", field=field) from None
+    if len(items) == 1:
+        return items * d
+    if len(items) != d:
+        allowed = "1" if d == 1 else f"1 (for all {d} inputs) or {d} (one per input)"
+        raise ConfigError(f"expected {allowed} {noun}, got {len(items)}", field=field)
+    return items
 
 
 def _natural_range(mfs: InputMFs) -> tuple[float, float]:
@@ -225,28 +241,34 @@ class Anfis:
 
         Args:
             ranges: ``(lo, hi)`` per input.
-            n_mfs: MFs per input (≥ 2): one int for all inputs or one per input.
-            mf: ``"gaussian"``, ``"bell"`` or ``"triangular"``, for all inputs or one each.
+            n_mfs: MFs per input (≥ 2): one int (or a sequence of one) for all inputs, or
+                one per input.
+            mf: ``"gaussian"``, ``"gbell"`` (alias ``"bell"``) or ``"triangular"``: one for
+                all inputs (a string or a sequence of one), or one per input.
         """
         d = len(ranges)
         if d == 0:
             raise ConfigError("need at least one (lo, hi) range", field="ranges")
-        counts = [n_mfs] * d if isinstance(n_mfs, (int, np.integer)) else list(n_mfs)
-        kinds = [mf] * d if isinstance(mf, str) else list(mf)
-        if len(counts) != d:
-            raise ConfigError(f"expected 1 or {d} counts, got {len(counts)}", field="n_mfs")
-        if len(kinds) != d:
-            raise ConfigError(f"expected 1 or {d} MF types, got {len(kinds)}", field="mf")
+        counts = _per_input(n_mfs, d, "n_mfs", "counts", (int, np.integer))
+        kinds = _per_input(mf, d, "mf", "MF types", (str,))
         inputs = []
         for i in range(d):
-            if kinds[i] not in MF_CLASSES:
+            kind = mf_kind(kinds[i])
+            if kind is None:
+                allowed = ", ".join(repr(k) for k in (*MF_KINDS, *MF_ALIASES))
                 raise ConfigError(
-                    f"got {kinds[i]!r}; allowed {', '.join(repr(k) for k in MF_KINDS)}",
+                    f"got {kinds[i]!r}; allowed {allowed}",
                     field=f"mf[{i}]" if not isinstance(mf, str) else "mf",
+                )
+            count = counts[i]
+            if isinstance(count, bool) or not isinstance(count, (int, np.integer)):
+                raise ConfigError(
+                    f"expected an integer >= 2, got {count!r}",
+                    field=f"n_mfs[{i}]" if not isinstance(n_mfs, (int, np.integer)) else "n_mfs",
                 )
             lo, hi = _as_float_pair(ranges[i], f"ranges[{i}]")
             try:
-                inputs.append(MF_CLASSES[kinds[i]].evenly(lo, hi, counts[i]))
+                inputs.append(MF_CLASSES[kind].evenly(lo, hi, int(count)))
             except ConfigError as e:
                 raise e.within(f"inputs[{i}]") from None
         return cls(
@@ -358,15 +380,45 @@ class Anfis:
             np.clip(y, self.output_bounds[0], self.output_bounds[1], out=y)
         return y
 
-    def evaluate(self, *x: float) -> float:
-        """Output for one sample given as ``n_inputs`` floats (the fast path, clipped).
+    def evaluate(self, *x: Any) -> Any:
+        """Output for one sample, or for an array of samples (clipped).
 
-        ``model.evaluate(df, dr)``: about 7 µs for 2 inputs × 7 Gaussians. Not
-        re-entrant (shared buffers); see :meth:`evaluator` for one function per thread.
+        * ``model.evaluate(df, dr)``: ``n_inputs`` floats -> float, the fast path (about
+          7 µs for 2 inputs × 7 Gaussians; not re-entrant, see :meth:`evaluator`);
+        * ``model.evaluate(x)`` with ``x`` of shape ``(n_inputs,)`` -> float;
+        * ``model.evaluate(X)`` with ``X`` of shape ``(n, n_inputs)`` -> ``(n,)`` array
+          (:meth:`predict`); with one input, ``(n,)`` -> ``(n,)``;
+        * ``model.evaluate(x1, x2)`` with arrays of one shape each -> an array of that
+          shape (element-wise, broadcast).
         """
-        if len(x) != len(self.inputs):
-            raise ConfigError(f"expected {len(self.inputs)} inputs, got {len(x)}", field="x")
-        return self._eval(*x)
+        d = len(self.inputs)
+        if len(x) == d and all(isinstance(v, (float, int)) for v in x):
+            return self._eval(*x)
+        if len(x) == 1 and d > 1:
+            arr = np.asarray(x[0], dtype=float)
+            if arr.ndim == 1 and arr.shape[0] == d:
+                return self._eval(*arr.tolist())
+            if arr.ndim == 2 and arr.shape[1] == d:
+                return self.predict(arr)
+            if arr.ndim == 0:
+                raise ConfigError(
+                    f"expected {d} inputs (or one array of shape ({d},) or (n, {d})), got 1",
+                    field="x",
+                )
+            raise ConfigError(
+                f"expected an array of shape ({d},) or (n, {d}), got {arr.shape}", field="x"
+            )
+        if len(x) != d:
+            raise ConfigError(f"expected {d} inputs, got {len(x)}", field="x")
+        try:
+            arrays = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in x))
+        except (TypeError, ValueError):
+            raise ConfigError(f"expected {d} numbers or arrays of one shape", field="x") from None
+        shape = arrays[0].shape
+        if shape == ():
+            return self._eval(*(float(a) for a in arrays))
+        X = np.column_stack([a.reshape(-1) for a in arrays])
+        return self.predict(X).reshape(shape)
 
     def evaluator(self) -> Callable[..., float]:
         """A fresh compiled one-sample function ``f(x_1, …, x_d) -> float`` (clipped).

@@ -21,12 +21,19 @@ Every epoch, on the whole training set (batch / off-line learning):
    rule waits at least four epochs after its own last change, and a decrease pre-empts an
    increase. ``step_increase = step_decrease = 1`` gives a fixed step size.
 
-The returned model is the *snapshot* (premise of epoch k with its LSE consequents) of the
-lowest validation RMSE when validation data are given, else of the lowest training RMSE,
-as MATLAB returns ``chkFIS`` / ``fis``. Reported RMSEs are of the output as
+The returned model is the *snapshot* (premise of epoch k with its LSE consequents) chosen by
+``TrainConfig.select``: ``"train"`` (default, MATLAB's ``fis``) the lowest training RMSE,
+``"validation"`` (MATLAB's ``chkFIS``) the lowest RMSE on ``X_val, y_val`` (required then),
+``"last"`` the final epoch. Validation data given with another ``select`` are only
+measured (``TrainHistory.val_rmse``), never used to choose. Reported RMSEs are of the output as
 :meth:`Anfis.predict` returns it (clipped to ``output_bounds`` if the model has any); the
 LSE and the gradient use the unclipped output. Training stops early once the training
 RMSE is ≤ ``error_goal``.
+
+BLAS threads: the epoch is a few large matrix products on a thin design matrix, which
+multi-threaded OpenBLAS runs many times *slower* on a busy machine (docs/anfis.md), so
+:func:`train` limits BLAS to ``TrainConfig.blas_threads`` threads (default 1) for its
+duration with ``threadpoolctl``; ``blas_threads=0`` leaves the process setting alone.
 """
 
 from __future__ import annotations
@@ -40,11 +47,12 @@ from typing import Any
 
 import numpy as np
 import scipy.linalg
-from avic.anfis.mf import MF_KINDS, FloatArray, InputMFs
+from avic.anfis.mf import MF_ALIASES, MF_KINDS, FloatArray, InputMFs
 from avic.anfis.model import SUM_EPS, Anfis, grid_product, memberships, normalise, rule_outputs
 from avic.core.config import Config, param
 from avic.core.errors import ConfigError
 from numpy.typing import ArrayLike
+from threadpoolctl import threadpool_limits
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -83,6 +91,15 @@ class TrainConfig(Config):
         doc="std of a random initial premise perturbation, in units of each input's span",
     )
     seed: int = param(0, lo=0, doc="seed of the random generator (used by jitter)")
+    select: str = param(
+        "train",
+        choices=("train", "validation", "last"),
+        doc="which epoch's snapshot is returned: lowest training RMSE, lowest validation "
+        "RMSE (needs X_val, y_val), or the last",
+    )
+    blas_threads: int = param(
+        1, lo=0, doc="BLAS threads while training (threadpoolctl); 0 leaves them alone"
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -90,7 +107,7 @@ class GridInit(Config):
     """An initial grid model whose ranges may come from the training data (``genfis1``)."""
 
     n_mfs: tuple[int, ...] = param((2,), lo=2, doc="MFs per input: one value for all, or one each")
-    mf: str = param("gaussian", choices=MF_KINDS, doc="MF type of every input")
+    mf: str = param("gaussian", choices=(*MF_KINDS, *MF_ALIASES), doc="MF type of every input")
     ranges: tuple[tuple[float, float], ...] | None = param(
         None, doc="(lo, hi) per input; None: min and max of each column of X"
     )
@@ -133,6 +150,7 @@ class TrainHistory:
     best_epoch: int  # 0-based epoch of the returned snapshot
     stop_reason: str  # "epochs" or "error_goal"
     seconds: float  # wall time of the training loop [s]
+    select: str = "train"  # how best_epoch was chosen (TrainConfig.select)
 
     @property
     def epochs(self) -> int:
@@ -141,8 +159,9 @@ class TrainHistory:
 
     @property
     def best_rmse(self) -> float:
-        """RMSE of the returned snapshot (validation if given, else training)."""
-        errors = self.val_rmse if self.val_rmse is not None else self.train_rmse
+        """RMSE of the returned snapshot on the data that chose it (validation RMSE with
+        ``select="validation"``, else training RMSE)."""
+        errors = self.val_rmse if self.select == "validation" and self.val_rmse else self.train_rmse
         return errors[self.best_epoch]
 
     def to_dict(self) -> dict[str, Any]:
@@ -355,12 +374,26 @@ def train(
         model_or_init: an initial :class:`Anfis` or a :class:`GridInit` (built on X).
         X: training inputs ``(n, n_inputs)``; y: targets ``(n,)``.
         config: options (:class:`TrainConfig`; defaults if None).
-        X_val, y_val: optional validation data; then the returned model is the snapshot
-            with the lowest validation RMSE.
+        X_val, y_val: optional validation data, measured every epoch; they choose the
+            returned snapshot only with ``config.select == "validation"``.
     """
     config = TrainConfig() if config is None else config
     if not isinstance(config, TrainConfig):
         raise ConfigError(f"expected a TrainConfig, got {type(config).__name__}", field="config")
+    if config.blas_threads > 0:
+        with threadpool_limits(limits=config.blas_threads, user_api="blas"):
+            return _train(model_or_init, X, y, config, X_val, y_val)
+    return _train(model_or_init, X, y, config, X_val, y_val)
+
+
+def _train(
+    model_or_init: Anfis | GridInit,
+    X: ArrayLike,
+    y: ArrayLike,
+    config: TrainConfig,
+    X_val: ArrayLike | None,
+    y_val: ArrayLike | None,
+) -> tuple[Anfis, TrainHistory]:
     X = np.asarray(X, dtype=float)
     if isinstance(model_or_init, GridInit):
         model = model_or_init.build(X)
@@ -378,9 +411,14 @@ def train(
     if (X_val is None) != (y_val is None):
         raise ConfigError("give both X_val and y_val, or neither", field="X_val")
     has_val = X_val is not None
-    if has_val:
-        X_val = model._check_X(X_val, "X_val")
-        y_val = _check_y(y_val, X_val.shape[0], "y_val")
+    if config.select == "validation" and not has_val:
+        raise ConfigError(
+            'select="validation" needs validation data: give X_val and y_val', field="select"
+        )
+    Xv = yv = None
+    if X_val is not None and y_val is not None:
+        Xv = model._check_X(X_val, "X_val")
+        yv = _check_y(y_val, Xv.shape[0], "y_val")
 
     spans = np.array([hi - lo for lo, hi in model.input_ranges])
     if config.jitter > 0.0 and model.n_premise_params:
@@ -417,9 +455,12 @@ def train(
         y_out = y_raw if bounds is None else np.clip(y_raw, bounds[0], bounds[1])
         train_err.append(_rmse(y_out, y))
         score = train_err[-1]
-        if has_val:
-            val_err.append(_rmse(snapshot.predict(X_val), y_val))
-            score = val_err[-1]
+        if Xv is not None and yv is not None:
+            val_err.append(_rmse(snapshot.predict(Xv), yv))
+            if config.select == "validation":
+                score = val_err[-1]
+        if config.select == "last":
+            score = -float(epoch)  # every epoch beats the one before
         if score < best_err or best is None:
             best, best_err, best_epoch = snapshot, score, epoch
         steps.append(rule.ss)
@@ -448,6 +489,7 @@ def train(
         best_epoch=best_epoch,
         stop_reason=stop,
         seconds=time.perf_counter() - t0,
+        select=config.select,
     )
     assert best is not None  # epochs >= 1
     return best, history

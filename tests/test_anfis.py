@@ -27,6 +27,7 @@ from avic.anfis import (
     ruspini_grads,
     train,
 )
+from avic.anfis.datasets import mackey_glass, mackey_glass_task, ndei
 from avic.anfis.mf import MIN_GAP_FRACTION, bell, gaussian
 from avic.core.errors import ConfigError, ModelFileError
 from hypothesis import given, settings
@@ -376,14 +377,145 @@ def test_validation_snapshot_is_the_lowest_validation_rmse() -> None:
     Xv = rng.uniform(-1, 1, (200, 2))
     yv = np.tanh(3 * Xv[:, 0]) * Xv[:, 1]
     init = GridInit(n_mfs=(5,), mf="gaussian")
-    model, hist = train(init, X, y, TrainConfig(epochs=40, initial_step=0.01), Xv, yv)
+    cfg = TrainConfig(epochs=40, initial_step=0.01, select="validation")
+    model, hist = train(init, X, y, cfg, Xv, yv)
     assert hist.val_rmse is not None
     assert len(hist.val_rmse) == hist.epochs == 40
     assert hist.best_epoch == int(np.argmin(hist.val_rmse))
     val = math.sqrt(np.mean((model.predict(Xv) - yv) ** 2))
-    assert val == pytest.approx(min(hist.val_rmse), rel=1e-9)
+    assert val == pytest.approx(min(hist.val_rmse), rel=1e-9)  # same sums, re-evaluated
+    assert hist.best_rmse == min(hist.val_rmse)
     assert min(hist.train_rmse) < hist.train_rmse[0]
     json.dumps(hist.to_dict())  # plain data
+    # validation data alone never choose: the default selects on the training error
+    # (here the two disagree: noisy targets, validation best at epoch 1, training at 39)
+    _m2, h2 = train(init, X, y, cfg.replace(select="train"), Xv, yv)
+    assert h2.val_rmse == pytest.approx(hist.val_rmse, rel=1e-12)  # measured all the same
+    assert h2.best_epoch == int(np.argmin(h2.train_rmse)) != hist.best_epoch
+    assert h2.best_rmse == min(h2.train_rmse)
+    _, h3 = train(init, X, y, cfg.replace(select="last"), Xv, yv)
+    assert h3.best_epoch == 39
+    with pytest.raises(ConfigError, match="select"):
+        train(init, X, y, cfg)  # validation selection without validation data
+
+
+def test_train_limits_blas_threads_by_default(monkeypatch: pytest.MonkeyPatch) -> None:
+    from threadpoolctl import threadpool_info
+
+    seen: list[int] = []
+    import sys
+
+    T = sys.modules["avic.anfis.train"]  # the package's `train` is the function
+
+    real = T.solve_consequents
+
+    def spy(*args: Any, **kwargs: Any) -> Any:
+        seen.append(max((p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"),
+                        default=1))  # fmt: skip
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(T, "solve_consequents", spy)
+    X = _rng(3).uniform(-1, 1, (50, 2))
+    train(Anfis.grid([(-1, 1), (-1, 1)], 2), X, X[:, 0], TrainConfig(epochs=2))
+    assert seen
+    assert max(seen) == 1
+    seen.clear()
+    train(Anfis.grid([(-1, 1), (-1, 1)], 2), X, X[:, 0], TrainConfig(epochs=1, blas_threads=2))
+    assert seen
+    assert max(seen) <= 2
+
+
+def test_grid_accepts_one_count_or_type_for_all_inputs() -> None:
+    for spec in (2, (2,), [2]):
+        assert Anfis.grid([(0, 1)] * 4, spec).n_mfs == (2, 2, 2, 2)
+    m = Anfis.grid([(0, 1), (0, 2)], (3, 4), ("triangular",))
+    assert [i.kind for i in m.inputs] == ["triangular", "triangular"]
+    with pytest.raises(
+        ConfigError,
+        match=r"n_mfs: expected 1 \(for all 4 inputs\) or 4 \(one per input\) counts, got 2",
+    ):
+        Anfis.grid([(0, 1)] * 4, (2, 3))
+    with pytest.raises(ConfigError, match=r"mf: expected 1 \(for all 2 inputs\) or 2"):
+        Anfis.grid([(0, 1)] * 2, 2, ("gaussian", "gbell", "gbell"))
+    with pytest.raises(ConfigError, match=r"n_mfs\[1\]: expected an integer"):
+        Anfis.grid([(0, 1)] * 2, (2, 2.5))
+
+
+def test_gbell_is_the_generalised_bell_and_bell_an_alias(tmp_path: Path) -> None:
+    a = Anfis.grid([(-1, 1)], 3, "gbell")
+    b = Anfis.grid([(-1, 1)], 3, "bell")
+    assert a == b
+    assert a.inputs[0].kind == "gbell"
+    x = np.linspace(-1, 1, 5)
+    mu = a.inputs[0].membership(x)
+    # genfis1 bells: a = half spacing (0.5), b = 2, centres -1, 0, 1; μ = ½ at c ± a
+    np.testing.assert_allclose(mu[:, 1], 1.0 / (1.0 + np.abs(x / 0.5) ** 4), rtol=1e-14)
+    # a version-1 file (kind "bell") still reads; the writer writes version 2 ("gbell")
+    d = a.to_dict()
+    assert d["version"] == 2
+    assert d["inputs"][0]["mf"]["kind"] == "gbell"
+    old = json.loads(json.dumps(d))
+    old["version"] = 1
+    old["inputs"][0]["mf"]["kind"] = "bell"
+    assert Anfis.from_dict(old) == a
+    old["inputs"][0]["mf"]["kind"] = "gbell"  # not a version-1 name
+    with pytest.raises(ModelFileError, match=r"kind: got the string 'gbell'.*version 1 file"):
+        Anfis.from_dict(old)
+
+
+def test_evaluate_takes_scalars_or_arrays() -> None:
+    model = _random_model(("gaussian", "triangular"), (3, 4), seed=30)
+    X = _samples(model, 20, margin=0.1)
+    ref = model.predict(X)
+    np.testing.assert_allclose(model.evaluate(X), ref, rtol=0, atol=1e-12)  # same path
+    # the scalar fast path sums in another order: round-off only
+    np.testing.assert_allclose(
+        [model.evaluate(*r) for r in X.tolist()], ref, rtol=1e-12, atol=1e-14
+    )
+    assert model.evaluate(X[3]) == model.evaluate(*X[3].tolist())
+    grid = model.evaluate(X[:, 0].reshape(4, 5), X[:, 1].reshape(4, 5))
+    assert grid.shape == (4, 5)
+    np.testing.assert_allclose(grid.ravel(), ref, rtol=0, atol=1e-12)
+    assert isinstance(model.evaluate(np.float64(X[0, 0]), 1), float)
+    with pytest.raises(ConfigError, match=r"shape \(2,\) or \(n, 2\), got \(3,\)"):
+        model.evaluate(np.zeros(3))
+    one = _random_model(("gaussian",), (3,), seed=31)
+    xs = np.linspace(-1, 1, 7)
+    np.testing.assert_allclose(one.evaluate(xs), one.predict(xs[:, None]), rtol=0, atol=1e-12)
+
+
+def test_mackey_glass_series_matches_an_independent_integration() -> None:
+    # method of steps with scipy's adaptive RK45 on each delay interval, at tight tolerance
+    from scipy.integrate import solve_ivp
+
+    t, x = mackey_glass(150.0)
+    tau, hist, y0, ref = 17.0, (lambda s: 0.0), 1.2, np.empty_like(x)
+    for k in range(int(150.0 // tau) + 1):
+        t0, t1 = k * tau, (k + 1) * tau
+        sol = solve_ivp(lambda s, y, h=hist: [0.2 * h(s - tau) / (1 + h(s - tau) ** 10) - 0.1 * y[0]],
+                        (t0, t1), [y0], rtol=1e-10, atol=1e-12, dense_output=True)  # fmt: skip
+        sel = (t >= t0) & (t < t1)
+        ref[sel] = sol.sol(t[sel])[0]
+        hist, y0 = (lambda s, f=sol.sol: float(f(s)[0])), float(sol.y[0, -1])
+    # RK4 at dt = 0.1 against a 1e-10 integrator; chaos amplifies the error slowly
+    np.testing.assert_allclose(x, ref, rtol=0, atol=5e-5)
+
+
+def test_mackey_glass_16_rules_reach_jangs_accuracy() -> None:
+    # Jang (1993) V-D: 4 inputs x 2 bells = 16 rules, 500 epochs, 500 train / 500 check
+    task = mackey_glass_task()
+    assert task.X_train.shape == (500, 4)
+    assert task.X_check.shape == (500, 4)
+    np.testing.assert_array_equal(
+        task.X_train[6:, 2], task.X_train[:-6, 3]
+    )  # x(t-6) at t = x(t) at t-6
+    model, _hist = train(GridInit(n_mfs=(2,), mf="gbell"), task.X_train, task.y_train,
+                        TrainConfig(epochs=500))  # fmt: skip
+    assert model.n_rules == 16
+    check = ndei(model.predict(task.X_check), task.y_check)
+    assert check <= 0.015
+    # and far better than the trivial predictor x(t + 6) = x(t) (NDEI ~0.4)
+    assert check < 0.1 * ndei(task.X_check[:, 3], task.y_check)
 
 
 def test_error_goal_stops_early() -> None:
@@ -588,7 +720,7 @@ def _corrupt(data: dict[str, Any], how: str) -> str:
         ("empty", "not valid JSON"),
         ("nan literal", "non-finite number NaN"),
         ("wrong version", "version: unsupported version 99"),
-        ("version string", "version: expected the integer 1"),
+        ("version string", "version: expected an integer version"),
         ("wrong schema", "schema: expected 'avic-anfis'"),
         ("missing consequents", "consequents: missing key"),
         ("missing sigma", r"inputs\[0\]\.mf\.sigma: missing key"),

@@ -52,7 +52,6 @@ from avic.geometry.profiles import (
     SlopeProfile,
     StiffnessSchedule,
 )
-from threadpoolctl import threadpool_limits
 
 SURFACES = {
     "plane": PlaneProfile(),
@@ -320,14 +319,12 @@ def fit_sigma_model(
         output_bounds=(0.0, cfg.sigma_max),
     )
     # step in units of each input's span: Δf [N] and Δr [N/s] differ by two orders
-    tc = TrainConfig(epochs=cfg.epochs, ridge=cfg.ridge, seed=cfg.seed, step_units="span")
-    with threadpool_limits(1):  # multi-threaded BLAS on 2 shared cores is many times slower
-        if n_val:
-            model, hist = train(
-                init, data.X[it], data.y[it], tc, X_val=data.X[iv], y_val=data.y[iv]
-            )
-        else:
-            model, hist = train(init, data.X, data.y, tc)
+    tc = TrainConfig(epochs=cfg.epochs, ridge=cfg.ridge, seed=cfg.seed, step_units="span",
+                     select="validation" if n_val else "train")  # fmt: skip
+    if n_val:
+        model, hist = train(init, data.X[it], data.y[it], tc, X_val=data.X[iv], y_val=data.y[iv])
+    else:
+        model, hist = train(init, data.X, data.y, tc)
     mae_t = float(np.mean(np.abs(model.predict(data.X[it]) - data.y[it])))
     mae_v = (
         float(np.mean(np.abs(model.predict(data.X[iv]) - data.y[iv]))) if n_val else float("nan")
