@@ -69,7 +69,7 @@ MF_ALIASES = {"bell": "gbell"}
 
 def gaussian(x: ArrayLike, c: ArrayLike, sigma: ArrayLike) -> FloatArray:
     """μ = exp(-½ ((x - c)/σ)²), broadcast over ``x``, ``c``, ``sigma``."""
-    t = (np.asarray(x, dtype=float) - c) / sigma
+    t = (np.asarray(x, dtype=float) - np.asarray(c, dtype=float)) / np.asarray(sigma, dtype=float)
     return np.exp(-0.5 * t * t)
 
 
@@ -85,7 +85,9 @@ def gaussian_grads(
 
 def bell(x: ArrayLike, a: ArrayLike, b: ArrayLike, c: ArrayLike) -> FloatArray:
     """Generalised bell μ = 1 / (1 + |(x - c)/a|^{2b}), broadcast over the arguments."""
-    t = np.abs((np.asarray(x, dtype=float) - c) / a)
+    t = np.abs(
+        (np.asarray(x, dtype=float) - np.asarray(c, dtype=float)) / np.asarray(a, dtype=float)
+    )
     return 1.0 / (1.0 + t ** (2.0 * np.asarray(b, dtype=float)))
 
 
@@ -167,7 +169,7 @@ def _ruspini_vjp(x: FloatArray, v: FloatArray, g: FloatArray) -> FloatArray:
     inside = (x > v[0]) & (x < v[-1])
     rows = np.arange(x.shape[0])
     gd = np.where(inside, (g[rows, k + 1] - g[rows, k]) / h, 0.0)
-    out = np.bincount(k, weights=gd * (s - 1.0), minlength=m)
+    out: FloatArray = np.bincount(k, weights=gd * (s - 1.0), minlength=m).astype(float)
     out += np.bincount(k + 1, weights=-gd * s, minlength=m)
     return out
 
@@ -279,7 +281,7 @@ class InputMFs(abc.ABC):
     def __eq__(self, other: object) -> bool:
         if type(other) is not type(self):
             return NotImplemented
-        return self.to_dict() == other.to_dict()  # type: ignore[attr-defined]
+        return bool(self.to_dict() == other.to_dict())
 
     def __hash__(self) -> int:
         return hash(repr(self))

@@ -237,7 +237,7 @@ def _convert(name: str, value: Any, tp: Any) -> Any:
         if members:
             if not isinstance(value, Mapping):
                 raise ConfigError(f"expected a table, got {value!r}", field=name)
-            kinds = {m.KIND: m for m in members}
+            kinds = {getattr(m, "KIND", ""): m for m in members}
             kind = value.get("kind")
             if not isinstance(kind, str) or kind not in kinds:
                 raise ConfigError(
@@ -261,8 +261,9 @@ def _convert(name: str, value: Any, tp: Any) -> Any:
         if not isinstance(value, Mapping):
             raise ConfigError(f"expected a table, got {value!r}", field=name)
         body = dict(value)
-        if getattr(tp, "KIND", "") and "kind" in body and body.pop("kind") != tp.KIND:
-            raise ConfigError(f"'kind' must be {tp.KIND!r}", field=name)
+        kind = getattr(tp, "KIND", "")
+        if kind and "kind" in body and body.pop("kind") != kind:
+            raise ConfigError(f"'kind' must be {kind!r}", field=name)
         return from_dict(tp, body, prefix=name)
     if tp is float and isinstance(value, int) and not isinstance(value, bool):
         return float(value)

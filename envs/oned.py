@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar, Literal, Protocol
 
 import numpy as np
 from avic.core.config import Config, param
@@ -62,13 +62,17 @@ class OneDConfig(Config):
             )
 
 
-class Controller:  # pragma: no cover - typing aid only
+class Controller(Protocol):
     """What the 1-D model needs of a controller (see :class:`avic.controllers.ImpedanceController`)."""
 
-    RECORD_FIELDS: tuple[str, ...]
+    RECORD_FIELDS: ClassVar[tuple[str, ...]]
 
-    def reset(self, e0: float = 0.0) -> None: ...
-    def step(self, f_d: float, f_e: float) -> float: ...
+    def reset(self, e0: float = 0.0) -> None:
+        """Start a run ``e0`` [m] from the reference surface."""
+
+    def step(self, f_d: float, f_e: float) -> float:
+        """One loop period: desired and measured force [N] -> ê [m]."""
+        ...
 
 
 def sample_profiles(config: OneDConfig) -> tuple[np.ndarray, ...]:

@@ -324,6 +324,7 @@ class Surface:
         self._code = 0  # plane
         self._t = 0.0  # tan(angle) of a slope / the complex surface's mean slope
         self._waves: tuple[tuple[float, float, float, float], ...] = ()  # (k, φ, A, A k)
+        waves: tuple[tuple[float, float, float], ...]
         if isinstance(cfg, SlopeSurface):
             self._code = 1
             self._t = math.tan(math.radians(cfg.angle))
@@ -349,15 +350,15 @@ class Surface:
             n = len(m.kx)
             # arg = [kx ky φ] @ (u, v, 1): one matrix-vector product per query
             self._ff_k = np.ascontiguousarray(np.column_stack([m.kx, m.ky, m.phase]))
-            self._ff_uv = np.ones(3)
+            self._ff_uv: Array = np.ones(3)
             # [cos | sin] (2n,) @ W (2n, 3) = (f + offset, f_u, f_v)
             w = np.zeros((2 * n, 3))
             w[:n, 0] = m.amplitude
             w[n:, 1] = -(m.amplitude * m.kx)
             w[n:, 2] = -(m.amplitude * m.ky)
             self._ff_w = w
-            self._ff_arg = np.empty(n)
-            self._ff_cs = np.empty(2 * n)
+            self._ff_arg: Array = np.empty(n)
+            self._ff_cs: Array = np.empty(2 * n)
             self._ff_offset = float(m.offset)
         if self._code <= 1:
             # plane and slope: constant normal, height linear in u; one call per query
@@ -491,13 +492,13 @@ class Surface:
                 f += a * math.sin(arg)
                 fu += ak * math.cos(arg)
             return f, fu, 0.0
-        arg, cs, uv = self._ff_arg, self._ff_cs, self._ff_uv
-        n = arg.shape[0]
+        phase, cs, uv = self._ff_arg, self._ff_cs, self._ff_uv
+        n = phase.shape[0]
         uv[0] = u
         uv[1] = v
-        np.dot(self._ff_k, uv, out=arg)  # kx u + ky v + φ
-        np.cos(arg, out=cs[:n])
-        np.sin(arg, out=cs[n:])
+        np.dot(self._ff_k, uv, out=phase)  # kx u + ky v + φ
+        np.cos(phase, out=cs[:n])
+        np.sin(phase, out=cs[n:])
         f, fu, fv = (cs @ self._ff_w).tolist()
         return f - self._ff_offset, fu, fv
 

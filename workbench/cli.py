@@ -80,8 +80,8 @@ def cmd_list(args: argparse.Namespace) -> int:
             print(f"  {kind:<28} {doc}")
     if what in ("all", "surfaces"):
         print("surfaces:")
-        for kind, cls in SURFACE_KINDS.items():
-            doc = (cls.__doc__ or "").strip().splitlines()[0]
+        for kind, surf in SURFACE_KINDS.items():
+            doc = (surf.__doc__ or "").strip().splitlines()[0]
             print(f"  {kind:<28} {doc}")
     return 0
 

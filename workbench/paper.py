@@ -17,6 +17,7 @@ from avic.geometry.profiles import (
     SinusoidProfile,
     SlopeProfile,
     StiffnessSchedule,
+    SurfaceProfile,
 )
 
 TABLE_CONTROLLERS = ("aic", "avic", "pid_p_avic", "pid_p_anfis_avic")
@@ -40,7 +41,7 @@ FORCE_SINE_STEPS = ForceProfile(  # Eq. 36
 )
 STIFFNESS_STEPS = StiffnessSchedule(values=(10000.0, 14000.0, 18000.0), times=(0.7, 1.2))  # Eq 34
 
-SURFACES = {
+SURFACES: dict[str, SurfaceProfile] = {
     "plane": PlaneProfile(),
     "slope": SlopeProfile(),
     "sinusoid": SinusoidProfile(),

@@ -51,9 +51,10 @@ from avic.geometry.profiles import (
     SinusoidProfile,
     SlopeProfile,
     StiffnessSchedule,
+    SurfaceProfile,
 )
 
-SURFACES = {
+SURFACES: dict[str, SurfaceProfile] = {
     "plane": PlaneProfile(),
     "slope": SlopeProfile(),
     "sinusoid": SinusoidProfile(),

@@ -38,7 +38,7 @@ from avic.envs.arm.contact import contact_normal_along
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
 from avic.envs.arm.ik import DiffIK
 from avic.envs.arm.kinematics import ArmKinematics
-from avic.envs.arm.mount import set_stiffness
+from avic.envs.arm.mount import MountHandle, set_stiffness
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig
 from avic.envs.arm.surface_mount import add_to_spec
 from avic.envs.observer import RunInfo
@@ -84,7 +84,7 @@ class ArmScene:
     model: mujoco.MjModel
     data: mujoco.MjData
     surface: Surface  # ground truth (world frame, undeflected)
-    mount: object  # avic.envs.arm.mount.MountHandle
+    mount: MountHandle
     tool_geom: int
     site_ft: int
     site_tool: int
@@ -384,17 +384,17 @@ class _Rows:
         tr.x_ref[j0:j1] = R[:, 3]
         tr.e_hat[j0:j1] = e_hat
         tr.contact[j0:j1] = R[:, 5] != 0.0
-        tr.q[j0:j1] = R[:, 6:13]
-        tr.p_tool[j0:j1] = R[:, 13:16]
-        tr.n_est[j0:j1] = R[:, 16:19]
-        tr.f_sensor[j0:j1] = R[:, 19:22]
+        _arm(tr.q)[j0:j1] = R[:, 6:13]
+        _arm(tr.p_tool)[j0:j1] = R[:, 13:16]
+        _arm(tr.n_est)[j0:j1] = R[:, 16:19]
+        _arm(tr.f_sensor)[j0:j1] = R[:, 19:22]
         for k, name in enumerate(self.fields):
             tr.controller[name][j0:j1] = R[:, 22 + k]
         tr.t[j0:j1] = self.t_ctl[tick]
         tr.fd_raw[j0:j1] = self.fd_all[tick]
         tr.k_e[j0:j1] = self.ke_all[tick]
         tr.x[j0:j1] = self.z_tool0 - R[:, 15]
-        tr.p_ref[j0:j1] = self.p_s_all[tick + 1] - e_hat[:, None] * self.n_s_all[tick + 1]
+        _arm(tr.p_ref)[j0:j1] = self.p_s_all[tick + 1] - e_hat[:, None] * self.n_s_all[tick + 1]
         if self.fd_mode == "field":
             tr.fd_smooth[j0:j1] = tr.controller["fd_smooth"][j0:j1]
         elif self.fd_mode == "attr":
@@ -403,6 +403,13 @@ class _Rows:
             tr.fd_smooth[j0:j1] = tr.fd_raw[j0:j1]
         self.j = j1
         return j1
+
+
+def _arm(a: np.ndarray | None) -> np.ndarray:
+    """An arm-only trace array (allocated by :func:`simulate_arm`, never ``None`` there)."""
+    if a is None:
+        raise TypeError("an arm trace array is missing")
+    return a
 
 
 def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:

@@ -167,7 +167,8 @@ def _trace_from_file(path: Path) -> Any:
     from avic.core.trace import CORE_COLUMNS, Trace
 
     cols = runner.read_trace_columns(path)
-    return Trace(**{k: cols[k] for k in CORE_COLUMNS})
+    core: dict[str, Any] = {k: cols[k] for k in CORE_COLUMNS}
+    return Trace(**core)
 
 
 def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:

@@ -5,6 +5,7 @@ finished trace.
 from __future__ import annotations
 
 import contextlib
+import functools
 import json
 import math
 import os
@@ -21,7 +22,7 @@ import numpy as np
 import rerun as rr
 from avic.core.errors import ConfigError, OutputError
 from avic.core.trace import Trace
-from avic.envs.observer import RunInfo
+from avic.envs.observer import Level, RunInfo
 from avic.recorder.blueprint import default_blueprint
 from avic.recorder.meshes import Array, body_entity, world_meshes
 from avic.recorder.modes import (
@@ -68,6 +69,12 @@ _JOINT_COLORS = (
 
 def _f64(a: Any) -> Array:
     return np.asarray(a, dtype=np.float64)
+
+
+def _slice(arr: Any, a: int, b: int, scale: float = 1.0) -> Array:
+    """Rows ``[a, b)`` of ``arr`` as float64, times ``scale``."""
+    out = _f64(arr[a:b])
+    return out * scale if scale != 1.0 else out
 
 
 def _times(t: Any) -> rr.TimeColumn:
@@ -331,16 +338,16 @@ class RerunRecorder:
                 if name not in trace.controller:
                     continue
                 arr = trace.controller[name]
-                out.append((path, lambda a, b, arr=arr: _f64(arr[a:b])))
+                out.append((path, functools.partial(_slice, arr)))
             elif key == "e_hat_mm":
-                out.append((path, lambda a, b: _f64(trace.e_hat[a:b]) * 1e3))
+                out.append((path, functools.partial(_slice, trace.e_hat, scale=1e3)))
             else:
                 arr = getattr(trace, key)
-                out.append((path, lambda a, b, arr=arr: _f64(arr[a:b])))
+                out.append((path, functools.partial(_slice, arr)))
         if trace.q is not None:
             q = trace.q
             for i in range(q.shape[1]):
-                out.append((f"/joints/q{i}", lambda a, b, i=i: _f64(q[a:b, i])))
+                out.append((f"/joints/q{i}", functools.partial(_slice, q[:, i])))
         return out
 
     def _send(self, trace: Trace, a: int, b: int, *, last: bool = False) -> None:
@@ -462,7 +469,7 @@ def record_trace(
         dt = np.diff(_f64(trace.t))
         dt = dt[np.isfinite(dt) & (dt > 0)]
         dt_record = float(np.median(dt)) if dt.size else 1.0
-    level = "arm" if trace.q is not None else "1d"
+    level: Level = "arm" if trace.q is not None else "1d"
     info = RunInfo(
         name=name, level=level, model=model, scenario=dict(scenario or {}), dt_record=dt_record
     )
