@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 from avic import batch, paper, runner
 from avic import metrics as M
-from avic.controllers import CONFIG_KINDS, PIDPANFISAVICConfig, build
+from avic.controllers import PIDPANFISAVICConfig, build
 from avic.core.errors import AvicError, OutputError, ScenarioError
 from avic.envs.oned import simulate
 from avic.reproduce import CellResult, controller_config
@@ -206,7 +206,8 @@ def test_parser_options_and_examples() -> None:
     p = batch.add_compare_parser(parser.add_subparsers(dest="command"))
     assert "examples:" in p.epilog
     assert "avic compare --resume" in p.epilog
-    for kind in CONFIG_KINDS:  # the help lists every controller kind
+    # the help lists every controller kind (written here, not read from the registry)
+    for kind in ("impedance", "aic", "avic", "pid_p_avic", "pid_p_anfis_avic"):
         assert kind in p.format_help()
     a = _namespace()
     assert (a.suite, a.out, a.plots, a.resume, a.jobs, a.executor) == (

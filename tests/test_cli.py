@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from avic.cli import main
 from avic.runner import read_trace_columns
@@ -35,7 +36,12 @@ def test_run_builtin_writes_trace_metrics_scenario_plots(tmp_path, capsys):
     rec = json.loads((out / "metrics.json").read_text())
     cols = read_trace_columns(out / "trace.parquet")
     assert rec["samples"] == len(cols["t"]) == 2000
-    assert rec["metrics_true"]["overshoot"] == pytest.approx(0.2412, abs=1e-3)
+    # the reported overshoot is the trace's: max(f − f_d) over the run (one segment, the
+    # force is 0 before contact); abs 1e-4: the trace file holds float32 forces
+    f, fd = np.asarray(cols["f_true"], float), np.asarray(cols["fd_raw"], float)
+    expected = max(0.0, float(np.max(f - fd)))
+    assert expected > 0.05  # the check is not trivial
+    assert rec["metrics_true"]["overshoot"] == pytest.approx(expected, abs=1e-4)
     assert not list(out.glob(".*tmp*"))
 
 

@@ -1,0 +1,291 @@
+"""Mutation testing with mutmut 3, one module at a time (docs/testing.md).
+
+mutmut copies the source tree to ``mutants/``, rewrites each function of the mutated
+module into a trampoline over its mutants, and puts that copy first on ``sys.path``. Our
+package ``avic`` is mapped from top-level folders (``[tool.setuptools.package-dir]``),
+which mutmut does not follow: it would mutate ``controllers/ntd.py`` while the tests keep
+importing the editable ``avic.controllers.ntd``. So each module is staged first: the
+package is assembled as ``src/avic/...`` (the layout mutmut expects) in
+``.mutation/<module>/`` with a copy of the tests and a pyproject.toml whose
+``[tool.mutmut]`` names the module and its fast tests. The mutated copy is then what
+``import avic`` finds (mutmut's ``mutants/src`` comes before the editable finder, which
+``sys.meta_path`` consults last). ``.mutation/`` is git-ignored and keeps mutmut's cache,
+so a second run only re-checks what changed.
+
+    bash scripts/mutation.sh controllers/ntd.py            # run one module
+    bash scripts/mutation.sh --all                          # every module of the table
+    bash scripts/mutation.sh --table                        # print docs/testing.md's table
+    bash scripts/mutation.sh --survivors controllers/ntd.py # the surviving mutants' diffs
+
+Equivalent mutants (no test can tell them from the original) are listed, each with its
+reason, in ``scripts/mutation_equivalent.toml``; the score leaves them out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGE = ROOT / ".mutation"
+EQUIVALENT = ROOT / "scripts" / "mutation_equivalent.toml"
+
+# import package -> source folder ([tool.setuptools.package-dir] in pyproject.toml)
+PACKAGE_DIR = {
+    "avic": "workbench",
+    "avic/core": "core",
+    "avic/anfis": "anfis",
+    "avic/controllers": "controllers",
+    "avic/robot_assets": "robot_assets",
+    "avic/geometry": "geometry",
+    "avic/envs": "envs",
+}
+
+# module (source path) -> the fast tests that exercise it (seconds, not minutes: every
+# mutant runs the ones that reach the mutated function)
+MODULES: dict[str, list[str]] = {
+    "controllers/__init__.py": ["tests/test_controllers_1d.py"],
+    "controllers/anfis_rate.py": ["tests/test_sigma_anfis.py", "tests/test_controllers_unit.py"],
+    "controllers/filter.py": [
+        "tests/test_filter_and_stability.py",
+        "tests/test_controllers_unit.py",
+    ],
+    "controllers/impedance.py": [
+        "tests/test_controllers_unit.py",
+        "tests/test_controllers_1d.py",
+    ],
+    "controllers/ntd.py": ["tests/test_ntd.py"],
+    "controllers/rate.py": ["tests/test_controllers_unit.py"],
+    "controllers/stability.py": [
+        "tests/test_filter_and_stability.py",
+        "tests/test_controllers_unit.py",
+    ],
+    "envs/oned.py": [
+        "tests/test_oned.py",
+        "tests/test_fastpaths.py::test_fused_1d_loop_is_bitwise_the_controller_step",
+        "tests/test_controllers_1d.py",
+    ],
+    "workbench/metrics.py": ["tests/test_metrics.py"],
+    "anfis/train.py": ["tests/test_anfis.py"],
+    "envs/arm/faults.py": ["tests/test_faults.py"],
+    "envs/arm/sensor.py": ["tests/test_sensor.py"],
+    "workbench/reproduce.py": ["tests/test_reproduce.py"],
+}
+
+
+def _import_path(source: str) -> str:
+    """controllers/ntd.py -> src/avic/controllers/ntd.py (the staged copy)."""
+    for pkg, folder in sorted(PACKAGE_DIR.items(), key=lambda kv: -len(kv[1])):
+        if source == folder or source.startswith(folder + "/"):
+            return "src/" + pkg + source[len(folder) :]
+    raise SystemExit(f"{source}: not inside a package folder ({', '.join(PACKAGE_DIR.values())})")
+
+
+def _slug(source: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]+", "-", source.removesuffix(".py")).strip("-")
+
+
+def _ignore(_dir: str, names: list[str]) -> list[str]:
+    return [n for n in names if n == "__pycache__" or n.endswith(".pyc")]
+
+
+def _tree_hash(paths: list[Path]) -> str:
+    h = hashlib.sha256()
+    for base in paths:
+        for p in sorted(base.rglob("*")):
+            if p.is_file() and "__pycache__" not in p.parts:
+                h.update(str(p.relative_to(ROOT)).encode())
+                h.update(p.read_bytes())
+    return h.hexdigest()
+
+
+def stage(source: str, tests: list[str]) -> Path:
+    """Assemble ``.mutation/<slug>/`` for one module; return its folder."""
+    where = STAGE / _slug(source)
+    src_hash = _tree_hash([ROOT / f for f in PACKAGE_DIR.values()])
+    stamp = where / "source.sha256"
+    if where.exists() and (not stamp.exists() or stamp.read_text() != src_hash):
+        shutil.rmtree(where)  # the code changed: mutmut's cached verdicts are void
+    if not stamp.exists():
+        for pkg, folder in PACKAGE_DIR.items():
+            # sub-packages come from their own folders: skip them in the parent's copy
+            skip = {p.rsplit("/", 1)[1] for p in PACKAGE_DIR if p.startswith(pkg + "/")}
+            shutil.copytree(
+                ROOT / folder,
+                where / "src" / pkg,
+                ignore=lambda d, names, skip=skip, top=str(ROOT / folder): [
+                    n
+                    for n in names
+                    if n == "__pycache__" or n.endswith(".pyc") or (d == top and n in skip)
+                ],
+                dirs_exist_ok=True,
+            )
+    if (where / "tests").exists():
+        shutil.rmtree(where / "tests")
+    shutil.copytree(ROOT / "tests", where / "tests", ignore=_ignore)
+    pyproject = (ROOT / "pyproject.toml").read_text()
+    mutated = _import_path(source)
+    only = mutated + ("/*" if (ROOT / source).is_dir() else "")
+    pyproject += (
+        "\n[tool.mutmut]\n"
+        'source_paths = ["src/avic"]\n'
+        f"only_mutate = [{only!r}]\n"
+        f"pytest_add_cli_args_test_selection = {tests!r}\n"
+        # -p no:cacheprovider: no .pytest_cache inside the copies; -x: first failure kills
+        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-x", "-q"]\n'
+    ).replace("'", '"')
+    (where / "pyproject.toml").write_text(pyproject)
+    stamp.write_text(src_hash)
+    return where
+
+
+def _mutmut(where: Path, *args: str) -> subprocess.CompletedProcess[str]:
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)
+    return subprocess.run(
+        ["nice", "-n", "10", sys.executable, "-m", "mutmut", *args],
+        cwd=where,
+        env=env,
+        text=True,
+        capture_output=True,
+        check=False,
+    )
+
+
+def run(source: str, children: int) -> None:
+    tests = MODULES.get(source)
+    if tests is None:
+        raise SystemExit(f"{source}: add it with its fast tests to MODULES in {__file__}")
+    missing = [t for t in tests if not (ROOT / t.split("::")[0]).exists()]
+    if missing:
+        print(f"   (not there yet, left out: {' '.join(missing)})")
+        tests = [t for t in tests if t not in missing]
+    where = stage(source, tests)
+    print(f"== {source}: mutmut in {where.relative_to(ROOT)} (tests: {' '.join(tests)})")
+    res = _mutmut(where, "run", "--max-children", str(children))
+    if res.returncode != 0:
+        print(res.stdout, res.stderr)
+        raise SystemExit(f"mutmut failed on {source} (exit {res.returncode})")
+    # the last frame of mutmut's progress line, and its speed
+    lines = [ln.rsplit("\r", 1)[-1].strip() for ln in res.stdout.splitlines() if ln.strip()]
+    print("   ", "\n    ".join(lines[-2:]))
+
+
+@dataclass
+class Row:
+    module: str
+    mutants: int
+    killed: int
+    equivalent: int
+    survived: int
+    other: int  # not run: no tests reached the function / not checked
+
+    @property
+    def score(self) -> float:
+        live = self.mutants - self.equivalent
+        return 100.0 * self.killed / live if live else 100.0
+
+
+def equivalents() -> dict[str, str]:
+    """Mutant name -> why it is equivalent (scripts/mutation_equivalent.toml)."""
+    if not EQUIVALENT.exists():
+        return {}
+    return {k: str(v) for k, v in tomllib.loads(EQUIVALENT.read_text()).items()}
+
+
+def statuses(source: str) -> dict[str, str] | None:
+    where = STAGE / _slug(source)
+    if not (where / "mutants").exists():
+        return None
+    res = _mutmut(where, "results", "--all", "true")
+    out: dict[str, str] = {}
+    for line in res.stdout.splitlines():
+        name, sep, status = line.strip().rpartition(": ")
+        if sep:
+            out[name] = status
+    return out
+
+
+def row(source: str) -> Row | None:
+    st = statuses(source)
+    if st is None:
+        return None
+    eq = equivalents()
+    killed = sum(s in ("killed", "timeout", "caught by type check") for s in st.values())
+    n_eq = sum(1 for n, s in st.items() if n in eq and s not in ("killed", "timeout"))
+    survived = sum(1 for n, s in st.items() if s == "survived" and n not in eq)
+    other = len(st) - killed - n_eq - survived
+    return Row(source, len(st), killed, n_eq, survived, other)
+
+
+def table(sources: list[str]) -> str:
+    lines = [
+        "| module | mutants | killed | equivalent | survived | not run | score |",
+        "|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for s in sources:
+        r = row(s)
+        if r is None:
+            lines.append(f"| `{s}` | (not run) | | | | | |")
+            continue
+        lines.append(
+            f"| `{s}` | {r.mutants} | {r.killed} | {r.equivalent} | {r.survived} "
+            f"| {r.other} | {r.score:.1f} % |"
+        )
+    return "\n".join(lines)
+
+
+def survivors(source: str) -> None:
+    st = statuses(source) or {}
+    eq = equivalents()
+    where = STAGE / _slug(source)
+    for name, status in sorted(st.items()):
+        if status in ("killed", "timeout", "caught by type check"):
+            continue
+        tag = f"equivalent: {eq[name]}" if name in eq else status
+        print(f"### {name} ({tag})")
+        if name not in eq:
+            print(_mutmut(where, "show", name).stdout)
+
+
+def main() -> None:
+    try:
+        import mutmut  # noqa: F401
+    except ImportError:
+        raise SystemExit('no mutmut: pip install -c constraints.txt -e ".[dev,mutation]"') from None
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("modules", nargs="*", help="source paths, e.g. controllers/ntd.py")
+    ap.add_argument("--all", action="store_true", help="every module of MODULES")
+    ap.add_argument("--table", action="store_true", help="print the score table (no run)")
+    ap.add_argument("--survivors", action="store_true", help="show surviving mutants (no run)")
+    ap.add_argument("--children", type=int, default=1, help="parallel mutant workers (1)")
+    a = ap.parse_args()
+    mods = list(MODULES) if a.all or not a.modules else a.modules
+    expanded: list[str] = []
+    for m in mods:
+        m = m.rstrip("/")
+        if (ROOT / m).is_dir():
+            expanded += sorted(k for k in MODULES if k.startswith(m + "/"))
+        else:
+            expanded.append(m)
+    if a.table:
+        print(table(expanded))
+    elif a.survivors:
+        for m in expanded:
+            survivors(m)
+    else:
+        for m in expanded:
+            run(m, a.children)
+        print(table(expanded))
+
+
+if __name__ == "__main__":
+    main()
