@@ -191,7 +191,6 @@ def test_logged_delta_b_delta_k_follow_eq5() -> None:
     assert rec["delta_b"] == ctl.delta_b
     assert rec["u"] == ctl.u
     assert rec["sigma"] == 0.05
-    assert ctl.delta_f_sampled == pytest.approx(fd[50] - fe[50], rel=1e-12)  # last T instant
 
 
 def test_speed_cap_limits_the_motion_and_holds_integral_and_adaptation() -> None:

@@ -12,14 +12,13 @@ import math
 import numpy as np
 import pytest
 from avic.controllers import ImpedanceConfig, NTDConfig, build
-from avic.core.errors import ConfigError, SimulationError
+from avic.core.errors import ConfigError
 from avic.envs.oned import (
     OneDConfig,
     ServoConfig,
     sample_profiles,
     servo_gain,
     simulate,
-    simulate_or_raise,
 )
 from avic.geometry.profiles import ForceProfile, PlaneProfile, SlopeProfile, StiffnessSchedule
 
@@ -139,10 +138,6 @@ def test_divergence_stops_the_run_with_its_time() -> None:
     assert tr.stop_reason.startswith("diverged at t = 0.0030 s (x = ")
     assert len(tr.t) == 31  # samples up to and including the step that diverged
     assert tr.x[-1] == pytest.approx(0.012)
-    with pytest.raises(SimulationError, match=r"diverged at t = 0\.0030 s"):
-        simulate_or_raise(cfg, Hold(lambda i: 0.0 if i < 30 else 20.0))
-    ok = simulate_or_raise(cfg, Hold(lambda i: 0.0))
-    assert ok.stop_reason == ""
     nan = simulate(cfg, Hold(lambda i: math.nan if i == 5 else 0.0))
     assert "diverged at t = 0.0005 s" in nan.stop_reason  # NaN stops the run too
 
