@@ -26,6 +26,7 @@ from avic.geometry.surfaces import (
     _check_radius,
     check_hfield_resolution,
     hfield_samples,
+    make_surface,
 )
 
 
@@ -82,7 +83,7 @@ def add_to_spec(
     rule = rule or HFieldRule()
     k = check_k_e(k_e)
     _check_radius(tool_radius)
-    geo = Surface(surface, center_xy)
+    geo = make_surface(surface, center_xy)
     lu, lv = surface.size
     t = mount.thickness
     plan: HFieldPlan | None = None
