@@ -91,7 +91,7 @@ def run_tables(controllers: list[str] | None = None) -> tuple[list[CellResult], 
     for case in paper.table_cases():
         for name in names:
             tr = simulate(case.config, build(controller_config(name, case.config.dt)))
-            met = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+            met = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints, k_e=tr.k_e)
             flat = met.as_dict()
             traces[(case.name, case.force_kind, name)] = tr
             for row, key in case.cells:

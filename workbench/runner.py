@@ -73,7 +73,7 @@ def _metrics(trace: Trace, f: np.ndarray) -> M.Metrics:
     if len(trace) < 2:
         nan = math.nan
         return M.Metrics(nan, nan, nan, nan, nan, nan, nan, nan, nan, ())
-    return M.compute(trace.t, trace.fd_raw, f, trace.contact, trace.breakpoints)
+    return M.compute(trace.t, trace.fd_raw, f, trace.contact, trace.breakpoints, k_e=trace.k_e)
 
 
 def _observe_after(observer: Any, scn: Scenario, trace: Trace, dt_record: float) -> None:
