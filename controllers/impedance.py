@@ -66,7 +66,11 @@ class ImpedanceConfig(Config):
     k_i: float = param(0.0, lo=0.0, unit="1/s", doc="integral gain on the force error")
     k_d: float = param(0.0, lo=0.0, unit="s", doc="derivative gain on the force error")
     T: float = param(0.005, lo=1e-5, hi=1.0, unit="s", doc="adaptation and NTD period T")
-    dt: float = param(5e-5, lo=1e-6, hi=1.0, unit="s", doc="loop period (T a whole multiple)")
+    dt: float = param(
+        5e-5, lo=1e-6, hi=1.0, unit="s",
+        doc="loop period (T a whole multiple); in a scenario the level sets it (oned.dt, "
+        "arm.control_dt): refused there",
+    )  # fmt: skip
     derivative_cutoff: float = param(
         0.0, lo=0.0, unit="Hz", doc="low-pass on the measured-force derivative; 0 = off"
     )
@@ -155,6 +159,11 @@ class AICConfig(_AdaptiveConfig):
     ADAPT_DAMPING: ClassVar[bool] = True
     ADAPT_STIFFNESS: ClassVar[bool] = True
 
+    ntd: NTDConfig = param(
+        default_factory=lambda: NTDConfig(enabled=False),
+        doc="tracking differentiator (off: ref. 25 has none; the NTD is the paper's own)",
+    )
+
 
 @dataclass(frozen=True, kw_only=True)
 class AVICConfig(_AdaptiveConfig):
@@ -164,6 +173,10 @@ class AVICConfig(_AdaptiveConfig):
     ADAPT_DAMPING: ClassVar[bool] = True
 
     k: float = param(0.0, lo=0.0, unit="N/m", doc="impedance stiffness k (Duan: 0)")
+    ntd: NTDConfig = param(
+        default_factory=lambda: NTDConfig(enabled=False),
+        doc="tracking differentiator (off: ref. 22 has none; the NTD is the paper's own)",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -36,7 +36,10 @@ from avic.geometry.surfaces import PlaneSurface, SurfaceKind
 ControllerKind = ImpedanceConfig | AICConfig | AVICConfig | PIDPAVICConfig | PIDPANFISAVICConfig
 LEVELS = ("1d", "arm")
 # controller settings that belong to the loop, not to a controller's law
-LOOP_FIELDS = frozenset({"T", "dt", "ntd", "max_rate", "derivative_cutoff", "k_e_design"})
+# Carried over to another controller family by ``with_controller``. Not the NTD: whether a
+# kind tracks f_d through the NTD is part of what the kind means (AIC and AVIC: off, as
+# their references; the PID-P family: on), the same in ``avic run`` and ``avic compare``.
+LOOP_FIELDS = frozenset({"T", "dt", "max_rate", "derivative_cutoff", "k_e_design"})
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -79,6 +82,15 @@ class Scenario(Config):
     arm: ArmSettings = param(default_factory=ArmSettings, doc="arm level settings")  # fmt: skip
 
     def check(self) -> None:
+        dt_default = next(f.default for f in dataclasses.fields(self.controller) if f.name == "dt")
+        if self.controller.dt != dt_default:
+            # the loop period belongs to the level; a controller.dt would be overridden
+            raise ConfigError(
+                f"{self.controller.dt:g} s: a scenario's loop period is set by its level, "
+                f"oned.dt (now {self.oned.dt:g} s) on the 1-D model and arm.control_dt (now "
+                f"{self.arm.control_dt:g} s) on the arm; set those instead of controller.dt",
+                field="controller.dt",
+            )
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9._-]{0,99}", self.name):
             raise ConfigError(
                 f"{self.name!r}: use letters, digits, '.', '_' and '-' (it names output folders)",
@@ -103,9 +115,10 @@ class Scenario(Config):
         """This scenario with controller ``kind``.
 
         Within one family (PID-P-AVIC and PID-P-ANFIS-AVIC) every shared setting carries
-        over: the same gains, σ from another source. Across families only the loop and
-        safety settings carry over (T, dt, the NTD, the speed cap, the derivative filter,
-        k_e_design); the gains take the new kind's defaults, as its reference defines them.
+        over: the same gains and NTD, σ from another source. Across families only the loop
+        and safety settings carry over (T, dt, the speed cap, the derivative filter,
+        k_e_design); the gains and the NTD take the new kind's defaults, as its reference
+        defines them (AIC and AVIC without the NTD).
         """
         if kind not in CONFIG_KINDS:
             raise ConfigError(

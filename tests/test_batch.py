@@ -263,7 +263,7 @@ def test_paper_numbers_equal_reproduce(reference: Path) -> None:
 
 def test_outputs_summary_and_plots(reference: Path) -> None:
     header = (reference / "results.csv").read_text().splitlines()[0].split(",")
-    assert header[:7] == list(batch.ID_COLUMNS)
+    assert header[: len(batch.ID_COLUMNS)] == list(batch.ID_COLUMNS)
     assert header[-4:] == list(batch.TAIL_COLUMNS)
     assert "true_overshoot" in header
     assert "meas_seg1_overshoot" in header

@@ -260,8 +260,57 @@ def _fig12_markdown(rows: list[Fig12Result]) -> list[str]:
     return out
 
 
+ORDER_GAPS = (0.01, 0.005, 0.002, 0.0)  # [m] initial gap to the surface
+
+
+def run_order_study() -> list[tuple[float, float, float]]:
+    """AIC and AVIC overshoot on the plane (20 N) against the initial gap: (gap [m], AIC [N],
+    AVIC [N]). Our default gap is 10 mm; 0 starts at the surface, as Section 2 does."""
+    case = next(c for c in paper.table_cases() if c.name == "plane" and c.force_kind == "constant")
+    out = []
+    for gap in ORDER_GAPS:
+        one = case.config.replace(surface=case.config.surface.replace(gap=gap))
+        row = [gap]
+        for name in ("aic", "avic"):
+            tr = simulate(one, build(controller_config(name, one.dt)))
+            row.append(M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints).overshoot)
+        out.append((row[0], row[1], row[2]))
+    return out
+
+
+def _order_markdown(rows: list[tuple[float, float, float]]) -> list[str]:
+    p = paper.PAPER_OVERSHOOT[("plane", "")]
+    out = [
+        "## Why our AIC and AVIC come out in the other order (plane, constant 20 N)",
+        "",
+        f"The paper: AIC {p['aic'][0]:.2f} N < AVIC {p['avic'][0]:.2f} N (ratio "
+        f"{p['avic'][0] / p['aic'][0]:.2f}). The impact overshoot of both is set by the speed "
+        "at first contact, and that depends on the approach, which the paper does not give:",
+        "",
+        "| initial gap [mm] | AIC [N] | AVIC [N] | AVIC / AIC |",
+        "|---|---|---|---|",
+    ]
+    out += [f"| {g * 1e3:g} | {a:.2f} | {v:.2f} | {v / a:.2f} |" for g, a, v in rows]
+    _, a0, v0 = min(rows, key=lambda r: r[0])
+    out += [
+        "",
+        "In free space AIC (k = 800 N/m) is driven by f_d − k ê with ê < 0 above the "
+        "surface: at 10 mm (ê₀ = −11 mm) that is 20 + 8.8 N, so AIC arrives faster than "
+        "AVIC, whose k = 0 (Duan) caps its approach at f_d / b = 0.17 m/s. Starting at the "
+        "surface (gap 0, as the paper's Section 2 does), AIC's spring resists the "
+        f"penetration and AVIC's does not: the paper's order comes back (ratio {v0 / a0:.2f}), "
+        f"but the overshoots stay {p['aic'][0] / a0:.1f}× (AIC) and {p['avic'][0] / v0:.1f}× "
+        "(AVIC) smaller than the paper's. Our "
+        "tables keep the 10 mm approach (docs/paper-choices.md); a reading with contact at "
+        "t = 0 reproduces the order, not the magnitudes.",
+        "",
+    ]
+    return out
+
+
 def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float,
-                    fig12: list[Fig12Result] | None = None) -> str:  # fmt: skip
+                    fig12: list[Fig12Result] | None = None,
+                    order: list[tuple[float, float, float]] | None = None) -> str:  # fmt: skip
     """The reproduction report as Markdown."""
     out = ["# Reproduction of the seed paper on the 1-D contact model", ""]
     out += [
@@ -291,6 +340,8 @@ def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float
     out += paper_tables_markdown(cells, controllers)
     if fig12:
         out += _fig12_markdown(fig12)
+    if order:
+        out += _order_markdown(order)
     missing = [c for c in paper.TABLE_CONTROLLERS if c not in controllers]
     if missing:
         out += [f"Not yet available (no column): {', '.join(missing)}.", ""]
@@ -304,10 +355,12 @@ def write_report(out_dir: Path, controllers: list[str] | None = None, plots: boo
     cells, traces = run_tables(controllers)
     with_anfis = controllers is None or "pid_p_anfis_avic" in controllers
     fig12, fig12_traces = run_fig12() if with_anfis else ([], {})
+    baselines = controllers is None or {"aic", "avic"} <= set(controllers)
+    order = run_order_study() if baselines else []
     wall = time.perf_counter() - t0
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / "report.md"
-    write_text(path, report_markdown(fig2, cells, wall, fig12))
+    write_text(path, report_markdown(fig2, cells, wall, fig12, order))
     if plots:
         from avic import plots as P
 

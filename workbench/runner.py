@@ -136,6 +136,7 @@ def metrics_record(res: RunResult) -> dict[str, Any]:
     return {
         "scenario": res.scenario.name,
         "controller": res.scenario.controller.KIND,
+        "ntd": res.scenario.controller.ntd.enabled,
         "level": res.scenario.level,
         "seed": res.scenario.seed,
         "status": res.status,
@@ -188,7 +189,9 @@ def summary(res: RunResult) -> str:
         ("out of contact [s]", mt.t_out_of_contact, mm.t_out_of_contact),
     ]
     s = res.scenario
-    head = (f"{s.name} · {s.controller.KIND} · {s.level} · seed {s.seed} · "
+    ntd = s.controller.ntd
+    ntd_text = f"NTD on (r {ntd.r:g}, h {ntd.h:g})" if ntd.enabled else "NTD off"
+    head = (f"{s.name} · {s.controller.KIND} · {ntd_text} · {s.level} · seed {s.seed} · "
             f"{res.trace.t[-1] if len(res.trace) else 0:.2f} s simulated in {res.wall:.2f} s")  # fmt: skip
     lines = [head, f"{'metric':<24}{'true force':>12}{'measured':>12}"]
     lines += [f"{name:<24}{a:>12.4g}{b:>12.4g}" for name, a, b in rows]

@@ -52,7 +52,8 @@ def failed_row(job: Job, err: BaseException, wall: float = math.nan) -> dict[str
     """The row of a job that raised ``err``."""
     s = job.scenario
     msg = " ".join(f"{type(err).__name__}: {err}".split())
-    return {"scenario": s.name, "controller": s.controller.KIND, "level": s.level,
+    return {"scenario": s.name, "controller": s.controller.KIND,
+            "ntd": s.controller.ntd.enabled, "level": s.level,
             "seed": s.seed, "status": "failed", "error": msg, "stop_reason": "",
             "samples": 0, "wall_s": wall, "key": job.key, "run_dir": ""}  # fmt: skip
 
@@ -62,6 +63,7 @@ def row_from_record(rec: Mapping[str, Any], run_dir: str) -> dict[str, Any]:
     row: dict[str, Any] = {
         "scenario": rec["scenario"],
         "controller": rec["controller"],
+        "ntd": rec.get("ntd", ""),  # older runs on disk: unknown
         "level": rec["level"],
         "seed": rec["seed"],
         "status": rec["status"],

@@ -20,7 +20,7 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
 
 RESULTS_CSV = "results.csv"
 SUMMARY_MD = "summary.md"
-ID_COLUMNS = ("scenario", "controller", "level", "seed", "status", "error", "stop_reason")
+ID_COLUMNS = ("scenario", "controller", "ntd", "level", "seed", "status", "error", "stop_reason")
 TAIL_COLUMNS = ("samples", "wall_s", "key", "run_dir")
 # ----------------------------------------------------------------------------------------
 # results table
