@@ -150,17 +150,20 @@ def test_1d_recording_reads_back(tmp_path: Path) -> None:
     assert len(reader.blueprints()) == 1
     rows, static = read_rows(out)
     expected = {"/force/fd_raw", "/force/fd_smooth", "/force/measured", "/force/true",
-                "/contact", "/controller/sigma", "/controller/delta_b", "/controller/delta_k",
-                "/controller/integral", "/controller/e_hat"}  # fmt: skip
-    assert set(rows) == expected
+                "/force_error/measured", "/force_error/true", "/sigma/value",
+                "/command/e_hat", "/integral/value"}  # fmt: skip
+    assert set(rows) == expected | {"/contact"}
     assert all(rows[p] == len(trace) for p in expected)
     assert not any(p.startswith(("/world", "/joints")) for p in set(rows) | static)
-    assert {"/run/scenario", "/run/summary"} <= static
+    assert {"/run/scenario", "/run/summary", "/run/info"} <= static
     np.testing.assert_allclose(column(out, "/force/measured", "Scalars:scalars"), trace.f_meas)
+    np.testing.assert_allclose(column(out, "/command/e_hat", "Scalars:scalars"), 1e3 * trace.e_hat)
     np.testing.assert_allclose(
-        column(out, "/controller/e_hat", "Scalars:scalars"), 1e3 * trace.e_hat
+        column(out, "/force_error/true", "Scalars:scalars"), trace.fd_raw - trace.f_true
     )
-    np.testing.assert_array_equal(column(out, "/contact", "Scalars:scalars"), trace.contact)
+    # the contact flag as state changes: one row per change (and the first row)
+    changes = 1 + int(np.count_nonzero(np.diff(trace.contact.astype(int))))
+    assert rows["/contact"] == changes
     t_ns = column(out, "/force/measured", "sim_time")
     np.testing.assert_array_equal(t_ns, np.round(trace.t * 1e9))  # rounded, not truncated
 
@@ -170,10 +173,9 @@ def test_missing_controller_fields_are_skipped(tmp_path: Path) -> None:
     trace = Trace(**{**trace.__dict__, "controller": {"sigma": trace.controller["sigma"]}})
     out = record_trace(trace, None, f"save={tmp_path / 'c.rrd'}")
     rows, _ = read_rows(out)
-    assert {p for p in rows if p.startswith("/controller/")} == {
-        "/controller/sigma",
-        "/controller/e_hat",  # from trace.e_hat, always there
-    }
+    assert "/sigma/value" in rows
+    assert "/command/e_hat" in rows  # from trace.e_hat, always there
+    assert not any(p.startswith(("/integral", "/adaptive")) for p in rows)
 
 
 # ----------------------------------------------------------------------------------------
@@ -190,8 +192,9 @@ def test_arm_recording_has_world(tmp_path: Path, arm_model: mujoco.MjModel) -> N
     for link in range(1, 8):
         assert rows[f"/world/panda_link{link}"] == n_frames
     assert rows["/world/tool"] == n_frames
-    assert rows["/world/tool_point"] == n_frames
+    assert rows["/world/contact/point"] == n_frames
     assert rows["/world/contact_force"] == n_frames
+    assert rows["/world/force/tangential"] == n_frames
     assert rows["/world/path/actual"] == 4 + 1  # every 1 s, plus the full path at the end
     assert "/world/panda_link0" in static  # fixed base: one static transform
     meshes = {p for p in static if p.count("/") == 3}
@@ -336,11 +339,12 @@ def test_unfinished_recording_leaves_no_file(tmp_path: Path) -> None:
 
 
 def test_misuse() -> None:
-    rec = RerunRecorder("spawn")  # nothing is spawned before start()
+    rec = RerunRecorder("spawn", check=False)  # nothing is spawned before start()
     with pytest.raises(RuntimeError):
         rec.update(make_trace(3, arm=False), 0, 3)
     with pytest.raises(ConfigError):
-        record_trace(make_trace(3, arm=False), mujoco.MjModel.from_xml_string("<mujoco/>"), "spawn")
+        record_trace(make_trace(3, arm=False), mujoco.MjModel.from_xml_string("<mujoco/>"),
+                     "spawn", check=False)  # fmt: skip
 
 
 def test_connect_to_a_local_grpc_server() -> None:

@@ -52,14 +52,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     check_out_dir(out)
     observer = None
     if args.rerun:
+        from avic.recorder.modes import quiet_logs
+
+        quiet_logs(verbose=args.verbose)  # before rerun is imported: it reads RUST_LOG then
         from avic.recorder import RerunRecorder
 
-        observer = RerunRecorder(args.rerun)  # checks the mode and the path before the run
+        # checks the mode here, before the run: the path, a display for spawn, a viewer
+        # listening for connect
+        observer = RerunRecorder(args.rerun, say=print, warn=_warn_line)
     res = run(scn, observer=observer)
     write_run(res, out, plots=not args.no_plots)
     print(summary(res))
     print(f"wrote {out}/")
+    if observer is not None:
+        observer.serve_until_interrupted()  # serve: until Ctrl-C
     return 0 if res.status == "ok" else 1
+
+
+def _warn_line(msg: str) -> None:
+    print(f"avic: warning: {msg}", file=sys.stderr)
 
 
 def cmd_list(args: argparse.Namespace) -> int:
@@ -176,6 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
             "avic run plane-constant --level arm --controller pid_p_anfis_avic",
             "avic run examples/arm/arm-freeform.toml --set force.offset=[30.0] --out /tmp/r",
             "avic run arm-raster --rerun save=raster.rrd",
+            "avic run arm-raster --rerun serve             # headless: open the printed URL",
         ),
     )
     p.add_argument("scenario", help="built-in scenario name (avic list) or a TOML file")
@@ -184,8 +196,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field, e.g. controller.sigma=0.02 (repeatable)")  # fmt: skip
     p.add_argument("--out", default="", help="output folder (default results/runs/NAME)")
-    p.add_argument("--rerun", default="", metavar="spawn|connect[=ADDR]|save=FILE",
-                   help="stream the run to the Rerun viewer or save a recording")  # fmt: skip
+    p.add_argument("--rerun", default="", metavar="spawn|connect[=ADDR]|serve[=PORT]|save=FILE",
+                   help="watch the run in Rerun: spawn a viewer, connect to one, serve the "
+                        "web viewer (headless or remote machines: open the printed URL; "
+                        "Ctrl-C stops), or save a recording")  # fmt: skip
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="show the Rerun viewer's and SDK's own log messages")  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=cmd_run)
 
