@@ -66,8 +66,8 @@ def default_blueprint(
     if world is None:
         world = level == "arm"
     contact = rrb.StateTimelineView(name="Contact", origin="/contact")
-    left_sig: list[rrb.View] = []
-    right_sig: list[rrb.View] = []
+    left_sig: list[rrb.View | rrb.Container] = []
+    right_sig: list[rrb.View | rrb.Container] = []
     tabbed: list[rrb.View] = []
     for v in views:
         sv = series_view(v, duration)

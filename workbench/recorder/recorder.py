@@ -85,6 +85,12 @@ def _times(t: Any) -> rr.TimeColumn:
     return rr.TimeColumn(TIMELINE, duration=ns.astype("timedelta64[ns]"))
 
 
+def _ui(points: float) -> float:
+    """A radius in UI points (Rerun stores them as negative radii): the same width at any
+    zoom."""
+    return -abs(float(points))
+
+
 def _warn(msg: str) -> None:
     warnings.warn(msg, RuntimeWarning, stacklevel=3)
 
@@ -307,7 +313,7 @@ class RerunRecorder:
             return
         ev = stop if stop is not None else threading.Event()
         main = threading.current_thread() is threading.main_thread()
-        old: dict[int, Any] = {}
+        old: dict[signal.Signals, Any] = {}
         if main:  # SIGINT explicitly: a shell starts background jobs with SIGINT ignored
             for sig in (signal.SIGINT, signal.SIGTERM):
                 old[sig] = signal.getsignal(sig)
@@ -461,19 +467,18 @@ class RerunRecorder:
                 ),
                 static=True,
             )
-        ui = rr.components.Radius.ui_points
-        rec.log("/world/contact/point", rr.Points3D.from_fields(radii=[ui(5.0)]), static=True)
-        rec.log("/world/contact/leader", rr.LineStrips3D.from_fields(radii=[ui(1.0)],
+        rec.log("/world/contact/point", rr.Points3D.from_fields(radii=[_ui(5.0)]), static=True)
+        rec.log("/world/contact/leader", rr.LineStrips3D.from_fields(radii=[_ui(1.0)],
                 colors=[C_CONTACT]), static=True)  # fmt: skip
-        rec.log("/world/contact_force", rr.Arrows3D.from_fields(radii=[ui(3.0)],
+        rec.log("/world/contact_force", rr.Arrows3D.from_fields(radii=[_ui(3.0)],
                 colors=[C_NORMAL], show_labels=True), static=True)  # fmt: skip
-        rec.log("/world/force/desired", rr.LineStrips3D.from_fields(radii=[ui(2.0)],
+        rec.log("/world/force/desired", rr.LineStrips3D.from_fields(radii=[_ui(2.0)],
                 colors=[C_DESIRED]), static=True)  # fmt: skip
-        rec.log("/world/force/tangential", rr.Arrows3D.from_fields(radii=[ui(2.5)],
+        rec.log("/world/force/tangential", rr.Arrows3D.from_fields(radii=[_ui(2.5)],
                 colors=[C_TANGENTIAL]), static=True)  # fmt: skip
-        rec.log("/world/path/planned", rr.LineStrips3D.from_fields(radii=[ui(PLANNED_WIDTH)],
+        rec.log("/world/path/planned", rr.LineStrips3D.from_fields(radii=[_ui(PLANNED_WIDTH)],
                 colors=[C_PLANNED]), static=True)  # fmt: skip
-        rec.log("/world/path/actual", rr.LineStrips3D.from_fields(radii=[ui(ACTUAL_WIDTH)],
+        rec.log("/world/path/actual", rr.LineStrips3D.from_fields(radii=[_ui(ACTUAL_WIDTH)],
                 colors=[C_ACTUAL]), static=True)  # fmt: skip
         self._radius = task.tool_radius(model)
         self._probe = task.SurfaceProbe(model, kin.moving)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -70,6 +71,11 @@ def _ctl(name: str, scale: float = 1.0) -> Callable[[Trace, int, int], Array]:
         return _f64(tr.controller[name][a:b]) * scale
 
     return get
+
+
+def _joint(i: int, tr: Trace, a: int, b: int) -> Array:
+    assert tr.q is not None
+    return _f64(tr.q[a:b, i])
 
 
 def tangential(f: Array, n: Array) -> Array:
@@ -287,10 +293,9 @@ def signal_views(
         colors = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40),
                   (148, 103, 189), (140, 86, 75), (227, 119, 194))  # fmt: skip
         q = tuple(
-            Series(f"/joints/q{i}", f"q{i} [rad]", colors[i % 7],
-                   lambda tr, a, b, i=i: _f64(tr.q[a:b, i]), 1.0)  # type: ignore[index]
+            Series(f"/joints/q{i}", f"q{i} [rad]", colors[i % 7], partial(_joint, i), 1.0)
             for i in range(trace.q.shape[1])
-        )  # fmt: skip
+        )
         views.append(SignalView("Joints q [rad]", "/joints", q))
     return [v for v in views if v.series]
 
