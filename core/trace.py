@@ -15,7 +15,7 @@ import numpy as np
 
 CORE_COLUMNS = ("t", "fd_raw", "fd_smooth", "f_meas", "f_true", "x", "x_e", "x_ref", "e_hat",
                 "k_e", "contact")  # fmt: skip
-ARM_COLUMNS = ("q", "p_tool", "p_ref", "n_est", "f_sensor")
+ARM_COLUMNS = ("q", "p_tool", "p_ref", "n_est", "f_sensor", "tau_sensor", "sensor_age")
 
 
 @dataclass(frozen=True)
@@ -35,6 +35,10 @@ class Trace:
         p_tool, p_ref: (n, 3) tool-tip position and its Cartesian target in the world [m].
         n_est: (n, 3) surface-normal estimate used for the command and the force projection.
         f_sensor: (n, 3) F/T force after the sensor model, world axes [N].
+        tau_sensor: (n, 3) F/T torque about the sensor origin after the sensor model,
+            world axes [N·m].
+        sensor_age: (n,) age of the reading the controller used: time since the last
+            fresh, finite sensor sample [s] (grows during a dropout or NaN readings).
         breakpoints: switching times of the force or stiffness profile [s].
         stop_reason: "" when the run completed, else why it stopped early.
     """
@@ -56,6 +60,8 @@ class Trace:
     p_ref: np.ndarray | None = None
     n_est: np.ndarray | None = None
     f_sensor: np.ndarray | None = None
+    tau_sensor: np.ndarray | None = None
+    sensor_age: np.ndarray | None = None
     breakpoints: tuple[float, ...] = ()
     stop_reason: str = ""
 
@@ -72,6 +78,8 @@ class Trace:
                 continue
             if name == "q":
                 cols.update({f"q{i}": arr[:, i] for i in range(arr.shape[1])})
+            elif arr.ndim == 1:
+                cols[name] = arr
             else:
                 cols.update({f"{name}_{ax}": arr[:, i] for i, ax in enumerate("xyz")})
         cols.update({f"ctl_{k}": v for k, v in self.controller.items()})

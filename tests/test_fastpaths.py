@@ -184,7 +184,7 @@ def test_fused_1d_loop_is_bitwise_the_controller_step() -> None:
 
 
 @pytest.mark.parametrize(
-    "faults", [FaultConfig(), FaultConfig(dropout=((0.3, 0.4),), spikes=(0.45,))]
+    "faults", [FaultConfig(), FaultConfig(dropout=((0.3, 0.31),), spikes=(0.45,))]
 )
 def test_profiled_arm_loop_gives_the_same_trace(faults: FaultConfig) -> None:
     scn = ARM["arm-freeform"].replace(duration=0.6)

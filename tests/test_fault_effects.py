@@ -214,3 +214,58 @@ def test_desired_force_beyond_the_limit_is_capped_only_there(clean) -> None:
     assert np.all(tr.fd_raw[~b] == limit)  # exactly the limit, not the request
     assert math.isfinite(float(tr.f_true.max()))
     assert tr.f_true.max() <= scn.arm.force_limit
+
+
+# ----------------------------------------------------------------------------------------
+# a blind sensor stops the run safely
+
+
+@pytest.mark.parametrize("kind", ["nan", "dropout"])
+def test_a_sensor_blind_from_the_start_stops_the_run_before_it_pushes(kind) -> None:
+    """A sensor that never gives a usable reading: without the stop the arm would push
+    blind into the surface (143 N against 20 N); with it, the run stops after
+    ``arm.sensor_timeout`` with the reason, having touched nothing."""
+    scn = _with_faults(**{kind: ((0.0, 100.0),)})
+    res = run(scn)
+    tr = res.trace
+    assert res.status == "stopped"
+    assert "sensor blind" in tr.stop_reason
+    timeout = scn.arm.sensor_timeout
+    # the first tick whose reading is older than the timeout is the last one recorded
+    assert tr.t[-1] == pytest.approx(timeout + 0.001, abs=1e-9)
+    assert not tr.contact.any()
+    assert tr.sensor_age[-1] > timeout
+    if kind == "nan":
+        assert np.isnan(tr.f_meas[1:]).all()
+
+
+def test_blind_longer_than_the_timeout_mid_run_stops_with_bounded_force(clean) -> None:
+    t0 = T0
+    scn = _with_faults(dropout=((t0, t0 + 0.2),))
+    tr = run(scn).trace
+    assert "sensor blind" in tr.stop_reason
+    # the last fresh sample was at t0 - 1 ms; the stop comes when its age passes the timeout
+    # (one tick of slack: the comparison of two float times at the boundary)
+    assert tr.t[-1] == pytest.approx(t0 - 0.001 + scn.arm.sensor_timeout, abs=1.5e-3)
+    assert tr.f_true.max() < 30.0
+    # the age of the reading grows one control period per tick during the dropout
+    inside = (tr.t >= t0) & (tr.t < tr.t[-1])
+    np.testing.assert_allclose(np.diff(tr.sensor_age[inside]), 0.001, atol=1e-9)
+
+
+def test_sensor_timeout_is_configurable_and_shorter_blindness_is_ridden_through() -> None:
+    scn = _with_faults(nan=((T0, T0 + 0.03),))
+    assert "sensor blind" in run(scn).trace.stop_reason  # 30 ms > the 20 ms default
+    longer = scn.replace(arm=scn.arm.replace(sensor_timeout=0.05))
+    tr = run(longer).trace
+    assert tr.stop_reason == ""
+    assert float(np.max(tr.sensor_age)) == pytest.approx(0.03, abs=1.5e-3)
+
+
+def test_sensor_timeout_must_exceed_the_sensor_period() -> None:
+    from avic.core.errors import ConfigError
+
+    scn = _base()
+    with pytest.raises(ConfigError, match="sensor period") as e:
+        scn.arm.replace(sensor=scn.arm.sensor.replace(rate_hz=40.0))
+    assert e.value.field == "sensor_timeout"

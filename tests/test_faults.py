@@ -52,7 +52,7 @@ def test_fault_ends_bounded_or_stops_cleanly(tmp_path, surface, fault):
     assert np.all(np.isfinite(tr.e_hat))  # the controller never emits NaN or Inf
     assert np.all(np.isfinite(tr.controller["u"]))
     if tr.stop_reason:
-        assert "limit" in tr.stop_reason or "diverged" in tr.stop_reason
+        assert any(w in tr.stop_reason for w in ("limit", "diverged", "sensor blind"))
     else:
         assert tr.f_true.max() <= limit
     if fault == "fd_jump":

@@ -139,3 +139,21 @@ def test_sample_rate_holds_the_reading_between_samples(plane) -> None:
     # the contact's step shows at the next sample instant (ticks 0, 4, 8, ...), not before
     k_c = int(np.argmax(tr.f_true > 1.0))
     assert int(np.argmax(tr.f_meas > 1.0)) == 4 * math.ceil(k_c / 4)
+
+
+def test_mis_set_tool_com_is_a_torque_offset(plane) -> None:
+    """A believed centre of mass c' for a tool at c leaves (c' - c) × m Rᵀg in the sensor
+    frame, i.e. R(c' - c) × m g in world axes; the force (and so the run) is unchanged."""
+    from avic.robot_assets import tool_geometry
+
+    scn = _scn()
+    # the tool's COM in the tool body (= sensor) frame, from the robot's tool geometry
+    c_true = np.asarray(tool_geometry(scn.arm.robot).tool.com, dtype=float)
+    dc = np.array([0.02, -0.01, 0.005])
+    tr = run(_scn(tool_com=tuple(c_true + dc))).trace
+    np.testing.assert_allclose(tr.f_meas, plane.f_meas, rtol=0, atol=1e-9)
+    R = _R_sensor(scn, tr.q)
+    m = _tool_mass(scn)
+    expected = np.cross(R @ dc, m * np.array([0.0, 0.0, -G]))  # (n, 3)
+    np.testing.assert_allclose(tr.tau_sensor - plane.tau_sensor, expected, atol=1e-6)
+    assert np.abs(expected).max() > 1e-2  # a visible offset (0.12 kg at 2 cm: 0.024 N m)

@@ -6,13 +6,16 @@ returns a :class:`RunResult`: the trace and the metrics on the measured and the 
 
 * ``trace.parquet`` — one row per recorded sample (Parquet: typed columns, compressed, read
   by pandas/polars/pyarrow directly; CSV would be several times larger and lose the types);
-* ``metrics.json`` — the metrics, run status and wall time;
+* ``metrics.json`` — the metrics, run status, health verdict (:mod:`avic.health`), the
+  cleaning quality of an arm run (:mod:`avic.coverage`) and wall time;
 * ``scenario.toml`` — the resolved scenario (every field), which reruns the same run;
-* ``force.png``, ``controller.png`` — force against time, and the controller's internals.
+* ``force.png``, ``controller.png`` — force against time, and the controller's internals;
+  ``coverage.png`` (arm) — the wiped surface coloured by force and in-tolerance time.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -21,6 +24,8 @@ from typing import Any
 
 import numpy as np
 from avic import __version__
+from avic import coverage as C
+from avic import health as H
 from avic import metrics as M
 from avic.controllers import build
 from avic.core.errors import OutputError
@@ -43,6 +48,36 @@ class RunResult:
     def status(self) -> str:
         """``ok`` or ``stopped`` (see ``trace.stop_reason``)."""
         return "stopped" if self.trace.stop_reason else "ok"
+
+    @functools.cached_property
+    def health(self) -> H.Health:
+        """The health verdict of the run (:func:`health_of`)."""
+        return health_of(self.scenario, self.trace)
+
+    @functools.cached_property
+    def cleaning(self) -> C.Cleaning | None:
+        """Cleaning quality of an arm run (None on the 1-D level)."""
+        if self.scenario.level != "arm" or self.trace.p_tool is None:
+            return None
+        return C.cleaning(self.trace, radius=footprint_radius(self.scenario))
+
+
+def health_of(scn: Scenario, trace: Trace, cfg: H.HealthConfig | None = None) -> H.Health:
+    """The health of a run of ``scn``: :func:`avic.health.assess` on the run's level, with a
+    reading counted stale only past one sensor period plus one control period (a slow
+    sensor's normal hold is not blindness)."""
+    cfg = cfg or H.HealthConfig()
+    if scn.level == "arm":
+        hold = 1.0 / scn.arm.sensor.rate_hz + scn.arm.control_dt
+        cfg = cfg.replace(stale_after=max(cfg.stale_after, hold))
+    return H.assess(trace, scn.level, cfg)
+
+
+def footprint_radius(scn: Scenario) -> float:
+    """The wiping footprint of the cleaning metrics [m]: half the tool's radius (the
+    sphere's pad of contact pressure under a 20 N load is far smaller; half the tool is what a
+    compliant pad of that size wipes; docs/metrics.md)."""
+    return 0.5 * float(scn.arm.robot.tool_radius)
 
 
 def run(scn: Scenario, observer: Any = None) -> RunResult:
@@ -145,6 +180,8 @@ def metrics_record(res: RunResult) -> dict[str, Any]:
         "samples": len(res.trace),
         "version": __version__,
         "key": res.scenario.key(),
+        "health": res.health.as_dict(),
+        "cleaning": res.cleaning.as_dict() if res.cleaning is not None else None,
         "metrics_true": res.metrics_true.as_dict(),
         "metrics_meas": res.metrics_meas.as_dict(),
     }
@@ -171,6 +208,10 @@ def write_run(res: RunResult, out: Path, plots: bool = True) -> list[Path]:
         from avic.plots import plot_run
 
         paths += plot_run(res.trace, res.scenario.name, out)
+        if res.cleaning is not None and not math.isnan(res.cleaning.path_fraction):
+            paths.append(C.plot_coverage(res.trace, out / "coverage.png",
+                                         title=res.scenario.name,
+                                         radius=footprint_radius(res.scenario)))  # fmt: skip
     paths.append(out / "metrics.json")
     write_json(paths[-1], metrics_record(res))  # last: its presence marks a complete run
     return paths
@@ -195,6 +236,11 @@ def summary(res: RunResult) -> str:
             f"{res.trace.t[-1] if len(res.trace) else 0:.2f} s simulated in {res.wall:.2f} s")  # fmt: skip
     lines = [head, f"{'metric':<24}{'true force':>12}{'measured':>12}"]
     lines += [f"{name:<24}{a:>12.4g}{b:>12.4g}" for name, a, b in rows]
+    if res.cleaning is not None:
+        c = res.cleaning
+        lines.append(f"cleaning: {100 * c.path_fraction:.1f} % of the path and "
+                     f"{100 * c.area_fraction:.1f} % of the swept area within ±10 % of f_d")  # fmt: skip
     if res.trace.stop_reason:
         lines.append(f"stopped: {res.trace.stop_reason}")
+    lines.append(res.health.line())
     return "\n".join(lines)

@@ -62,6 +62,14 @@ class ArmSettings(Config):
         unit="N",
         doc="safety limit on the true contact force: the run retracts and stops above it",
     )
+    sensor_timeout: float = param(
+        0.02,
+        lo=0.0,
+        lo_open=True,
+        hi=3600.0,
+        unit="s",
+        doc="a sensor blind for longer (NaN, dropout, no new sample) retracts and stops the run",
+    )
     sensor: FTSensorConfig = param(default_factory=FTSensorConfig, doc="F/T sensor model")
     mount: MountConfig = param(
         default_factory=MountConfig, doc="spring mount and contact of the surface"
@@ -80,6 +88,13 @@ class ArmSettings(Config):
     robot: ArmConfig = param(default_factory=ArmConfig, doc="the arm: servo gains, tool, home pose")  # fmt: skip
 
     def check(self) -> None:
+        period = 1.0 / self.sensor.rate_hz
+        if self.sensor_timeout <= period + self.control_dt:
+            raise ConfigError(
+                f"{self.sensor_timeout:g} s is not longer than the sensor period {period:g} s "
+                f"plus the control period {self.control_dt:g} s: every run would stop blind",
+                field="sensor_timeout",
+            )
         ratio = self.control_dt / self.physics_dt
         if abs(ratio - round(ratio)) > 1e-6 * ratio:
             raise ConfigError(

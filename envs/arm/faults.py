@@ -7,6 +7,10 @@ Sensor faults act on the F/T sensor's output wrench (sensor frame), after the se
 * ``spikes``: times [s] where one reading gets ``spike_force`` [N] added along the tool axis;
 * ``bias_jump``: from ``bias_jump_time`` on, ``bias_jump_force`` [N] is added along the axis.
 
+A held or NaN reading is not fresh (:attr:`SensorFaults.fresh`): the arm loop counts the
+age of the reading from the last fresh, finite one and stops safely when it exceeds
+``arm.sensor_timeout`` (docs/robustness.md).
+
 Surface faults move the surface's spring reference along its mount axis during intervals:
 ``surface_shift`` = ((t0, t1, dz), ...): dz < 0 opens a gap (contact loss), dz > 0 is a
 lifted section.
@@ -81,9 +85,11 @@ class SensorFaults:
         self.cfg = cfg
         self.period = period  # control period [s]: a spike lasts one reading
         self._held: list[float] | None = None
+        self.fresh = True  # the last apply_values passed the sensor's reading on
 
     def reset(self) -> None:
         self._held = None
+        self.fresh = True
 
     def apply(self, t: float, wrench: np.ndarray) -> np.ndarray:
         """The faulty wrench (6,) at time ``t`` [s] (sensor frame, z along the tool axis)."""
@@ -101,9 +107,12 @@ class SensorFaults:
             w = list(w)
             w[2] += c.spike_force
         if _inside(t, c.dropout) and self._held is not None:
+            self.fresh = False
             return self._held
         if _inside(t, c.nan):
+            self.fresh = False
             return [math.nan] * 6
+        self.fresh = True
         self._held = w
         return w
 

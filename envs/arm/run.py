@@ -288,13 +288,16 @@ def simulate_arm(
     p_ref = np.zeros((m_rec, 3))
     n_rec = np.zeros((m_rec, 3))
     f_sens = np.zeros((m_rec, 3))
+    tau_sens = np.zeros((m_rec, 3))
+    age_rec = np.zeros(m_rec)
     ctl_rec = {name: np.zeros(m_rec) for name in fields}
     breaks = tuple(sorted(set(scn.force.breakpoints) | set(scn.stiffness.breakpoints)))
     trace = Trace(t=cols["t"], fd_raw=cols["fd_raw"], fd_smooth=cols["fd_smooth"],
                   f_meas=cols["f_meas"], f_true=cols["f_true"], x=cols["x"], x_e=cols["x_e"],
                   x_ref=cols["x_ref"], e_hat=cols["e_hat"], k_e=cols["k_e"], contact=contact,
                   controller=ctl_rec, q=q_rec, p_tool=p_tool, p_ref=p_ref, n_est=n_rec,
-                  f_sensor=f_sens, breakpoints=breaks)  # fmt: skip
+                  f_sensor=f_sens, tau_sensor=tau_sens, sensor_age=age_rec,
+                  breakpoints=breaks)  # fmt: skip
     if observer is not None:
         from avic.core.config import to_dict
 
@@ -351,7 +354,7 @@ class _Rows:
     """Recorded rows, buffered as tuples and written to the preallocated trace in chunks.
 
     A row is ``(f_meas, f_true, x_e, x_ref, e_hat, contact, q0..q6, p_tool (3), n_est (3),
-    f_sensor (3), controller fields...)``; the columns known before the run (t, f_d, k_e)
+    f_sensor (3), tau_sensor (3), sensor_age, controller fields...)``; the columns known before the run (t, f_d, k_e)
     and those that follow from others (x from p_tool, p_ref from the path targets and ê,
     fd_smooth from the controller field) are filled vectorised at each flush, with the
     same arithmetic as the loop.
@@ -388,8 +391,10 @@ class _Rows:
         _arm(tr.p_tool)[j0:j1] = R[:, 13:16]
         _arm(tr.n_est)[j0:j1] = R[:, 16:19]
         _arm(tr.f_sensor)[j0:j1] = R[:, 19:22]
+        _arm(tr.tau_sensor)[j0:j1] = R[:, 22:25]
+        _arm(tr.sensor_age)[j0:j1] = R[:, 25]
         for k, name in enumerate(self.fields):
-            tr.controller[name][j0:j1] = R[:, 22 + k]
+            tr.controller[name][j0:j1] = R[:, 26 + k]
         tr.t[j0:j1] = self.t_ctl[tick]
         tr.fd_raw[j0:j1] = self.fd_all[tick]
         tr.k_e[j0:j1] = self.ke_all[tick]
@@ -456,6 +461,8 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
     offset = est.offset
     zest_plane = est.z_plane - offset * 1.0
     force_limit = arm.force_limit
+    sensor_timeout = arm.sensor_timeout
+    t_fresh = 0.0  # time of the last fresh, finite sensor sample [s]
     obs_every = c.obs_every
     shifting = bool(faults.surface_shift)
     shift_now = 0.0
@@ -485,8 +492,10 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
         sdl = sd.tolist()
         R = xmat_ft.tolist()
         w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
+        fresh = True
         if sensor_faults is not None:
             w = sensor_faults.apply_values(t, w)
+            fresh = sensor_faults.fresh
         w0, w1, w2 = w[0], w[1], w[2]
         fwx = R[0] * w0 + R[1] * w1 + R[2] * w2  # R_ws @ w[:3]
         fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
@@ -506,6 +515,8 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
         )
         if math.isfinite(f_meas):
             f_last_good = f_meas
+            if fresh:
+                t_fresh = sensor.last_sample_time
         # a NaN reading is never passed on: the last finite one is held (docs/robustness.md)
         # 3. controller
         c3 = clock()
@@ -525,9 +536,12 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
         ctrl7 += ik.q_cmd
         c5 = clock()
         if i % every == 0:
+            w3, w4, w5 = w[3], w[4], w[5]
             rows.append((f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, e_hat,
                          in_contact, *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez,
-                         fwx, fwy, fwz, *get_ctl(controller)))  # fmt: skip
+                         fwx, fwy, fwz, R[0] * w3 + R[1] * w4 + R[2] * w5,
+                         R[3] * w3 + R[4] * w4 + R[5] * w5, R[6] * w3 + R[7] * w4 + R[8] * w5,
+                         t - t_fresh, *get_ctl(controller)))  # fmt: skip
             j += 1
             if len(rows) >= _CHUNK:
                 rec.flush()
@@ -543,6 +557,13 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
             p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
             _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
             stop = f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
+            break
+        if t - t_fresh > sensor_timeout:  # blind: NaN, dropout or no new sample
+            p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
+            _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
+            stop = (f"sensor blind for {1e3 * (t - t_fresh):.0f} ms (no fresh finite reading "
+                    f"since t = {t_fresh:.3f} s; arm.sensor_timeout = {sensor_timeout:g} s) "
+                    f"at t = {t:.3f} s")  # fmt: skip
             break
         # 5. physics
         mj_step(model, data, nstep=n_sub)
@@ -629,5 +650,6 @@ def _truncate(tr: Trace, m: int, reason: str) -> Trace:
         e_hat=tr.e_hat[:m], k_e=tr.k_e[:m], contact=tr.contact[:m],
         controller={k: v[:m] for k, v in tr.controller.items()}, q=cut(tr.q),
         p_tool=cut(tr.p_tool), p_ref=cut(tr.p_ref), n_est=cut(tr.n_est),
-        f_sensor=cut(tr.f_sensor), breakpoints=tr.breakpoints, stop_reason=reason,
+        f_sensor=cut(tr.f_sensor), tau_sensor=cut(tr.tau_sensor),
+        sensor_age=cut(tr.sensor_age), breakpoints=tr.breakpoints, stop_reason=reason,
     )  # fmt: skip

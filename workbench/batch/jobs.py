@@ -70,6 +70,15 @@ def row_from_record(rec: Mapping[str, Any], run_dir: str) -> dict[str, Any]:
         "error": "",
         "stop_reason": rec.get("stop_reason") or "",
     }
+    health = rec.get("health") or {}
+    row["health"] = health.get("verdict", "")
+    row["health_checks"] = ",".join(k for k, v in (health.get("figures") or {}).items()
+                                    if v.get("suspect"))  # fmt: skip
+    row["health_reasons"] = "; ".join(health.get("reasons", ()))
+    for k, v in (health.get("figures") or {}).items():
+        row[f"health_{k}"] = math.nan if v.get("value") is None else float(v["value"])
+    for k, v in (rec.get("cleaning") or {}).items():
+        row[f"cleaning_{k}"] = math.nan if v is None else float(v)
     for prefix in ("true", "meas"):
         for k, v in rec[f"metrics_{prefix}"].items():
             row[f"{prefix}_{k}"] = math.nan if v is None else float(v)

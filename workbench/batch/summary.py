@@ -46,6 +46,16 @@ def _status_text(group: Sequence[Mapping[str, Any]]) -> str:
     return ", ".join(f"{n} {s}" for s, n in counts.items() if n)
 
 
+def _health_mark(group: Sequence[Mapping[str, Any]]) -> str:
+    """ "" when every run of the group is healthy (or has no verdict); else the mark of a
+    suspect cell, ``⚠ suspect: <checks>`` (avic.health; the reasons are in results.csv)."""
+    checks = [c for r in group if r.get("health") == "suspect"
+              for c in str(r.get("health_checks") or "").split(",") if c]  # fmt: skip
+    if not any(r.get("health") == "suspect" for r in group):
+        return ""
+    return "⚠ suspect" + (f": {', '.join(dict.fromkeys(checks))}" if checks else "")
+
+
 def paper_cells(rows: Sequence[Mapping[str, Any]], level: str) -> tuple[list[CellResult], dict]:
     """Table cells (means over seeds) of the rows of paper scenarios on ``level``, and the
     status notes for :func:`paper_tables_markdown`."""
@@ -60,7 +70,7 @@ def paper_cells(rows: Sequence[Mapping[str, Any]], level: str) -> tuple[list[Cel
             continue
         case, force_kind = cases[scn]
         ok = [r for r in group if r["status"] != "failed"]
-        st = _status_text(group)
+        st = ", ".join(x for x in (_status_text(group), _health_mark(group)) if x)
         if len(ok) > 1:
             st = ", ".join(x for x in (st, f"mean of {len(ok)}") if x)
         if st:
@@ -95,7 +105,9 @@ def generic_table_markdown(rows: Sequence[Mapping[str, Any]]) -> list[str]:
         ok = [r for r in group if r["status"] != "failed"]
         vals = " | ".join(_fmt(_mean(ok, k), nd) if ok else "—" for k, _, nd in GENERIC)
         out.append(
-            f"| {scn} | {lvl} | {ctl} | {len(group)} | {_status_text(group) or 'ok'} | {vals} |"
+            f"| {scn} | {lvl} | {ctl} | {len(group)} | "
+            f"{' '.join(x for x in (_status_text(group) or 'ok', _health_mark(group)) if x)} | "
+            f"{vals} |"
         )
     return [*out, ""]
 

@@ -45,11 +45,26 @@ def _metric_order(name: str) -> tuple[int, int, int, str]:
     return p, 0, run_fields.index(rest) if rest in run_fields else 99, rest
 
 
+def _health_order(name: str) -> tuple[int, str]:
+    from avic.health import CHECKS
+
+    rest = name.removeprefix("health_")
+    fixed = ("health", "health_checks", "health_reasons")
+    if name in fixed:
+        return fixed.index(name), ""
+    return 3 + (CHECKS.index(rest) if rest in CHECKS else len(CHECKS)), rest
+
+
 def table_columns(rows: Sequence[Mapping[str, Any]]) -> list[str]:
-    """Identity, status, every metric (true_ then meas_, run then per segment), tail."""
+    """Identity, status, health (verdict, reasons, figures), cleaning quality, every metric
+    (true_ then meas_, run then per segment), tail."""
     fixed = set(ID_COLUMNS) | set(TAIL_COLUMNS)
-    metrics = {k for r in rows for k in r if k not in fixed}
-    return [*ID_COLUMNS, *sorted(metrics, key=_metric_order), *TAIL_COLUMNS]
+    keys = list(dict.fromkeys(k for r in rows for k in r if k not in fixed))
+    health = sorted((k for k in keys if k == "health" or k.startswith("health_")),
+                    key=_health_order)  # fmt: skip
+    clean = [k for k in keys if k.startswith("cleaning_")]
+    metrics = {k for k in keys if k not in health and k not in clean}
+    return [*ID_COLUMNS, *health, *clean, *sorted(metrics, key=_metric_order), *TAIL_COLUMNS]
 
 
 def _cell(v: Any) -> str:
