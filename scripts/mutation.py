@@ -73,7 +73,7 @@ MODULES: dict[str, list[str]] = {
         "tests/test_fastpaths.py::test_fused_1d_loop_is_bitwise_the_controller_step",
         "tests/test_controllers_1d.py",
     ],
-    "workbench/metrics.py": ["tests/test_metrics.py"],
+    "workbench/metrics.py": ["tests/test_metrics_cases.py", "tests/test_metrics.py"],
     "anfis/train.py": ["tests/test_anfis.py"],
     "envs/arm/faults.py": ["tests/test_faults.py"],
     "envs/arm/sensor.py": ["tests/test_sensor.py"],

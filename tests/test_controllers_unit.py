@@ -33,7 +33,7 @@ from avic.controllers import (
 )
 from avic.controllers.anfis_rate import load_model
 from avic.controllers.filter import ImpedanceFilter
-from avic.core.errors import ModelFileError
+from avic.core.errors import ConfigError, ModelFileError
 
 LAMBDA = 1e-8  # EQUATIONS.md section 3
 
@@ -58,8 +58,9 @@ class Reference:
     """The law of EQUATIONS.md section 3 as the module documents its discretisation:
     NTD, Γ updates and σ every T; PID terms, integral and ZOH filter every dt."""
 
-    def __init__(self, c: ImpedanceConfig, sigma: float) -> None:
+    def __init__(self, c: ImpedanceConfig, sigma: float, rate=None) -> None:
         self.c, self.sig = c, sigma
+        self.rate = rate if rate is not None else (lambda df, dr: sigma)
         A = np.array([[0.0, 1.0], [-c.k / c.m, -c.b / c.m]])
         B = np.array([[0.0], [1.0 / c.m]])
         Ad, Bd, *_ = scipy.signal.cont2discrete((A, B, np.eye(2), np.zeros((2, 1))), c.dt)
@@ -102,7 +103,7 @@ class Reference:
                 if c.ADAPT_STIFFNESS:
                     gk -= sig_prev * self.g * df_prev / c.k
                 comp = c.b * gb + c.k * gk
-                sigma = self.sig
+                sigma = self.rate(df_T, dr)
                 sig_prev, df_prev = sigma, df_T
             fe_dot += self.alpha * ((f_e - fe_prev) / c.dt - fe_dot)
             fe_prev = f_e
@@ -148,6 +149,7 @@ CASES = [
     AICConfig(sigma=0.05, T=0.001, dt=1e-4, ntd=NTDConfig(enabled=False)),
     AVICConfig(sigma=0.03, T=0.0005, dt=1e-4),
     PIDPAVICConfig(sigma=0.02, T=0.001, dt=1e-4, ntd=NTDConfig(r=3500.0, h=0.003)),
+    ImpedanceConfig(k_d=0.01, T=0.001, dt=1e-4, derivative_cutoff=0.5),  # below 1 Hz
     PIDPAVICConfig(
         sigma=0.1,
         k_p=3.0,
@@ -193,33 +195,93 @@ def test_logged_delta_b_delta_k_follow_eq5() -> None:
     assert rec["sigma"] == 0.05
 
 
-def test_speed_cap_limits_the_motion_and_holds_integral_and_adaptation() -> None:
-    vmax = 0.01
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_speed_cap_limits_the_motion_and_holds_integral_and_adaptation(sign: float) -> None:
+    # from rest, u = k_p Δf = ±80 N on m = 1 kg: the first step reaches |ê̇| = 80 dt =
+    # 8 mm/s but moves only 4e-7 m, so a 5.3 mm/s cap binds first on the velocity alone
+    vmax = 0.008 / 1.5
     cfg = PIDPAVICConfig(sigma=0.05, T=0.001, dt=1e-4, max_rate=vmax,
                          ntd=NTDConfig(enabled=False))  # fmt: skip
+    fd, fe = (20.0, 0.0) if sign > 0 else (0.0, 20.0)
     ctl = build(cfg)
     ctl.reset(e0=-0.01)
     e_prev, integral_prev = ctl.e, ctl.integral
-    capped_steps = 0
-    for i in range(40):
-        e = ctl.step(20.0, 0.0)  # 20 N error: the filter wants to move fast
+    for _ in range(40):
+        e = ctl.step(fd, fe)
         assert abs(e - e_prev) <= vmax * cfg.dt * (1 + 1e-12)
-        assert abs(ctl.e_dot) <= vmax
-        if abs(e - e_prev) >= vmax * cfg.dt * (1 - 1e-9):
-            capped_steps += 1
-            assert ctl.integral == integral_prev  # conditional integration
+        assert abs(ctl.e_dot) <= vmax * (1 + 1e-12)
+        assert ctl.e_dot * sign > 0
+        assert ctl.integral == integral_prev  # capped at every step: conditional integration
         e_prev, integral_prev = e, ctl.integral
-        if i >= 10:
-            # every step of the last periods was capped: Γ stays frozen (anti-windup)
-            assert ctl.gamma_b == 0.0
-            assert ctl.gamma_k == 0.0
-    assert capped_steps >= 35
+        # every step of the past periods was capped: Γ stays frozen (anti-windup)
+        assert ctl.gamma_b == 0.0
+        assert ctl.gamma_k == 0.0
+    assert ctl.e_dot == pytest.approx(sign * vmax, rel=1e-12)
     free = build(cfg.replace(max_rate=0.0))
     free.reset(e0=-0.01)
     for _ in range(40):
-        free.step(20.0, 0.0)
+        free.step(fd, fe)
     assert abs(free.e + 0.01) > 10 * abs(ctl.e + 0.01)  # the cap did something
-    assert free.integral == pytest.approx(20.0 * 40 * cfg.dt, rel=1e-12)
+    assert free.integral == pytest.approx(sign * 20.0 * 40 * cfg.dt, rel=1e-12)
+    assert free.gamma_b != 0.0
+
+
+def test_a_cap_never_reached_changes_nothing() -> None:
+    cfg = PIDPAVICConfig(sigma=0.05, k_d=0.0, T=0.001, dt=1e-4, ntd=NTDConfig(enabled=False))
+    fd, fe = _signals(100, cfg.dt)
+    a = _drive(build(cfg), fd, fe, e0=-0.001)
+    b = _drive(build(cfg.replace(max_rate=10.0)), fd, fe, e0=-0.001)
+    assert np.abs(a["e_dot"]).max() < 1.0
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k], err_msg=k)  # same operations
+
+
+def test_the_rate_source_gets_the_sampled_error_and_its_rate() -> None:
+    calls: list[tuple[float, float]] = []
+
+    class Rate:
+        def reset(self) -> None:
+            calls.clear()
+
+        def __call__(self, delta_f: float, delta_r: float) -> float:
+            calls.append((delta_f, delta_r))
+            return 1e-3 * abs(delta_f) + 1e-5 * abs(delta_r)
+
+    cfg = PIDPAVICConfig(sigma=0.01, T=0.001, dt=1e-4, ntd=NTDConfig(enabled=False))
+    fd, fe = _signals(100, cfg.dt)
+    ctl = ImpedanceController(cfg, rate=Rate())
+    assert isinstance(ctl.rate, Rate)  # the given source, not the config's
+    got = _drive(ctl, fd, fe, e0=-0.002)
+    seen = list(calls)
+    exp = Reference(cfg, 0.0, rate=Rate()).run(fd, fe, e0=-0.002)
+    for k in exp:
+        scale = max(1.0, float(np.abs(exp[k]).max()))
+        np.testing.assert_allclose(got[k], exp[k], rtol=1e-9, atol=1e-12 * scale, err_msg=k)
+    calls[:] = seen
+    assert len(calls) == 10  # once per T
+    df0 = fd[0] - fe[0]
+    assert calls[0] == (pytest.approx(df0, rel=1e-12), 0.0)  # no rate at the first instant
+    df1 = fd[10] - fe[10]
+    assert calls[1][1] == pytest.approx((df1 - df0) / cfg.T, rel=1e-9)
+
+
+def test_config_checks_name_the_field() -> None:
+    with pytest.raises(ConfigError, match="whole multiple of dt") as e:
+        ImpedanceConfig(T=0.005, dt=3e-4)
+    assert e.value.field == "T"
+    ImpedanceConfig(T=0.005, dt=0.005 / (100 + 5e-5))  # within 1e-6 of a whole multiple
+    with pytest.raises(ConfigError, match="whole multiple"):
+        ImpedanceConfig(T=0.005, dt=0.005 / (100 + 5e-3))
+    with pytest.raises(ConfigError, match="Γ_k divides by k") as e:
+        AICConfig(k=0.0)
+    assert e.value.field == "k"
+    with pytest.raises(ConfigError, match="Γ_b divides by b") as e:
+        AVICConfig(b=0.0)
+    assert e.value.field == "b"
+    AICConfig(k=0.5, b=0.5, allow_unstable=True)  # small but positive: fine
+    ImpedanceConfig(b=0.0, k=0.0)  # nothing adapted: nothing divides
+    ctl = build(ImpedanceConfig(b=0.0, k=0.0, ntd=NTDConfig(enabled=False)))
+    assert ctl.step(20.0, 0.0) > 0.0
 
 
 def test_reset_restores_the_initial_state() -> None:
@@ -234,6 +296,9 @@ def test_reset_restores_the_initial_state() -> None:
     assert (ctl.e, ctl.e_dot, ctl.integral, ctl.gamma_b, ctl.gamma_k, ctl.u) == (
         0.004, 0.0, 0.0, 0.0, 0.0, 0.0)  # fmt: skip
     assert (ctl.fd_smooth, ctl.fd_dot, ctl.delta_f, ctl.sigma, ctl.compensation) == (0, 0, 0, 0, 0)
+    assert ctl.delta_r == 0.0
+    ctl.reset()
+    assert (ctl.e, ctl.e_dot) == (0.0, 0.0)  # the default start: on the reference surface
 
 
 def test_registry_is_the_documented_list() -> None:
@@ -387,3 +452,36 @@ def test_sigma_interval_is_open() -> None:
     assert not bnd.contains(0.7)
     assert not bnd.contains(-0.2)
     assert str(bnd) == "(-0.1, 0.5)"
+
+
+def test_model_files_are_reloaded_when_they_change(tmp_path) -> None:
+    import os
+
+    path = tmp_path / "sigma.json"
+    base = load_model("builtin")
+    base.save(path)
+    first = load_model(str(path))
+    assert first == base
+    assert load_model(str(path)) is first  # cached while the file is unchanged
+    changed = base.with_consequents(np.asarray(base.consequents) * 0.5)
+    changed.save(path)
+    st = path.stat()
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))  # a later modification
+    second = load_model(str(path))
+    assert second == changed
+    assert second != first
+    with pytest.raises(ModelFileError):
+        load_model(str(tmp_path / "missing.json"))
+
+
+def test_anfis_config_model_file_and_routh_margin(tmp_path) -> None:
+    with pytest.raises(ConfigError, match=r"no such file: .*nope\.json") as e:
+        PIDPANFISAVICConfig(model=str(tmp_path / "nope.json"))
+    assert e.value.field == "model"
+    # σ_max above the Routh bound: the clip stays a hair (1e-9 relative) inside the bound
+    cfg = PIDPANFISAVICConfig(sigma_max=10.0)
+    bnd = cfg.bounds(cfg.k_e_design)
+    rs = cfg.rate_source()
+    assert rs.hi < bnd.hi
+    assert rs.hi == pytest.approx(bnd.hi * (1 - 1e-9), rel=1e-13)
+    assert rs.model is load_model("builtin")

@@ -1,0 +1,121 @@
+"""Metrics on short hand-made signals whose every value is computed here by hand."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from avic import metrics
+
+DT = 0.1
+
+
+def _t(n: int) -> np.ndarray:
+    return np.arange(n) * DT
+
+
+def test_settling_time_edges() -> None:
+    t = _t(6)
+    # |err| > band at samples 0..2, inside from sample 3 on: settled at t[3] − t[0]
+    err = np.array([5.0, -3.0, 0.5, 0.05, -0.05, 0.0])
+    assert metrics.settling_time(t, err, 0.1) == pytest.approx(0.3)
+    assert metrics.settling_time(t + 2.0, err, 0.1) == pytest.approx(0.3)  # from t[0]
+    assert metrics.settling_time(t, np.zeros(6), 0.1) == 0.0  # always inside
+    assert math.isnan(metrics.settling_time(t, err[::-1], 0.1))  # last sample outside
+    assert math.isnan(metrics.settling_time(t[:0], err[:0], 0.1))  # no samples
+    # the band edge counts as inside
+    assert metrics.settling_time(t[:3], np.array([0.2, 0.1, -0.1]), 0.1) == pytest.approx(0.1)
+
+
+def test_segment_metrics_by_hand() -> None:
+    t = _t(10)  # 0.0 .. 0.9
+    f_d = np.full(10, 10.0)
+    f = np.array([0, 0, 4, 12, 11, 10.5, 10.05, 9.95, 10.0, 10.1])
+    s = metrics.segment_metrics(t, f_d, f, 0.0, 1.0, after=0.2)
+    assert s.t_start == 0.0
+    assert s.t_end == 1.0
+    assert s.overshoot == pytest.approx(2.0)  # 12 − 10
+    # band max(2 % of 10, 0.1) = 0.2 N: inside from sample 6 (0.05) on
+    assert s.settling_time == pytest.approx(0.6)
+    # last 0.2 s: samples at t >= 0.7 (0.7, 0.8, 0.9): e = −0.05, 0, 0.1
+    assert s.ss_error == pytest.approx((0.05 + 0.0 + 0.1) / 3)
+    assert s.ss_bias == pytest.approx((-0.05 + 0.0 + 0.1) / 3)
+    # overshoot only from `after` on, and in the step's direction
+    early = metrics.segment_metrics(t, f_d, f, 0.0, 1.0, after=0.5)
+    assert early.overshoot == pytest.approx(0.5)  # max over t >= 0.5: 10.5 − 10
+    down = metrics.segment_metrics(t, f_d, f, 0.0, 1.0, after=0.2, direction=-1.0)
+    assert down.overshoot == pytest.approx(10.0 - 4.0)  # from t = 0.2 on (0 N before)
+    none = metrics.segment_metrics(t, f_d, f, 0.0, 1.0, after=5.0)
+    assert none.overshoot == 0.0  # no sample after first contact
+    # a later segment's settling time counts from its own start, t0, not its first sample
+    late = metrics.segment_metrics(t, f_d, f, 0.25, 1.0, after=0.0)
+    assert late.settling_time == pytest.approx(0.6 - 0.25)
+    empty = metrics.segment_metrics(t, f_d, f, 2.0, 3.0)
+    assert all(math.isnan(v) for v in (empty.overshoot, empty.settling_time, empty.ss_error,
+                                       empty.ss_bias))  # fmt: skip
+    assert (empty.t_start, empty.t_end) == (2.0, 3.0)
+
+
+def test_settling_band_floor_and_relative_part() -> None:
+    t = _t(5)
+    small = metrics.segment_metrics(t, np.full(5, 2.0), np.array([0, 0, 2.15, 2.09, 2.0]), 0, 1)
+    assert small.settling_time == pytest.approx(0.3)  # band 0.1 N (2 % of 2 N is 0.04)
+    big = metrics.segment_metrics(t, np.full(5, 50.0), np.array([0, 0, 50.9, 50.95, 50.0]), 0, 1)
+    assert big.settling_time == pytest.approx(0.2)  # band 1 N = 2 % of 50 N
+
+
+def test_step_direction() -> None:
+    t = _t(8)
+    up = np.array([10, 10, 10, 10, 20, 20, 20, 20.0])
+    down = up[::-1].copy()
+    assert metrics._direction(t, up, 0.4) == 1.0
+    assert metrics._direction(t, down, 0.4) == -1.0
+    assert metrics._direction(t, down, 0.1) == 1.0  # too early to see a step
+    assert metrics._direction(t, down, 5.0) == 1.0  # past the end
+    # a smooth fall of 1 N per sample is drift, not a step: the jump must beat 10× drift
+    smooth = np.array([20, 19, 18, 17, 16, 15, 14, 13.0])
+    assert metrics._direction(t, smooth, 0.4) == 1.0
+    steep = np.array([20, 19.9, 19.8, 19.7, 17.0, 16.9, 16.8, 16.7])
+    assert metrics._direction(t, steep, 0.4) == -1.0  # 2.7 N > 10 × 0.1 N
+
+
+def test_compute_by_hand() -> None:
+    t = _t(10)
+    f_d = np.array([10, 10, 10, 10, 10, 20, 20, 20, 20, 20.0])
+    contact = np.array([0, 0, 1, 1, 1, 1, 0, 1, 1, 1], dtype=bool)
+    f = np.array([0, 0, 9, 11, 10, 22, 0, 19, 21, 20.0])
+    m = metrics.compute(t, f_d, f, contact, breakpoints=(0.5, 7.0))
+    e = (f - f_d)[2:]  # from first contact (t = 0.2)
+    assert m.t_first_contact == pytest.approx(0.2)
+    assert m.rmse == pytest.approx(math.sqrt(np.mean(e**2)))
+    assert m.iae == pytest.approx(np.sum(np.abs(e)) * DT)
+    assert m.peak_force == 22.0
+    assert m.t_out_of_contact == pytest.approx(0.1)  # one sample out after first contact
+    assert len(m.segments) == 2  # 7.0 s is past the end: ignored
+    assert [s.t_start for s in m.segments] == [0.0, 0.5]
+    assert m.segments[1].t_end == pytest.approx(1.0)  # t[-1] + dt
+    assert [s.overshoot for s in m.segments] == pytest.approx([1.0, 2.0])
+    assert m.overshoot == pytest.approx(2.0)
+    assert m.settling_time == m.segments[0].settling_time
+    # whole-run steady state: the last 0.2 s (t >= 0.7): e = −1, 1, 0
+    assert m.ss_error == pytest.approx(2.0 / 3)
+    assert m.ss_bias == pytest.approx(0.0, abs=1e-12)
+    d = m.as_dict("true_")
+    assert d["true_overshoot"] == m.overshoot
+    assert d["true_seg1_overshoot"] == pytest.approx(2.0)
+    assert d["true_seg0_t_start"] == 0.0
+    assert "true_segments" not in d
+    assert metrics.compute(t, f_d, f, contact).as_dict()["seg0_t_end"] == pytest.approx(1.0)
+
+
+def test_compute_without_contact() -> None:
+    t = _t(5)
+    m = metrics.compute(t, np.full(5, 10.0), np.zeros(5), np.zeros(5, dtype=bool))
+    assert math.isnan(m.t_first_contact)
+    assert math.isnan(m.rmse)
+    assert math.isnan(m.iae)
+    assert math.isnan(m.t_out_of_contact)
+    assert m.overshoot == 0.0  # nothing counts before a first contact
+    assert m.peak_force == 0.0
+    assert m.ss_error == pytest.approx(10.0)
