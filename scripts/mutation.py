@@ -74,9 +74,16 @@ MODULES: dict[str, list[str]] = {
         "tests/test_controllers_1d.py",
     ],
     "workbench/metrics.py": ["tests/test_metrics_cases.py", "tests/test_metrics.py"],
-    "anfis/train.py": ["tests/test_anfis.py"],
-    "envs/arm/faults.py": ["tests/test_faults.py"],
-    "envs/arm/sensor.py": ["tests/test_sensor.py"],
+    # the Mackey-Glass tests take 12 s: the other Jang checks reach the same code
+    "anfis/train.py": ["tests/test_anfis.py", "-k", "not mackey_glass"],
+    "envs/arm/faults.py": [
+        "tests/test_faults_unit.py",
+        "tests/test_faults.py::test_sensor_faults_pure",
+    ],
+    "envs/arm/sensor.py": [
+        "tests/test_sensor.py",
+        "tests/test_fastpaths.py::test_sensor_update_values_equals_update",
+    ],
     "workbench/reproduce.py": ["tests/test_reproduce.py"],
 }
 
@@ -164,7 +171,9 @@ def run(source: str, children: int) -> None:
     tests = MODULES.get(source)
     if tests is None:
         raise SystemExit(f"{source}: add it with its fast tests to MODULES in {__file__}")
-    missing = [t for t in tests if not (ROOT / t.split("::")[0]).exists()]
+    missing = [
+        t for t in tests if t.startswith("tests/") and not (ROOT / t.split("::")[0]).exists()
+    ]
     if missing:
         print(f"   (not there yet, left out: {' '.join(missing)})")
         tests = [t for t in tests if t not in missing]

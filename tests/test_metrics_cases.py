@@ -119,3 +119,50 @@ def test_compute_without_contact() -> None:
     assert m.overshoot == 0.0  # nothing counts before a first contact
     assert m.peak_force == 0.0
     assert m.ss_error == pytest.approx(10.0)
+
+
+def test_noise_sigma_of_white_noise_and_of_smooth_signals() -> None:
+    rng = np.random.default_rng(3)
+    noise = 0.3 * rng.standard_normal(20000)
+    # rel 3 %: the MAD estimate of σ from 20 000 samples (its spread is ~1 %)
+    assert metrics.noise_sigma(20.0 + noise) == pytest.approx(0.3, rel=0.03)
+    ramp = np.linspace(0.0, 50.0, 1000)
+    assert metrics.noise_sigma(ramp) == pytest.approx(0.0, abs=1e-12)  # a line: d² = 0
+    spiky = 20.0 + noise[:2000].copy()
+    spiky[::100] += 50.0  # 1 % impacts barely move the median
+    assert metrics.noise_sigma(spiky) == pytest.approx(0.3, rel=0.1)
+    assert metrics.noise_sigma(np.array([1.0, 5.0, -3.0, 8.0])) == 0.0  # fewer than 5 samples
+    # by hand: d² = (0, 1, 2, 3, 4), median 2, MAD 1 → σ = 1.4826 / √6 (normal MAD factor)
+    f = np.array([0.0, 0.0, 0.0, 1.0, 4.0, 10.0, 20.0])
+    assert metrics.noise_sigma(f) == pytest.approx(1.4826 / math.sqrt(6), rel=1e-4)
+    assert metrics.noise_sigma(f[:5]) == pytest.approx(1.4826 * 1.0 / math.sqrt(6), rel=1e-4)
+
+
+def test_settle_band_is_the_largest_of_its_three_parts() -> None:
+    assert metrics.settle_band(np.full(4, 50.0), 0.0) == pytest.approx(1.0)  # 2 % of 50 N
+    assert metrics.settle_band(np.full(4, -50.0), 0.0) == pytest.approx(1.0)  # of |f_d|
+    assert metrics.settle_band(np.full(4, 2.0), 0.0) == pytest.approx(0.1)  # the floor
+    assert metrics.settle_band(np.full(4, 2.0), 0.4) == pytest.approx(2.0)  # 5 σ
+    assert metrics.settle_band(np.array([]), 0.0) == pytest.approx(0.1)
+
+
+def test_segment_steps_peak_and_contact_loss() -> None:
+    t = _t(10)
+    f_d = np.array([10, 10, 10, 10, 10, 20, 20, 20, 20, 20.0])
+    k_e = np.array([1e4] * 7 + [2e4] * 3)
+    contact = np.array([0, 0, 1, 1, 1, 1, 0, 0, 1, 1], dtype=bool)
+    f = np.array([0, 0, 9, 11, 10, 22, 0, 0, 21, 20.0])
+    m = metrics.compute(t, f_d, f, contact, breakpoints=(0.5, 0.7), k_e=k_e)
+    s0, s1, s2 = m.segments
+    assert (s0.f_d_step, s1.f_d_step, s2.f_d_step) == (0.0, 10.0, 0.0)
+    assert (s0.k_e_step, s1.k_e_step, s2.k_e_step) == (0.0, 0.0, 1e4)
+    assert s0.t_peak == pytest.approx(0.3)  # 11 N at 0.3 s
+    assert s1.t_peak == pytest.approx(0.5)
+    assert s2.t_peak == pytest.approx(0.8)
+    assert s1.t_out_of_contact == pytest.approx(0.1)
+    assert s2.t_out_of_contact == pytest.approx(0.1)
+    assert s0.t_out_of_contact == pytest.approx(0.0)  # the approach is not a loss
+    assert math.isnan(metrics.compute(t, f_d, f, contact, breakpoints=(0.5,)).segments[1].k_e_step)
+    below = metrics.compute(t, f_d, np.minimum(f, f_d), contact)
+    assert below.overshoot == 0.0
+    assert math.isnan(below.segments[0].t_peak)  # no overshoot, no peak time
