@@ -29,6 +29,8 @@ from avic.scenario import arm_scenarios, dumps, paper_scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 
+PAPER_CONTROLLERS = {"aic", "avic", "pid_p_avic", "pid_p_anfis_avic"}
+
 SUITE4 = """\
 name = "four"
 scenarios = ["plane-constant", "force-change-sine"]
@@ -131,14 +133,16 @@ def test_paper_suite_is_tables_2_to_7_times_four_controllers() -> None:
     jobs = batch.paper_suite().jobs()
     assert len(jobs) == 48
     names = {j.scenario.name for j in jobs}
-    assert names == set(batch.paper_case_names())
-    assert len(names) == 12
-    assert {j.scenario.controller.KIND for j in jobs} == set(paper.TABLE_CONTROLLERS)
+    # Tables 2-7 and the paper's four controllers, written here (not read from the code)
+    cases = {f"{s}-{f}" for s in ("plane", "slope", "sinusoid", "complex", "stiffness-change",
+                                  "force-change") for f in ("constant", "sine")}  # fmt: skip
+    assert names == cases == set(batch.paper_case_names())
+    assert {j.scenario.controller.KIND for j in jobs} == PAPER_CONTROLLERS
     assert {j.scenario.level for j in jobs} == {"1d"}
     assert len({j.key for j in jobs}) == 48
     for j in jobs:  # the baselines without the NTD, as in the paper's tables
         kind = j.scenario.controller.KIND
-        assert j.scenario.controller.ntd.enabled == paper.TABLE_NTD.get(kind, True)
+        assert j.scenario.controller.ntd.enabled == (kind not in ("aic", "avic"))
     assert jobs[0].dirname == f"plane-constant__aic__1d__s0__{jobs[0].key}"
 
 

@@ -16,6 +16,13 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "benchmark.py"
 
+EXPECTED_FIGURES = (
+    "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
+    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
+    "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
+)  # fmt: skip
+
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory) -> dict:
@@ -41,7 +48,8 @@ def _keys() -> tuple[str, ...]:
 
 def test_quick_benchmark_writes_every_figure(quick: dict) -> None:
     figures = quick["figures"]
-    assert tuple(figures) == _keys()
+    # the figures docs/performance.md reports, written here (not read from the script)
+    assert tuple(figures) == EXPECTED_FIGURES == _keys()
     for key, f in figures.items():
         assert {"median", "min", "max", "samples", "unit", "target", "reached", "note"} <= set(f)
         if key.startswith("ray_") and f["median"] is None:  # Ray is optional

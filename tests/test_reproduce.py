@@ -12,6 +12,9 @@ from avic.controllers import ImpedanceConfig, build
 from avic.envs.oned import simulate
 from avic.reproduce import available_controllers, run_fig2, run_order_study
 
+# the paper's table columns, written here (not read from the code under test)
+PAPER_CONTROLLERS = ("aic", "avic", "pid_p_avic", "pid_p_anfis_avic")
+
 
 @pytest.fixture(scope="module")
 def report_dir(tmp_path_factory):
@@ -27,7 +30,7 @@ def _table_cells(report: str) -> dict[tuple[str, str, str], tuple[str, str]]:
         if line.startswith("## Table"):
             table = line.split(":")[0][3:]
         m = re.match(r"\| ([^|]+) \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \|", line)
-        if table and m and m.group(2) in paper.TABLE_CONTROLLERS:
+        if table and m and m.group(2) in PAPER_CONTROLLERS:
             row, ctl = m.group(1).strip(), m.group(2)
             cells[(table, row, ctl, "constant")] = (m.group(3).strip(), m.group(4).strip())
             cells[(table, row, ctl, "sinusoidal")] = (m.group(5).strip(), m.group(6).strip())
@@ -117,7 +120,8 @@ def test_reproduce_writes_report_with_every_cell(report_dir):
     assert report.count("| **") >= len(paper.fig2_settings())
     assert "## Why our AIC and AVIC come out in the other order" in report
     table_rows = [line for line in report.splitlines() if line.count("**") == 4]
-    assert len(table_rows) == n_rows * len(available_controllers())
+    assert len(table_rows) == n_rows * len(PAPER_CONTROLLERS)
+    assert available_controllers() == list(PAPER_CONTROLLERS)  # every column, in order
     for name in ("fig2_r.png", "fig2_h.png", "fig6a_plane.png", "fig11b_force_change.png"):
         assert (tmp_path / name).stat().st_size > 1000
 

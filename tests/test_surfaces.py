@@ -40,7 +40,7 @@ ALL_KINDS: dict[str, SurfaceConfig] = {
     "complex": ComplexSurface(z0=0.2, direction=10.0),
     "freeform": FreeformSurface(z0=0.2, rms_height=0.003, correlation_length=0.06, seed=3),
 }
-HFIELD_KINDS = [k for k, c in ALL_KINDS.items() if c.HFIELD]
+HFIELD_KINDS = ["sinusoid", "complex", "freeform"]  # written here, checked below
 
 
 def _points(surface: Surface, n: int = 64, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -60,6 +60,10 @@ def _points(surface: Surface, n: int = 64, seed: int = 0) -> tuple[np.ndarray, n
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class _Scenario(Config):
     surface: SurfaceKind = param(default_factory=PlaneSurface, doc="the surface")
+
+
+def test_height_field_kinds_are_the_curved_ones() -> None:
+    assert [k for k, c in ALL_KINDS.items() if c.HFIELD] == HFIELD_KINDS
 
 
 @pytest.mark.parametrize("name", list(ALL_KINDS))
