@@ -252,6 +252,23 @@ def table(sources: list[str]) -> str:
     return "\n".join(lines)
 
 
+def write_docs(sources: list[str]) -> None:
+    """Replace the table between the markers of docs/testing.md, with the equivalents."""
+    doc = ROOT / "docs" / "testing.md"
+    text = doc.read_text()
+    start, end = "<!-- mutation-table -->", "<!-- /mutation-table -->"
+    i, j = text.index(start) + len(start), text.index(end)
+    eq = equivalents()
+    lines = ["", table(sources), "", "Equivalent mutants (`scripts/mutation_equivalent.toml`):", ""]
+    for s in sources:
+        st = statuses(s) or {}
+        for name in sorted(n for n in st if n in eq and st[n] not in ("killed", "timeout")):
+            lines.append(f"- `{name}`: {eq[name]}")
+    lines.append("")
+    doc.write_text(text[:i] + "\n".join(lines) + text[j:])
+    print(f"wrote the table of {len(sources)} modules into {doc.relative_to(ROOT)}")
+
+
 def survivors(source: str) -> None:
     st = statuses(source) or {}
     eq = equivalents()
@@ -274,6 +291,9 @@ def main() -> None:
     ap.add_argument("modules", nargs="*", help="source paths, e.g. controllers/ntd.py")
     ap.add_argument("--all", action="store_true", help="every module of MODULES")
     ap.add_argument("--table", action="store_true", help="print the score table (no run)")
+    ap.add_argument(
+        "--write-docs", action="store_true", help="put the table into docs/testing.md (no run)"
+    )
     ap.add_argument("--survivors", action="store_true", help="show surviving mutants (no run)")
     ap.add_argument("--children", type=int, default=1, help="parallel mutant workers (1)")
     a = ap.parse_args()
@@ -285,7 +305,9 @@ def main() -> None:
             expanded += sorted(k for k in MODULES if k.startswith(m + "/"))
         else:
             expanded.append(m)
-    if a.table:
+    if a.write_docs:
+        write_docs(expanded)
+    elif a.table:
         print(table(expanded))
     elif a.survivors:
         for m in expanded:

@@ -211,6 +211,7 @@ def test_speed_cap_limits_the_motion_and_holds_integral_and_adaptation(sign: flo
         assert abs(e - e_prev) <= vmax * cfg.dt * (1 + 1e-12)
         assert abs(ctl.e_dot) <= vmax * (1 + 1e-12)
         assert ctl.e_dot * sign > 0
+        assert (e - e_prev) * sign > 0  # it moves the way the force pushes it
         assert ctl.integral == integral_prev  # capped at every step: conditional integration
         e_prev, integral_prev = e, ctl.integral
         # every step of the past periods was capped: Γ stays frozen (anti-windup)
@@ -266,16 +267,22 @@ def test_the_rate_source_gets_the_sampled_error_and_its_rate() -> None:
 
 
 def test_config_checks_name_the_field() -> None:
-    with pytest.raises(ConfigError, match="whole multiple of dt") as e:
+    with pytest.raises(
+        ConfigError, match=r"^T: T = 0\.005 s must be a whole multiple of dt = 0\.0003 s$"
+    ) as e:
         ImpedanceConfig(T=0.005, dt=3e-4)
     assert e.value.field == "T"
     ImpedanceConfig(T=0.005, dt=0.005 / (100 + 5e-5))  # within 1e-6 of a whole multiple
     with pytest.raises(ConfigError, match="whole multiple"):
         ImpedanceConfig(T=0.005, dt=0.005 / (100 + 5e-3))
-    with pytest.raises(ConfigError, match="Γ_k divides by k") as e:
+    with pytest.raises(
+        ConfigError, match=r"^k: must be > 0 when stiffness is adapted \(Γ_k divides by k\)$"
+    ) as e:
         AICConfig(k=0.0)
     assert e.value.field == "k"
-    with pytest.raises(ConfigError, match="Γ_b divides by b") as e:
+    with pytest.raises(
+        ConfigError, match=r"^b: must be > 0 when damping is adapted \(Γ_b divides by b\)$"
+    ) as e:
         AVICConfig(b=0.0)
     assert e.value.field == "b"
     AICConfig(k=0.5, b=0.5, allow_unstable=True)  # small but positive: fine
