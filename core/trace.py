@@ -15,7 +15,8 @@ import numpy as np
 
 CORE_COLUMNS = ("t", "fd_raw", "fd_smooth", "f_meas", "f_true", "x", "x_e", "x_ref", "e_hat",
                 "k_e", "contact")  # fmt: skip
-ARM_COLUMNS = ("q", "p_tool", "p_ref", "n_est", "f_sensor", "tau_sensor", "sensor_age")
+ARM_COLUMNS = ("q", "p_tool", "p_ref", "n_est", "f_sensor", "tau_sensor", "sensor_age",
+               "f_contact")  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -39,6 +40,10 @@ class Trace:
             world axes [N·m].
         sensor_age: (n,) age of the reading the controller used: time since the last
             fresh, finite sensor sample [s] (grows during a dropout or NaN readings).
+        f_contact: (n, 3) true tool-surface contact force, world axes [N]: the force the
+            tool exerts on the surface, normal and tangential (friction drag) parts, from
+            MuJoCo's contacts (same sign convention as ``f_sensor``; ``f_true`` is its
+            component along −n).
         breakpoints: switching times of the force or stiffness profile [s].
         stop_reason: "" when the run completed, else why it stopped early.
     """
@@ -62,6 +67,7 @@ class Trace:
     f_sensor: np.ndarray | None = None
     tau_sensor: np.ndarray | None = None
     sensor_age: np.ndarray | None = None
+    f_contact: np.ndarray | None = None
     breakpoints: tuple[float, ...] = ()
     stop_reason: str = ""
 

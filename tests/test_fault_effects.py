@@ -30,7 +30,12 @@ def _base():
     scn = arm_scenarios()["arm-plane"].replace(duration=1.1)
     arm = scn.arm
     return scn.replace(
-        arm=arm.replace(sensor=arm.sensor.replace(noise_force_std=0.0, noise_torque_std=0.0))
+        # frictionless, speed stepping at wipe_start (the runs these expectations were
+        # measured on): the hard contact's first touch is a one-tick force step (a
+        # frictional surface's soft first touch ramps it over a few ticks)
+        surface=scn.surface.replace(friction=0.0),
+        path=scn.path.replace(time_law="constant"),
+        arm=arm.replace(sensor=arm.sensor.replace(noise_force_std=0.0, noise_torque_std=0.0)),
     )
 
 

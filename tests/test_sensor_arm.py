@@ -44,8 +44,9 @@ def _R_sensor(scn, q: np.ndarray) -> np.ndarray:
 
 
 def _force_on_surface(tr) -> np.ndarray:
-    """(n, 3) the tool's true force on the surface, world axes (frictionless: along -n)."""
-    return -tr.f_true[:, None] * tr.n_est
+    """(n, 3) the tool's true force on the surface, world axes: MuJoCo's contact force
+    (normal and friction drag), recorded as ``f_contact``; frictionless it is -f_true n."""
+    return tr.f_contact
 
 
 @pytest.fixture(scope="module")

@@ -115,7 +115,9 @@ def test_static_stiffness_within_5_percent(name: str, k_e: float) -> None:
 def test_residual_contact_compliance_elliptic_cone(k_e: float) -> None:
     """With an elliptic cone the contact compliance is the largest; it matches the
     closed form of ``contact_compliance`` and keeps k within 5 % even at 50 000 N/m."""
-    model, data, _, handle, tool = press_scene(PlaneSurface(), k_e)
+    # frictionless: the closed form is for a constant impedance (a frictional surface's
+    # soft first touch adds 3.3e-7 m/N, docs/surfaces-and-sensor.md)
+    model, data, _, handle, tool = press_scene(PlaneSurface(friction=0.0), k_e)
     model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     k_tool, k_spring = measure_stiffness(model, data, handle)
     assert k_tool == pytest.approx(k_e, rel=0.05)

@@ -12,6 +12,7 @@ import pytest
 from avic.core.config import Config, from_dict, param, to_dict
 from avic.core.errors import ConfigError, SurfaceError
 from avic.envs.arm.contact import contact_reading
+from avic.envs.arm.mount import MountConfig
 from avic.envs.arm.surface_mount import add_to_spec
 from avic.geometry.surfaces import (
     MAX_CONTACTS_PER_PAIR,
@@ -265,7 +266,7 @@ def test_hfield_matches_analytic_height_by_ray_casting(name: str) -> None:
         d = mujoco.mj_ray(
             model, data, np.array([xi, yi, 2.0]), np.array([0.0, 0.0, -1.0]), None, 1, -1, geomid
         )
-        assert geomid[0] == sm.bind(model).geom_ids[0]
+        assert geomid[0] == model.geom("surface_geom").id  # the drawn height field
         err[i] = 2.0 - d - s.height(xi, yi)
     assert np.abs(err).max() <= tol
     # and at the samples themselves the field is exact (up to float32)
@@ -304,11 +305,11 @@ def test_displaced_height_follows_the_mount(name: str) -> None:
 # every kind in a tiny scene: a sphere pressed and dragged for 1 s
 
 
-def _drag_scene(cfg: SurfaceConfig, k_e: float = 14000.0):
+def _drag_scene(cfg: SurfaceConfig, k_e: float = 14000.0, mount: MountConfig | None = None):
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.001
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-    sm = add_to_spec(spec, cfg, center_xy=CENTER, k_e=k_e, tool_radius=R_TOOL)
+    sm = add_to_spec(spec, cfg, center_xy=CENTER, k_e=k_e, tool_radius=R_TOOL, mount=mount)
     s = sm.surface
     x0, y0 = CENTER[0] - 0.1 * math.cos(s.yaw), CENTER[1] - 0.1 * math.sin(s.yaw)
     z0 = float(s.height(x0, y0)) + R_TOOL + 0.002
@@ -325,18 +326,24 @@ def _drag_scene(cfg: SurfaceConfig, k_e: float = 14000.0):
     return model, mujoco.MjData(model), sm, (x0, y0)
 
 
-@pytest.mark.parametrize("name", list(ALL_KINDS))
-def test_every_kind_simulates_one_second_without_warnings(name: str) -> None:
-    """Press with 20 N and drag at 0.1 m/s along the surface direction for 1 s.
+@pytest.mark.parametrize(
+    ("name", "contact"),
+    [(k, "proxy") for k in ALL_KINDS] + [(k, "hfield") for k in HFIELD_KINDS],
+)
+def test_every_kind_simulates_one_second_without_warnings(name: str, contact: str) -> None:
+    """Press with 20 N and drag at 0.1 m/s along the surface direction for 1 s, frictionless
+    (the closed forms below have no friction).
 
-    Boxes give a constant force. On height fields the tool, whose path turns at every
-    facet edge, leaves the hard contact for single 1 ms steps when it rolls over a grid
-    vertex (a faceting artifact, < 1 % of steps); the force also varies with the tool's
-    own damping along the waves."""
-    cfg = ALL_KINDS[name]
-    model, data, sm, _ = _drag_scene(cfg)
+    Boxes give a constant force. On a height field itself (``hfield_contact = "hfield"``)
+    the tool, whose path turns at every facet edge, leaves the hard contact for single 1 ms
+    steps when it rolls over a grid vertex (a faceting artifact, < 1 % of steps); the
+    tangent-plane proxy (the default) has no such step. The force also varies with the
+    tool's own damping along the waves."""
+    cfg = ALL_KINDS[name].replace(friction=0.0)
+    model, data, sm, _ = _drag_scene(cfg, mount=MountConfig(hfield_contact=contact))
     h = sm.bind(model)
     tool = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "tool_geom")
+    proxy = sm.bind_proxy(model, tool)
     yaw = sm.surface.yaw
     forces, ncon_max = [], 0
     for i in range(1000):
@@ -346,7 +353,10 @@ def test_every_kind_simulates_one_second_without_warnings(name: str) -> None:
         data.ctrl[0] = 3000.0 * (dx - data.qpos[1]) - 100.0 * data.qvel[1]
         data.ctrl[1] = 3000.0 * (dy - data.qpos[2]) - 100.0 * data.qvel[2]
         data.ctrl[2] = -20.0 + 1.5 * 9.81  # press with 20 N, tool weight compensated
-        mujoco.mj_step(model, data)
+        if proxy is None:
+            mujoco.mj_step(model, data)
+        else:
+            proxy.step(model, data)
         r = contact_reading(model, data, tool, h.geom_ids)
         ncon_max = max(ncon_max, r.n_contacts)
         if t > 0.3:
@@ -358,6 +368,10 @@ def test_every_kind_simulates_one_second_without_warnings(name: str) -> None:
     f = np.asarray(forces)
     lost = f <= 0.0
     if cfg.HFIELD:
+        if proxy is not None:  # one smooth contact: never lost, no single-step spike
+            assert not lost.any()
+            med = np.array([np.median(f[max(0, i - 10) : i + 11]) for i in range(len(f))])
+            assert np.max(np.abs(f - med)) < 2.0
         assert lost.mean() < 0.02
         streak = max(
             (len(x) for x in "".join("1" if v else "0" for v in lost).split("0")), default=0

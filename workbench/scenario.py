@@ -162,7 +162,9 @@ def _paper(name: str, table: str, surface: str, force: ForceProfile, force_kind:
         force=force,
         stiffness=stiffness or StiffnessSchedule(),
         surface=_paper_surface(surface),
-        path=PathConfig(kind="line", speed=PAPER_SPEED, length=2.0 * PAPER_SPEED, start=(PAPER_START, 0.0), wipe_start=0.0),
+        # the paper's profiles are functions of time from t = 0 at a constant rate: the
+        # constant time law keeps them (and Tables 2-7) unchanged by construction
+        path=PathConfig(kind="line", speed=PAPER_SPEED, length=2.0 * PAPER_SPEED, start=(PAPER_START, 0.0), wipe_start=0.0, time_law="constant"),
         oned=OneDSettings(dt=dt, record_every=round(1e-3 / dt)),
     )  # fmt: skip
 

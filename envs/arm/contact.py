@@ -100,30 +100,24 @@ def contact_reading(
     )
 
 
-def contact_normal_along(
+def contact_force_world(
     model: mujoco.MjModel,
     data: mujoco.MjData,
     tool_geom_id: int,
     surface_geom_ids: frozenset[int] | set[int],
-    nx: float,
-    ny: float,
-    nz: float,
     buf: NDArray[np.float64],
-) -> tuple[float, bool]:
-    """Fast path of :func:`contact_reading` with ``n_world = (nx, ny, nz)``, for the loop.
-
-    The same sum (``mj_contactForce`` per tool-surface contact, rotated to world, the
-    tool's force on the surface) projected on the normal, on plain floats, without numpy
-    per contact (``tests/test_fastpaths.py`` checks it against :func:`contact_reading`).
+) -> tuple[float, float, float, int]:
+    """Fast path of :func:`contact_reading`'s total force, for the loop: the sum over the
+    tool-surface contacts of ``mj_contactForce`` rotated to world (normal and friction
+    parts), as the force *the tool exerts on the surface*, on plain floats.
 
     Args:
         surface_geom_ids: the surface geoms as a set (membership test per contact).
-        nx, ny, nz: outward surface normal (any positive length).
         buf: a scratch array of 6 floats for ``mj_contactForce``.
 
     Returns:
-        ``(normal_force [N], in_contact)``: ``-F·n/|n|`` and "at least one contact and a
-        positive pressing force", as ``contact_reading(...).normal_force`` / ``.in_contact``.
+        ``(f_x, f_y, f_z [N], n_contacts)`` in world axes (pressing down: ``f_z < 0``; the
+        drag of a tool sliding along +x: ``f_x > 0``).
     """
     fx = fy = fz = 0.0
     count = 0
@@ -154,6 +148,35 @@ def contact_normal_along(
             fx += f0
             fy += f1
             fz += f2
+    return fx, fy, fz, count
+
+
+def contact_normal_along(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    tool_geom_id: int,
+    surface_geom_ids: frozenset[int] | set[int],
+    nx: float,
+    ny: float,
+    nz: float,
+    buf: NDArray[np.float64],
+) -> tuple[float, bool]:
+    """Fast path of :func:`contact_reading` with ``n_world = (nx, ny, nz)``, for the loop.
+
+    The same sum (:func:`contact_force_world`) projected on the normal, on plain floats,
+    without numpy per contact (``tests/test_fastpaths.py`` checks it against
+    :func:`contact_reading`).
+
+    Args:
+        surface_geom_ids: the surface geoms as a set (membership test per contact).
+        nx, ny, nz: outward surface normal (any positive length).
+        buf: a scratch array of 6 floats for ``mj_contactForce``.
+
+    Returns:
+        ``(normal_force [N], in_contact)``: ``-F·n/|n|`` and "at least one contact and a
+        positive pressing force", as ``contact_reading(...).normal_force`` / ``.in_contact``.
+    """
+    fx, fy, fz, count = contact_force_world(model, data, tool_geom_id, surface_geom_ids, buf)
     f_normal = -(fx * nx + fy * ny + fz * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
     return f_normal, bool(count and f_normal > 0.0)
 

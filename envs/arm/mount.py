@@ -24,16 +24,17 @@ the contact's own compliance, in series with the spring, is much smaller than 1/
   Its static compliance is ``(1 - d) d τ² w`` (:func:`contact_compliance`, w = the two
   bodies' ``invweight0``): measured 0.7e-7 .. 1.9e-7 m/N with a 2 kg test tool, i.e.
   0.1-0.4 % of 1/k_e at 18 000 N/m and under 1 % at 50 000 N/m.
-* **Frictionless by default** (``condim = 1``). MuJoCo's soft frictional contacts lift a
-  sliding body by about ``(b/k_ref) μ v = 2 d τ μ v`` (documented behaviour: "if an object
-  is resting on a soft surface with some penetration, and we push it sideways, we would
-  expect it to move up a bit"). A hard contact penetrates far less than that (2e-7 m/N ×
-  20 N = 4 µm against 0.18 mm at μ = 0.3, v = 0.1 m/s), so a frictional tool dragged over
-  the surface loses contact every few steps (measured: ~20 % of steps, force std 10 N at
-  20 N mean, pyramidal or elliptic cones, any surface mass); a contact soft enough to
-  avoid it would add compliance several times 1/k_e. With ``condim = 1`` the normal force
-  of a dragged tool is steady. Use :func:`avic.envs.arm.contact.coulomb_friction` to add
-  sliding friction explicitly if a scenario needs it; ``condim = 3`` remains available.
+* **Friction** (``surface.friction`` = μ, Coulomb): μ = 0 gives ``condim = 1``, exactly
+  the frictionless contact above. μ > 0 gives ``condim = 3`` in MuJoCo's elliptic cone, and
+  the surface geom's impedance *ramps* from ``touch_impedance`` (0.1) at first touch to
+  ``contact_impedance`` at ``touch_width`` (50 µm) of penetration. Why: the friction rows of
+  a soft contact are a velocity damper, and in the sliding zone they push the tool *up*
+  by about ``μ b v / k_ref = 2 d τ μ v`` (0.18 mm at μ = 0.3, 10 cm/s) while a hard contact
+  penetrates only ``R f / k_ref`` (about 1.3 µm at 20 N): the equilibrium lies above the
+  surface and a dragged tool chatters (measured 10-47 % of steps out of contact). The soft
+  first touch makes R large over the first tens of µm, so the sliding equilibrium exists
+  13-38 µm inside the surface while deeper contact stays hard (3.3e-7 m/N). Measured figures
+  and the alternatives tried: docs/surfaces-and-sensor.md, "Friction".
 
 :func:`set_stiffness` changes k_e (and the damping) of a compiled model at run time.
 """
@@ -42,6 +43,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -80,14 +82,32 @@ class MountConfig(Config):
         "tool rolls over a grid vertex, at 1.35e-6 m/N of compliance (2.4 % of 1/k_e at "
         "18 000 N/m)",
     )
-    condim: int = param(
-        1, choices=(1, 3, 4, 6), doc="contact dimensionality; 1 = frictionless (see module doc)"
+    touch_impedance: float = param(
+        0.1,
+        lo=0.01,
+        hi=0.9999,
+        doc="frictional contacts only: solimp d at first touch, rising to contact_impedance over "
+        "touch_width (a soft first touch keeps a dragged frictional tool in contact; "
+        "docs/surfaces-and-sensor.md, Friction)",
     )
-    friction: float = param(
-        0.3, lo=0.0, hi=5.0, doc="sliding friction coefficient, used when condim >= 3"
+    touch_width: float = param(
+        5e-5,
+        lo=1e-6,
+        hi=0.01,
+        unit="m",
+        doc="frictional contacts only: penetration over which the impedance rises from "
+        "touch_impedance to contact_impedance",
     )
     thickness: float = param(
         0.02, lo=0.001, hi=1.0, unit="m", doc="box thickness / height-field base depth"
+    )
+    hfield_contact: Literal["proxy", "hfield"] = param(
+        "proxy",
+        choices=("proxy", "hfield"),
+        doc="height-field kinds: the tool touches a tangent-plane proxy of the analytic "
+        "surface, moved under the tool every step (proxy; the height field is then only "
+        "drawn), or the height field itself (hfield; single-step force artefacts where the "
+        "sphere crosses grid edges)",
     )
 
     @property
@@ -97,9 +117,20 @@ class MountConfig(Config):
 
     @property
     def solimp(self) -> tuple[float, float, float, float, float]:
-        """MuJoCo ``solimp`` of the surface geoms (constant impedance)."""
+        """MuJoCo ``solimp`` of a frictionless surface geom (constant impedance)."""
         d = self.contact_impedance
         return (d, d, 0.001, 0.5, 2.0)
+
+    def solimp_for(
+        self, friction: float, soft_touch: bool = False
+    ) -> tuple[float, float, float, float, float]:
+        """MuJoCo ``solimp`` for a surface of Coulomb coefficient ``friction``: constant
+        (:attr:`solimp`) when frictionless (unless ``soft_touch``), else the soft-first-touch
+        ramp from ``touch_impedance`` to ``contact_impedance`` over ``touch_width`` [m]."""
+        if friction <= 0.0 and not soft_touch:
+            return self.solimp
+        d = self.contact_impedance
+        return (min(self.touch_impedance, d), d, self.touch_width, 0.5, 2.0)
 
 
 def check_k_e(k_e: float, *, field: str = "k_e") -> float:
@@ -234,13 +265,24 @@ def add_spring_body(
     return body
 
 
-def style_surface_geom(geom: mujoco.MjsGeom, mount: MountConfig) -> None:
-    """Give a surface geom the hard-contact parameters and contact priority."""
+def style_surface_geom(
+    geom: mujoco.MjsGeom, mount: MountConfig, friction: float = 0.0, soft_touch: bool = False
+) -> None:
+    """Give a surface geom the hard-contact parameters and contact priority.
+
+    ``friction`` is the Coulomb coefficient μ of the tool on this surface: 0 gives a
+    frictionless contact (``condim = 1``); μ > 0 gives ``condim = 3`` (sliding friction in
+    MuJoCo's elliptic cone) with the soft-first-touch impedance of
+    :meth:`MountConfig.solimp_for` (also frictionless with ``soft_touch``: the height fields'
+    tangent-plane proxy). The surface geom's ``priority = 1`` makes its values the
+    contact's (the tool's own friction and solver parameters are not used).
+    """
+    mu = float(friction)
     geom.priority = 1
     geom.solref = list(mount.solref)
-    geom.solimp = list(mount.solimp)
-    geom.friction = [mount.friction, 0.005, 0.0001]
-    geom.condim = mount.condim
+    geom.solimp = list(mount.solimp_for(mu, soft_touch))
+    geom.friction = [mu, 0.005, 0.0001]
+    geom.condim = 3 if mu > 0.0 else 1
     geom.rgba = [0.55, 0.62, 0.70, 1.0]
 
 

@@ -34,13 +34,13 @@ import numpy as np
 from avic.controllers import ImpedanceConfig, build
 from avic.core.errors import ConfigError
 from avic.core.trace import Trace
-from avic.envs.arm.contact import contact_normal_along
+from avic.envs.arm.contact import contact_force_world
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
 from avic.envs.arm.ik import DiffIK
 from avic.envs.arm.kinematics import ArmKinematics
 from avic.envs.arm.mount import MountHandle, set_stiffness
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig
-from avic.envs.arm.surface_mount import add_to_spec
+from avic.envs.arm.surface_mount import ContactProxy, add_to_spec
 from avic.envs.observer import RunInfo
 from avic.geometry.surfaces import (
     Surface,
@@ -91,6 +91,15 @@ class ArmScene:
     adr_force: int
     adr_torque: int
     surface_geoms: tuple[int, ...] = field(default_factory=tuple)
+    proxy: ContactProxy | None = None  # height fields: the tangent-plane contact proxy
+
+    def step(self, nstep: int = 1) -> None:
+        """``nstep`` physics steps (the contact proxy, if any, moved under the tool before
+        each): every physics step of the arm goes through here."""
+        if self.proxy is None:
+            mujoco.mj_step(self.model, self.data, nstep=nstep)
+        else:
+            self.proxy.step(self.model, self.data, nstep)
 
 
 def build_scene(scn) -> ArmScene:  # scn: avic.scenario.Scenario
@@ -128,6 +137,7 @@ def build_scene(scn) -> ArmScene:  # scn: avic.scenario.Scenario
         adr_force=int(model.sensor_adr[sid]),
         adr_torque=int(model.sensor_adr[tid]),
         surface_geoms=tuple(handle.geom_ids),
+        proxy=sm.bind_proxy(model, model.geom(ra.GEOM_TOOL).id),
     )
 
 
@@ -290,13 +300,14 @@ def simulate_arm(
     f_sens = np.zeros((m_rec, 3))
     tau_sens = np.zeros((m_rec, 3))
     age_rec = np.zeros(m_rec)
+    f_con = np.zeros((m_rec, 3))
     ctl_rec = {name: np.zeros(m_rec) for name in fields}
     breaks = tuple(sorted(set(scn.force.breakpoints) | set(scn.stiffness.breakpoints)))
     trace = Trace(t=cols["t"], fd_raw=cols["fd_raw"], fd_smooth=cols["fd_smooth"],
                   f_meas=cols["f_meas"], f_true=cols["f_true"], x=cols["x"], x_e=cols["x_e"],
                   x_ref=cols["x_ref"], e_hat=cols["e_hat"], k_e=cols["k_e"], contact=contact,
                   controller=ctl_rec, q=q_rec, p_tool=p_tool, p_ref=p_ref, n_est=n_rec,
-                  f_sensor=f_sens, tau_sensor=tau_sens, sensor_age=age_rec,
+                  f_sensor=f_sens, tau_sensor=tau_sens, sensor_age=age_rec, f_contact=f_con,
                   breakpoints=breaks)  # fmt: skip
     if observer is not None:
         from avic.core.config import to_dict
@@ -354,10 +365,10 @@ class _Rows:
     """Recorded rows, buffered as tuples and written to the preallocated trace in chunks.
 
     A row is ``(f_meas, f_true, x_e, x_ref, e_hat, contact, q0..q6, p_tool (3), n_est (3),
-    f_sensor (3), tau_sensor (3), sensor_age, controller fields...)``; the columns known before the run (t, f_d, k_e)
-    and those that follow from others (x from p_tool, p_ref from the path targets and ê,
-    fd_smooth from the controller field) are filled vectorised at each flush, with the
-    same arithmetic as the loop.
+    f_sensor (3), tau_sensor (3), sensor_age, f_contact (3), controller fields...)``; the
+    columns known before the run (t, f_d, k_e) and those that follow from others (x from
+    p_tool, p_ref from the path targets and ê, fd_smooth from the controller field) are
+    filled vectorised at each flush, with the same arithmetic as the loop.
     """
 
     def __init__(self, trace: Trace, fields: tuple[str, ...], fd_mode: str, every: int,
@@ -393,8 +404,9 @@ class _Rows:
         _arm(tr.f_sensor)[j0:j1] = R[:, 19:22]
         _arm(tr.tau_sensor)[j0:j1] = R[:, 22:25]
         _arm(tr.sensor_age)[j0:j1] = R[:, 25]
+        _arm(tr.f_contact)[j0:j1] = R[:, 26:29]
         for k, name in enumerate(self.fields):
-            tr.controller[name][j0:j1] = R[:, 26 + k]
+            tr.controller[name][j0:j1] = R[:, 29 + k]
         tr.t[j0:j1] = self.t_ctl[tick]
         tr.fd_raw[j0:j1] = self.fd_all[tick]
         tr.k_e[j0:j1] = self.ke_all[tick]
@@ -456,7 +468,7 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
     ctl_step = controller.step
     ik_step = ik.step_fast
     update = sensor.update_values
-    mj_step = mujoco.mj_step
+    mj_step = mujoco.mj_step if scene.proxy is None else scene.proxy.step
     plane_est = est.kind == "plane"
     offset = est.offset
     zest_plane = est.z_plane - offset * 1.0
@@ -510,9 +522,9 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
         f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
         # 2. ground truth
         c2 = clock()
-        f_true, in_contact = contact_normal_along(
-            model, data, tool_geom, surf_geoms, nx, ny, nz, cbuf
-        )
+        fcx, fcy, fcz, n_con = contact_force_world(model, data, tool_geom, surf_geoms, cbuf)
+        f_true = -(fcx * nx + fcy * ny + fcz * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
+        in_contact = bool(n_con and f_true > 0.0)
         if math.isfinite(f_meas):
             f_last_good = f_meas
             if fresh:
@@ -541,7 +553,7 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
                          in_contact, *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez,
                          fwx, fwy, fwz, R[0] * w3 + R[1] * w4 + R[2] * w5,
                          R[3] * w3 + R[4] * w4 + R[5] * w5, R[6] * w3 + R[7] * w4 + R[8] * w5,
-                         t - t_fresh, *get_ctl(controller)))  # fmt: skip
+                         t - t_fresh, fcx, fcy, fcz, *get_ctl(controller)))  # fmt: skip
             j += 1
             if len(rows) >= _CHUNK:
                 rec.flush()
@@ -555,12 +567,12 @@ def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
         # safety: bounded true force, or retract and stop
         if f_true > force_limit:
             p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
-            _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
+            _retract(scene, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
             stop = f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
             break
         if t - t_fresh > sensor_timeout:  # blind: NaN, dropout or no new sample
             p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
-            _retract(model, data, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
+            _retract(scene, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
             stop = (f"sensor blind for {1e3 * (t - t_fresh):.0f} ms (no fresh finite reading "
                     f"since t = {t_fresh:.3f} s; arm.sensor_timeout = {sensor_timeout:g} s) "
                     f"at t = {t:.3f} s")  # fmt: skip
@@ -632,12 +644,13 @@ def _no_clock() -> float:
     return 0.0
 
 
-def _retract(model, data, ik, ra, robot, p_up, z, dt, n_sub, duration: float = 0.1) -> None:
+def _retract(scene, ik, ra, robot, p_up, z, dt, n_sub, duration: float = 0.1) -> None:
     """Move the tool away from the surface for ``duration`` [s] (a clean stop)."""
+    data = scene.data
     for _ in range(max(1, round(duration / dt))):
         q_cmd = ik.step(data.qpos[:7], p_up, z, dt)
         data.ctrl[:7] = ra.servo_ctrl(q_cmd, ik.qdot_cmd, robot)
-        mujoco.mj_step(model, data, nstep=n_sub)
+        scene.step(n_sub)
 
 
 def _truncate(tr: Trace, m: int, reason: str) -> Trace:
@@ -651,5 +664,6 @@ def _truncate(tr: Trace, m: int, reason: str) -> Trace:
         controller={k: v[:m] for k, v in tr.controller.items()}, q=cut(tr.q),
         p_tool=cut(tr.p_tool), p_ref=cut(tr.p_ref), n_est=cut(tr.n_est),
         f_sensor=cut(tr.f_sensor), tau_sensor=cut(tr.tau_sensor),
-        sensor_age=cut(tr.sensor_age), breakpoints=tr.breakpoints, stop_reason=reason,
+        sensor_age=cut(tr.sensor_age), f_contact=cut(tr.f_contact), breakpoints=tr.breakpoints,
+        stop_reason=reason,
     )  # fmt: skip

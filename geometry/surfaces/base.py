@@ -42,6 +42,13 @@ class SurfaceConfig(Config):
     size: tuple[float, float] = param(
         (0.6, 0.4), lo=0.01, hi=20.0, unit="m", doc="extent along and across the direction"
     )
+    friction: float = param(
+        0.3,
+        lo=0.0,
+        hi=2.0,
+        doc="Coulomb friction coefficient μ of the tool on the surface (arm level); 0.3 = a "
+        "wet microfibre pad on glass or laminate, 0 = frictionless",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
