@@ -62,7 +62,7 @@ MODULES: dict[str, list[str]] = {
         "tests/test_controllers_unit.py",
         "tests/test_controllers_1d.py",
     ],
-    "controllers/ntd.py": ["tests/test_ntd.py"],
+    "controllers/ntd.py": ["tests/test_ntd.py", "tests/test_controllers_unit.py"],
     "controllers/rate.py": ["tests/test_controllers_unit.py"],
     "controllers/stability.py": [
         "tests/test_filter_and_stability.py",
@@ -84,7 +84,12 @@ MODULES: dict[str, list[str]] = {
         "tests/test_sensor.py",
         "tests/test_fastpaths.py::test_sensor_update_values_equals_update",
     ],
-    "workbench/reproduce.py": ["tests/test_reproduce.py"],
+    # the whole report (tests/test_reproduce.py) takes a minute: its parts on short runs
+    "workbench/reproduce.py": [
+        "tests/test_reproduce_parts.py",
+        "tests/test_reproduce.py::test_fig2_impedance_only_is_the_closed_form_second_order_overshoot",
+        "tests/test_reproduce.py::test_fixed_impedance_steady_state_is_the_closed_form",
+    ],
 }
 
 
@@ -107,34 +112,49 @@ def _ignore(_dir: str, names: list[str]) -> list[str]:
 def _tree_hash(paths: list[Path]) -> str:
     h = hashlib.sha256()
     for base in paths:
-        for p in sorted(base.rglob("*")):
+        files = [base] if base.is_file() else sorted(base.rglob("*"))
+        for p in files:
             if p.is_file() and "__pycache__" not in p.parts:
                 h.update(str(p.relative_to(ROOT)).encode())
                 h.update(p.read_bytes())
     return h.hexdigest()
 
 
-def stage(source: str, tests: list[str]) -> Path:
-    """Assemble ``.mutation/<slug>/`` for one module; return its folder."""
+def _copy_package(dst_root: Path, keep: str | None = None) -> None:
+    """Copy the mapped folders into ``dst_root/avic/...``; ``keep``: a staged path
+    (src/avic/...) left as it is (mutmut's mutated copy)."""
+    for pkg, folder in PACKAGE_DIR.items():
+        skip = {p.rsplit("/", 1)[1] for p in PACKAGE_DIR if p.startswith(pkg + "/")}
+        top = ROOT / folder
+        for src in sorted(top.rglob("*")):
+            rel = src.relative_to(top)
+            if not src.is_file() or "__pycache__" in rel.parts or src.suffix == ".pyc":
+                continue
+            if rel.parts[0] in skip and len(rel.parts) > 1:
+                continue  # a sub-package, copied from its own folder
+            target = dst_root / pkg / rel
+            staged = "src/" + pkg + "/" + rel.as_posix()
+            if keep is not None and (staged == keep or staged.startswith(keep + "/")):
+                continue
+            if not target.exists() or target.read_bytes() != src.read_bytes():
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(src, target)
+
+
+def stage(source: str, tests: list[str], fresh: bool = False) -> Path:
+    """Assemble ``.mutation/<slug>/`` for one module; return its folder.
+
+    The cache (mutmut's verdicts) is kept while the mutated module is unchanged; the rest
+    of the package is brought up to date in the stage and in mutmut's copy on every run.
+    """
     where = STAGE / _slug(source)
-    src_hash = _tree_hash([ROOT / f for f in PACKAGE_DIR.values()])
+    src_hash = _tree_hash([ROOT / source])
     stamp = where / "source.sha256"
-    if where.exists() and (not stamp.exists() or stamp.read_text() != src_hash):
-        shutil.rmtree(where)  # the code changed: mutmut's cached verdicts are void
-    if not stamp.exists():
-        for pkg, folder in PACKAGE_DIR.items():
-            # sub-packages come from their own folders: skip them in the parent's copy
-            skip = {p.rsplit("/", 1)[1] for p in PACKAGE_DIR if p.startswith(pkg + "/")}
-            shutil.copytree(
-                ROOT / folder,
-                where / "src" / pkg,
-                ignore=lambda d, names, skip=skip, top=str(ROOT / folder): [
-                    n
-                    for n in names
-                    if n == "__pycache__" or n.endswith(".pyc") or (d == top and n in skip)
-                ],
-                dirs_exist_ok=True,
-            )
+    if where.exists() and (fresh or not stamp.exists() or stamp.read_text() != src_hash):
+        shutil.rmtree(where)  # the module changed: mutmut's cached verdicts are void
+    _copy_package(where / "src")
+    if (where / "mutants" / "src").exists():
+        _copy_package(where / "mutants" / "src", keep=_import_path(source))
     if (where / "tests").exists():
         shutil.rmtree(where / "tests")
     shutil.copytree(ROOT / "tests", where / "tests", ignore=_ignore)
@@ -167,7 +187,7 @@ def _mutmut(where: Path, *args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def run(source: str, children: int) -> None:
+def run(source: str, children: int, fresh: bool = False) -> None:
     tests = MODULES.get(source)
     if tests is None:
         raise SystemExit(f"{source}: add it with its fast tests to MODULES in {__file__}")
@@ -177,7 +197,7 @@ def run(source: str, children: int) -> None:
     if missing:
         print(f"   (not there yet, left out: {' '.join(missing)})")
         tests = [t for t in tests if t not in missing]
-    where = stage(source, tests)
+    where = stage(source, tests, fresh)
     print(f"== {source}: mutmut in {where.relative_to(ROOT)} (tests: {' '.join(tests)})")
     res = _mutmut(where, "run", "--max-children", str(children))
     if res.returncode != 0:
@@ -295,6 +315,7 @@ def main() -> None:
         "--write-docs", action="store_true", help="put the table into docs/testing.md (no run)"
     )
     ap.add_argument("--survivors", action="store_true", help="show surviving mutants (no run)")
+    ap.add_argument("--fresh", action="store_true", help="forget the cached verdicts first")
     ap.add_argument("--children", type=int, default=1, help="parallel mutant workers (1)")
     a = ap.parse_args()
     mods = list(MODULES) if a.all or not a.modules else a.modules
@@ -314,7 +335,7 @@ def main() -> None:
             survivors(m)
     else:
         for m in expanded:
-            run(m, a.children)
+            run(m, a.children, a.fresh)
         print(table(expanded))
 
 

@@ -17,6 +17,7 @@ import pytest
 import scipy.signal
 from avic.controllers import (
     CONFIG_KINDS,
+    NTD,
     AICConfig,
     AnfisRate,
     AVICConfig,
@@ -492,3 +493,15 @@ def test_anfis_config_model_file_and_routh_margin(tmp_path) -> None:
     assert rs.hi < bnd.hi
     assert rs.hi == pytest.approx(bnd.hi * (1 - 1e-9), rel=1e-13)
     assert rs.model is load_model("builtin")
+
+
+def test_ntd_reset_sets_its_state() -> None:
+    ntd = NTD(r=3500.0, h=0.007, T=0.005)
+    ntd.step(20.0)
+    ntd.step(20.0)
+    assert (ntd.v1, ntd.v2) != (0.0, 0.0)
+    ntd.reset()
+    assert (ntd.v1, ntd.v2) == (0.0, 0.0)
+    ntd.reset(3.0, -4.0)
+    assert ntd.step(20.0) == (3.0, -4.0)  # the state at sample k, then it advances
+    assert ntd.v1 == pytest.approx(3.0 + 0.005 * -4.0, rel=1e-15)
