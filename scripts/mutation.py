@@ -68,11 +68,8 @@ MODULES: dict[str, list[str]] = {
         "tests/test_filter_and_stability.py",
         "tests/test_controllers_unit.py",
     ],
-    "envs/oned.py": [
-        "tests/test_oned.py",
-        "tests/test_fastpaths.py::test_fused_1d_loop_is_bitwise_the_controller_step",
-        "tests/test_controllers_1d.py",
-    ],
+    # the 1-D model's own tests only: the controller suites run whole scenarios
+    "envs/oned.py": ["tests/test_oned.py"],
     "workbench/metrics.py": ["tests/test_metrics_cases.py", "tests/test_metrics.py"],
     # the Mackey-Glass tests take 12 s: the other Jang checks reach the same code
     "anfis/train.py": ["tests/test_anfis.py", "-k", "not mackey_glass"],

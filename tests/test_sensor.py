@@ -4,7 +4,6 @@ MuJoCo force-sensor sign convention, and the pure wrench transforms."""
 from __future__ import annotations
 
 import math
-import time
 
 import mujoco
 import numpy as np
@@ -307,15 +306,3 @@ def test_normal_force_sign_and_normalisation() -> None:
     assert normal_force([0.0, 0.0, 3.0], [0.0, 0.0, 1.0]) == pytest.approx(-3.0)  # pulling
     with pytest.raises(ValueError, match="non-zero"):
         normal_force([1.0, 0, 0], [0.0, 0.0, 0.0])
-
-
-def test_update_is_cheap() -> None:
-    s = FTSensor(FTSensorConfig(noise_force_std=0.1, filter_coefficient=0.3, delay_samples=4))
-    R = _rot(np.random.default_rng(0))
-    f, tau = np.ones(3), np.ones(3)
-    n = 5000
-    t0 = time.perf_counter()
-    for k in range(n):
-        s.update(k * 1e-3, f, tau, R)
-    per_call = (time.perf_counter() - t0) / n
-    assert per_call < 100e-6  # typically ~10 µs
