@@ -166,3 +166,91 @@ def test_segment_steps_peak_and_contact_loss() -> None:
     below = metrics.compute(t, f_d, np.minimum(f, f_d), contact)
     assert below.overshoot == 0.0
     assert math.isnan(below.segments[0].t_peak)  # no overshoot, no peak time
+
+
+def test_steady_window_includes_its_first_sample() -> None:
+    # times chosen so that t[-1] − 0.2 is exactly a sample (1.2 − 0.2 == 1.0 in floats)
+    t = np.array([0.6, 0.8, 1.0, 1.2])
+    s = metrics.segment_metrics(t, np.zeros(4), np.array([9.0, 9.0, 3.0, 1.0]), 0.6, 1.4)
+    assert s.ss_bias == pytest.approx(2.0)  # the samples at 1.0 and 1.2 s
+    assert s.f_d_step == 0.0  # the defaults: no step
+    assert math.isnan(s.k_e_step)  # unknown unless given
+    assert math.isnan(s.t_out_of_contact)  # no contact flags given
+    empty = metrics.segment_metrics(
+        t, np.zeros(4), np.zeros(4), 5.0, 6.0, f_d_step=3.0, k_e_step=5.0
+    )
+    assert (empty.f_d_step, empty.k_e_step) == (3.0, 5.0)
+
+
+def test_contact_loss_of_tiny_segments() -> None:
+    one = metrics.segment_metrics(np.array([0.0]), np.ones(1), np.zeros(1), 0.0, 1.0,
+                                  contact=np.array([False]))  # fmt: skip
+    assert one.t_out_of_contact == 0.0  # one sample: no time step to count
+    two = metrics.segment_metrics(np.array([0.0, 0.1]), np.ones(2), np.zeros(2), 0.0, 1.0,
+                                  contact=np.array([False, False]))  # fmt: skip
+    assert two.t_out_of_contact == pytest.approx(0.2)
+
+
+def test_step_detection_by_hand() -> None:
+    t = _t(8)
+    at2 = np.array([10, 10, 20, 20, 20, 20, 20, 20.0])
+    assert metrics._step(t, at2, 0.2) == pytest.approx(10.0)  # at the third sample: seen
+    assert metrics._step(t, at2, 0.1) == 0.0  # too early to tell a step from drift
+    steep = np.array([20, 19.9, 19.7, 17.5, 17.5, 17.5, 17.5, 17.5])
+    # jump −2.2 N against a drift of 0.2 N per sample: a step (−2.2 > 10 × 0.2)
+    assert metrics._step(t, steep, 0.3) == pytest.approx(-2.2)
+    assert metrics._direction(t, steep, 0.3) == -1.0
+    edge = np.array([0, 0, 1.0, 1.1, 2.15, 2.15, 2.15, 2.15])
+    # jump 1.05 N against a drift of 0.1 N: between 10× and 11× the drift: still a step
+    assert metrics._step(t, edge, 0.4) == pytest.approx(1.05)
+    tiny = np.array([5, 5, 5, 5, 5.5, 5.5, 5.5, 5.5])
+    assert metrics._step(t, tiny, 0.4) == pytest.approx(0.5)  # no drift: any jump is a step
+    assert metrics._step(t, tiny, 9.0) == 0.0  # past the end
+
+
+def test_stiffness_step_by_hand() -> None:
+    t = _t(5)
+    k_e = np.array([1e4, 2e4, 2.5e4, 2.5e4, 2.5e4])
+    assert metrics._k_e_step(t, k_e, 0.1) == pytest.approx(1e4)  # at the second sample
+    assert metrics._k_e_step(t, k_e, 0.2) == pytest.approx(5e3)  # against the sample before
+    assert metrics._k_e_step(t, k_e, 0.0) == 0.0
+    assert metrics._k_e_step(t, k_e, 0.5) == 0.0  # past the end
+    assert metrics._k_e_step(t, k_e, 7.0) == 0.0
+    assert math.isnan(metrics._k_e_step(t, None, 0.1))
+
+
+def test_compute_on_degenerate_runs_without_warnings() -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "mean of empty slice" on the way
+        empty = metrics.compute(np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0, dtype=bool))
+        one = metrics.compute(np.array([0.0]), np.array([5.0]), np.array([6.0]), np.array([True]))
+        two = metrics.compute(np.array([0.0, 0.5]), np.array([5.0, 5.0]), np.array([6.0, 5.5]),
+                              np.array([True, True]))  # fmt: skip
+    assert math.isnan(empty.overshoot)
+    assert math.isnan(empty.peak_force)
+    assert math.isnan(empty.rmse)
+    assert empty.segments[0].t_end == 0.0
+    assert one.iae == 0.0  # no time step
+    assert one.peak_force == 6.0
+    assert math.isnan(one.overshoot)  # one sample spans no time: an empty segment
+    assert two.iae == pytest.approx((1.0 + 0.5) * 0.5)
+    assert two.segments[0].t_end == pytest.approx(1.0)
+
+
+def test_compute_edges_and_a_run_not_starting_at_zero() -> None:
+    t = 5.0 + _t(10)  # a run recorded from 5 s on
+    fd = np.full(10, 10.0)
+    f = np.full(10, 10.5)
+    m = metrics.compute(t, fd, f, np.ones(10, dtype=bool))
+    assert m.iae == pytest.approx(0.5 * 10 * DT)  # dt is t[1] − t[0], not t[1] + t[0]
+    t = _t(10)
+    # a breakpoint at 0 or at the end opens no empty segment
+    m = metrics.compute(t, fd, f, np.ones(10, dtype=bool), breakpoints=(0.0, 0.5, 1.0))
+    assert [(s.t_start, round(s.t_end, 9)) for s in m.segments] == [(0.0, 0.5), (0.5, 1.0)]
+    # contact flags as 0/1 numbers are flags
+    m = metrics.compute(t, fd, f, [0, 0, 1, 1, 1, 1, 1, 1, 1, 1])
+    assert m.t_out_of_contact == 0.0
+    assert m.t_first_contact == pytest.approx(0.2)
+    assert m.noise_sigma == metrics.noise_sigma(f[t >= t[-1] - metrics.SS_WINDOW])
