@@ -279,7 +279,10 @@ def test_outputs_summary_and_plots(reference: Path) -> None:
     summary = (reference / "summary.md").read_text()
     assert "## Table 2: plane — maximum overshoot [N]" in summary
     assert "## Table 7: force change — maximum overshoot [N]" in summary
-    assert "| plane | aic | **7.91** | 7.65 | — | — |" in summary
+    assert "| plane | AIC | **7.91** | 7.65 | — | — |" in summary  # the paper's names
+    html = (reference / "report.html").read_text()  # beside it, tables and figures in one file
+    assert "<h2>Table 7: force change — maximum overshoot [N]</h2>" in html
+    assert html.count("data:image/png;base64,") == 2
     for scn in ("plane-constant", "force-change-sine"):
         assert (reference / "plots" / f"{scn}.png").stat().st_size > 10_000
         assert f"(plots/{scn}.png)" in summary
@@ -299,8 +302,8 @@ def test_paper_tables_show_missing_and_failed_cells() -> None:
                         paper.paper_value(case, "", ctl), 0.3, 0.05)
              for ctl in ("aic", "pid_p_avic")]  # fmt: skip
     text = "\n".join(paper_tables_markdown(cells, notes={("plane", "constant", "aic"): "failed"}))
-    aic = next(line for line in text.splitlines() if "| aic |" in line)
-    pidp = next(line for line in text.splitlines() if "| pid_p_avic |" in line)
+    aic = next(line for line in text.splitlines() if "| AIC |" in line)
+    pidp = next(line for line in text.splitlines() if "| PID-P-AVIC |" in line)
     assert "| failed |" in aic
     assert "**0.25**" in pidp
     assert "| — | 0.30 |" in pidp  # no sinusoidal run: a dash beside the paper's number
@@ -312,7 +315,7 @@ def test_generic_table_for_other_scenarios() -> None:
            "true_overshoot": 1.5, "true_rmse": 0.25, "meas_overshoot": 2.0}  # fmt: skip
     text = batch.summary_markdown([row, {**row, "status": "failed", "error": "X: y", "seed": 1}])
     assert "## Other scenarios" in text
-    assert "| my-scn | arm | aic | 2 | 1 stopped, 1 failed | 1.50 |" in text
+    assert "| my-scn | arm | AIC | 2 | 1 stopped, 1 failed | 1.50 |" in text
     assert "## Failed runs" in text
     assert "X: y" in text
 

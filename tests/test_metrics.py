@@ -112,5 +112,7 @@ def test_segments_record_the_step_of_f_d_and_k_e_and_the_peak_time():
     m = metrics.compute(t, fd, f, np.ones_like(t, dtype=bool), (1.0, 1.5, 2.0), k_e=k_e)
     assert [s.f_d_step for s in m.segments] == pytest.approx([0.0, 15.0, 0.0, -20.0])
     assert [s.k_e_step for s in m.segments] == pytest.approx([0.0, 0.0, 4000.0, 0.0])
+    # at 1.5 s the spring carries 35 N at 10 kN/m: 3.5 mm × 4 kN/m = 14 N more at once
+    assert m.segments[2].k_e_kick == pytest.approx(14.0)
     assert 2.1 < m.segments[3].t_peak < 2.2
     assert math.isnan(m.segments[1].t_peak)  # no overshoot, no peak

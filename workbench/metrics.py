@@ -35,6 +35,7 @@ class SegmentMetrics:
     t_peak: float = math.nan  # time of the overshoot's peak; NaN when there is none [s]
     f_d_step: float = 0.0  # step of f_d at t_start (new − old), 0 when f_d did not step [N]
     k_e_step: float = math.nan  # change of k_e at t_start [N/m]; NaN when k_e is unknown
+    k_e_kick: float = math.nan  # force that change adds at once, f⁻ Δk_e / k_e⁻ [N]
     t_out_of_contact: float = math.nan  # time out of contact after first contact [s]
     noise_sigma: float = math.nan  # σ of the force's noise in the steady window [N]
     settle_band: float = math.nan  # half-width of the settling band [N]
@@ -106,7 +107,7 @@ def settle_band(f_d: np.ndarray, sigma: float) -> float:
 
 def segment_metrics(t: np.ndarray, f_d: np.ndarray, f: np.ndarray, t0: float, t1: float,
                     after: float = -math.inf, direction: float = 1.0, f_d_step: float = 0.0,
-                    k_e_step: float = math.nan,
+                    k_e_step: float = math.nan, k_e_kick: float = math.nan,
                     contact: np.ndarray | None = None) -> SegmentMetrics:  # fmt: skip
     """Metrics on [t0, t1).
 
@@ -114,14 +115,17 @@ def segment_metrics(t: np.ndarray, f_d: np.ndarray, f: np.ndarray, t0: float, t1
     (``direction`` +1: the force rose to f_d, so overshoot is max(f − f_d); −1: it fell, so
     max(f_d − f)), and only on samples at or after ``after`` [s] (first contact). The
     settling band widens to ``SETTLE_NOISE_K`` σ of the force's noise in the steady window
-    (:func:`settle_band`). ``f_d_step`` [N] and ``k_e_step`` [N/m] are recorded as given;
+    (:func:`settle_band`). ``f_d_step`` [N], ``k_e_step`` [N/m] and ``k_e_kick`` [N] are
+    recorded as given;
     ``contact`` (n,) bool, when given, yields the time out of contact after ``after``.
     """
     sel = (t >= t0) & (t < t1)
     ts, e = t[sel], f[sel] - f_d[sel]
     if ts.size == 0:
         nan = math.nan
-        return SegmentMetrics(t0, t1, nan, nan, nan, nan, f_d_step=f_d_step, k_e_step=k_e_step)
+        return SegmentMetrics(
+            t0, t1, nan, nan, nan, nan, f_d_step=f_d_step, k_e_step=k_e_step, k_e_kick=k_e_kick
+        )
     ov_sel = ts >= after
     overshoot, t_peak = 0.0, math.nan
     if ov_sel.any():
@@ -147,6 +151,7 @@ def segment_metrics(t: np.ndarray, f_d: np.ndarray, f: np.ndarray, t0: float, t1
         t_peak=t_peak,
         f_d_step=f_d_step,
         k_e_step=k_e_step,
+        k_e_kick=k_e_kick,
         t_out_of_contact=out,
         noise_sigma=sigma,
         settle_band=band,
@@ -169,14 +174,19 @@ def _direction(t: np.ndarray, f_d: np.ndarray, t0: float) -> float:
     return -1.0 if _step(t, f_d, t0) < 0.0 else 1.0
 
 
-def _k_e_step(t: np.ndarray, k_e: np.ndarray | None, t0: float) -> float:
-    """The change of k_e at t0 [N/m] (0 at t = 0); NaN without k_e."""
+def _k_e_change(t: np.ndarray, k_e: np.ndarray | None, f: np.ndarray,
+                t0: float) -> tuple[float, float]:  # fmt: skip
+    """(change of k_e at t0 [N/m], the force it adds at once [N]): a spring pressed to
+    penetration p carries f⁻ = k_e⁻ p, so at unchanged p the force jumps by f⁻ Δk_e / k_e⁻.
+    (0, 0) at t = 0; (NaN, NaN) without k_e."""
     if k_e is None:
-        return math.nan
+        return math.nan, math.nan
     i = int(np.searchsorted(t, t0))
     if i < 1 or i >= t.size:
-        return 0.0
-    return float(k_e[i] - k_e[i - 1])
+        return 0.0, 0.0
+    dk = float(k_e[i] - k_e[i - 1])
+    kick = float(f[i - 1]) * dk / float(k_e[i - 1]) if k_e[i - 1] > 0 else math.nan
+    return dk, kick
 
 
 def compute(t: np.ndarray, f_d: np.ndarray, f: np.ndarray, contact: np.ndarray,
@@ -213,7 +223,8 @@ def compute(t: np.ndarray, f_d: np.ndarray, f: np.ndarray, contact: np.ndarray,
             after=after,
             direction=_direction(t, f_d, a),
             f_d_step=_step(t, f_d, a),
-            k_e_step=_k_e_step(t, k_arr, a),
+            k_e_step=_k_e_change(t, k_arr, f, a)[0],
+            k_e_kick=_k_e_change(t, k_arr, f, a)[1],
             contact=contact,
         )
         for a, b in itertools.pairwise(edges)

@@ -1,65 +1,375 @@
-"""PNG plots in the style of the paper's figures (matplotlib, Agg backend, atomic writes)."""
+"""PNG figures in the style of the paper's (matplotlib, Agg backend, atomic writes).
+
+Every figure names the controllers by their paper names (PID-P-ANFIS-AVIC), gives units on
+its axes, colours each controller the same in every figure (``avic.report.COLOURS``), adds a
+zoomed inset where curves lie within 2 % of the axis range of each other, a panel with the
+stiffness / desired-force schedule under the force where it changes, and on the arm the
+tangential force and the tool path beside the normal force. The ``*_figure`` functions
+return the matplotlib Figure (for tests and notebooks); the ``plot_*`` ones write PNGs.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import dataclasses
+import itertools
+import math
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 from avic.core.io import write_with
-from avic.envs.oned import Trace
+from avic.core.trace import CORE_COLUMNS, Trace
+from avic.report import DESIRED_COLOUR, colour_of, display_name
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
 FIGURE_OF = {"plane": 6, "slope": 7, "sinusoid": 8, "complex": 9, "stiffness_change": 10,
              "force_change": 11}  # fmt: skip
+OVERLAP_FRACTION = 0.02  # curves within 2 % of the axis range of each other get an inset
+OVERLAP_QUANTILE = 90  # ... for 90 % of the samples after both touched the surface
+DPI = 110
+
+# labels of the axes, found by tests and by anyone editing a figure
+FORCE, SCHEDULE, TANGENTIAL, PATH, INSET = "force", "schedule", "tangential", "path", "inset"
 
 
-def save_figure(fig: plt.Figure, path: Path) -> None:
+def save_figure(fig: Figure, path: Path) -> None:
     """Write a PNG atomically and close the figure."""
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    write_with(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
     plt.close(fig)
+
+
+def paper_figure_title(case: str, force_kind: str, level: str) -> str:
+    """``Figure 6(a): plane, constant f_d (1-D model)``; on the arm "cf." the paper's."""
+    n = FIGURE_OF.get(case)
+    sub = "a" if force_kind == "constant" else "b"
+    what = f"{case.replace('_', ' ')}, {'constant' if sub == 'a' else 'sinusoidal'} f_d"
+    if n is None:
+        return f"{what} ({level})"
+    if level == "1d":
+        return f"Figure {n}({sub}): {what} (1-D model)"
+    return f"{what}, Franka arm in MuJoCo (cf. Figure {n}({sub}))"
+
+
+def trace_from_columns(cols: Mapping[str, np.ndarray]) -> Trace:
+    """A Trace (what the figures use) from a trace file's columns (``runner.read_trace_columns``):
+    the core columns, and each vector field of the trace whose ``_x/_y/_z`` columns exist."""
+    kw: dict[str, Any] = {k: cols[k] for k in CORE_COLUMNS}
+    names = {f.name for f in dataclasses.fields(Trace)}
+    for name in names - set(CORE_COLUMNS):
+        if f"{name}_x" in cols:
+            kw[name] = np.column_stack([cols[f"{name}_{ax}"] for ax in "xyz"])
+    kw["controller"] = {k[4:]: v for k, v in cols.items() if k.startswith("ctl_")}
+    return Trace(**kw)
+
+
+# ----------------------------------------------------------------------------------------
+# pieces
+
+
+def _switch_indices(tr: Trace) -> tuple[list[int], list[int]]:
+    """Samples where k_e changes and where f_d steps (a change ten times the typical one
+    between samples), found in the data: a trace read back from its file has no
+    breakpoints."""
+    k = np.asarray(tr.k_e, dtype=float)
+    k_idx = [int(i) + 1 for i in np.flatnonzero(np.diff(k) != 0.0)] if k.size > 1 else []
+    fd = np.asarray(tr.fd_raw, dtype=float)
+    fd_idx: list[int] = []
+    if fd.size > 2:
+        d = np.abs(np.diff(fd))
+        fd_idx = [int(i) + 1 for i in np.flatnonzero(d > 10.0 * float(np.median(d)) + 1e-9)]
+        fd_idx = [i for i in fd_idx if i > 1]  # the step at t = 0 is the start, not a switch
+    return k_idx, fd_idx
+
+
+def _schedule_changes(tr: Trace) -> tuple[bool, bool, list[float]]:
+    """(k_e changes, f_d steps, the switching times [s]) of this run."""
+    k_idx, fd_idx = _switch_indices(tr)
+    t = np.asarray(tr.t)
+    times = sorted({*tr.breakpoints, *(float(t[i]) for i in k_idx + fd_idx)})
+    return bool(k_idx), bool(fd_idx), times
+
+
+def _first_contact_index(tr: Trace) -> int:
+    c = np.asarray(tr.contact, dtype=bool)
+    return int(np.argmax(c)) if c.any() else len(c)
+
+
+def overlapping_groups(curves: Mapping[str, tuple[np.ndarray, np.ndarray, int]],
+                       axis_range: float) -> list[list[str]]:  # fmt: skip
+    """Groups of curves that lie on top of each other, tightest first: for every pair,
+    |a − b| within ``OVERLAP_FRACTION`` of the axis range for ``OVERLAP_QUANTILE`` % of the
+    samples after both touched the surface. ``curves``: name -> (t, y, first-contact index)."""
+    names = list(curves)
+    parent = {n: n for n in names}
+    spread: dict[frozenset[str], float] = {}
+
+    def root(n: str) -> str:
+        while parent[n] != n:
+            n = parent[n]
+        return n
+
+    for a, b in itertools.combinations(names, 2):
+        ta, ya, ia = curves[a]
+        tb, yb, ib = curves[b]
+        n = min(len(ta), len(tb))
+        i0 = max(ia, ib)
+        if n - i0 < 10:
+            continue
+        if len(ta) != len(tb) or not np.allclose(ta[:n], tb[:n]):
+            d = np.abs(ya[i0:n] - np.interp(ta[i0:n], tb, yb))
+        else:
+            d = np.abs(ya[i0:n] - yb[i0:n])
+        q = float(np.percentile(d, OVERLAP_QUANTILE))
+        if q <= OVERLAP_FRACTION * axis_range:
+            parent[root(b)] = root(a)
+            spread[frozenset((a, b))] = q
+    groups: dict[str, list[str]] = {}
+    for name in names:
+        groups.setdefault(root(name), []).append(name)
+
+    def tightness(g: list[str]) -> float:
+        return min((v for k, v in spread.items() if k <= set(g)), default=math.inf)
+
+    return sorted((g for g in groups.values() if len(g) > 1), key=tightness)
+
+
+def _inset_window(t: np.ndarray, fd: np.ndarray, ys: Sequence[np.ndarray],
+                  axis_range: float) -> tuple[float, float, float, float]:  # fmt: skip
+    """(t0, t1, y0, y1) of the zoom: from when every curve of the group has come within 5 %
+    of the axis range of f_d, over a quarter of the run; y from the curves and f_d there."""
+    near = np.ones_like(t, dtype=bool)
+    for y in ys:
+        near &= np.abs(y - fd) <= 0.05 * axis_range
+    idx = np.flatnonzero(near)
+    i0 = int(idx[0]) if idx.size else 0
+    span = 0.25 * float(t[-1] - t[0])
+    t0 = float(t[i0])
+    t1 = min(float(t[-1]), t0 + span)
+    sel = (t >= t0) & (t <= t1)
+    vals = np.concatenate([y[sel] for y in ys] + [fd[sel]])
+    lo, hi = float(vals.min()), float(vals.max())
+    pad = max(0.15 * (hi - lo), 0.002 * axis_range)
+    return t0, t1, lo - pad, hi + pad
+
+
+INSET_BOXES = (  # axes fractions (x, y, w, h), larger ones first
+    (0.47, 0.07, 0.5, 0.42),
+    (0.27, 0.07, 0.5, 0.42),
+    (0.08, 0.07, 0.5, 0.42),
+    (0.47, 0.30, 0.5, 0.42),
+    (0.27, 0.30, 0.5, 0.42),
+    (0.61, 0.07, 0.36, 0.36),
+    (0.42, 0.07, 0.36, 0.36),
+    (0.24, 0.07, 0.36, 0.36),
+    (0.08, 0.07, 0.36, 0.36),
+    (0.42, 0.30, 0.36, 0.36),
+    (0.24, 0.30, 0.36, 0.36),
+)
+
+
+def _emptiest_box(
+    ax: Axes, curves: Sequence[tuple[np.ndarray, np.ndarray]]
+) -> tuple[float, float, float, float]:
+    """The candidate inset box (axes fractions) that hides the fewest curve samples."""
+    xmin, xmax = ax.get_xlim()
+    ymin, ymax = ax.get_ylim()
+    pts = [np.column_stack(((x - xmin) / (xmax - xmin), (y - ymin) / (ymax - ymin)))
+           for x, y in curves]  # fmt: skip
+    xy = np.concatenate(pts)
+
+    def hidden(b: tuple[float, float, float, float]) -> int:
+        x0, y0, w, h = b
+        inside = (xy[:, 0] >= x0 - 0.02) & (xy[:, 0] <= x0 + w + 0.02)
+        inside &= (xy[:, 1] >= y0 - 0.02) & (xy[:, 1] <= y0 + h + 0.08)  # and its title
+        return int(np.count_nonzero(inside))
+
+    return min(INSET_BOXES, key=hidden)
+
+
+def _add_inset(ax: Axes, t: np.ndarray, fd: np.ndarray,
+               lines: Mapping[str, tuple[np.ndarray, np.ndarray, str]],
+               group: Sequence[str], axis_range: float) -> Axes:  # fmt: skip
+    """A zoomed inset (lower right, where the force plots are empty) of the ``group``."""
+    t0, t1, y0, y1 = _inset_window(t, fd, [lines[g][1] for g in group], axis_range)
+    axins = ax.inset_axes(_emptiest_box(ax, [(t, fd)] + [(tt, y) for tt, y, _ in lines.values()]))
+    axins.set_label(INSET)
+    axins.plot(t, fd, "--", color=DESIRED_COLOUR, lw=0.9)
+    for name, (tt, y, colour) in lines.items():
+        axins.plot(tt, y, color=colour, lw=1.4 if name in group else 0.8)
+    axins.set_xlim(t0, t1)
+    axins.set_ylim(y0, y1)
+    axins.tick_params(labelsize=7)
+    axins.grid(alpha=0.3)
+    axins.set_title("zoom", fontsize=7, pad=2)
+    ax.indicate_inset_zoom(axins, edgecolor="0.4")
+    return axins
+
+
+def _mark_breakpoints(axes: Sequence[Axes], breakpoints: Sequence[float]) -> None:
+    for ax in axes:
+        for b in breakpoints:
+            ax.axvline(b, color="0.55", lw=0.7, ls=":", zorder=0)
+
+
+def _schedule_panel(ax: Axes, tr: Trace, k_changes: bool, fd_steps: bool) -> None:
+    ax.set_label(SCHEDULE)
+    if k_changes:
+        ax.step(tr.t, np.asarray(tr.k_e) / 1e3, where="post", color="0.2", lw=1.2)
+        ax.set_ylabel("k_e [kN/m]")
+        ax.set_title("environment stiffness schedule", fontsize=8, loc="left", pad=2)
+    if fd_steps:
+        target = ax.twinx() if k_changes else ax
+        target.plot(tr.t, tr.fd_raw, "--", color=DESIRED_COLOUR, lw=1.0)
+        target.set_ylabel("f_d [N]")
+        if not k_changes:
+            ax.set_title("desired-force schedule", fontsize=8, loc="left", pad=2)
+    ax.grid(alpha=0.3)
+
+
+def _tangential(tr: Trace) -> np.ndarray | None:
+    """|f_contact − (f_contact·n) n| [N] when the trace has the contact force vector."""
+    fc = getattr(tr, "f_contact", None)
+    if fc is None:
+        return None
+    fc = np.asarray(fc, dtype=float)
+    n = tr.n_est if tr.n_est is not None else np.tile([0.0, 0.0, 1.0], (fc.shape[0], 1))
+    n = np.asarray(n, dtype=float)
+    n = n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    ft = fc - np.sum(fc * n, axis=1, keepdims=True) * n
+    return np.asarray(np.linalg.norm(ft, axis=1))
+
+
+# ----------------------------------------------------------------------------------------
+# figures
+
+
+def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
+                 *, desired_label: str = "desired f_d") -> Figure:  # fmt: skip
+    """Normal force against time, one curve per controller (``traces``: name -> trace;
+    controller kinds get their paper names and colours), the raw desired force dashed; an
+    inset where curves overlap; the k_e / f_d schedule below where it changes; on the arm
+    the tangential force (when the trace has ``f_contact``) and the tool path beside it."""
+    first = next(iter(traces.values()))
+    k_changes, fd_steps, switches = _schedule_changes(first)
+    has_schedule = k_changes or fd_steps
+    arm = any(tr.p_tool is not None for tr in traces.values())
+    tang = {n: _tangential(tr) for n, tr in traces.items()} if arm else {}
+    has_tang = any(v is not None for v in tang.values())
+    rows = 2 if has_schedule else 1
+    if arm:
+        fig = plt.figure(figsize=(12.5, 5.2 if has_schedule else 4.6), layout="constrained")
+        gs = fig.add_gridspec(2, 2, width_ratios=(1.7, 1.0),
+                              height_ratios=(3, 1.1) if has_schedule else (1, 1))  # fmt: skip
+        ax = fig.add_subplot(gs[0, 0] if has_schedule else gs[:, 0])
+        ax_s = fig.add_subplot(gs[1, 0], sharex=ax) if has_schedule else None
+        ax_t = fig.add_subplot(gs[0, 1]) if has_tang else None
+        ax_p = fig.add_subplot(gs[1, 1] if has_tang else gs[:, 1])
+    else:
+        fig = plt.figure(figsize=(7.5, 5.4 if has_schedule else 4.3), layout="constrained")
+        gs = fig.add_gridspec(rows, 1, height_ratios=(3, 1.1) if has_schedule else (1,))
+        ax = fig.add_subplot(gs[0, 0])
+        ax_s = fig.add_subplot(gs[1, 0], sharex=ax) if has_schedule else None
+        ax_t = ax_p = None
+    ax.set_label(FORCE)
+    ax.plot(first.t, first.fd_raw, "--", color=DESIRED_COLOUR, lw=1.0, label=desired_label)
+    lines: dict[str, tuple[np.ndarray, np.ndarray, str]] = {}
+    for i, (name, tr) in enumerate(traces.items()):
+        colour = colour_of(name, i)
+        y = np.asarray(getattr(tr, use), dtype=float)
+        ax.plot(tr.t, y, color=colour, lw=1.3, label=display_name(name))
+        lines[name] = (np.asarray(tr.t), y, colour)
+    what = "true contact force" if use == "f_true" else "measured force"
+    ax.set(ylabel=f"normal force f_e [N] ({what})" if arm else "contact force f_e [N]",
+           title=title)  # fmt: skip
+    ax.grid(alpha=0.3)
+    if ax_s is None:
+        ax.set_xlabel("t [s]")
+    else:
+        ax.tick_params(labelbottom=False)
+        _schedule_panel(ax_s, first, k_changes, fd_steps)
+        ax_s.set_xlabel("t [s]")
+        _mark_breakpoints([ax, ax_s], switches)
+    y0, y1 = ax.get_ylim()
+    groups = overlapping_groups(
+        {n: (tr.t, lines[n][1], _first_contact_index(tr)) for n, tr in traces.items()}, y1 - y0
+    )
+    if groups:
+        _add_inset(ax, np.asarray(first.t), np.asarray(first.fd_raw), lines, groups[0], y1 - y0)
+    # the insets sit low: the legend above them; without one where the curves leave room
+    ax.legend(fontsize=8, loc="upper right" if groups else "best", framealpha=0.9)
+    if ax_t is not None:
+        ax_t.set_label(TANGENTIAL)
+        for i, (name, tr) in enumerate(traces.items()):
+            ft = tang.get(name)
+            if ft is not None:
+                ax_t.plot(tr.t, ft, color=colour_of(name, i), lw=1.0, label=display_name(name))
+        ax_t.set(xlabel="t [s]", ylabel="tangential force |f_t| [N]",
+                 title="tangential (friction) force")  # fmt: skip
+        ax_t.grid(alpha=0.3)
+    if ax_p is not None:
+        ax_p.set_label(PATH)
+        ref_drawn = False
+        for i, (name, tr) in enumerate(traces.items()):
+            if tr.p_ref is not None and not ref_drawn:
+                ax_p.plot(1e3 * tr.p_ref[:, 0], 1e3 * tr.p_ref[:, 1], color="0.6", lw=2.5,
+                          alpha=0.5, label="reference")  # fmt: skip
+                ref_drawn = True
+            if tr.p_tool is not None:
+                pc = np.asarray(tr.contact, dtype=bool)
+                xy = 1e3 * np.asarray(tr.p_tool)[:, :2]
+                ax_p.plot(np.where(pc, xy[:, 0], np.nan), np.where(pc, xy[:, 1], np.nan),
+                          color=colour_of(name, i), lw=1.0)  # fmt: skip
+        ax_p.set(xlabel="x [mm]", ylabel="y [mm]", title="tool path in contact (world xy)")
+        x0, x1 = ax_p.get_xlim()
+        y0, y1 = ax_p.get_ylim()
+        if min(x1 - x0, y1 - y0) > 0.1 * max(x1 - x0, y1 - y0):
+            ax_p.set_aspect("equal", adjustable="datalim")  # a raster: true proportions
+        else:  # a line: its sideways deviation, at least ±1 mm
+            if y1 - y0 < 2.0:
+                mid = 0.5 * (y0 + y1)
+                ax_p.set_ylim(mid - 1.0, mid + 1.0)
+            x_is_long = x1 - x0 >= y1 - y0
+            ax_p.set_title("tool path in contact (world xy; "
+                           f"{'y' if x_is_long else 'x'} axis magnified)")  # fmt: skip
+        ax_p.grid(alpha=0.3)
+        if ref_drawn:
+            ax_p.legend(fontsize=7, loc="best")
+    return fig
+
+
+def plot_force_overlay(traces: Mapping[str, Trace], title: str, path: Path,
+                       use: str = "f_true") -> Path:  # fmt: skip
+    """Write :func:`force_figure` as a PNG; return its path."""
+    save_figure(force_figure(traces, title, use), path)
+    return path
 
 
 def plot_fig2(traces: Mapping[str, Trace], out_dir: Path) -> list[Path]:
     """Figure 2 (a) r sweep and (b) h sweep: contact force against time."""
     paths = []
-    for sweep, title in (("r", "(a) h = 0.002, varying r"), ("h", "(b) r = 3000, varying h")):
-        fig, ax = plt.subplots(figsize=(7, 4))
-        first = next(iter(traces.values()))
-        ax.plot(first.t, first.fd_raw, "k--", lw=1, label="desired f_d")
-        for label, tr in traces.items():
-            if label == "impedance only" or (
-                f"{sweep} = " in label
-                and (
-                    (sweep == "r" and "h = 0.002" in label)
-                    or (sweep == "h" and "r = 3000" in label)
-                )
-            ):
-                ax.plot(tr.t, tr.f_true, lw=1.2, label=label)  # fmt: skip
-        ax.set(xlabel="t [s]", ylabel="contact force [N]", title=f"Figure 2 {title}")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
+    for sweep, sub, title in (
+        ("r", "a", "h = 0.002, varying r"),
+        ("h", "b", "r = 3000, varying h"),
+    ):
+        group = {
+            label: tr
+            for label, tr in traces.items()
+            if label == "impedance only"
+            or (f"{sweep} = " in label
+                and ((sweep == "r" and "h = 0.002" in label)
+                     or (sweep == "h" and "r = 3000" in label)))
+        }  # fmt: skip
+        fig = force_figure(group, f"Figure 2({sub}): NTD on a force step, {title}")
         p = out_dir / f"fig2_{sweep}.png"
         save_figure(fig, p)
         paths.append(p)
     return paths
-
-
-def plot_force_overlay(traces: Mapping[str, Trace], title: str, path: Path,
-                       use: str = "f_true") -> Path:  # fmt: skip
-    """Force against time for several controllers on one scenario."""
-    fig, ax = plt.subplots(figsize=(7, 4))
-    first = next(iter(traces.values()))
-    ax.plot(first.t, first.fd_raw, "k--", lw=1, label="desired f_d")
-    for name, tr in traces.items():
-        ax.plot(tr.t, getattr(tr, use), lw=1.2, label=name)
-    ax.set(xlabel="t [s]", ylabel="contact force [N]", title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    save_figure(fig, path)
-    return path
 
 
 def plot_tables(traces: Mapping[tuple[str, str, str], Trace], out_dir: Path) -> list[Path]:
@@ -70,37 +380,53 @@ def plot_tables(traces: Mapping[tuple[str, str, str], Trace], out_dir: Path) -> 
         group = {ctl: tr for (c, f, ctl), tr in traces.items() if c == case and f == force_kind}
         n = FIGURE_OF.get(case, 0)
         sub = "a" if force_kind == "constant" else "b"
-        title = f"Figure {n}({sub}): {case.replace('_', ' ')}, {force_kind} force (1-D)"
+        title = paper_figure_title(case, force_kind, "1d")
         paths.append(plot_force_overlay(group, title, out_dir / f"fig{n}{sub}_{case}.png"))
     return paths
 
 
-def plot_run(trace: Trace, title: str, out_dir: Path) -> list[Path]:
-    """``force.png`` (desired raw/smoothed, measured, true) and ``controller.png``."""
-    fig, ax = plt.subplots(figsize=(8, 4))
-    ax.plot(trace.t, trace.fd_raw, "k--", lw=1, label="f_d (raw)")
-    ax.plot(trace.t, trace.fd_smooth, "k:", lw=1, label="f_d (NTD)")
+def plot_run(trace: Trace, title: str, out_dir: Path, controller: str = "") -> list[Path]:
+    """``force.png`` (desired raw/smoothed, measured, true; schedule and arm panels) and
+    ``controller.png`` (the controller's internals)."""
+    curves = {"true contact force": trace}
+    fig = force_figure(curves, title + (f" · {display_name(controller)}" if controller else ""),
+                       desired_label="f_d (raw)")  # fmt: skip
+    ax = next(a for a in fig.axes if a.get_label() == FORCE)
+    ax.plot(trace.t, trace.fd_smooth, ":", color=DESIRED_COLOUR, lw=1.0, label="f_d (NTD)")
     if trace.q is not None:
-        ax.plot(trace.t, trace.f_meas, lw=0.8, alpha=0.7, label="measured (F/T)")
-    ax.plot(trace.t, trace.f_true, lw=1.2, label="true contact force")
-    ax.set(xlabel="t [s]", ylabel="normal force [N]", title=title)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+        ax.plot(trace.t, trace.f_meas, lw=0.7, alpha=0.6, color="#56B4E9", zorder=1,
+                label="measured (F/T)")  # fmt: skip
+    ax.legend(fontsize=8, loc="upper right", framealpha=0.9)
     p_force = out_dir / "force.png"
     save_figure(fig, p_force)
 
     names = [n for n in ("sigma", "gamma_b", "integral") if n in trace.controller]
-    fig, axes = plt.subplots(len(names) + 1, 1, figsize=(8, 2 + 1.6 * len(names)), sharex=True)
-    axes = list(axes) if len(names) else [axes]
-    axes[0].plot(trace.t, 1e3 * trace.e_hat)
+    units = {"sigma": "σ [–]", "gamma_b": "γ_b [–]", "integral": "∫e dt [N s]"}
+    fig, axes_ = plt.subplots(len(names) + 1, 1, figsize=(8, 2 + 1.6 * len(names)), sharex=True)
+    axes = list(np.atleast_1d(axes_))
+    axes[0].plot(trace.t, 1e3 * trace.e_hat, color="#0072B2")
     axes[0].set_ylabel("ê [mm]")
-    for ax, name in zip(axes[1:], names, strict=True):
-        ax.plot(trace.t, trace.controller[name])
-        ax.set_ylabel(name)
-    for ax in axes:
-        ax.grid(alpha=0.3)
+    for a, name in zip(axes[1:], names, strict=True):
+        a.plot(trace.t, trace.controller[name], color="#0072B2")
+        a.set_ylabel(units.get(name, name))
+    for a in axes:
+        a.grid(alpha=0.3)
     axes[-1].set_xlabel("t [s]")
     axes[0].set_title(f"{title}: controller internals")
+    fig.tight_layout()
     p_ctl = out_dir / "controller.png"
     save_figure(fig, p_ctl)
     return [p_force, p_ctl]
+
+
+def figure_has_inset(fig: Figure) -> bool:
+    """The figure's force axes carry a zoomed inset."""
+    return any(a.get_label() == INSET for a in _all_axes(fig))
+
+
+def _all_axes(fig: Figure) -> list[Any]:
+    out: list[Any] = []
+    for a in fig.axes:
+        out.append(a)
+        out += [c for c in a.child_axes]
+    return out

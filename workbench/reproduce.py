@@ -7,6 +7,7 @@ Figures 2 and 6-11. It runs in seconds.
 from __future__ import annotations
 
 import math
+import re
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -17,6 +18,14 @@ from avic import paper
 from avic.controllers import CONFIG_KINDS, ImpedanceConfig, NTDConfig, build
 from avic.core.io import write_text
 from avic.envs.oned import Trace, simulate
+from avic.report import (
+    SUSPECT_MARK,
+    RunFacts,
+    definitions_markdown,
+    display_name,
+    event_text,
+    facts_from_row,
+)
 
 
 @dataclass(frozen=True)
@@ -33,6 +42,9 @@ class CellResult:
     paper: float | None  # [N]
     settling_time: float  # [s]
     ss_error: float  # [N]
+    facts: RunFacts | None = None  # what happened in the run (for "why it differs")
+    suspect: str = ""  # the health verdict's reason when the run is suspect, else ""
+    settle_band: float = math.nan  # the band of settling_time [N]
 
 
 @dataclass(frozen=True)
@@ -98,7 +110,9 @@ def run_tables(controllers: list[str] | None = None) -> tuple[list[CellResult], 
                 cells.append(
                     CellResult(case.table, case.name, case.label, row, case.force_kind, name,
                                flat[key], paper.paper_value(case, row, name),
-                               met.settling_time, met.ss_error)
+                               met.settling_time, met.ss_error,
+                               facts=facts_from_row(flat, key, "1d", prefix="", meas_prefix=None),
+                               settle_band=met.settle_band)
                 )  # fmt: skip
     return cells, traces
 
@@ -115,7 +129,9 @@ def paper_tables_markdown(
     notes: Mapping[tuple[str, str, str], str] | None = None,
 ) -> list[str]:
     """Markdown of Tables 2-7 in the paper's layout: ours beside the paper's overshoot for
-    constant and sinusoidal force (the layout of ``avic reproduce``'s report).
+    constant and sinusoidal force (the layout of ``avic reproduce``'s report), a "why it
+    differs" text per cell from what happened in its run, and the metric definitions once
+    under each table.
 
     Args:
         cells: table cells (either force kind may be missing: shown as —).
@@ -137,6 +153,7 @@ def paper_tables_markdown(
         head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
         out += [head, "|---|---|---|---|---|---|---|---|---|"]
         rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
+        any_na = any_suspect = False
         for row in rows:
             for ctl in controllers:
                 const = next((c for c in tc if c.row == row and c.controller == ctl
@@ -152,25 +169,82 @@ def paper_tables_markdown(
                     note = notes.get((c.case, c.force_kind, c.controller), "")
                     if note == "failed":
                         return "failed"
-                    return f"**{fmt_number(c.ours)}**" + (f" ({note})" if note else "")
+                    mark = f" {SUSPECT_MARK}" if c.suspect else ""
+                    return f"**{fmt_number(c.ours)}**{mark}" + (f" ({note})" if note else "")
 
                 def ppr(c: CellResult | None) -> str:
                     return fmt_number(c.paper if c is not None else None)
 
-                whys = [
-                    why_differs(c)
+                whys = {
+                    c.force_kind: why_differs(c)
                     for c in (const, sine)
                     if c is not None and not math.isnan(c.ours)
-                ]
-                why = "; ".join(dict.fromkeys(w for w in whys if w))
+                }
+                why = _join_whys(whys)
+                suspects = [f"{c.force_kind}: {c.suspect}" for c in (const, sine)
+                            if c is not None and c.suspect]  # fmt: skip
+                if suspects:
+                    any_suspect = True
+                    why = "; ".join(
+                        x
+                        for x in (f"{SUSPECT_MARK} suspect run — " + "; ".join(suspects), why)
+                        if x
+                    )
                 settle = fmt_number(const.settling_time) if const is not None else "—"
+                any_na |= settle == "n/a"
                 sserr = fmt_number(sine.ss_error, 3) if sine is not None else "—"
                 out.append(
-                    f"| {row or tc[0].label} | {ctl} | {ours(const)} | {ppr(const)} | "
+                    f"| {row or tc[0].label} | {display_name(ctl)} | {ours(const)} | {ppr(const)} | "
                     f"{ours(sine)} | {ppr(sine)} | {settle} | {sserr} | {why} |"
                 )
         out.append("")
+        out += table_definitions(tc, na_settling=any_na, suspect=any_suspect)
     return out
+
+
+def _shape(text: str) -> str:
+    """A why-text with its times and peak sizes masked (the step sizes kept): two cells of a
+    row with the same shape say the same thing."""
+    return re.sub(r"(?<!steps up )(?<!steps down )\b[0-9][0-9.]*", "#", text)
+
+
+def _join_whys(whys: Mapping[str, str]) -> str:
+    """One text per cell; the force kind named when the two cells of a row differ."""
+    texts = {k: w for k, w in whys.items() if w}
+    if not texts:
+        return ""
+    if len(texts) == len(whys) and len({_shape(w) for w in texts.values()}) == 1:
+        first, *others = texts
+        alike = (
+            f" (the {', '.join(others)} run alike)"
+            if others and len(set(texts.values())) > 1
+            else ""
+        )
+        return texts[first] + alike
+    return "; ".join(f"{k}: {w}" for k, w in texts.items())
+
+
+def table_definitions(cells: Sequence[CellResult], *, na_settling: bool = False,
+                      suspect: bool = False) -> list[str]:  # fmt: skip
+    """The definitions block under one table, from its cells: the overshoot's sign convention
+    with the direction of each step the cells are taken after."""
+    steps: dict[str, float] = {}
+    switch_note = ""
+    for c in cells:
+        f = c.facts
+        if f is None or f.segment == 0:
+            continue
+        if f.f_d_step != 0:
+            steps[f"{c.row or c.label}, {c.force_kind} f_d"] = f.f_d_step
+        elif not math.isnan(f.k_e_step) and f.k_e_step != 0:
+            switch_note = "taken on the segment after each k_e switch (f_d does not step)"
+    extra = []
+    if suspect:
+        extra.append(
+            f"{SUSPECT_MARK}: the run's health verdict is not ok (its reason is in the last column)"
+        )
+    return definitions_markdown(steps=steps, segment_note=switch_note, na_settling=na_settling,
+                                extra=extra)  # fmt: skip
 
 
 def fmt_number(v: float | None, nd: int = 2) -> str:
@@ -184,31 +258,57 @@ def fmt_number(v: float | None, nd: int = 2) -> str:
 
 WHY = {
     "aic": "the paper gives AIC only in words (ref. 25); our law (docs/paper-choices.md) and the "
-    "approach (gap, speed set by the free-space impedance) set the impact overshoot",
-    "avic": "the paper gives AVIC only in words (ref. 22, Duan: k = 0); the impact overshoot "
+    "approach (gap, speed set by the free-space impedance) set the impact peak",
+    "avic": "the paper gives AVIC only in words (ref. 22, Duan: k = 0); the impact peak "
     "follows from the approach speed f_d / b, which the paper does not state",
     "pid_p_avic": "the surface profiles, x_e magnitude and gap are not given in the paper; the "
-    "overshoot is set by the penetration at impact and by η x_e",
-    "pid_p_anfis_avic": "the ANFIS training data are not given; ours is generated from this model "
-    "(docs/anfis-training.md)",
+    "impact peak is set by the penetration at impact and by η x_e",
+    "pid_p_anfis_avic": "the surface profiles, x_e magnitude and gap are not given in the "
+    "paper; the impact peak is set by the penetration at impact and by η x_e",
 }
+"""Why the impact peak of a controller on the 1-D model differs from the paper's."""
+WHY_ARM_IMPACT = (
+    "on the arm the impact is set by the servo's lag and the tool's speed at contact "
+    "(docs/arm.md), which the paper's 1-D simulation does not have"
+)
+WHY_STEP_RAW = (
+    "it sees the raw step (no NTD, as the paper's baselines): its own step response, with a "
+    "law the paper gives only in words"
+)
+WHY_STEP_NTD = "its NTD (Table 1's r, h) turns the step into a ramp that it follows"
+WHY_STIFFNESS = (
+    "the paper's smaller numbers suggest its change is not instantaneous or its force "
+    "passes a sensor filter"
+)
+WHY_ANFIS = "the ANFIS training data are not given; ours is generated from this model (docs/anfis-training.md)"
 
 
 def why_differs(cell: CellResult) -> str:
-    """Why ours differs from the paper's by more than 20 %, or ""."""
+    """Why ours differs from the paper's by more than 20 %, or "": what happened in this
+    cell's run (impact, a force step and its direction, a stiffness jump, contact loss,
+    sensor noise: :func:`avic.report.event_text`), then what the paper leaves open about it."""
     if cell.paper is None:
         return ""
     diff = abs(cell.ours - cell.paper)
     if diff <= 0.2 * abs(cell.paper) or diff < 0.02:
         return ""
-    base = WHY.get(cell.controller, "")
-    if cell.case == "stiffness_change":
-        return (
-            "a jump of k_e at penetration p raises the force at once by Δk_e p (4000 N/m × 2 mm "
-            "= 8 N at 20 N), before any controller can act; the paper's smaller numbers suggest "
-            "its change is not instantaneous or its force passes a sensor filter"
-        )
-    return base
+    f = cell.facts
+    if f is None:
+        return WHY.get(cell.controller, "")
+    parts = [event_text(f)]
+    if not parts[0]:
+        return WHY.get(cell.controller, "")
+    if f.segment > 0 and f.f_d_step != 0:
+        ntd = cell.controller not in paper.TABLE_NTD or paper.TABLE_NTD[cell.controller]
+        parts.append(WHY_STEP_NTD if ntd else WHY_STEP_RAW)
+    elif f.segment > 0 and not math.isnan(f.k_e_step) and f.k_e_step != 0:
+        if cell.ours > cell.paper:
+            parts.append(WHY_STIFFNESS)
+    elif f.impact:
+        parts.append(WHY_ARM_IMPACT if f.level == "arm" else WHY.get(cell.controller, ""))
+    if cell.controller == "pid_p_anfis_avic":
+        parts.append(WHY_ANFIS)
+    return "; ".join(p for p in parts if p)
 
 
 @dataclass(frozen=True)
@@ -314,10 +414,10 @@ def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float
     """The reproduction report as Markdown."""
     out = ["# Reproduction of the seed paper on the 1-D contact model", ""]
     out += [
-        "Generated by `avic reproduce`. Each cell shows **ours** beside the paper's number. "
-        "Overshoot is max(f_e − f_d) against the raw desired force after first contact; for the "
-        "change scenarios it is taken on the segment after each switch (docs/metrics.md). "
-        "Where ours differs from the paper's by more than 20 % the last column says why we think so. "
+        "Generated by `avic reproduce`. Each cell shows **ours** beside the paper's number; "
+        "the metrics are defined under each table (docs/metrics.md). Where ours differs from "
+        "the paper's by more than 20 % the last column says why, from what happened in that "
+        "run. "
         f"Wall time of the whole run: {wall:.1f} s.",
         "",
         "## Figure 2: NTD on a step (m = 1, b = 50, k = 0, k_e = 3000 N/m, T = 1 ms)",
@@ -369,6 +469,7 @@ def write_report(out_dir: Path, controllers: list[str] | None = None, plots: boo
         for gain, _ in FIG12:
             group = {k: v for k, v in fig12_traces.items() if k.startswith(gain)}
             if group:
-                P.plot_force_overlay(group, f"Figure 12: PID-P-ANFIS-AVIC, varying {gain}",
+                P.plot_force_overlay(group, f"Figure 12({'a' if gain == 'k_p' else 'b'}): "
+                                     f"PID-P-ANFIS-AVIC, varying {gain}",
                                      out_dir / f"fig12_{gain}.png")  # fmt: skip
     return path

@@ -207,7 +207,7 @@ def write_run(res: RunResult, out: Path, plots: bool = True) -> list[Path]:
     if plots:
         from avic.plots import plot_run
 
-        paths += plot_run(res.trace, res.scenario.name, out)
+        paths += plot_run(res.trace, res.scenario.name, out, res.scenario.controller.KIND)
         if res.cleaning is not None and not math.isnan(res.cleaning.path_fraction):
             paths.append(C.plot_coverage(res.trace, out / "coverage.png",
                                          title=res.scenario.name,

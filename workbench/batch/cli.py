@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 from avic.batch.driver import run_suite
 from avic.batch.executors import available_cpus
 from avic.batch.suite import PAPER_SUITE, make_jobs, resolve_suite
+from avic.batch.summary import REPORT_HTML
 from avic.batch.table import RESULTS_CSV, SUMMARY_MD
 from avic.core.errors import AvicError, ConfigError, OutputError, ScenarioError
 
@@ -72,7 +73,8 @@ def _split(text: str) -> list[str]:
 def cmd_compare(args: argparse.Namespace) -> int:
     """Run a suite of scenarios × controllers (× levels × seeds) on a local process pool or
     Ray, and write OUT/results.csv (one row per run), OUT/summary.md (the paper's Tables 2-7
-    where the suite has them) and OUT/plots/<scenario>.png. Ctrl-C stops cleanly; --resume
+    where the suite has them), OUT/plots/<scenario>.png and OUT/report.html (tables and
+    figures in one file). Ctrl-C stops cleanly; --resume
     continues. Exit status 0, 1 if a run failed, 130 after Ctrl-C."""
     try:
         suite = resolve_suite(args.suite)
@@ -107,5 +109,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
         return 130
     n_plots = len(res.plots)
     plots = f", {n_plots} plot{'s' if n_plots != 1 else ''} in {out / 'plots'}" if n_plots else ""
-    print(f"compare: {res.line()} -> {out / RESULTS_CSV}, {out / SUMMARY_MD}{plots}")
+    print(f"compare: {res.line()} -> {out / RESULTS_CSV}, {out / SUMMARY_MD} "
+          f"(and {out / REPORT_HTML}, one file with the figures){plots}")  # fmt: skip
     return 1 if res.count("failed") else 0

@@ -28,7 +28,12 @@ from avic.batch.executors import (
 )
 from avic.batch.jobs import STATUSES, finished_row, run_dir_of
 from avic.batch.suite import Job
-from avic.batch.summary import summary_markdown, write_overlay_plots
+from avic.batch.summary import (
+    REPORT_HTML,
+    summary_markdown,
+    write_html_report,
+    write_overlay_plots,
+)
 from avic.batch.table import RESULTS_CSV, SUMMARY_MD, write_results_csv
 from avic.core.errors import ConfigError
 from avic.core.io import write_text
@@ -200,9 +205,10 @@ def run_suite(
         if plots:
             result.plots = write_overlay_plots(done, out)
         result.wall = time.perf_counter() - t0
-        write_text(out / SUMMARY_MD, summary_markdown(done, suite_name=suite_name,
-                                                      plots=result.plots, out=out,
-                                                      wall=result.wall))  # fmt: skip
+        summary = summary_markdown(done, suite_name=suite_name, plots=result.plots, out=out,
+                                   wall=result.wall)  # fmt: skip
+        write_html_report(out / REPORT_HTML, summary, result.plots, suite_name)
+        write_text(out / SUMMARY_MD, summary)  # last: its presence says the suite finished
     result.wall = time.perf_counter() - t0
     return result
 

@@ -56,10 +56,23 @@ def _health_mark(group: Sequence[Mapping[str, Any]]) -> str:
     return "⚠ suspect" + (f": {', '.join(dict.fromkeys(checks))}" if checks else "")
 
 
+def _suspect_text(row: Mapping[str, Any]) -> str:
+    from avic.report import health_of
+
+    h = health_of(row)
+    if h is None:
+        return ""
+    verdict, reason = h
+    checks = str(row.get("health_checks") or "").replace(",", ", ")
+    seed = f"seed {row.get('seed')}, " if row.get("seed") not in (None, "", 0, "0") else ""
+    return f"{seed}{checks or verdict}" + (f" ({reason})" if reason else "")
+
+
 def paper_cells(rows: Sequence[Mapping[str, Any]], level: str) -> tuple[list[CellResult], dict]:
     """Table cells (means over seeds) of the rows of paper scenarios on ``level``, and the
     status notes for :func:`paper_tables_markdown`."""
     from avic import paper
+    from avic.report import facts_from_row, is_suspect
     from avic.reproduce import CellResult
 
     cases = paper_case_names()
@@ -70,16 +83,20 @@ def paper_cells(rows: Sequence[Mapping[str, Any]], level: str) -> tuple[list[Cel
             continue
         case, force_kind = cases[scn]
         ok = [r for r in group if r["status"] != "failed"]
-        st = ", ".join(x for x in (_status_text(group), _health_mark(group)) if x)
+        st = _status_text(group)  # a suspect verdict: CellResult.suspect (its ⚠ and reasons)
         if len(ok) > 1:
             st = ", ".join(x for x in (st, f"mean of {len(ok)}") if x)
         if st:
             notes[(case.name, force_kind, ctl)] = st
+        suspect = "; ".join(dict.fromkeys(_suspect_text(r) for r in ok if is_suspect(r)))
         for row, key in case.cells:
+            facts = facts_from_row(ok[0], key, lvl) if ok else None
             cells.append(
                 CellResult(case.table, case.name, case.label, row, force_kind, ctl,
                            _mean(ok, f"true_{key}"), paper.paper_value(case, row, ctl),
-                           _mean(ok, "true_settling_time"), _mean(ok, "true_ss_error"))
+                           _mean(ok, "true_settling_time"), _mean(ok, "true_ss_error"),
+                           facts=facts, suspect=suspect,
+                           settle_band=_mean(ok, "true_settle_band"))
             )  # fmt: skip
     return cells, notes
 
@@ -92,24 +109,49 @@ GENERIC = (("true_overshoot", "overshoot [N]", 2), ("true_settling_time", "settl
 
 def generic_table_markdown(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     """One line per scenario × level × controller: the main metrics on the true force (means
-    over seeds), and the overshoot of the measured force."""
+    over seeds), the overshoot of the measured force, what happened; definitions below."""
+    from avic.report import (
+        SUSPECT_MARK,
+        definitions_markdown,
+        display_name,
+        event_text,
+        facts_from_row,
+        is_suspect,
+    )
     from avic.reproduce import fmt_number as _fmt
 
     head = (
         "| scenario | level | controller | runs | status | "
         + " | ".join(h for _, h, _ in GENERIC)
-        + " |"
+        + " | what happened |"
     )
-    out = [head, "|" + "---|" * (5 + len(GENERIC))]
+    out = [head, "|" + "---|" * (6 + len(GENERIC))]
+    any_na = any_suspect = False
     for (scn, lvl, ctl), group in _groups(rows).items():
         ok = [r for r in group if r["status"] != "failed"]
-        vals = " | ".join(_fmt(_mean(ok, k), nd) if ok else "—" for k, _, nd in GENERIC)
+        vals = [_fmt(_mean(ok, k), nd) if ok else "—" for k, _, nd in GENERIC]
+        any_na |= "n/a" in vals
+        status = _status_text(group) or "ok"
+        suspects = [_suspect_text(r) for r in ok if is_suspect(r)]
+        if suspects:
+            any_suspect = True
+            status = " ".join(x for x in (status, _health_mark(group) or SUSPECT_MARK) if x)
+        what = event_text(facts_from_row(ok[0], "overshoot", lvl)) if ok else ""
+        if suspects:
+            what = "; ".join(
+                x for x in (f"suspect: {'; '.join(dict.fromkeys(suspects))}", what) if x
+            )
         out.append(
-            f"| {scn} | {lvl} | {ctl} | {len(group)} | "
-            f"{' '.join(x for x in (_status_text(group) or 'ok', _health_mark(group)) if x)} | "
-            f"{vals} |"
+            f"| {scn} | {lvl} | {display_name(ctl)} | {len(group)} | {status} | "
+            f"{' | '.join(vals)} | {what} |"
         )
-    return [*out, ""]
+    extra = ["RMSE: sqrt(mean (f − f_d)²) from first contact to the end; peak force: max f; "
+             "overshoot, measured: the same overshoot on the force the controller saw"]  # fmt: skip
+    if any_suspect:
+        extra.append(
+            f"{SUSPECT_MARK}: the run's health verdict is not ok (its reason is in the last column)"
+        )
+    return [*out, "", *definitions_markdown(na_settling=any_na, extra=extra)]
 
 
 def summary_markdown(
@@ -139,11 +181,10 @@ def summary_markdown(
     levels = list(dict.fromkeys(r["level"] for r in paper_rows))
     if paper_rows:
         lines += [
-            "Tables 2-7 of the paper: each cell shows **ours** beside the paper's number. "
-            "Overshoot is max(f_e − f_d) against the raw desired force after first contact; for "
-            "the change scenarios it is taken on the segment after each switch "
-            "(docs/metrics.md). Where ours differs from the paper's by more than 20 % the last "
-            "column says why we think so (as in `avic reproduce`'s report).",
+            "Tables 2-7 of the paper: each cell shows **ours** beside the paper's number; the "
+            "metrics are defined under each table (docs/metrics.md). Where ours differs from "
+            "the paper's by more than 20 % the last column says why, from what happened in "
+            "that run (as in `avic reproduce`'s report).",
             "",
         ]
         controllers = list(dict.fromkeys(r["controller"] for r in paper_rows))
@@ -170,24 +211,41 @@ def summary_markdown(
     return "\n".join(lines)
 
 
+REPORT_HTML = "report.html"
+
+
+def write_html_report(
+    path: Path, summary: str, plots: Sequence[Path], suite_name: str = ""
+) -> Path:
+    """``report.html`` beside ``summary.md``: the same tables and definitions with every plot
+    inlined (one self-contained file that opens in a browser)."""
+    from avic.core.io import write_text
+    from avic.report import html_report, strip_links
+
+    text = summary
+    if plots:  # the figures are inlined at the end: the list of links to them goes
+        text = text.split("\n## Plots\n", 1)[0]
+    title = "Controller comparison" + (f": {suite_name}" if suite_name else "")
+    write_text(path, html_report(strip_links(text), plots, title=title))
+    return path
+
+
 # ----------------------------------------------------------------------------------------
 # plots
 
 
 def _trace_from_file(path: Path) -> Any:
     from avic import runner
-    from avic.core.trace import CORE_COLUMNS, Trace
+    from avic.plots import trace_from_columns
 
-    cols = runner.read_trace_columns(path)
-    core: dict[str, Any] = {k: cols[k] for k in CORE_COLUMNS}
-    return Trace(**core)
+    return trace_from_columns(runner.read_trace_columns(path))
 
 
 def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
     """``plots/<scenario>.png`` (``<scenario>__<level>.png`` when a scenario runs on several
     levels): true force against time, every controller, the first seed. Traces are read
     back from the runs' files one scenario at a time."""
-    from avic.plots import FIGURE_OF, plot_force_overlay
+    from avic.plots import paper_figure_title, plot_force_overlay
 
     cases = paper_case_names()
     groups: dict[tuple[str, str], dict[str, Mapping[str, Any]]] = {}
@@ -202,13 +260,11 @@ def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Pa
         traces = {
             ctl: _trace_from_file(out / r["run_dir"] / "trace.parquet") for ctl, r in by_ctl.items()
         }
-        if scn in cases and lvl == "1d":
+        if scn in cases:
             case, force_kind = cases[scn]
-            sub = "a" if force_kind == "constant" else "b"
-            title = (f"Figure {FIGURE_OF.get(case.name, 0)}({sub}): {case.name.replace('_', ' ')}, "
-                     f"{force_kind} force (1-D)")  # fmt: skip
+            title = paper_figure_title(case.name, force_kind, lvl)
         else:
-            title = f"{scn} ({lvl}): true contact force"
+            title = f"{scn} ({'1-D model' if lvl == '1d' else 'Franka arm in MuJoCo'})"
         seeds = {r["seed"] for r in by_ctl.values()}
         if len(seeds) > 1:
             title += " (first seed)"

@@ -1,0 +1,231 @@
+"""Figures and tables that explain themselves: display names, the zoomed inset, the schedule
+panel, the per-cell "why it differs", the definitions' sign convention, the HTML report."""
+
+from __future__ import annotations
+
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from avic import metrics as M
+from avic import plots as P
+from avic import report as R
+from avic.core.trace import Trace
+from avic.reproduce import CellResult, paper_tables_markdown, why_differs
+
+
+def _trace(f: np.ndarray, fd: np.ndarray | float = 20.0, k_e: np.ndarray | float = 1e4,
+           t: np.ndarray | None = None, **arm: np.ndarray) -> Trace:  # fmt: skip
+    t = np.arange(f.size) * 1e-3 if t is None else t
+    fd_arr = np.broadcast_to(np.asarray(fd, dtype=float), f.shape).copy()
+    z = np.zeros_like(f)
+    return Trace(t=t, fd_raw=fd_arr, fd_smooth=fd_arr, f_meas=f, f_true=f, x=z, x_e=z, x_ref=z,
+                 e_hat=z, k_e=np.broadcast_to(np.asarray(k_e, dtype=float), f.shape).copy(),
+                 contact=f > 0.0, **arm)  # fmt: skip
+
+
+def _step_response(t: np.ndarray, tau: float, level: float = 20.0) -> np.ndarray:
+    return level * (1.0 - np.exp(-t / tau))
+
+
+T = np.arange(2000) * 1e-3
+
+
+def test_legends_use_the_paper_names() -> None:
+    traces = {"pid_p_anfis_avic": _trace(_step_response(T, 0.05)),
+              "aic": _trace(_step_response(T, 0.2))}  # fmt: skip
+    fig = P.force_figure(traces, "t")
+    ax = next(a for a in fig.axes if a.get_label() == P.FORCE)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "PID-P-ANFIS-AVIC" in labels
+    assert "AIC" in labels
+    assert not any("_" in lab for lab in labels if lab != "desired f_d")
+    # one colour per controller, the same in another figure with other company
+    colours = {ln.get_label(): ln.get_color() for ln in ax.get_lines()}
+    fig2 = P.force_figure({"pid_p_anfis_avic": traces["pid_p_anfis_avic"]}, "u")
+    ax2 = next(a for a in fig2.axes if a.get_label() == P.FORCE)
+    colours2 = {ln.get_label(): ln.get_color() for ln in ax2.get_lines()}
+    assert colours["PID-P-ANFIS-AVIC"] == colours2["PID-P-ANFIS-AVIC"] != colours["AIC"]
+    assert ax.get_xlabel() == "t [s]"
+    assert "[N]" in ax.get_ylabel()
+
+
+def test_inset_when_curves_overlap_within_two_percent_and_not_otherwise() -> None:
+    a = _step_response(T, 0.05)
+    # 0.2 N apart on an axis of ~21 N: 1 % of the range -> on top of each other
+    close = {"pid_p_avic": _trace(a), "pid_p_anfis_avic": _trace(a + 0.2)}
+    assert P.figure_has_inset(P.force_figure(close, "close"))
+    # 2 N apart: ~10 % of the range, told apart without help
+    apart = {"pid_p_avic": _trace(a), "pid_p_anfis_avic": _trace(a + 2.0)}
+    assert not P.figure_has_inset(P.force_figure(apart, "apart"))
+
+
+def test_inset_zooms_on_the_overlapping_pair() -> None:
+    a = _step_response(T, 0.05)
+    traces = {"aic": _trace(_step_response(T, 0.3) * 1.3), "pid_p_avic": _trace(a),
+              "pid_p_anfis_avic": _trace(a + 0.1)}  # fmt: skip
+    fig = P.force_figure(traces, "x")
+    inset = next(c for a in fig.axes for c in a.child_axes if c.get_label() == P.INSET)
+    y0, y1 = inset.get_ylim()
+    main = next(a for a in fig.axes if a.get_label() == P.FORCE)
+    m0, m1 = main.get_ylim()
+    assert (y1 - y0) < 0.25 * (m1 - m0)  # a real zoom
+    assert y0 < 20.0 < y1  # around the target the pair approaches
+
+
+def test_schedule_panel_where_the_stiffness_changes_only() -> None:
+    f = _step_response(T, 0.05)
+    k = np.where(T < 0.7, 1e4, 1.4e4)
+    fig = P.force_figure({"aic": _trace(f, k_e=k)}, "k")
+    panel = next(a for a in fig.axes if a.get_label() == P.SCHEDULE)
+    assert "k_e" in panel.get_ylabel()
+    assert "kN/m" in panel.get_ylabel()
+    assert not any(
+        a.get_label() == P.SCHEDULE for a in P.force_figure({"aic": _trace(f)}, "c").axes
+    )
+    fd = np.where(T < 0.8, 20.0, 35.0)
+    fig = P.force_figure({"aic": _trace(f, fd=fd)}, "f")
+    panel = next(a for a in fig.axes if a.get_label() == P.SCHEDULE)
+    assert "f_d [N]" in panel.get_ylabel()
+
+
+def test_arm_figure_has_tangential_force_when_traced_and_the_tool_path() -> None:
+    f = _step_response(T, 0.05)
+    n = T.size
+    p_tool = np.column_stack([0.4 + 0.05 * T, np.zeros(n), np.zeros(n)])
+    normal = np.tile([0.0, 0.0, 1.0], (n, 1))
+    tr = _trace(f, p_tool=p_tool, p_ref=p_tool, n_est=normal, q=np.zeros((n, 7)))
+    fig = P.force_figure({"aic": tr}, "arm")
+    labels = {a.get_label() for a in fig.axes}
+    assert P.PATH in labels
+    assert P.TANGENTIAL not in labels
+    fc = np.column_stack([3.0 * np.ones(n), 4.0 * np.ones(n), f])  # |f_t| = 5 N
+    with_fc = _trace(f, p_tool=p_tool, n_est=normal)
+    # the "arm" engineer's field; set on the instance while the trace does not have it yet
+    object.__setattr__(with_fc, "f_contact", fc)
+    fig = P.force_figure({"aic": with_fc}, "arm")
+    ax_t = next(a for a in fig.axes if a.get_label() == P.TANGENTIAL)
+    assert ax_t.get_lines()[0].get_ydata() == pytest.approx(np.full(n, 5.0))
+
+
+def test_display_names() -> None:
+    assert R.display_name("pid_p_anfis_avic") == "PID-P-ANFIS-AVIC"
+    assert R.display_name("pid_p_avic") == "PID-P-AVIC"
+    assert R.display_name("my_new_ctl") == "MY-NEW-CTL"
+    assert R.display_name("r = 3000, h = 0.002") == "r = 3000, h = 0.002"
+
+
+# ----------------------------------------------------------------------------------------
+# tables
+
+
+def _run_facts(fd: np.ndarray, f: np.ndarray, key: str, k_e: np.ndarray | None = None,
+               breakpoints: tuple[float, ...] = (0.8, 1.6)) -> tuple[M.Metrics, R.RunFacts]:  # fmt: skip
+    m = M.compute(T, fd, f, f > 0, breakpoints, k_e=k_e)
+    return m, R.facts_from_row(m.as_dict(), key, "1d", prefix="", meas_prefix=None)
+
+
+def test_why_for_a_force_step_cell_names_the_step_and_its_direction() -> None:
+    # Eq. 36's second mutation steps f_d down 5 N; the force lags and dips 0.3 N below
+    fd = np.where(T < 0.8, 20.0, np.where(T < 1.6, 25.0, 20.0))
+    f = fd.copy()
+    f[(T >= 0.8) & (T < 0.85)] = 26.0  # overshoot 1 N above after the step up
+    f[(T >= 1.65) & (T < 1.7)] = 19.7  # 0.3 N below after the step down
+    f[:20] = 0.0
+    m, facts = _run_facts(fd, f, "seg2_overshoot")
+    assert m.segments[2].overshoot == pytest.approx(0.3)
+    cell = CellResult("Table 7", "force_change", "force change", "second mutation",
+                      "sinusoidal", "pid_p_avic", 0.3, 0.02, 0.2, 0.1, facts=facts)  # fmt: skip
+    why = why_differs(cell)
+    assert "steps down 5.0 N at 1.60 s" in why
+    assert "max(f_d − f)" in why
+    assert "impact" not in why  # the issue's complaint: a force step blamed on the impact
+    up = why_differs(CellResult("Table 7", "force_change", "force change", "first mutation",
+                                "constant", "aic", 1.0, 0.1, 0.2, 0.1,
+                                facts=_run_facts(fd, f, "seg1_overshoot")[1]))  # fmt: skip
+    assert "steps up 5.0 N at 0.80 s" in up
+    assert "max(f − f_d)" in up
+
+
+def test_why_is_per_cell_not_per_controller() -> None:
+    # the same controller: an impact in one run, a stiffness jump in the other
+    f = _step_response(T, 0.05)
+    f[:30] = 0.0
+    f[40:60] = 25.0  # an impact peak 10-30 ms after first contact
+    _, impact = _run_facts(np.full_like(T, 20.0), f, "overshoot", breakpoints=())
+    k = np.where(T < 0.7, 1e4, 1.4e4)
+    g = _step_response(T, 0.05)
+    g[(T >= 0.7) & (T < 0.72)] += 8.0
+    _, jump = _run_facts(np.full_like(T, 20.0), g, "seg1_overshoot", k_e=k, breakpoints=(0.7,))
+    a = why_differs(CellResult("Table 2", "plane", "plane", "", "constant", "pid_p_avic", 5.0, 0.3,
+                               0.2, 0.1, facts=impact))  # fmt: skip
+    b = why_differs(CellResult("Table 6", "stiffness_change", "stiffness change", "first mutation",
+                               "constant", "pid_p_avic", 8.0, 4.0, 0.2, 0.1, facts=jump))  # fmt: skip
+    assert "impact" in a
+    assert "k_e" not in a
+    assert "k_e jumps by +4000 N/m at 0.70 s" in b
+    assert "impact" not in b
+    # Δk_e p with p = 20 N / 10 kN/m = 2 mm: 8 N (the force just before the switch ~ 20 N)
+    assert re.search(r"≈ 8\.0 N", b)
+
+
+def test_definitions_match_the_codes_sign_convention() -> None:
+    # a downward step: the code measures max(f_d − f) (an undershoot counts, a lag does not)
+    fd = np.where(T < 1.0, 20.0, 15.0)
+    f = fd.copy()
+    f[(T > 1.05) & (T < 1.1)] = 14.0  # 1 N below the new value
+    f[(T >= 1.0) & (T < 1.03)] = 16.0  # still above it, on the way down: not an overshoot
+    m = M.compute(T, fd, f, np.ones_like(T, dtype=bool), (1.0,))
+    assert m.segments[1].overshoot == pytest.approx(1.0)
+    facts = R.facts_from_row(m.as_dict(), "seg1_overshoot", "1d", prefix="", meas_prefix=None)
+    cell = CellResult("Table 7", "force_change", "force change", "second mutation", "sinusoidal",
+                      "aic", 1.0, 0.2, 0.3, 0.1, facts=facts)  # fmt: skip
+    text = "\n".join(paper_tables_markdown([cell]))
+    defs = text[text.index("Definitions") :]
+    assert "second mutation, sinusoidal f_d: f_d steps down 5.0 N, max(f_d − f)" in defs
+    assert "max(f_e − f_d)" not in text  # the old, wrong wording for a downward step
+    # and the band as the code has it
+    assert f"{M.SETTLE_NOISE_K:g} σ_noise" in defs
+    assert f"{M.SETTLE_BAND_MIN:g} N" in defs
+
+
+def test_na_is_explained_and_suspect_runs_are_marked() -> None:
+    cell = CellResult("Table 2", "plane", "plane", "", "constant", "aic", 7.9, 7.65, math.nan,
+                      0.1, suspect="suspect (sensor saturated)")  # fmt: skip
+    text = "\n".join(paper_tables_markdown([cell]))
+    row = next(line for line in text.splitlines() if line.startswith("| plane | AIC"))
+    assert "| n/a |" in row
+    assert R.SUSPECT_MARK in row
+    assert "sensor saturated" in row
+    assert "n/a (settling):" in text
+    assert "did not settle" in text
+    assert row.count("**") == 2
+
+
+def test_health_verdict_from_a_row() -> None:
+    assert not R.is_suspect({"scenario": "x"})  # no verdict column: nothing to mark
+    assert not R.is_suspect({"health": "ok"})
+    assert R.is_suspect({"health": "suspect", "health_reason": "sensor saturated"})
+    assert R.health_of({"health": "suspect", "health_reason": "r"}) == ("suspect", "r")
+
+
+# ----------------------------------------------------------------------------------------
+# HTML
+
+
+def test_html_report_is_self_contained_and_has_every_table(tmp_path: Path) -> None:
+    fig = P.force_figure({"aic": _trace(_step_response(T, 0.05))}, "Figure 6(a)")
+    png = tmp_path / "plane.png"
+    P.save_figure(fig, png)
+    md = ("# Controller comparison\n\n## Table 2: plane\n\n| a | b |\n|---|---|\n| 1 | 2 |\n\n"
+          "## Table 7: force change\n\n| c | d |\n|---|---|\n| 3 | 4 |\n\n"
+          "see [plane](plots/plane.png) and <script>alert(1)</script>\n")  # fmt: skip
+    page = R.html_report(R.strip_links(md), [png], title="t")
+    assert page.count("<table>") == 2
+    assert "Table 7: force change" in page
+    assert not re.search(r"""(src|href)\s*=\s*["']?(https?:)?//""", page)
+    assert not re.search(r"""(src|href)\s*=\s*["'](?!data:)""", page)  # no file either
+    assert "data:image/png;base64," in page
+    assert "<script>" not in page  # raw HTML in the Markdown is escaped
