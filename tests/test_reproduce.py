@@ -14,6 +14,9 @@ from avic.reproduce import available_controllers, run_fig2, run_order_study
 
 # the paper's table columns, written here (not read from the code under test)
 PAPER_CONTROLLERS = ("aic", "avic", "pid_p_avic", "pid_p_anfis_avic")
+# ... as the tables name them (the paper's names) -> the code's kinds
+PAPER_NAMES = {"AIC": "aic", "AVIC": "avic", "PID-P-AVIC": "pid_p_avic",
+               "PID-P-ANFIS-AVIC": "pid_p_anfis_avic"}  # fmt: skip
 
 
 @pytest.fixture(scope="module")
@@ -29,9 +32,9 @@ def _table_cells(report: str) -> dict[tuple[str, str, str], tuple[str, str]]:
     for line in report.splitlines():
         if line.startswith("## Table"):
             table = line.split(":")[0][3:]
-        m = re.match(r"\| ([^|]+) \| (\w+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \|", line)
-        if table and m and m.group(2) in PAPER_CONTROLLERS:
-            row, ctl = m.group(1).strip(), m.group(2)
+        m = re.match(r"\| ([^|]+) \| ([\w-]+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \| ([^|]+) \|", line)
+        if table and m and m.group(2) in PAPER_NAMES:
+            row, ctl = m.group(1).strip(), PAPER_NAMES[m.group(2)]
             cells[(table, row, ctl, "constant")] = (m.group(3).strip(), m.group(4).strip())
             cells[(table, row, ctl, "sinusoidal")] = (m.group(5).strip(), m.group(6).strip())
     return cells
