@@ -186,9 +186,7 @@ def paper_tables_markdown(
                 if suspects:
                     any_suspect = True
                     why = "; ".join(
-                        x
-                        for x in (f"{SUSPECT_MARK} suspect run — " + "; ".join(suspects), why)
-                        if x
+                        x for x in (f"{SUSPECT_MARK} suspect — " + "; ".join(suspects), why) if x
                     )
                 settle = fmt_number(const.settling_time) if const is not None else "—"
                 any_na |= settle == "n/a"
