@@ -102,9 +102,7 @@ def test_arm_figure_has_tangential_force_when_traced_and_the_tool_path() -> None
     assert P.PATH in labels
     assert P.TANGENTIAL not in labels
     fc = np.column_stack([3.0 * np.ones(n), 4.0 * np.ones(n), f])  # |f_t| = 5 N
-    with_fc = _trace(f, p_tool=p_tool, n_est=normal)
-    # the "arm" engineer's field; set on the instance while the trace does not have it yet
-    object.__setattr__(with_fc, "f_contact", fc)
+    with_fc = _trace(f, p_tool=p_tool, n_est=normal, f_contact=fc)
     fig = P.force_figure({"aic": with_fc}, "arm")
     ax_t = next(a for a in fig.axes if a.get_label() == P.TANGENTIAL)
     assert ax_t.get_lines()[0].get_ydata() == pytest.approx(np.full(n, 5.0))
