@@ -211,10 +211,13 @@ def _add_inset(ax: Axes, t: np.ndarray, fd: np.ndarray,
     return axins
 
 
-def _mark_breakpoints(axes: Sequence[Axes], breakpoints: Sequence[float]) -> None:
-    for ax in axes:
-        for b in breakpoints:
-            ax.axvline(b, color="0.55", lw=0.7, ls=":", zorder=0)
+def _mark_breakpoints(ax: Axes, panel: Axes, breakpoints: Sequence[float]) -> None:
+    """The switches: dotted lines across the schedule panel, ticks on the force axes' top
+    edge (a full-height line there would show through the inset)."""
+    for b in breakpoints:
+        panel.axvline(b, color="0.55", lw=0.7, ls=":", zorder=0)
+        ax.plot([b], [1.0], marker="v", ms=5, color="0.45", clip_on=False,
+                transform=ax.get_xaxis_transform())  # fmt: skip
 
 
 def _schedule_panel(ax: Axes, tr: Trace, k_changes: bool, fd_steps: bool) -> None:
@@ -263,13 +266,15 @@ def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
     has_tang = any(v is not None for v in tang.values())
     rows = 2 if has_schedule else 1
     if arm:
-        fig = plt.figure(figsize=(12.5, 5.2 if has_schedule else 4.6), layout="constrained")
-        gs = fig.add_gridspec(2, 2, width_ratios=(1.7, 1.0),
-                              height_ratios=(3, 1.1) if has_schedule else (1, 1))  # fmt: skip
-        ax = fig.add_subplot(gs[0, 0] if has_schedule else gs[:, 0])
-        ax_s = fig.add_subplot(gs[1, 0], sharex=ax) if has_schedule else None
-        ax_t = fig.add_subplot(gs[0, 1]) if has_tang else None
-        ax_p = fig.add_subplot(gs[1, 1] if has_tang else gs[:, 1])
+        fig = plt.figure(figsize=(12.5, 5.4 if has_schedule else 4.8), layout="constrained")
+        outer = fig.add_gridspec(1, 2, width_ratios=(1.7, 1.0))
+        left = outer[0, 0].subgridspec(2 if has_schedule else 1, 1,
+                                       height_ratios=(3, 1.1) if has_schedule else (1,))  # fmt: skip
+        right = outer[0, 1].subgridspec(2 if has_tang else 1, 1)
+        ax = fig.add_subplot(left[0, 0])
+        ax_s = fig.add_subplot(left[1, 0], sharex=ax) if has_schedule else None
+        ax_t = fig.add_subplot(right[0, 0]) if has_tang else None
+        ax_p = fig.add_subplot(right[1, 0] if has_tang else right[0, 0])
     else:
         fig = plt.figure(figsize=(7.5, 5.4 if has_schedule else 4.3), layout="constrained")
         gs = fig.add_gridspec(rows, 1, height_ratios=(3, 1.1) if has_schedule else (1,))
@@ -294,7 +299,7 @@ def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
         ax.tick_params(labelbottom=False)
         _schedule_panel(ax_s, first, k_changes, fd_steps)
         ax_s.set_xlabel("t [s]")
-        _mark_breakpoints([ax, ax_s], switches)
+        _mark_breakpoints(ax, ax_s, switches)
     y0, y1 = ax.get_ylim()
     groups = overlapping_groups(
         {n: (tr.t, lines[n][1], _first_contact_index(tr)) for n, tr in traces.items()}, y1 - y0
