@@ -698,7 +698,7 @@ class RerunRecorder:
 def _health(trace: Trace, scenario: Mapping[str, Any]) -> str | None:
     """The health verdict of the run, if the workbench has one (``avic.health``)."""
     try:
-        from avic import health  # type: ignore[attr-defined]
+        from avic import health
     except ImportError:
         return None
     fn = getattr(health, "verdict_text", None)
