@@ -78,9 +78,9 @@ class MountConfig(Config):
         0.9,
         lo=0.5,
         hi=0.9999,
-        doc="the same on height fields: 0.9 removes the single-step contact drops where the "
-        "tool rolls over a grid vertex, at 1.35e-6 m/N of compliance (2.4 % of 1/k_e at "
-        "18 000 N/m)",
+        doc="the same on height fields touched directly (hfield_contact = hfield): 0.9 "
+        "removes the single-step contact drops where the tool rolls over a grid vertex, at "
+        "1.35e-6 m/N of compliance (2.4 % of 1/k_e at 18 000 N/m)",
     )
     touch_impedance: float = param(
         0.1,

@@ -83,10 +83,8 @@ class ContactProxy:
     found in the surface body's frame, where the surface is ``z = f(u, v)``, by the
     fixed-point iteration ``(u, v) <- c_uv - ((c - p)·n) n_uv`` from the last foot, until
     the foot moves less than ``tol`` [m] (it contracts by about R κ per iteration: R κ < 1
-    is the height-field rule's first condition). The foot must be exact: a foot off by δ
-    puts the plane κ δ²/2 off the surface, and the hard contact (6.5e-8 m/N) turns 0.1 µm
-    into 1.5 N (measured: 3 fixed iterations gave 15 N artefacts on the complex surface at
-    10 cm/s).
+    is the height-field rule's first condition). A foot off by δ puts the plane only
+    κ δ²/2 off the surface (second order): δ = 1e-7 m gives 1e-13 m at κ = 20 1/m.
 
     Attributes:
         surface: the analytic geometry (its ``local_height_at``).
@@ -95,6 +93,8 @@ class ContactProxy:
             inside a multi-geom body would not be, since the body's collision BVH is built
             at compile time); parent_id: the surface body; tool_geom: the tool sphere.
         half_thickness: the proxy box's half thickness [m].
+        far: sphere-centre distance [m] beyond which the foot is not refined (no contact
+            possible; the iteration need not converge that far out, where d κ may exceed 1).
         foot_local: the last foot point (u, v, f) [m] in the body frame.
     """
 
@@ -103,11 +103,13 @@ class ContactProxy:
     parent_id: int
     tool_geom: int
     half_thickness: float
-    tol: float = 1e-10
+    far: float = 0.05
+    tol: float = 1e-7
     max_iter: int = 30
     foot_local: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     _last: tuple[float, float, float] | None = field(default=None, repr=False)
     _last_time: float = field(default=-1.0, repr=False)
+    _foot_prev: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
 
     def reset(self) -> None:
         """Forget the last tool position (after a reset of MjData)."""
@@ -124,22 +126,24 @@ class ContactProxy:
         cv = r[1] * dx + r[4] * dy + r[7] * dz
         cw = r[2] * dx + r[5] * dy + r[8] * dz
         # MjData's poses are those of the last step's start; the collision of the coming step
-        # uses the state after it: extrapolate one step (error ~ a dt², < 1e-9 m here). A
-        # tangent plane one step stale is off by κ δ²/2 (δ the foot's shift per step), which
-        # the hard contact (6.5e-8 m/N) turns into newton-sized force errors.
+        # uses the state after it: extrapolate one step (error ~ a dt², < 1e-9 m here)
         last = self._last
+        self._last = (cu, cv, cw)
         if last is not None and data.time > self._last_time:
-            self._last = (cu, cv, cw)
             cu, cv, cw = 2.0 * cu - last[0], 2.0 * cv - last[1], 2.0 * cw - last[2]
-        else:
-            self._last = (cu, cv, cw)
         self._last_time = data.time
         lu, lv = self.surface.config.size
         hu, hv = 0.5 * lu, 0.5 * lv
         height = self.surface.local_height_at
-        u, v = self.foot_local[0], self.foot_local[1]  # warm start: last step's foot
-        if self._last is None:
+        fl = self.foot_local
+        if last is None:
             u, v = cu, cv
+        else:  # warm start: the last foot moved on by its last step
+            u, v = 2.0 * fl[0] - self._foot_prev[0], 2.0 * fl[1] - self._foot_prev[1]
+        self._foot_prev = (fl[0], fl[1])
+        far = self.far
+        f = nu = nv = 0.0
+        nw = 1.0
         for _ in range(self.max_iter):
             u = min(hu, max(-hu, u))
             v = min(hv, max(-hv, v))
@@ -148,15 +152,9 @@ class ContactProxy:
             nu, nv, nw = -fu * inv, -fv * inv, inv
             d = (cu - u) * nu + (cv - v) * nv + (cw - f) * nw
             un, vn = cu - d * nu, cv - d * nv
-            step = abs(un - u) + abs(vn - v)
+            if abs(un - u) + abs(vn - v) < self.tol or d > far:
+                break  # converged (the plane at (u, v): off by κ tol²/2), or far above
             u, v = un, vn
-            if step < self.tol:
-                break
-        u = min(hu, max(-hu, u))
-        v = min(hv, max(-hv, v))
-        f, fu, fv = height(u, v)
-        inv = 1.0 / math.sqrt(1.0 + fu * fu + fv * fv)
-        nu, nv, nw = -fu * inv, -fv * inv, inv
         t = self.half_thickness
         b = self.body_id
         model.body_pos[b] = (u - t * nu, v - t * nv, f - t * nw)
