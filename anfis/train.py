@@ -100,6 +100,12 @@ class TrainConfig(Config):
     blas_threads: int = param(
         1, lo=0, doc="BLAS threads while training (threadpoolctl); 0 leaves them alone"
     )
+    consequent_bounds: tuple[float, float] | None = param(
+        None,
+        doc="(lo, hi): the returned snapshot's consequents are refitted under lo <= f_j <= hi "
+        "at every corner of the input box, so the output stays in [lo, hi] on the whole box "
+        "(fit_consequents(bounds=...)); None: unconstrained",
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -296,14 +302,107 @@ def premise_gradient(model: Anfis, X: ArrayLike, y: ArrayLike) -> FloatArray:
 
 
 def fit_consequents(
-    model: Anfis, X: ArrayLike, y: ArrayLike, *, ridge: float = 0.0, solver: str = "normal"
+    model: Anfis,
+    X: ArrayLike,
+    y: ArrayLike,
+    *,
+    ridge: float = 0.0,
+    solver: str = "normal",
+    bounds: tuple[float, float] | None = None,
 ) -> Anfis:
-    """The model with consequents fitted by least squares, premise unchanged."""
+    """The model with consequents fitted by least squares, premise unchanged.
+
+    ``bounds=(lo, hi)``: the least squares under the constraint lo ≤ f_j(x) ≤ hi for every
+    rule j at every corner of the rule's support box (:func:`rule_boxes`: the input ranges,
+    narrowed to the rule's triangle on triangular inputs). f_j is linear, so it then stays
+    in [lo, hi] on its whole box, outside which its weight is 0; the output, a convex
+    combination of the f_j (w̄ ≥ 0, Σ w̄ = 1), is then in [lo, hi] *by construction* for
+    every input inside the ranges, whatever the MFs (:func:`bounded_consequents`).
+    """
     X = model._check_X(X)
     y = _check_y(y, X.shape[0])
     A = design_matrix(model.firing_strengths(X), X)
-    theta = solve_consequents(A, y, ridge, solver)
+    if bounds is not None:
+        theta = bounded_consequents(A, y, rule_boxes(model), bounds, ridge)
+    else:
+        theta = solve_consequents(A, y, ridge, solver)
     return model.with_consequents(theta.reshape(model.n_rules, model.n_inputs + 1))
+
+
+def rule_boxes(model: Anfis) -> FloatArray:
+    """Corners of each rule's support box, shape ``(n_rules, 2^d, d)``.
+
+    On a triangular input MF k is 0 outside [v_{k-1}, v_{k+1}] (the range end for the
+    shoulders); Gaussian and bell MFs are positive everywhere, so their interval is the whole
+    input range (inputs are assumed inside the ranges: saturate them before evaluating).
+    """
+    per_input = []
+    for mfs, (lo, hi) in zip(model.inputs, model.input_ranges, strict=True):
+        if mfs.kind == "triangular":
+            v = mfs.centres()
+            m = v.size
+            per_input.append([(v[max(k - 1, 0)], v[min(k + 1, m - 1)]) for k in range(m)])
+        else:
+            per_input.append([(lo, hi)] * mfs.n_mfs)
+    boxes = []
+    for idx in model.rule_mfs():
+        ivs = [per_input[i][k] for i, k in enumerate(idx)]
+        grids = np.meshgrid(*[np.array(r, dtype=float) for r in ivs], indexing="ij")
+        boxes.append(np.stack([g.ravel() for g in grids], axis=1))
+    return np.array(boxes)
+
+
+def bounded_consequents(
+    A: FloatArray,
+    y: FloatArray,
+    boxes: FloatArray,
+    bounds: tuple[float, float],
+    ridge: float = 0.0,
+) -> FloatArray:
+    """min ‖Aθ − y‖² + ridge‖θ‖² subject to lo ≤ [c, 1]·θ_j ≤ hi for every rule j and
+    corner c of its box (``boxes``: ``(n_rules, n_corners, d)``); a convex QP solved by
+    SciPy's SLSQP from the feasible start θ_j = [0, …, 0, mid]."""
+    import scipy.optimize
+
+    lo, hi = float(bounds[0]), float(bounds[1])
+    if not lo < hi:
+        raise ConfigError(f"expected lo < hi, got {bounds!r}", field="bounds")
+    n_rules, n_c, d = boxes.shape
+    q = d + 1
+    k = A.shape[1]
+    G = np.zeros((n_rules * n_c, k))  # rule j at corner c: row j·n_c + c
+    for j in range(n_rules):
+        G[j * n_c : (j + 1) * n_c, j * q : (j + 1) * q] = augmented(boxes[j])
+    H = A.T @ A + ridge * np.eye(k)
+    g = A.T @ y
+    scale = max(float(np.mean(np.diag(H))), 1e-300)  # keeps SLSQP's tolerances meaningful
+    theta0 = np.zeros(k)
+    theta0[q - 1 :: q] = 0.5 * (lo + hi)
+    half = 0.5 * (hi - lo)
+
+    def pull_inside(theta: FloatArray) -> FloatArray:
+        # shrink towards theta0 (every corner value = mid) until every corner is in bounds
+        v = G @ theta
+        over = max(float(np.max(v - hi)), float(np.max(lo - v)), 0.0)
+        return theta if over == 0.0 else theta0 + (half / (half + over)) * (theta - theta0)
+
+    try:  # warm start: the unconstrained solution, pulled inside
+        start = pull_inside(scipy.linalg.solve(H + 1e-12 * np.eye(k), g, assume_a="pos"))
+    except (np.linalg.LinAlgError, ValueError):
+        start = theta0
+    res = scipy.optimize.minimize(
+        lambda t: (0.5 * t @ H @ t - g @ t) / scale,
+        start,
+        jac=lambda t: (H @ t - g) / scale,
+        method="SLSQP",
+        constraints=[
+            {"type": "ineq", "fun": lambda t: G @ t - lo, "jac": lambda t: G},
+            {"type": "ineq", "fun": lambda t: hi - G @ t, "jac": lambda t: -G},
+        ],
+        options={"maxiter": 500, "ftol": 1e-12},
+    )
+    # SLSQP meets the constraints to round-off: pull the corner values inside exactly
+    return pull_inside(np.asarray(res.x, dtype=float))
 
 
 class StepSizeRule:
@@ -482,6 +581,9 @@ def _train(
                 theta = model.premise_params() - (step if scale is None else step * scale)
                 model = model.with_premise_params(theta, project=True)
         rule.update(train_err)
+    assert best is not None  # epochs >= 1
+    if config.consequent_bounds is not None:
+        best = fit_consequents(best, X, y, ridge=config.ridge, bounds=config.consequent_bounds)
     history = TrainHistory(
         train_rmse=tuple(train_err),
         val_rmse=tuple(val_err) if has_val else None,
@@ -491,5 +593,4 @@ def _train(
         seconds=time.perf_counter() - t0,
         select=config.select,
     )
-    assert best is not None  # epochs >= 1
     return best, history

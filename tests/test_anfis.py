@@ -29,6 +29,7 @@ from avic.anfis import (
 )
 from avic.anfis.datasets import mackey_glass, mackey_glass_task, ndei
 from avic.anfis.mf import MIN_GAP_FRACTION, bell, gaussian
+from avic.anfis.train import rule_boxes
 from avic.core.errors import ConfigError, ModelFileError
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -755,3 +756,31 @@ def test_missing_and_binary_files_are_model_file_errors(tmp_path: Path) -> None:
         Anfis.load(binary)
     with pytest.raises(ModelFileError, match="cannot read"):
         Anfis.load(tmp_path)  # a folder
+
+
+def test_bounded_consequents_keep_the_output_in_bounds_on_the_whole_box() -> None:
+    # a steep target that an unconstrained first-order fit overshoots: a step of 0 -> 1
+    rng = _rng(40)
+    X = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(-5, 5, 400)])
+    y = (X[:, 0] > 0.1).astype(float)
+    init = Anfis.grid([(-1, 1), (-5, 5)], (4, 3), ("gaussian", "triangular"))
+    free = fit_consequents(init, X, y)
+    F, R = np.meshgrid(np.linspace(-1, 1, 101), np.linspace(-5, 5, 101))
+    G = np.column_stack([F.ravel(), R.ravel()])
+    assert free.predict(G, clip=False).max() > 1.0 + 1e-3  # the broken (unbounded) fit
+    bounded = fit_consequents(init, X, y, bounds=(0.0, 1.0))
+    out = bounded.predict(G, clip=False)
+    assert out.min() >= -1e-12
+    assert out.max() <= 1.0 + 1e-12
+    # every rule's linear consequent is in bounds at its support-box corners (the guarantee)
+    boxes = rule_boxes(bounded)
+    for j, corners in enumerate(boxes):
+        v = corners @ bounded.consequents[j, :-1] + bounded.consequents[j, -1]
+        assert v.min() >= -1e-12
+        assert v.max() <= 1.0 + 1e-12
+    # and it still fits: far better than the best constant
+    err = np.mean((bounded.predict(X) - y) ** 2)
+    assert err < 0.5 * np.var(y)
+    # through train(): the returned snapshot carries the bound
+    model, _ = train(init, X, y, TrainConfig(epochs=3, consequent_bounds=(0.0, 1.0)))
+    assert model.predict(G, clip=False).max() <= 1.0 + 1e-12

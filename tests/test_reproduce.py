@@ -122,6 +122,11 @@ def test_reproduce_writes_report_with_every_cell(report_dir):
     n_rows = sum(len(c.cells) for c in paper.table_cases()) // 2  # constant + sine share a row
     assert report.count("| **") >= len(paper.fig2_settings())
     assert "## Why our AIC and AVIC come out in the other order" in report
+    # held out, stated per table, and the comparison against fixed σ
+    for table in ("Table 2", "Table 3", "Table 4", "Table 5", "Table 6", "Table 7"):
+        assert f"Held out: every {table} run is held out" in report
+    assert "## Held out: PID-P-ANFIS-AVIC against PID-P-AVIC with fixed σ = 0.01" in report
+    assert (tmp_path / "sigma_surface.png").stat().st_size > 1000
     table_rows = [line for line in report.splitlines() if line.count("**") == 4]
     assert len(table_rows) == n_rows * len(PAPER_CONTROLLERS)
     assert available_controllers() == list(PAPER_CONTROLLERS)  # every column, in order

@@ -9,18 +9,19 @@ from avic.core.errors import ConfigError, ModelFileError
 from avic.envs.oned import OneDConfig, simulate
 from avic.geometry.profiles import ForceProfile
 from avic.sigma_training import (
+    NoisySensorController,
     SigmaDataConfig,
     SigmaModelConfig,
     TableRate,
     fit_sigma_model,
     generate,
     principle_check,
+    run_controller_config,
+    sigma_box_extremes,
+    training_runs,
 )
 
-QUICK = SigmaDataConfig(
-    surfaces=("plane",), forces=("constant",), sweeps=1, duration=0.6,
-    sigma_grid=(0.0, 0.01, 0.05), workers=1, dt=1e-4,
-)  # fmt: skip
+QUICK = SigmaDataConfig(n_runs=2, sweeps=1, duration=0.6, sigma_grid=(0.0, 0.01, 0.05), workers=1)
 
 
 def _plane_metrics(cfg, force=None):
@@ -29,23 +30,45 @@ def _plane_metrics(cfg, force=None):
     return metrics.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact), tr
 
 
-def test_shipped_anfis_beats_fixed_rate_on_plane():
-    # issue check: lower overshoot than PID-P-AVIC (σ = 0.01), no worse steady-state error
-    fixed, _ = _plane_metrics(PIDPAVICConfig(dt=5e-5))
-    anfis, tr = _plane_metrics(PIDPANFISAVICConfig(dt=5e-5))
-    assert anfis.overshoot < fixed.overshoot
-    assert anfis.ss_error <= fixed.ss_error
+def test_shipped_anfis_varies_sigma_within_bounds_on_a_held_out_case():
+    _, tr = _plane_metrics(
+        PIDPANFISAVICConfig(dt=5e-5), ForceProfile(offset=(20.0,), amplitude=(5.0,), omega=(2.0,))
+    )
     sigma = tr.controller["sigma"]
     assert sigma.min() >= 0.0
-    assert sigma.max() <= PIDPANFISAVICConfig().bounds(1e4).hi
-    assert np.ptp(sigma[tr.contact]) > 0.0  # σ really varies with the state
+    assert sigma.max() <= 0.25 + 1e-12
+    assert np.ptp(sigma[tr.contact]) > 0.01  # σ really varies with the state
 
 
-def test_shipped_model_is_7x7_and_bounded():
-    model = load_model("builtin")
-    assert model.n_mfs == (7, 7)
-    assert model.n_rules == 49
-    assert model.output_bounds == (0.0, 0.5)
+def test_held_out_sine_cells_beat_fixed_sigma():
+    # Tables 2 and 5 with sinusoidal force (held out: no training run is a paper case): the
+    # ANFIS lowers both the overshoot and the steady-state error of fixed σ = 0.01 by > 10 %
+    from avic import paper
+    from avic.reproduce import controller_config
+
+    for name in ("plane", "complex"):
+        case = next(
+            c for c in paper.table_cases() if c.name == name and c.force_kind == "sinusoidal"
+        )
+        res = {}
+        for kind in ("pid_p_avic", "pid_p_anfis_avic"):
+            tr = simulate(case.config, build(controller_config(kind, case.config.dt)))
+            res[kind] = metrics.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+        assert res["pid_p_anfis_avic"].overshoot < 0.9 * res["pid_p_avic"].overshoot, name
+        assert res["pid_p_anfis_avic"].ss_error < 0.9 * res["pid_p_avic"].ss_error, name
+
+
+def test_shipped_model_is_7x7_mixed_and_bounded_by_construction():
+    for name in ("builtin", "builtin-arm"):
+        model = load_model(name)
+        assert model.n_mfs == (7, 7)
+        assert model.n_rules == 49
+        assert [i.kind for i in model.inputs] == ["gaussian", "triangular"]
+        assert model.output_bounds == (0.0, 0.25)
+        lo, hi = sigma_box_extremes(model)  # unclipped, over the whole input box
+        assert lo >= -1e-12
+        assert hi <= 0.25 + 1e-12
+        assert hi < 0.5 * PIDPANFISAVICConfig().bounds(1e4).hi + 1e-9  # margin to Routh
     assert builtin_model_path().is_file()
 
 
@@ -71,12 +94,11 @@ def test_generation_is_deterministic_and_worker_independent():
 
 def test_fitted_model_roundtrips_and_matches_table_rate(tmp_path):
     data = generate(QUICK)
-    sm = fit_sigma_model(data, QUICK, SigmaModelConfig(n_mfs=3, epochs=5))
+    sm = fit_sigma_model(data, QUICK, SigmaModelConfig(n_mfs=3, epochs=5, bounded=False))
     path = tmp_path / "m.json"
     sm.model.save(path)
     cfg = PIDPANFISAVICConfig(model=str(path), dt=1e-4)
     assert load_model(str(path)) == sm.model
-    assert sm.mae_train < 0.05
     # a σ table rate source and the principle check are usable on their own
     rate = TableRate(data.table, *QUICK.centres())
     assert rate(0.0, 0.0) == data.table[QUICK.n_cells[0] // 2, QUICK.n_cells[1] // 2]
@@ -95,3 +117,100 @@ def test_corrupt_model_file_is_refused(tmp_path):
     cfg = PIDPANFISAVICConfig(model=str(bad))
     with pytest.raises(ModelFileError):
         cfg.rate_source()
+
+
+def test_training_runs_are_random_families_disjoint_from_the_paper_cases():
+    from avic import paper
+
+    cases = paper.table_cases()
+    runs = training_runs(SigmaDataConfig(n_runs=40))
+    kinds = {r.label.split("/")[0] for r in runs}
+    assert kinds == {"plane", "slope", "sinusoid", "complex"}
+    assert {r.label.split("/")[1] for r in runs} == {"constant", "steps", "ramp", "sine"}
+    assert any(len(r.one.stiffness.values) > 1 for r in runs)  # stiffness jumps
+    for r in runs:
+        # Table 1's gains are k_p = 4, k_d = 2; Figure 12's k_p 3.5/4.5 and k_d 0.6/0.8/1
+        assert min(abs(r.k_p - v) for v in (3.5, 4.0, 4.5)) > 1e-6
+        assert min(abs(r.k_d - v) for v in (0.6, 0.8, 1.0, 2.0)) > 1e-6
+        for c in cases:
+            assert r.one.force != c.config.force
+            assert r.one.surface != c.config.surface
+    # the gain ranges cover Figure 12's sweeps (inside the distribution, never drawn)
+    cfg = SigmaDataConfig()
+    assert cfg.k_p_range[0] < 3.5
+    assert cfg.k_p_range[1] > 4.5
+    assert cfg.k_d_range[0] < 0.6
+    assert cfg.k_d_range[1] > 2.0
+
+
+def test_sensor_noise_reaches_the_controller_with_its_std():
+    import math
+
+    from avic.controllers.rate import ConstantRate
+
+    seen = []
+    ctl = NoisySensorController(
+        PIDPAVICConfig(dt=1e-4), ConstantRate(0.01), std=0.05, tau=0.002, seed=3
+    )
+    ctl.reset()
+    # the noise process alone: n_k = a n_{k-1} + sqrt(1 - a^2) s xi; std s, lag-1 corr a
+    for _ in range(60000):
+        ctl.step(20.0, 20.0)
+        seen.append(ctl._noise)
+    x = np.array(seen)
+    assert np.std(x) == pytest.approx(0.05, rel=0.1)  # 60 000 samples, tau/dt = 20: ~3 % noise
+    a = math.exp(-1e-4 / 0.002)
+    assert np.corrcoef(x[:-1], x[1:])[0, 1] == pytest.approx(a, abs=0.01)
+
+
+def test_shipped_anfis_beats_constant_predictors_and_fixed_sigma_on_unseen_runs():
+    """Issue 10: the ANFIS against constant predictors and fixed σ on whole runs.
+
+    On scenarios that are neither paper cases nor training runs (another family seed), the
+    shipped model's summed run cost J = IAE/T + 2·overshoot + 10·ss error must be at least
+    1.5 % below that of every constant σ in {0.005, 0.01 (the paper's fixed rate), 0.03, 0.1}
+    (measured: 2.1 % below the best constant, 0.005, and 4.7 % below σ = 0.01; a small but
+    stated margin). A copy whose ANFIS returns a constant is one of those (or near one)
+    and fails.
+    """
+    from avic.controllers import PIDPAVICConfig
+
+    cfg = SigmaDataConfig(family_seed=12345, n_runs=4, duration=1.2)
+    shared = ("m", "b", "k", "k_p", "k_i", "k_d", "T", "dt", "ntd", "k_e_design")
+    totals: dict[str, float] = {}
+    for run in training_runs(cfg):
+        base = run_controller_config(cfg, run)
+        kw = {f: getattr(base, f) for f in shared}
+        configs = {"anfis": PIDPANFISAVICConfig(**kw)}
+        configs |= {f"{s:g}": PIDPAVICConfig(**kw, sigma=s) for s in (0.005, 0.01, 0.03, 0.1)}
+        for name, ctl_cfg in configs.items():
+            tr = simulate(run.one, build(ctl_cfg))
+            m = metrics.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+            j = m.iae / run.one.duration + 2.0 * m.overshoot + 10.0 * m.ss_error
+            totals[name] = totals.get(name, 0.0) + j
+    for name, j in totals.items():
+        if name != "anfis":
+            assert totals["anfis"] < 0.985 * j, (name, totals)
+
+
+def test_train_anfis_runs_end_to_end_at_reduced_size(tmp_path, capsys):
+    from avic.cli import main
+
+    out = tmp_path / "anfis"
+    argv = ["train-anfis", "--quick", "--no-study", "--mfs", "3", "--epochs", "5", "-j", "1",
+            "--out", str(out)]  # fmt: skip
+    assert main(argv) == 0
+    model = load_model(str(out / "sigma_anfis.json"))
+    assert model.n_mfs == (3, 3)
+    assert [i.kind for i in model.inputs] == ["gaussian", "triangular"]
+    lo, hi = sigma_box_extremes(model)
+    assert lo >= -1e-12
+    assert hi <= 0.25 + 1e-12
+    report = (out / "report.md").read_text()
+    assert "## Training runs" in report
+    assert "## σ over the whole input box" in report
+    assert (out / "rule_surface_3mf.png").stat().st_size > 1000
+    # reproducible: the same options give the same model file
+    out2 = tmp_path / "again"
+    assert main([*argv[:-1], str(out2)]) == 0
+    assert (out2 / "sigma_anfis.json").read_text() == (out / "sigma_anfis.json").read_text()

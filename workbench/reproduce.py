@@ -6,6 +6,7 @@ Figures 2 and 6-11. It runs in seconds.
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 import time
@@ -150,6 +151,9 @@ def paper_tables_markdown(
     for table in tables:
         tc = [c for c in cells if c.table == table]
         out += [f"## {table}: {tc[0].label} — maximum overshoot [N]{heading_suffix}", ""]
+        if any(c.controller == "pid_p_anfis_avic" for c in tc):
+            out += [f"Held out: every {table} run is held out from the σ ANFIS's training "
+                    "(no training run is a paper case; in-sample: none).", ""]  # fmt: skip
         head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
         out += [head, "|---|---|---|---|---|---|---|---|---|"]
         rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
@@ -197,6 +201,7 @@ def paper_tables_markdown(
                 )
         out.append("")
         out += table_definitions(tc, na_settling=any_na, suspect=any_suspect)
+    out += held_out_markdown(held_out_rows(cells), heading_suffix)
     return out
 
 
@@ -346,13 +351,129 @@ def _fig12_markdown(rows: list[Fig12Result]) -> list[str]:
     ]
     out += [f"| {r.gain} | {r.value:g} | {fmt_number(r.overshoot, 3)} | {fmt_number(r.settling_time)} | "
             f"{fmt_number(r.ss_error, 3)} |" for r in rows]  # fmt: skip
+    out += ["", *fig12_trend_text(rows), ""]
+    return out
+
+
+def fig12_trends(rows: Sequence[Fig12Result]) -> dict[str, bool]:
+    """Whether each of the paper's Figure 12 trends holds in ``rows``: a larger k_p
+    overshoots less (or equal) and settles sooner; a larger k_d overshoots more."""
+
+    def series(gain: str, attr: str) -> list[float]:
+        return [getattr(r, attr) for r in sorted((r for r in rows if r.gain == gain),
+                                                   key=lambda r: r.value)]  # fmt: skip
+
+    def falls(v: list[float], tol: float = 0.005) -> bool:
+        return all(b <= a + tol for a, b in itertools.pairwise(v))
+
+    def rises(v: list[float], tol: float = 0.005) -> bool:
+        return all(b >= a - tol for a, b in itertools.pairwise(v))
+
+    return {
+        "k_p overshoot falls": falls(series("k_p", "overshoot")),
+        "k_p settling falls": falls(series("k_p", "settling_time"), 0.01),
+        "k_d overshoot rises": rises(series("k_d", "overshoot")),
+    }
+
+
+def fig12_trend_text(rows: Sequence[Fig12Result]) -> list[str]:
+    """The paper's Figure 12 trends against ours, measured."""
+    t = fig12_trends(rows)
+    yes = lambda b: "holds" if b else "does **not** hold"  # noqa: E731
+    return [
+        "The paper (no numbers): a larger k_p responds faster, settles sooner and overshoots "
+        "less; a larger k_d responds slower and overshoots more. Ours, measured: "
+        f"k_p → less overshoot {yes(t['k_p overshoot falls'])}, k_p → sooner settling "
+        f"{yes(t['k_p settling falls'])}, k_d → more overshoot {yes(t['k_d overshoot rises'])}. "
+        "The σ ANFIS was trained on gains drawn around Table 1 (k_p ∈ [3.2, 4.8], "
+        "k_d ∈ [0.5, 2.2]), so these sweeps are inside its training distribution but none "
+        "of them is a training run."
+    ]
+
+
+HELD_OUT_NOTE = (
+    "**Held out.** Every cell of Tables 2–7 is held out from the σ ANFIS's training: its "
+    "data come from random scenario families (surfaces, force profiles, stiffnesses and "
+    "jumps, gains around Table 1, sensor noise; `avic train-anfis`, "
+    "docs/anfis-training.md), none of which is a paper case. No table is in-sample."
+)
+
+
+@dataclass(frozen=True)
+class HeldOutRow:
+    """PID-P-ANFIS-AVIC against PID-P-AVIC (fixed σ) on one held-out cell."""
+
+    table: str
+    label: str  # case (and row)
+    force_kind: str
+    overshoot_fixed: float  # [N]
+    overshoot_anfis: float  # [N]
+    ss_fixed: float  # [N]
+    ss_anfis: float  # [N]
+    paper_fixed: float | None  # paper's overshoot [N]
+    paper_anfis: float | None
+
+    # tolerances of "no worse": 1 % or 0.005 N (a difference below is not a difference)
+    def no_worse(self) -> bool:
+        """ANFIS's overshoot and ss error both no worse than fixed σ's (within tolerance)."""
+        tol = lambda a: max(0.01 * abs(a), 0.005)  # noqa: E731
+        return (self.overshoot_anfis <= self.overshoot_fixed + tol(self.overshoot_fixed)
+                and self.ss_anfis <= self.ss_fixed + tol(self.ss_fixed))  # fmt: skip
+
+    def better(self) -> bool:
+        """No worse, and strictly better on at least one of the two by more than tolerance."""
+        tol = lambda a: max(0.01 * abs(a), 0.005)  # noqa: E731
+        return self.no_worse() and (
+            self.overshoot_anfis < self.overshoot_fixed - tol(self.overshoot_fixed)
+            or self.ss_anfis < self.ss_fixed - tol(self.ss_fixed)
+        )
+
+
+def held_out_rows(cells: Sequence[CellResult]) -> list[HeldOutRow]:
+    """Pair the PID-P-AVIC and PID-P-ANFIS-AVIC cells of the tables."""
+    out = []
+    for c in cells:
+        if c.controller != "pid_p_avic":
+            continue
+        a = next((x for x in cells if x.controller == "pid_p_anfis_avic" and x.table == c.table
+                  and x.case == c.case and x.row == c.row and x.force_kind == c.force_kind), None)  # fmt: skip
+        if a is None:
+            continue
+        label = c.label + (f", {c.row}" if c.row else "")
+        out.append(HeldOutRow(c.table, label, c.force_kind, c.ours, a.ours, c.ss_error,
+                              a.ss_error, c.paper, a.paper))  # fmt: skip
+    return out
+
+
+def held_out_markdown(rows: Sequence[HeldOutRow], heading_suffix: str = "") -> list[str]:
+    """The held-out comparison table and its verdict."""
+    if not rows:
+        return []
+    n_ok = sum(r.no_worse() for r in rows)
+    n_better = sum(r.better() for r in rows)
+    out = [
+        "## Held out: PID-P-ANFIS-AVIC against PID-P-AVIC with fixed σ = 0.01 (Tables 2–7)"
+        + heading_suffix,
+        "",
+        HELD_OUT_NOTE,
+        "",
+        "| table | case | f_d | overshoot fixed σ [N] | overshoot ANFIS [N] | paper fixed / ANFIS [N] "
+        "| ss error fixed σ [N] | ss error ANFIS [N] | ANFIS no worse | better |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        out.append(
+            f"| {r.table} | {r.label} | {r.force_kind} | {fmt_number(r.overshoot_fixed, 3)} | "
+            f"{fmt_number(r.overshoot_anfis, 3)} | {fmt_number(r.paper_fixed)} / "
+            f"{fmt_number(r.paper_anfis)} | {fmt_number(r.ss_fixed, 3)} | "
+            f"{fmt_number(r.ss_anfis, 3)} | {'yes' if r.no_worse() else '**no**'} | "
+            f"{'yes' if r.better() else 'no'} |"
+        )
     out += [
         "",
-        "The paper (no numbers): a larger k_p responds faster, settles sooner and overshoots "
-        "less; a larger k_d responds slower and overshoots more. Ours: a larger k_p settles "
-        "sooner, the overshoot does not change. Our k_d trend is the opposite of the paper's: "
-        "the shipped σ ANFIS was trained with Table 1's k_d = 2; at k_d = 0.6–0.8 the loop has "
-        "less damping and the learnt σ (up to 0.2) makes it ring.",
+        f"On {n_ok} of {len(rows)} held-out cells the ANFIS is no worse than fixed σ on both "
+        f"overshoot and steady-state error (tolerance 1 % or 5 mN), better on {n_better} "
+        f"(target: all no worse, ≥ {math.ceil(0.75 * len(rows))} better).",
         "",
     ]
     return out
@@ -446,6 +567,32 @@ def report_markdown(fig2: list[Fig2Result], cells: list[CellResult], wall: float
     return "\n".join(out) + "\n"
 
 
+def plot_sigma_surface(path: Path) -> Path:
+    """The shipped σ ANFIS over its whole input box (unclipped) with σ_max and the Routh
+    bound of Table 1's gains."""
+    import numpy as np
+    from avic.controllers.anfis_rate import load_model
+    from avic.plots import plt, save_figure
+
+    model = load_model("builtin")
+    (f0, f1), (r0, r1) = model.input_ranges
+    F, R = np.meshgrid(np.linspace(f0, f1, 81), np.linspace(r0, r1, 81))
+    S = model.predict(np.column_stack([F.ravel(), R.ravel()]), clip=False).reshape(F.shape)
+    routh = CONFIG_KINDS["pid_p_avic"]().bounds(1e4).hi  # type: ignore[attr-defined]
+    fig = plt.figure(figsize=(6.5, 4.8))
+    ax = fig.add_subplot(projection="3d")
+    ax.plot_surface(F, R, S, cmap="viridis", linewidth=0)
+    ax.plot_surface(F, R, np.full_like(S, routh), color="red", alpha=0.15, linewidth=0)
+    if model.output_bounds is not None:
+        ax.plot_surface(F, R, np.full_like(S, model.output_bounds[1]), color="orange",
+                        alpha=0.15, linewidth=0)  # fmt: skip
+    ax.set(xlabel="Δf [N]", ylabel="Δr [N/s]", zlabel="σ (unclipped)",
+           title=f"shipped σ ANFIS over its input box: max {S.max():.3f}\n"
+                 f"orange: σ_max, red: Routh bound {routh:.3f} (Table 1)")  # fmt: skip
+    save_figure(fig, path)
+    return path
+
+
 def write_report(out_dir: Path, controllers: list[str] | None = None, plots: bool = True) -> Path:
     """Run everything and write ``report.md`` (and PNGs) into ``out_dir``; return its path."""
     t0 = time.perf_counter()
@@ -462,6 +609,8 @@ def write_report(out_dir: Path, controllers: list[str] | None = None, plots: boo
     if plots:
         from avic import plots as P
 
+        if with_anfis:
+            plot_sigma_surface(out_dir / "sigma_surface.png")
         P.plot_fig2(fig2_traces, out_dir)
         P.plot_tables(traces, out_dir)
         for gain, _ in FIG12:

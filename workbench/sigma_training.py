@@ -32,6 +32,7 @@ from __future__ import annotations
 import bisect
 import concurrent.futures
 import itertools
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,78 +52,125 @@ from avic.geometry.profiles import (
     SinusoidProfile,
     SlopeProfile,
     StiffnessSchedule,
-    SurfaceProfile,
 )
-
-SURFACES: dict[str, SurfaceProfile] = {
-    "plane": PlaneProfile(),
-    "slope": SlopeProfile(),
-    "sinusoid": SinusoidProfile(),
-    "complex": ComplexProfile(),
-}
-FORCES = {
-    "constant": ForceProfile(offset=(20.0,)),
-    "sine": ForceProfile(offset=(20.0,), amplitude=(5.0,), omega=(2.0,)),
-    "steps": ForceProfile(offset=(20.0, 35.0, 45.0), times=(0.8, 1.6)),
-}
 
 
 @dataclass(frozen=True, kw_only=True)
 class SigmaDataConfig(Config):
-    """How the σ training data are generated (defaults: the shipped model)."""
+    """How the σ training data are generated (defaults: the shipped model).
 
-    surfaces: tuple[str, ...] = param(
-        ("plane", "complex"), choices=tuple(SURFACES), doc="1-D surfaces of the runs"
+    The runs are drawn at random from scenario families that contain none of the paper's
+    evaluation cases (:func:`training_runs`; docs/anfis-training.md): random surfaces,
+    force profiles (steps, ramps, sinusoids), stiffnesses and stiffness jumps, gains around
+    Table 1, and the sensor noise model on the measured force.
+    """
+
+    n_runs: int = param(8, lo=1, hi=1000, doc="random training runs")
+    family_seed: int = param(1, lo=0, doc="seed of the random scenario families")
+    duration: float = param(1.2, lo=0.1, hi=60.0, unit="s", doc="length of each run")
+    dt: float = param(
+        1e-4, lo=1e-6, hi=1e-3, unit="s",
+        doc="1-D loop period (halved per run until dt (b + k_e k_d) / m <= 1.2)",
+    )  # fmt: skip
+    k_e_range: tuple[float, float] = param(
+        (6000.0, 14000.0), lo=100.0, hi=1e6, unit="N/m", doc="environment stiffness k_e"
     )
-    forces: tuple[str, ...] = param(
-        ("constant", "sine", "steps"), choices=tuple(FORCES), doc="force profiles of the runs"
+    jump_share: float = param(0.3, lo=0.0, hi=1.0, doc="share of runs with a stiffness jump")
+    jump_factor: tuple[float, float] = param(
+        (0.6, 1.5), lo=0.1, hi=10.0, doc="k_e after a jump / before"
     )
-    k_e_values: tuple[float, ...] = param(
-        (10000.0,), lo=100.0, hi=1e6, unit="N/m", doc="environment stiffness of the runs"
+    k_p_range: tuple[float, float] = param((3.2, 4.8), lo=0.0, doc="k_p of the runs")
+    k_d_range: tuple[float, float] = param((0.5, 2.2), lo=0.0, unit="s", doc="k_d of the runs")
+    force_range: tuple[float, float] = param(
+        (10.0, 40.0), lo=0.0, hi=500.0, unit="N", doc="force levels of the runs"
     )
-    duration: float = param(2.0, lo=0.1, hi=60.0, unit="s", doc="length of each run")
-    dt: float = param(1e-4, lo=1e-6, hi=1e-3, unit="s", doc="1-D loop period")
+    gap_range: tuple[float, float] = param(
+        (0.004, 0.016), lo=0.0, hi=1.0, unit="m", doc="initial gap to the surface"
+    )
+    sensor_noise: float = param(
+        0.02, lo=0.0, unit="N", doc="std of the measured-force noise (sensor model)"
+    )
+    sensor_tau: float = param(
+        0.002, lo=0.0, lo_open=True, unit="s", doc="correlation time of the sensor noise"
+    )
     n_cells: tuple[int, int] = param((7, 7), lo=2, hi=25, doc="table cells along Δf and Δr")
     sigma_grid: tuple[float, ...] = param(
-        (0.0, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2), lo=0.0, hi=1.0, doc="σ tried in each cell"
+        (0.0, 0.005, 0.01, 0.03, 0.1, 0.2), lo=0.0, hi=1.0, doc="σ tried in each cell"
     )
     sigma_start: float = param(0.01, lo=0.0, hi=1.0, doc="σ of every cell before the search")
-    sweeps: int = param(2, lo=1, hi=20, doc="coordinate-descent sweeps over the cells")
+    sweeps: int = param(1, lo=1, hi=20, doc="coordinate-descent sweeps over the cells")
     overshoot_weight: float = param(2.0, lo=0.0, doc="w_o")
-    ss_weight: float = param(4.0, lo=0.0, doc="w_ss")
+    ss_weight: float = param(10.0, lo=0.0, doc="w_ss")
     df_range: tuple[float, float] = param((-2.0, 2.0), unit="N", doc="Δf input range")
     dr_range: tuple[float, float] = param((-100.0, 100.0), unit="N/s", doc="Δr input range")
     fill_samples: int = param(
         5, lo=0, hi=1000, doc="samples of σ_start at each unvisited cell centre"
     )
     spacing: float = param(3.0, lo=1.0, hi=5.0, doc="p of the cell spacing (1: even)")
-    noise_share: float = param(0.01, lo=0.0, hi=0.5, doc="input noise std as a share of the range")
+    noise_share: float = param(
+        0.01, lo=0.0, hi=0.5, doc="Gaussian input noise std as a share of each input's range"
+    )
     seed: int = param(0, lo=0, doc="seed of the input noise")
     workers: int = param(2, lo=1, hi=64, doc="processes (the result does not depend on it)")
     controller: PIDPAVICConfig = param(
-        default_factory=PIDPAVICConfig, doc="gains of the runs (σ is what the search sets)"
+        default_factory=PIDPAVICConfig,
+        doc="base gains of the runs (k_p, k_d drawn per run; σ is what the search sets)",
     )
     servo: ServoConfig = param(default_factory=ServoConfig, doc="servo model of the runs")  # fmt: skip
 
     def check(self) -> None:
-        for name in ("df_range", "dr_range"):
+        for name in ("df_range", "dr_range", "k_e_range", "k_p_range", "k_d_range",
+                     "force_range", "gap_range", "jump_factor"):  # fmt: skip
             lo, hi = getattr(self, name)
-            if not hi > lo:
+            if not hi >= lo:
                 from avic.core.errors import ConfigError
 
-                raise ConfigError(f"needs lo < hi, got {(lo, hi)}", field=name)
+                raise ConfigError(f"needs lo <= hi, got {(lo, hi)}", field=name)
+        if not self.df_range[1] > self.df_range[0] or not self.dr_range[1] > self.dr_range[0]:
+            from avic.core.errors import ConfigError
+
+            raise ConfigError("needs lo < hi", field="df_range")
 
     def centres(self) -> tuple[np.ndarray, np.ndarray]:
         """Cell centres along Δf and Δr: c = mid + half · sign(u) |u|^p, u evenly spaced in
         [−1, 1] (p = ``spacing``; p > 1 packs the cells near zero error, where the runs
         spend most of their time)."""
 
-        def one(rng: tuple[float, float], n: int) -> np.ndarray:
-            u = np.linspace(-1.0, 1.0, n)
-            mid, half = (rng[0] + rng[1]) / 2.0, (rng[1] - rng[0]) / 2.0
-            return mid + half * np.sign(u) * np.abs(u) ** self.spacing
+        return (packed(self.df_range, self.n_cells[0], self.spacing),
+                packed(self.dr_range, self.n_cells[1], self.spacing))  # fmt: skip
 
-        return one(self.df_range, self.n_cells[0]), one(self.dr_range, self.n_cells[1])
+
+def packed(rng: tuple[float, float], n: int, p: float) -> np.ndarray:
+    """n points over ``rng``: mid + half · sign(u)|u|^p, u evenly spaced in [−1, 1]."""
+    u = np.linspace(-1.0, 1.0, n)
+    mid, half = (rng[0] + rng[1]) / 2.0, (rng[1] - rng[0]) / 2.0
+    out = mid + half * np.sign(u) * np.abs(u) ** p
+    out[0], out[-1] = rng  # exactly the range ends
+    return out
+
+
+def initial_model(data_cfg: SigmaDataConfig, n_mfs: int, kinds: tuple[str, str],
+                  sigma_max: float) -> Anfis:  # fmt: skip
+    """The initial σ ANFIS: MFs at the packed centres of the data's cells (where the runs
+    spend their time: most MFs near zero error), neighbours crossing at μ = ½."""
+    from avic.anfis import GaussianMFs, TriangularPartition
+    from avic.anfis.mf import MF_CLASSES, mf_kind
+
+    inputs = []
+    for rng, kind in zip((data_cfg.df_range, data_cfg.dr_range), kinds, strict=True):
+        c = packed(rng, n_mfs, data_cfg.spacing)
+        k = mf_kind(kind)
+        if k == "triangular":
+            inputs.append(TriangularPartition(c))
+        elif k == "gaussian":
+            gaps = np.diff(c)
+            half = 0.5 * np.minimum(np.r_[gaps[0], gaps], np.r_[gaps, gaps[-1]])
+            inputs.append(GaussianMFs(c, half / math.sqrt(2.0 * math.log(2.0))))
+        else:
+            inputs.append(MF_CLASSES[str(k)].evenly(rng[0], rng[1], n_mfs))
+    return Anfis(inputs, input_ranges=[data_cfg.df_range, data_cfg.dr_range],
+                 input_names=("delta_f", "delta_r"), output_name="sigma",
+                 output_bounds=(0.0, sigma_max))  # fmt: skip
 
 
 class TableRate:
@@ -149,29 +197,141 @@ class TableRate:
         return float(self.table[i, j])
 
 
-def _runs(cfg: SigmaDataConfig) -> list[OneDConfig]:
-    return [
-        OneDConfig(
-            surface=SURFACES[s],
-            force=FORCES[f],
-            stiffness=StiffnessSchedule(values=(k,)),
-            duration=cfg.duration,
-            dt=cfg.dt,
-            record_every=max(1, round(1e-3 / cfg.dt)),
-            servo=cfg.servo,
-        )
-        for s in cfg.surfaces
-        for f in cfg.forces
-        for k in cfg.k_e_values
-    ]
+@dataclass(frozen=True)
+class TrainingRun:
+    """One random training scenario: the 1-D run, its gains and its sensor-noise seed."""
+
+    label: str
+    one: OneDConfig
+    k_p: float
+    k_d: float
+    noise_seed: int
 
 
-def _cost_one(args: tuple[SigmaDataConfig, OneDConfig, np.ndarray, bool]) -> tuple[float, list]:
-    cfg, one, table, record = args
+def _surface(rng: np.random.Generator, gap: float) -> tuple[str, object]:
+    kind = str(rng.choice(["plane", "slope", "sinusoid", "complex"]))
+    if kind == "plane":
+        return kind, PlaneProfile(gap=gap)
+    if kind == "slope":
+        return kind, SlopeProfile(gap=gap, rate=float(rng.uniform(-0.008, 0.008)))
+    if kind == "sinusoid":
+        return kind, SinusoidProfile(gap=gap, amplitude=float(rng.uniform(0.0005, 0.003)),
+                                     frequency=float(rng.uniform(0.3, 2.0)))  # fmt: skip
+    return kind, ComplexProfile(
+        gap=gap, rate=float(rng.uniform(-0.005, 0.005)), a1=float(rng.uniform(0.0005, 0.003)),
+        f1=float(rng.uniform(0.2, 1.0)), a2=float(rng.uniform(0.0, 0.001)),
+        f2=float(rng.uniform(1.5, 4.0)),
+    )  # fmt: skip
+
+
+def _force(rng: np.random.Generator, cfg: SigmaDataConfig) -> tuple[str, ForceProfile]:
+    lo, hi = cfg.force_range
+    kind = str(rng.choice(["constant", "steps", "ramp", "sine"]))
+    level = float(rng.uniform(lo, hi))
+    if kind == "constant":
+        return kind, ForceProfile(offset=(level,))
+    if kind == "steps":
+        n = int(rng.integers(2, 4))
+        times = tuple(sorted(float(t) for t in rng.uniform(0.3, cfg.duration - 0.2, n - 1)))
+        return kind, ForceProfile(offset=tuple(float(v) for v in rng.uniform(lo, hi, n)),
+                                  times=times)  # fmt: skip
+    if kind == "ramp":  # a quarter sine over the run: from start up to level, smooth ends
+        start = float(rng.uniform(0.5, 0.8)) * level  # offset >= amplitude (never pulling)
+        return kind, ForceProfile(offset=(start,), amplitude=(level - start,),
+                                  omega=(math.pi / (2.0 * cfg.duration),))  # fmt: skip
+    amp = float(rng.uniform(0.1, 0.4)) * level
+    return kind, ForceProfile(offset=(level,), amplitude=(amp,),
+                              omega=(float(rng.uniform(1.0, 6.0)),))  # fmt: skip
+
+
+def training_runs(cfg: SigmaDataConfig) -> list[TrainingRun]:
+    """The random training scenarios (seeded by ``family_seed``).
+
+    Surface: plane, slope, sinusoid or complex with random parameters; force: constant,
+    2–3 steps, ramp or sinusoid at random levels in ``force_range``; k_e uniform in
+    ``k_e_range``, with a jump by ``jump_factor`` at a random time in a share of the runs;
+    k_p, k_d uniform in their ranges (Table 1's 4 and 2 and Figure 12's values are inside,
+    never drawn exactly); the initial gap uniform in ``gap_range``. The paper's evaluation
+    cases are not among them (tested: :func:`paper_case_distance`).
+    """
+    rng = np.random.default_rng(cfg.family_seed)
+    runs = []
+    for i in range(cfg.n_runs):
+        gap = float(rng.uniform(*cfg.gap_range))
+        s_kind, surface = _surface(rng, gap)
+        f_kind, force = _force(rng, cfg)
+        k_e = float(rng.uniform(*cfg.k_e_range))
+        if rng.uniform() < cfg.jump_share:
+            jump = float(rng.uniform(*cfg.jump_factor))
+            stiff = StiffnessSchedule(values=(k_e, k_e * jump),
+                                      times=(float(rng.uniform(0.4, cfg.duration - 0.3)),))  # fmt: skip
+        else:
+            stiff = StiffnessSchedule(values=(k_e,))
+        k_p = float(rng.uniform(*cfg.k_p_range))
+        k_d = float(rng.uniform(*cfg.k_d_range))
+        # the loop period: dt (b + k_e k_d) / m <= 1.2 (docs/paper-choices.md: coarser loops
+        # of Table 1's gains are inaccurate, and unstable from about 2), halving cfg.dt
+        c = cfg.controller
+        dt = cfg.dt
+        while dt * (c.b + max(stiff.values) * k_d) / c.m > 1.2 and dt > cfg.dt / 16:
+            dt /= 2.0
+        one = OneDConfig(surface=surface, force=force, stiffness=stiff, duration=cfg.duration,
+                         dt=dt, record_every=max(1, round(1e-3 / dt)), servo=cfg.servo)  # fmt: skip
+        label = (f"{s_kind}/{f_kind}/k_e {k_e:.0f}{'+jump' if len(stiff.values) > 1 else ''}"
+                 f"/k_p {k_p:.2f}/k_d {k_d:.2f}")  # fmt: skip
+        runs.append(TrainingRun(label, one, k_p, k_d, cfg.seed * 100003 + i))
+    return runs
+
+
+def _runs(cfg: SigmaDataConfig) -> list[TrainingRun]:
+    return training_runs(cfg)
+
+
+class NoisySensorController(ImpedanceController):
+    """The controller fed the measured force f_e + n: n Gaussian, first-order correlated
+    with time constant τ (AR(1): n_k = a n_{k−1} + √(1 − a²) s ξ_k, a = exp(−dt/τ)), std s."""
+
+    def __init__(self, config: PIDPAVICConfig, rate: object, std: float, tau: float,
+                 seed: int) -> None:  # fmt: skip
+        self._a = math.exp(-config.dt / tau)
+        self._s = std * math.sqrt(1.0 - self._a * self._a)
+        self._std = std
+        self._seed = seed
+        self._noise = 0.0
+        super().__init__(config, rate)  # type: ignore[arg-type]  # (calls reset)
+
+    def reset(self, e0: float = 0.0) -> None:
+        super().reset(e0)
+        self._rng = np.random.default_rng(self._seed)
+        self._buf = self._rng.standard_normal(4096)
+        self._k = 0
+        self._noise = self._std * float(self._rng.standard_normal()) if self._std else 0.0
+
+    def step(self, f_d: float, f_e: float) -> float:
+        if self._std:
+            if self._k == 4096:
+                self._buf = self._rng.standard_normal(4096)
+                self._k = 0
+            self._noise = self._a * self._noise + self._s * float(self._buf[self._k])
+            self._k += 1
+            f_e = f_e + self._noise
+        return super().step(f_d, f_e)
+
+
+def run_controller_config(cfg: SigmaDataConfig, run: TrainingRun) -> PIDPAVICConfig:
+    """The PID-P-AVIC config of a training run (σ is what the rate source sets)."""
+    return cfg.controller.replace(dt=run.one.dt, k_p=run.k_p, k_d=run.k_d,
+                                  k_e_design=max(run.one.stiffness.values))  # fmt: skip
+
+
+def _cost_one(args: tuple[SigmaDataConfig, TrainingRun, np.ndarray, bool]) -> tuple[float, list]:
+    cfg, run, table, record = args
+    one = run.one
     df_c, dr_c = cfg.centres()
     rate = TableRate(table, df_c, dr_c, record=record)
-    ctl_cfg = cfg.controller.replace(dt=cfg.dt, k_e_design=max(one.stiffness.values))
-    tr = simulate(one, ImpedanceController(ctl_cfg, rate))
+    ctl = NoisySensorController(run_controller_config(cfg, run), rate, cfg.sensor_noise,
+                                cfg.sensor_tau, run.noise_seed)  # fmt: skip
+    tr = simulate(one, ctl)
     if tr.stop_reason:
         return float("inf"), rate.samples
     m = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
@@ -272,6 +432,9 @@ def arm_sigma_data(cfg: SigmaDataConfig) -> SigmaDataConfig:
         servo=ServoConfig(kind="lag", tau=0.005),
         dt=1e-3,
         sigma_grid=(0.0, 0.005, 0.01, 0.02, 0.05, 0.1),
+        k_d_range=(0.1, 0.3),  # around the arm's k_d = 0.2
+        sensor_noise=0.2,  # the arm scenarios' F/T noise (docs/arm.md) ...
+        sensor_tau=0.005,  # ... after the sensor's low-pass
     )
 
 
@@ -281,14 +444,27 @@ def arm_sigma_data(cfg: SigmaDataConfig) -> SigmaDataConfig:
 
 @dataclass(frozen=True, kw_only=True)
 class SigmaModelConfig(Config):
-    """The σ ANFIS and its training (defaults: the shipped 7 × 7 Gaussian model)."""
+    """The σ ANFIS and its training (defaults: the shipped 7 × 7 model).
+
+    Membership functions: Gaussian on Δf, triangular on Δr (the paper combines the two;
+    docs/anfis-training.md says why each input gets its kind).
+    """
 
     n_mfs: int = param(7, lo=2, hi=15, doc="MFs per input (7: 49 rules)")
-    mf: str = param("gaussian", choices=("gaussian", "bell", "triangular"), doc="MF type")
+    mf: tuple[str, str] = param(
+        ("gaussian", "triangular"),
+        choices=("gaussian", "gbell", "bell", "triangular"),
+        doc="MF kind of Δf and of Δr",
+    )
     epochs: int = param(100, lo=1, hi=10000, doc="hybrid-learning epochs")
     ridge: float = param(1e-6, lo=0.0, doc="ridge term of the consequent least squares")
     validation_share: float = param(0.2, lo=0.0, hi=0.9, doc="share of samples held out")
-    sigma_max: float = param(0.5, lo=0.0, lo_open=True, hi=1.0, doc="output bound (paper: 0.5)")
+    sigma_max: float = param(
+        0.25, lo=0.0, lo_open=True, hi=1.0,
+        doc="σ bound: every rule's consequent stays in [0, σ_max] on its support (a training "
+        "constraint), so σ does on the whole input box; about half the Routh bound",
+    )  # fmt: skip
+    bounded: bool = param(True, doc="fit the consequents under the bound (else: only a clip)")
     seed: int = param(0, lo=0, doc="seed of the train/validation split")
 
 
@@ -311,17 +487,11 @@ def fit_sigma_model(
     perm = rng.permutation(n)
     n_val = round(cfg.validation_share * n)
     iv, it = perm[:n_val], perm[n_val:]
-    init = Anfis.grid(
-        [data_cfg.df_range, data_cfg.dr_range],
-        (cfg.n_mfs, cfg.n_mfs),
-        cfg.mf,
-        input_names=("delta_f", "delta_r"),
-        output_name="sigma",
-        output_bounds=(0.0, cfg.sigma_max),
-    )
+    init = initial_model(data_cfg, cfg.n_mfs, cfg.mf, cfg.sigma_max)
     # step in units of each input's span: Δf [N] and Δr [N/s] differ by two orders
     tc = TrainConfig(epochs=cfg.epochs, ridge=cfg.ridge, seed=cfg.seed, step_units="span",
-                     select="validation" if n_val else "train")  # fmt: skip
+                     select="validation" if n_val else "train",
+                     consequent_bounds=(0.0, cfg.sigma_max) if cfg.bounded else None)  # fmt: skip
     if n_val:
         model, hist = train(init, data.X[it], data.y[it], tc, X_val=data.X[iv], y_val=data.y[iv])
     else:
@@ -347,6 +517,7 @@ class TrainingReport:
     models: dict[int, SigmaModel]  # MFs per input -> trained model
     principle: list[tuple[str, int, float]]  # (|Δf| bin, samples, mean σ target)
     wall: float  # [s]
+    routh_min: float = 0.5  # smallest Routh upper bound of σ over the training gains
 
 
 def principle_check(data: SigmaData) -> list[tuple[str, int, float]]:
@@ -370,7 +541,8 @@ def run_training(data_cfg: SigmaDataConfig, model_cfg: SigmaModelConfig,
     data = generate(data_cfg)
     counts = tuple(dict.fromkeys((*mf_counts, model_cfg.n_mfs)))
     models = {n: fit_sigma_model(data, data_cfg, model_cfg.replace(n_mfs=n)) for n in counts}
-    return TrainingReport(data, models, principle_check(data), time.perf_counter() - t0)
+    return TrainingReport(data, models, principle_check(data), time.perf_counter() - t0,
+                          routh_min(data_cfg))  # fmt: skip
 
 
 def report_markdown(rep: TrainingReport, data_cfg: SigmaDataConfig, n_default: int) -> str:
@@ -386,6 +558,15 @@ def report_markdown(rep: TrainingReport, data_cfg: SigmaDataConfig, n_default: i
         f"Cost of the runs with σ = {data_cfg.sigma_start:g} everywhere: {d.cost_start:.3f} N; "
         f"with the searched table: {d.cost_best:.3f} N. Samples: {d.y.size}.",
         "",
+        "## Training runs (random families; none is a paper case)",
+        "",
+        f"Sensor noise on the measured force: Gaussian, std {data_cfg.sensor_noise:g} N, "
+        f"correlation time {data_cfg.sensor_tau * 1e3:g} ms. Input noise on the ANFIS data: "
+        f"Gaussian, {data_cfg.noise_share:.0%} of each input's range.",
+        "",
+        *[f"- {r.label} (dt {r.one.dt * 1e6:g} µs)" for r in _runs(data_cfg)],
+        "",
+        *safety_markdown(rep),
         "## The searched σ table (rows: Δf centre [N], columns: Δr centre [N/s]; visits in brackets)",
         "",
         "| Δf \\ Δr | " + " | ".join(f"{c:.3g}" for c in dr_c) + " |",
@@ -423,6 +604,52 @@ def report_markdown(rep: TrainingReport, data_cfg: SigmaDataConfig, n_default: i
     return "\n".join(lines)
 
 
+def sigma_box_extremes(model: Anfis, n: int = 201) -> tuple[float, float]:
+    """Min and max of the unclipped σ on an n × n grid of the whole input box plus its
+    edges and 2 000 random points (what the model can output: inputs are saturated)."""
+    (f0, f1), (r0, r1) = model.input_ranges
+    F, R = np.meshgrid(np.linspace(f0, f1, n), np.linspace(r0, r1, n))
+    rng = np.random.default_rng(0)
+    X = np.vstack([np.column_stack([F.ravel(), R.ravel()]),
+                   np.column_stack([rng.uniform(f0, f1, 2000), rng.uniform(r0, r1, 2000)])])  # fmt: skip
+    y = model.predict(X, clip=False)
+    return float(y.min()), float(y.max())
+
+
+def routh_min(data_cfg: SigmaDataConfig) -> float:
+    """The smallest Routh upper bound of σ over the training gains and stiffnesses (corners
+    of the k_p, k_d, k_e ranges, k_e up to the largest jump)."""
+    c = data_cfg.controller
+    k_e_hi = data_cfg.k_e_range[1] * max(1.0, data_cfg.jump_factor[1])
+    his = [
+        c.replace(k_p=kp, k_d=kd).bounds(ke).hi
+        for kp in data_cfg.k_p_range for kd in data_cfg.k_d_range
+        for ke in (data_cfg.k_e_range[0], k_e_hi)
+    ]  # fmt: skip
+    return min(his)
+
+
+def safety_markdown(rep: TrainingReport) -> list[str]:
+    """σ over the whole input box against the bound and the Routh bound."""
+    out = ["## σ over the whole input box (safety)", ""]
+    bound = rep.routh_min
+    for n, sm in sorted(rep.models.items()):
+        lo, hi = sigma_box_extremes(sm.model)
+        out.append(f"- {n} MFs: unclipped σ ∈ [{lo:.4f}, {hi:.4f}] over the box "
+                   f"(bound {sm.model.output_bounds}; smallest Routh bound of the training "
+                   f"gains {bound:.3f}: margin {1 - hi / bound:.0%})")  # fmt: skip
+    out += [
+        "",
+        "Every rule's linear consequent is fitted under 0 ≤ f_j ≤ σ_max at the corners of the "
+        "rule's support box (the whole Δf range × the rule's triangle on Δr), so σ, a convex "
+        "combination of the f_j, stays in [0, σ_max] everywhere the saturated inputs can go; "
+        "the clip at the output and the controller's Routh clip are a second guard. "
+        "Surfaces: `rule_surface_<n>mf.png` (the Routh bound and σ_max drawn as planes).",
+        "",
+    ]
+    return out
+
+
 def plot_rule_surfaces(rep: TrainingReport, data_cfg: SigmaDataConfig, out_dir: Path) -> list[Path]:
     """σ(Δf, Δr) surfaces in the style of the paper's Figure 5."""
     from avic.plots import plt, save_figure
@@ -432,11 +659,15 @@ def plot_rule_surfaces(rep: TrainingReport, data_cfg: SigmaDataConfig, out_dir: 
     r = np.linspace(*data_cfg.dr_range, 61)
     F, R = np.meshgrid(f, r)
     for n, sm in sorted(rep.models.items()):
-        S = sm.model.predict(np.column_stack([F.ravel(), R.ravel()])).reshape(F.shape)
+        S = sm.model.predict(np.column_stack([F.ravel(), R.ravel()]), clip=False).reshape(F.shape)
         fig = plt.figure(figsize=(6, 4.5))
         ax = fig.add_subplot(projection="3d")
         ax.plot_surface(F, R, S, cmap="viridis", linewidth=0)
-        ax.set(xlabel="Δf [N]", ylabel="Δr [N/s]", zlabel="σ", title=f"{n} MFs per input")
+        for level, colour in ((rep.routh_min, "red"), (sm.model.output_bounds[1], "orange")):
+            ax.plot_surface(F, R, np.full_like(S, level), color=colour, alpha=0.15, linewidth=0)
+        ax.set(xlabel="Δf [N]", ylabel="Δr [N/s]", zlabel="σ (unclipped)",
+               title=f"{n} MFs per input: σ over the whole input box\n"
+                     f"red: smallest Routh bound {rep.routh_min:.2f}, orange: σ_max")  # fmt: skip
         p = out_dir / f"rule_surface_{n}mf.png"
         save_figure(fig, p)
         paths.append(p)
