@@ -578,7 +578,7 @@ def plot_sigma_surface(path: Path) -> Path:
     (f0, f1), (r0, r1) = model.input_ranges
     F, R = np.meshgrid(np.linspace(f0, f1, 81), np.linspace(r0, r1, 81))
     S = model.predict(np.column_stack([F.ravel(), R.ravel()]), clip=False).reshape(F.shape)
-    routh = CONFIG_KINDS["pid_p_avic"]().bounds(1e4).hi  # type: ignore[attr-defined]
+    routh = CONFIG_KINDS["pid_p_avic"]().bounds(1e4).hi
     fig = plt.figure(figsize=(6.5, 4.8))
     ax = fig.add_subplot(projection="3d")
     ax.plot_surface(F, R, S, cmap="viridis", linewidth=0)

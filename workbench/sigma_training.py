@@ -153,10 +153,10 @@ def initial_model(data_cfg: SigmaDataConfig, n_mfs: int, kinds: tuple[str, str],
                   sigma_max: float) -> Anfis:  # fmt: skip
     """The initial σ ANFIS: MFs at the packed centres of the data's cells (where the runs
     spend their time: most MFs near zero error), neighbours crossing at μ = ½."""
-    from avic.anfis import GaussianMFs, TriangularPartition
+    from avic.anfis import GaussianMFs, InputMFs, TriangularPartition
     from avic.anfis.mf import MF_CLASSES, mf_kind
 
-    inputs = []
+    inputs: list[InputMFs] = []
     for rng, kind in zip((data_cfg.df_range, data_cfg.dr_range), kinds, strict=True):
         c = packed(rng, n_mfs, data_cfg.spacing)
         k = mf_kind(kind)
@@ -208,7 +208,9 @@ class TrainingRun:
     noise_seed: int
 
 
-def _surface(rng: np.random.Generator, gap: float) -> tuple[str, object]:
+def _surface(
+    rng: np.random.Generator, gap: float
+) -> tuple[str, PlaneProfile | SlopeProfile | SinusoidProfile | ComplexProfile]:
     kind = str(rng.choice(["plane", "slope", "sinusoid", "complex"]))
     if kind == "plane":
         return kind, PlaneProfile(gap=gap)
@@ -663,7 +665,8 @@ def plot_rule_surfaces(rep: TrainingReport, data_cfg: SigmaDataConfig, out_dir: 
         fig = plt.figure(figsize=(6, 4.5))
         ax = fig.add_subplot(projection="3d")
         ax.plot_surface(F, R, S, cmap="viridis", linewidth=0)
-        for level, colour in ((rep.routh_min, "red"), (sm.model.output_bounds[1], "orange")):
+        top = sm.model.output_bounds[1] if sm.model.output_bounds else rep.routh_min
+        for level, colour in ((rep.routh_min, "red"), (top, "orange")):
             ax.plot_surface(F, R, np.full_like(S, level), color=colour, alpha=0.15, linewidth=0)
         ax.set(xlabel="Δf [N]", ylabel="Δr [N/s]", zlabel="σ (unclipped)",
                title=f"{n} MFs per input: σ over the whole input box\n"
