@@ -211,12 +211,13 @@ def test_step_detection_by_hand() -> None:
 def test_stiffness_step_by_hand() -> None:
     t = _t(5)
     k_e = np.array([1e4, 2e4, 2.5e4, 2.5e4, 2.5e4])
-    assert metrics._k_e_step(t, k_e, 0.1) == pytest.approx(1e4)  # at the second sample
-    assert metrics._k_e_step(t, k_e, 0.2) == pytest.approx(5e3)  # against the sample before
-    assert metrics._k_e_step(t, k_e, 0.0) == 0.0
-    assert metrics._k_e_step(t, k_e, 0.5) == 0.0  # past the end
-    assert metrics._k_e_step(t, k_e, 7.0) == 0.0
-    assert math.isnan(metrics._k_e_step(t, None, 0.1))
+    f = np.full(5, 10.0)  # [N] before each switch: the kick is f Δk_e / k_e⁻
+    assert metrics._k_e_change(t, k_e, f, 0.1) == pytest.approx((1e4, 10.0))  # second sample
+    assert metrics._k_e_change(t, k_e, f, 0.2) == pytest.approx((5e3, 2.5))  # vs the one before
+    assert metrics._k_e_change(t, k_e, f, 0.0) == (0.0, 0.0)
+    assert metrics._k_e_change(t, k_e, f, 0.5) == (0.0, 0.0)  # past the end
+    assert metrics._k_e_change(t, k_e, f, 7.0) == (0.0, 0.0)
+    assert all(math.isnan(v) for v in metrics._k_e_change(t, None, f, 0.1))
 
 
 def test_compute_on_degenerate_runs_without_warnings() -> None:

@@ -70,9 +70,8 @@ def test_why_it_differs_only_beyond_20_percent() -> None:
     assert R.why_differs(_cell("pid_p_avic", 0.035, 0.02)) == ""  # below 0.02 N apart
     assert R.why_differs(_cell("pid_p_avic", 0.045, 0.02)) == R.WHY["pid_p_avic"]
     assert R.why_differs(_cell("other", 5.0, 1.0)) == ""
-    stiff = R.why_differs(_cell("aic", 5.0, 1.0, case="stiffness_change"))
-    assert stiff.startswith("a jump of k_e at penetration p")
-    assert "Δk_e p" in stiff
+    # without the run's facts the controller's own text; per-cell texts: tests/test_report.py
+    assert R.why_differs(_cell("aic", 5.0, 1.0, case="stiffness_change")) == R.WHY["aic"]
 
 
 def test_tables_markdown_layout() -> None:
@@ -89,11 +88,11 @@ def test_tables_markdown_layout() -> None:
     assert md[2].startswith("| case | controller | constant f_d: ours | paper |")
     assert md[3] == "|---|---|---|---|---|---|---|---|---|"
     # the paper's column order (aic before pid_p_avic), whatever the cells' order
-    assert md[4] == "| plane | aic | **7.00** | 7.65 | **n/a** | 7.24 | 0.25 | 0.012 |  |"
+    assert md[4] == "| plane | AIC | **7.00** | 7.65 | **n/a** | 7.24 | 0.25 | 0.012 |  |"
     why = R.WHY["pid_p_avic"]
     assert (
         md[5]
-        == f"| plane | pid_p_avic | **0.50** | 0.32 | **0.25** | 0.30 | 0.25 | 0.012 | {why} |"
+        == f"| plane | PID-P-AVIC | **0.50** | 0.32 | **0.25** | 0.30 | 0.25 | 0.012 | constant: {why} |"
     )
     assert md[6] == ""
     assert md[7] == "## Table 10: X — maximum overshoot [N] (arm)"  # tables by number: 2 < 10
@@ -103,8 +102,8 @@ def test_tables_markdown_layout() -> None:
         ("plane", "sinusoidal", "pid_p_avic"): "3 runs",
     }
     md = R.paper_tables_markdown(cells[:4], ["pid_p_avic", "aic"], notes=notes)
-    assert md[4].startswith("| plane | pid_p_avic | **0.50** | 0.32 | **0.25** (3 runs) | 0.30 |")
-    assert md[5].startswith("| plane | aic | failed | 7.65 |")
+    assert md[4].startswith("| plane | PID-P-AVIC | **0.50** | 0.32 | **0.25** (3 runs) | 0.30 |")
+    assert md[5].startswith("| plane | AIC | failed | 7.65 |")
 
 
 def test_report_markdown_has_every_part() -> None:
@@ -124,7 +123,7 @@ def test_report_markdown_has_every_part() -> None:
     assert f"AIC {p['aic'][0]:.2f} N < AVIC {p['avic'][0]:.2f} N" in md
     assert "the paper's order comes back (ratio 1.50)" in md  # from the gap-0 row
     assert f"stay {p['aic'][0] / 2.0:.1f}× (AIC) and {p['avic'][0] / 3.0:.1f}× (AVIC)" in md
-    assert md.index("| plane | aic |") < md.index("| plane | pid_p_avic |")
+    assert md.index("| plane | AIC |") < md.index("| plane | PID-P-AVIC |")
     assert "Not yet available (no column): avic, pid_p_anfis_avic." in md
     assert md.endswith("\n")
     bare = R.report_markdown(fig2, cells, 1.0)
@@ -214,7 +213,7 @@ def test_write_report_runs_what_the_controllers_need(short_cases, tmp_path, monk
     path = R.write_report(tmp_path / "a", ["pid_p_avic"], plots=False)
     assert path == tmp_path / "a" / "report.md"
     md = path.read_text()
-    assert "| plane | pid_p_avic | **" in md
+    assert "| plane | PID-P-AVIC | **" in md
     assert "## Figure 12" not in md  # no ANFIS column: no sensitivity study
     assert "other order" not in md  # no baselines: no order study
     assert "Not yet available (no column): aic, avic, pid_p_anfis_avic." in md
