@@ -95,8 +95,10 @@ def test_tables_markdown_layout() -> None:
         == f"| plane | PID-P-AVIC | **0.50** | 0.32 | **0.25** | 0.30 | 0.25 | 0.012 | constant: {why} |"
     )
     assert md[6] == ""
-    assert md[7] == "## Table 10: X — maximum overshoot [N] (arm)"  # tables by number: 2 < 10
-    assert md[11] == "| first | mine | **1.00** | — | — | — | 0.25 | — |  |"
+    # tables by number (2 < 10), each followed by its definitions block
+    t10 = md.index("## Table 10: X — maximum overshoot [N] (arm)")
+    assert t10 > md.index("Definitions (avic/metrics.py):") > 6
+    assert md[t10 + 4] == "| first | MINE | **1.00** | — | — | — | 0.25 | — |  |"
     notes = {
         ("plane", "constant", "aic"): "failed",
         ("plane", "sinusoidal", "pid_p_avic"): "3 runs",
