@@ -12,6 +12,7 @@ import subprocess
 import sys
 import time
 import urllib.request
+import warnings
 from pathlib import Path
 
 import mujoco
@@ -77,6 +78,21 @@ def test_connect_without_viewer_fails_in_one_line() -> None:
     assert "\n" not in msg
     assert f"127.0.0.1:{port}" in msg
     assert "save=" in msg
+
+
+def test_log_noise_off_unless_verbose() -> None:
+    from avic.recorder.modes import quiet_logs
+
+    with warnings.catch_warnings():  # quiet_logs adds a filter: keep it in here
+        env: dict[str, str] = {}
+        quiet_logs(verbose=False, environ=env)
+        assert env["RUST_LOG"] == "off"
+        env = {}
+        quiet_logs(verbose=True, environ=env)
+        assert env["RUST_LOG"] == "warn"
+        env = {"RUST_LOG": "debug"}  # the user's choice stays
+        quiet_logs(verbose=False, environ=env)
+        assert env["RUST_LOG"] == "debug"
 
 
 def test_serve_mode_parses() -> None:

@@ -130,19 +130,24 @@ def test_force_arrow_stands_out_of_the_tool(slope: tuple[Any, dict[str, Any]],
 
 def test_coverage_map_colours_the_wiped_area(slope_rrd: tuple[Path, Trace]) -> None:
     out, trace = slope_rrd
-    verts = np.asarray(_static(out, "/world/coverage", "Mesh3D:vertex_positions"))
+    _, vs = _temporal(out, "/world/coverage", "Mesh3D:vertex_positions")
     _, tris = _temporal(out, "/world/coverage", "Mesh3D:triangle_indices")
     _, cols = _temporal(out, "/world/coverage", "Mesh3D:vertex_colors")
     n_tri = [len(x) for x in tris]
     assert n_tri[-1] > 0
     assert n_tri == sorted(n_tri)  # it only grows
+    verts = np.asarray(vs[-1])
     used = np.unique(np.asarray(tris[-1]).ravel())
+    assert used.max() < len(verts)
     # every touched vertex lies within the tool's footprint of some contact point
     tip = trace.p_tool[trace.contact]
     d = np.min(np.linalg.norm(verts[used, None, :2] - tip[None, ::5, :2], axis=2), axis=1)
     assert np.all(d < math.sqrt(2 * 0.02 * 0.002) + 0.005)
-    c = np.asarray(cols[-1], dtype=np.uint32)
-    assert c.shape == (len(verts),) or c.ndim == 1
+    # the trace pressed 10 ± 2 N for 10 N desired: on target on average, green (0xRRGGBBAA)
+    c = np.asarray(cols[-1], dtype=np.uint64)
+    assert c.shape == (len(verts),)
+    r, g, b = (c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255
+    assert np.median(g) > max(np.median(r), np.median(b))
 
 
 def test_camera_frames_the_wiped_area(slope: tuple[Any, dict[str, Any]],
@@ -161,7 +166,9 @@ def test_camera_frames_the_wiped_area(slope: tuple[Any, dict[str, Any]],
     assert target is not None
     center = np.asarray(scn["arm"]["surface_center"])
     start = center + np.asarray(scn["path"]["start"])
-    end = start + np.array([scn["path"]["length"], 0.0])
+    path = scn["path"]  # a line along x: the run reaches speed * (duration - wipe_start)
+    reach = min(path["length"], path["speed"] * (scn["duration"] - path["wipe_start"]))
+    end = start + np.array([reach, 0.0])
     np.testing.assert_allclose(target[:2], (start + end) / 2, atol=1e-3)
     assert np.linalg.norm(eye - target) < 0.6  # close: the path fills the view, not the arm
 

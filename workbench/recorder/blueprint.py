@@ -32,10 +32,10 @@ def _time_axis(duration: float | None) -> rrb.TimeAxis | None:
 
 def series_view(view: SignalView, duration: float | None) -> rrb.TimeSeriesView:
     """A time-series view of one quantity; a legend only with more than one series, in the
-    bottom-right corner (away from the contact transient at the start)."""
+    view's corner (away from the contact transient at the start and the steady lines)."""
     legend = (
-        rrb.PlotLegend(corner=rrb.Corner2D.RightBottom, visible=True)
-        if len(view.series) > 1
+        rrb.PlotLegend(corner=getattr(rrb.Corner2D, view.legend), visible=True)
+        if len(view.series) > 1 and view.legend != "hidden"
         else rrb.PlotLegend(visible=False)
     )
     return rrb.TimeSeriesView(
@@ -106,7 +106,7 @@ def default_blueprint(
             else None
         )  # fmt: skip
         scene = rrb.Spatial3DView(name="Task (3D)", origin="/world", eye_controls=eye)
-        left = rrb.Vertical(scene, text, row_shares=[4, 1])
+        left = rrb.Vertical(scene, text, row_shares=[5, 2])
         root = rrb.Horizontal(left, *columns, column_shares=[4] + [3] * len(columns))
     else:
         root = rrb.Horizontal(*columns, text, column_shares=[3] * len(columns) + [2])

@@ -114,6 +114,9 @@ def metrics_lines(trace: Trace, health: str | None = None) -> list[str]:
             ("first contact [s]", mt.t_first_contact, mm.t_first_contact),
             ("out of contact [s]", mt.t_out_of_contact, mm.t_out_of_contact),
         )
+        lines.insert(2, f"**true force: RMSE {_num(mt.rmse)} N, overshoot {_num(mt.overshoot)} N, "
+                        f"settling {_num(mt.settling_time)} s, steady-state error "
+                        f"{_num(mt.ss_error)} N**")  # fmt: skip
         lines += ["", "| metric | true force | measured |", "|---|---|---|"]
         for label, a, b in rows:
             lines.append(f"| {label} | {_num(a)} | {_num(b)} |")

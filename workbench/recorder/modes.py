@@ -9,6 +9,7 @@ import logging
 import os
 import socket
 import sys
+import warnings
 from collections.abc import Mapping, MutableMapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -231,11 +232,13 @@ def web_viewer_url(host: str, web_port: int, grpc_url: str) -> str:
 
 
 def quiet_logs(verbose: bool = False, environ: MutableMapping[str, str] | None = None) -> None:
-    """Rerun's Rust logs off and its Python logger at ERROR unless ``verbose`` (then
-    Rust's ``warn`` and Python's WARNING). A ``RUST_LOG`` the user set is kept. Rust reads
+    """Rerun's Rust logs off, its Python logger at ERROR and its Python warnings ignored
+    unless ``verbose`` (then Rust's ``warn`` and Python's WARNING). A ``RUST_LOG`` the user set is kept. Rust reads
     ``RUST_LOG`` when rerun is first imported (and the spawned viewer inherits it), so call
     this before ``import rerun``."""
     env = os.environ if environ is None else environ
     if "RUST_LOG" not in env:
         env["RUST_LOG"] = "warn" if verbose else "off"
     logging.getLogger("rerun").setLevel(logging.WARNING if verbose else logging.ERROR)
+    if not verbose:  # the SDK's own warnings (with a path into site-packages)
+        warnings.filterwarnings("ignore", module=r"rerun(\.|$)")

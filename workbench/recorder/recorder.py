@@ -174,7 +174,7 @@ class RerunRecorder:
         self._cov_stride = 1
         self._cov_logged = 0  # the last row the coverage map was logged at
         self._radius = task.DEFAULT_TOOL_RADIUS
-        self._toward = task.EYE_DIRECTION / np.linalg.norm(task.EYE_DIRECTION)
+        self._toward = np.array([1.0, 0.0, 0.0])  # the gauge's side without a camera
         self._planned = False
         self._sent = 0  # rows [0, _sent) are sent
         self._valid = 0  # rows [0, _valid) are valid
@@ -225,6 +225,8 @@ class RerunRecorder:
         except (RuntimeError, OSError, ValueError) as e:
             self._discard_tmp()
             raise OutputError(f"rerun {mode.kind}: {e}") from e
+        rec.set_log_time_enabled(False)  # sim_time only: no wall-clock "latency" in viewers
+        rec.set_log_tick_enabled(False)
         self._rec = rec
         rec.send_recording_name(context.recording_name(info.name, scenario, info.level))
         self._log_static(info)
@@ -483,21 +485,20 @@ class RerunRecorder:
         self._radius = task.tool_radius(model)
         self._probe = task.SurfaceProbe(model, kin.moving)
         xy = task.planned_xy(info.scenario)
-        if xy is not None:
-            z = self._probe.heights(xy)
-            ok = np.isfinite(z)
-            if ok.sum() >= 2:
-                pts = np.column_stack((xy[ok], z[ok]))
-                self._camera = task.frame_area(pts, self._radius + task.COVERAGE_MARGIN)
-                d = self._camera.eye - self._camera.target
-                self._toward = d / np.linalg.norm(d)
-                n_plan = 400  # the first rows of planned_xy are the path in time order
-                plan = pts[: min(n_plan, int(ok[:n_plan].sum()))]
-                self._log_planned(plan + np.array([0.0, 0.0, task.PATH_LIFT]), None, lift=False)
-                self._coverage = task.CoverageGrid.over(
-                    self._probe, xy[ok], self._radius + task.COVERAGE_MARGIN
-                )
-                self._log_coverage_mesh()
+        if xy is None:
+            return
+        xy = xy[: task.PLAN_SAMPLES]  # the path in time order, as far as the run goes
+        z = self._probe.heights(xy)
+        ok = np.isfinite(z)
+        if ok.sum() < 2:
+            return
+        pts = np.column_stack((xy[ok], z[ok]))
+        self._camera = task.frame_area(pts, self._radius + task.COVERAGE_MARGIN)
+        self._toward = task.side_direction(self._camera)
+        self._log_planned(pts + np.array([0.0, 0.0, task.PATH_LIFT]), None, lift=False)
+        self._coverage = task.CoverageGrid.over(
+            self._probe, xy[ok], self._radius + task.COVERAGE_MARGIN
+        )
 
     def _log_planned(self, pts: Array, n: Array | None, *, lift: bool = True) -> None:
         rec = self._require_started()
@@ -510,22 +511,6 @@ class RerunRecorder:
             return
         rec.log("/world/path/planned", rr.LineStrips3D([p.astype(np.float32)]), static=True)
         self._planned = True
-
-    def _log_coverage_mesh(self) -> None:
-        cov = self._coverage
-        if cov is None:
-            return
-        rec = self._require_started()
-        normals = np.tile(np.array([0.0, 0.0, 1.0], dtype=np.float32), (len(cov.vertices), 1))
-        rec.log(
-            "/world/coverage",
-            rr.Mesh3D.from_fields(
-                vertex_positions=cov.vertices.astype(np.float32),
-                vertex_normals=normals,
-                face_rendering=rr.components.MeshFaceRendering.DoubleSided,
-            ),
-            static=True,
-        )
 
     def _send(self, trace: Trace, a: int, b: int, *, last: bool = False) -> None:
         """Send rows [a, b) of every series and the 3D frames among them."""
@@ -655,30 +640,36 @@ class RerunRecorder:
                 r = rows[touching]
                 if r.size:
                     dt = np.full(r.size, fs * (self.info.dt_record if self.info else 1.0))
-                    pen = _f64(trace.x[r]) - _f64(trace.x_e[r])
-                    cov.add(_f64(trace.p_tool[r])[:, :2], task.footprint_radius(pen, self._radius),
-                            _f64(trace.f_true[r]), _f64(trace.fd_raw[r]), dt)  # fmt: skip
+                    radius = np.full(r.size, task.footprint_radius(self._radius))
+                    cov.add(_f64(trace.p_tool[r])[:, :2], radius, _f64(trace.f_true[r]),
+                            _f64(trace.fd_raw[r]), dt)  # fmt: skip
                 self._cov_rows = int(rows[-1]) + fs
             self._cov_logged = k
-            tri = cov.triangles()
+            verts, tri, colors = cov.mesh()
+            if not tri.size:
+                continue
             t_k = float(trace.t[min(k, len(trace.t)) - 1])
             rec.set_time(TIMELINE, duration=np.timedelta64(round(t_k * 1e9), "ns"))
-            rec.log("/world/coverage", rr.Mesh3D.from_fields(
-                triangle_indices=tri if tri.size else np.zeros((0, 3), dtype=np.uint32),
-                vertex_colors=cov.colors()))  # fmt: skip
+            rec.log("/world/coverage", rr.Mesh3D(
+                vertex_positions=verts, triangle_indices=tri, vertex_colors=colors,
+                vertex_normals=np.tile(np.array([0.0, 0.0, 1.0], dtype=np.float32), (len(verts), 1))))  # fmt: skip
         rec.reset_time()
 
     def _log_info(self, trace: Trace) -> None:
         rec = self._require_started()
         info = self.info
         assert info is not None
-        lines = [context.scenario_text(info.name, info.scenario, info.level)]
-        lines += context.metrics_lines(trace, health=_health(trace, info.scenario))
+        head, _, body = context.scenario_text(info.name, info.scenario, info.level).partition(
+            "\n\n"
+        )
+        lines = [head]  # the result first: it is what the view is read for at the end
+        lines += context.metrics_lines(trace, health=_health(trace, info.scenario, info.level))
+        lines += ["", "### Scenario", body]
         if self._kin is not None:
             lines += ["", "### 3D", f"paths drawn {task.PATH_LIFT * 1e3:g} mm above the tool "
                       f"tip along the normal; force arrows {self.force_scale * 1e3:g} mm/N "
                       "beside the tool (black tick: desired force; orange: tangential); "
-                      "coverage: mean force under the tool / desired, blue −"
+                      "coverage: force received / desired under the tool's footprint, blue −"
                       f"{task.COVERAGE_RANGE:.0%}, green on target, red +{task.COVERAGE_RANGE:.0%}"]  # fmt: skip
         if getattr(self, "_params_note", ""):
             lines.append(f"\n{self._params_note}")
@@ -695,17 +686,20 @@ class RerunRecorder:
         rec.log("/run/summary", rr.TextDocument("\n".join(summary)), static=True)
 
 
-def _health(trace: Trace, scenario: Mapping[str, Any]) -> str | None:
-    """The health verdict of the run, if the workbench has one (``avic.health``)."""
-    try:
-        from avic import health
-    except ImportError:
+def _health(trace: Trace, scenario: Mapping[str, Any], level: Level) -> str | None:
+    """The health verdict of the run (:func:`avic.health.assess`; a reading is stale only past
+    one sensor period plus one control period, as ``avic.runner.health_of`` counts it)."""
+    if len(trace) < 2:
         return None
-    fn = getattr(health, "verdict_text", None)
-    if fn is None:
-        return None
+    from avic import health as H
+
     try:
-        return str(fn(trace, scenario))
+        cfg = H.HealthConfig()
+        arm = scenario.get("arm")
+        if level == "arm" and isinstance(arm, Mapping):
+            hold = 1.0 / float(arm["sensor"]["rate_hz"]) + float(arm["control_dt"])
+            cfg = cfg.replace(stale_after=max(cfg.stale_after, hold))
+        return H.assess(trace, level, cfg).line().removeprefix("health: ")
     except Exception as e:  # the verdict is context, never a reason to lose a recording
         return f"(no verdict: {type(e).__name__}: {e})"
 

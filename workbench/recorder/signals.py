@@ -48,11 +48,14 @@ class SignalView:
         name: the view's title (quantity and unit).
         origin: the entity subtree the view shows.
         series: the lines, in legend order.
+        legend: the legend's corner (``RightBottom``, ``RightTop``, ...; where the lines
+            are not in steady state) or ``"hidden"`` (the title names the lines).
     """
 
     name: str
     origin: str
     series: tuple[Series, ...]
+    legend: str = "RightBottom"
 
 
 def _f64(a: Any) -> Array:
@@ -255,7 +258,8 @@ def signal_views(
         tang.append(Series("/tangential/sensor", "|f_t| F/T sensor [N]", C_MEAS,
                            _tangential("f_sensor")))  # fmt: skip
     if tang:
-        views.append(SignalView("Tangential force |f_t| [N]", "/tangential", tuple(tang)))
+        views.append(SignalView("Tangential force |f_t| [N]", "/tangential", tuple(tang),
+                                legend="RightTop"))  # fmt: skip
     sigma: list[Series] = []
     if "sigma" in ctl:
         sigma.append(Series("/sigma/value", "σ [-]", (44, 160, 44), _ctl("sigma"), 2.0))
@@ -265,7 +269,8 @@ def signal_views(
             sigma.append(Series("/sigma/bound_lo", "Routh bound σ_min [-]", (240, 150, 150),
                                 _sigma_bound(params, 0), 1.0))  # fmt: skip
     if sigma:
-        views.append(SignalView("Update rate σ [-] and its Routh bounds", "/sigma", tuple(sigma)))
+        name = "σ [-] (green), Routh bounds (red)" if len(sigma) > 1 else "Update rate σ [-]"
+        views.append(SignalView(name, "/sigma", tuple(sigma), legend="hidden"))
     if params is not None and ("gamma_b" in ctl or "gamma_k" in ctl):
         adapt: list[Series] = []
         if "gamma_b" in ctl:

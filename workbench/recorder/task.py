@@ -6,11 +6,13 @@ pushes, what it has wiped so far, and a camera that frames it.
   under the surface mesh.
 * The force is drawn as a gauge beside the tool (the tool's sphere would hide an arrow at
   the contact point): an arrow from the surface :data:`GAUGE_GAP` outside the sphere, along
-  the normal, :data:`FORCE_SCALE` long per newton, a tick at the desired force, and the
+  the normal (to the right of the tool as the camera sees it), :data:`FORCE_SCALE` long per
+  newton, a tick at the desired force, and the
   tangential force from the same foot. A dot marks the contact point, joined to the foot.
-* The coverage map: a grid patch draped on the surface over the wiped area; each vertex
-  accumulates, while it lies under the tool's footprint, the time, the true normal force
-  and the desired force; it is coloured by the ratio of the two (blue below, green at,
+* The coverage map: a grid patch draped on the surface over the planned path; each vertex
+  accumulates, while it lies in the tool's footprint (half the tool radius, as the cleaning
+  metrics of :mod:`avic.coverage`) and the tool is in contact, the time, the true normal
+  force and the desired force; it is coloured by the ratio of the two (blue below, green at,
   red above the desired force, ±:data:`COVERAGE_RANGE`) and drawn once touched.
 
 Pure numpy and MuJoCo (ray casts on the model at rest); no Rerun here.
@@ -25,6 +27,7 @@ from typing import Any
 
 import mujoco
 import numpy as np
+from avic.coverage import BAND
 from avic.robot_assets.names import GEOM_TOOL
 from numpy.typing import NDArray
 
@@ -42,12 +45,17 @@ COVERAGE_STEP = 0.002
 COVERAGE_MARGIN = 0.01
 #: The patch floats this far above the surface (no z-fighting with its mesh) [m].
 COVERAGE_LIFT = 0.0008
-#: Colour range of the coverage map: received / desired force in 1 ± this.
-COVERAGE_RANGE = 0.25
+#: Colour range of the coverage map: received / desired force in 1 ± this (twice the
+#: cleaning metrics' tolerance band, :data:`avic.coverage.BAND`: the band is the greenish
+#: middle half of the scale).
+COVERAGE_RANGE = 2.0 * BAND
 #: Tool radius when the model has no tool sphere [m].
 DEFAULT_TOOL_RADIUS = 0.02
-#: Camera: the direction from the wiped area to the eye (away from the arm base, above).
-EYE_DIRECTION = np.array([0.75, -0.85, 0.75])
+#: Camera: the direction from the wiped area to the eye: from the side of the arm's reach
+#: (the arm enters from the left of the image, not in front of the path) and above.
+EYE_DIRECTION = np.array([0.35, -1.0, 0.75])
+#: Camera distance per half extent of the area (with a 50° field of view: ~2/3 of the view).
+EYE_DISTANCE = 1.8
 
 
 def tool_radius(model: mujoco.MjModel | None) -> float:
@@ -101,9 +109,14 @@ class SurfaceProbe:
         return out
 
 
-def planned_xy(scenario: Mapping[str, Any], n: int = 400) -> Array | None:
-    """The planned wiping path (k, 2) in the world's xy [m] from the scenario's ``path`` and
-    ``arm.surface_center``, or ``None`` if they cannot be read."""
+#: Samples of the planned path over the run's duration.
+PLAN_SAMPLES = 400
+
+
+def planned_xy(scenario: Mapping[str, Any], n: int = PLAN_SAMPLES) -> Array | None:
+    """The planned wiping path in the world's xy [m] from the scenario's ``path`` and
+    ``arm.surface_center``: ``n`` samples over the run's duration (the part the run
+    reaches), then the path's vertices; ``None`` if they cannot be read."""
     try:
         from avic.core.config import from_dict
         from avic.geometry.path import PathConfig
@@ -131,13 +144,22 @@ class Camera:
     target: Array
 
 
+def side_direction(camera: Camera) -> Array:
+    """A horizontal unit vector across the line of sight, pointing right in the image (the
+    force gauge stands there, beside the tool, not in front of it)."""
+    d = camera.eye - camera.target
+    side = np.cross(np.array([0.0, 0.0, 1.0]), d)
+    n = float(np.linalg.norm(side))
+    return side / n if n > 0 else np.array([1.0, 0.0, 0.0])
+
+
 def frame_area(points: Array, radius: float, fov_y: float = math.radians(50.0)) -> Camera:
     """A camera that shows the points (k, 3) [m] with ``radius`` [m] of margin, looking
     from :data:`EYE_DIRECTION`."""
     lo, hi = points.min(axis=0), points.max(axis=0)
     target = 0.5 * (lo + hi)
     half = 0.5 * float(np.linalg.norm(hi[:2] - lo[:2])) + radius
-    dist = max(0.12, 1.25 * half / math.tan(0.5 * fov_y))
+    dist = max(0.25, EYE_DISTANCE * half / math.tan(0.5 * fov_y))
     d = EYE_DIRECTION / np.linalg.norm(EYE_DIRECTION)
     return Camera(eye=target + dist * d, target=target)
 
@@ -181,7 +203,7 @@ def gauge(
     """The force gauge for tool tips ``p_tool`` (k, 3) [m], normals ``n`` (k, 3), true and
     desired normal forces (k,) [N], tip penetrations (k,) [m] (positive into the surface),
     the tool radius [m], the unit direction ``toward`` (3,) the foot is placed in (projected
-    on the surface), and optionally the contact force vectors (k, 3) [N] on the tool or on
+    on the surface; :func:`side_direction`), and optionally the contact force vectors (k, 3) [N] on the tool or on
     the sensor (the sign is chosen so the normal part points out of the surface)."""
     n = unit_rows(np.asarray(n, dtype=np.float64))
     surf = p_tool + np.clip(penetration, 0.0, None)[:, None] * n  # the surface under the tip
@@ -206,11 +228,10 @@ def gauge(
 # coverage
 
 
-def footprint_radius(penetration: Array, radius: float) -> Array:
-    """Radius of the tool's footprint [m]: the circle where a sphere of ``radius`` pressed
-    ``penetration`` [m] deep cuts the surface, sqrt(2 R δ), kept within [1 mm, R]."""
-    d = np.clip(np.asarray(penetration, dtype=np.float64), 0.0, radius)
-    return np.clip(np.sqrt(2.0 * radius * d), 1e-3, radius)
+def footprint_radius(radius: float) -> float:
+    """The wiping footprint [m]: half the tool's radius, the footprint of the cleaning metrics
+    (:mod:`avic.coverage`, ``avic.runner.footprint_radius``)."""
+    return 0.5 * radius
 
 
 @dataclass
@@ -301,6 +322,16 @@ class CoverageGrid:
         tri = np.concatenate((t1, t2))
         keep = touched[tri].all(axis=1)
         return tri[keep].astype(np.uint32)
+
+    def mesh(self) -> tuple[NDArray[np.float32], NDArray[np.uint32], NDArray[np.uint8]]:
+        """The touched part: vertices (v, 3) [m], triangles (t, 3) into them, RGBA (v, 4)."""
+        tri = self.triangles()
+        used, inverse = np.unique(tri.ravel(), return_inverse=True)
+        return (
+            self.vertices[used].astype(np.float32),
+            inverse.reshape(-1, 3).astype(np.uint32),
+            self.colors()[used],
+        )
 
     def colors(self) -> NDArray[np.uint8]:
         """RGBA (k, 4) per vertex from :func:`ratio_colors`."""
