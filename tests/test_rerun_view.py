@@ -143,11 +143,22 @@ def test_coverage_map_colours_the_wiped_area(slope_rrd: tuple[Path, Trace]) -> N
     tip = trace.p_tool[trace.contact]
     d = np.min(np.linalg.norm(verts[used, None, :2] - tip[None, ::5, :2], axis=2), axis=1)
     assert np.all(d < math.sqrt(2 * 0.02 * 0.002) + 0.005)
-    # the trace pressed 10 ± 2 N for 10 N desired: on target on average, green (0xRRGGBBAA)
+    # colours follow received / desired force under the footprint (half the tool radius),
+    # computed here from every contact row: red minus blue rises with it (0xRRGGBBAA)
     c = np.asarray(cols[-1], dtype=np.uint64)
     assert c.shape == (len(verts),)
-    r, g, b = (c >> 24) & 255, (c >> 16) & 255, (c >> 8) & 255
-    assert np.median(g) > max(np.median(r), np.median(b))
+    r, b = ((c >> 24) & 255).astype(float), ((c >> 8) & 255).astype(float)
+    rows = np.flatnonzero(trace.contact)
+    near = np.linalg.norm(verts[:, None, :2] - trace.p_tool[None, rows, :2], axis=2) <= 0.01
+    ratio = (near * trace.f_true[rows]).sum(1) / np.maximum(
+        (near * trace.fd_raw[rows]).sum(1), 1e-9
+    )
+    ok = near.sum(1) > 10
+    rank = lambda x: np.argsort(np.argsort(x))  # noqa: E731
+    rho = np.corrcoef(rank((r - b)[ok]), rank(ratio[ok]))[0, 1]
+    assert rho > 0.8
+    assert ((r - b)[ok][ratio[ok] > 1.1] > 0).all()
+    assert ((r - b)[ok][ratio[ok] < 0.9] < 0).all()
 
 
 def test_camera_frames_the_wiped_area(slope: tuple[Any, dict[str, Any]],
@@ -169,7 +180,8 @@ def test_camera_frames_the_wiped_area(slope: tuple[Any, dict[str, Any]],
     path = scn["path"]  # a line along x: the run reaches speed * (duration - wipe_start)
     reach = min(path["length"], path["speed"] * (scn["duration"] - path["wipe_start"]))
     end = start + np.array([reach, 0.0])
-    np.testing.assert_allclose(target[:2], (start + end) / 2, atol=1e-3)
+    # 1 cm: the path's time law ramps the speed up and down (the reach is a little shorter)
+    np.testing.assert_allclose(target[:2], (start + end) / 2, atol=0.01)
     assert np.linalg.norm(eye - target) < 0.6  # close: the path fills the view, not the arm
 
 
