@@ -182,3 +182,14 @@ def test_a_blind_sensor_run_is_stopped_and_suspect() -> None:
 def test_paper_1d_run_is_healthy() -> None:
     res = run(resolve("plane-constant"))
     assert res.health.verdict == "healthy", res.health.reasons
+
+
+def test_verdict_text_for_the_viewer_matches_the_runner() -> None:
+    from avic.core.config import to_dict
+    from avic.health import verdict_text
+
+    scn = arm_scenarios()["arm-plane"].replace(duration=1.0)
+    scn = scn.replace(arm=scn.arm.replace(faults=FaultConfig(nan=((0.7, 0.715),))))
+    res = run(scn)
+    assert verdict_text(res.trace, to_dict(scn)) == res.health.line()
+    assert res.health.line().startswith("health: suspect: sensor blind")

@@ -35,7 +35,11 @@ def _scenario_from_args(args: argparse.Namespace):
     scn = resolve(args.scenario)
     if args.controller:
         scn = scn.with_controller(args.controller)
-    if args.level:
+    if args.level == "arm":  # a 1-D scenario gets its controller mapped by the arm's rule
+        from avic.envs.arm.defaults import arm_scenario
+
+        scn = arm_scenario(scn)
+    elif args.level:
         scn = scn.with_level(args.level)
     if args.set:
         scn = apply_sets(scn, args.set)

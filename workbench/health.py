@@ -26,6 +26,7 @@ whether what it measured can be trusted.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -261,6 +262,20 @@ def _chatter(tr: Trace, cfg: HealthConfig, i0: int, dt: float) -> Finding:
     return Finding("chatter", rms, lim, "N", bool(bad),
                    f"chatter: {rms:.2f} N RMS of the force above ~{1 / cfg.chatter_window:g} Hz "
                    f"(> {lim:.2g} N)")  # fmt: skip
+
+
+def verdict_text(trace: Trace, scenario: Mapping[str, Any]) -> str:
+    """:meth:`Health.line` of a run from its trace and its scenario as plain data (the
+    viewer's form, ``to_dict(scenario)``); the stale bound as in
+    ``avic.runner.health_of``."""
+    level = str(scenario.get("level", "1d"))
+    cfg = HealthConfig()
+    if level == "arm":
+        arm = scenario.get("arm") or {}
+        rate = float((arm.get("sensor") or {}).get("rate_hz", 1000.0))
+        hold = 1.0 / rate + float(arm.get("control_dt", 0.001))
+        cfg = cfg.replace(stale_after=max(cfg.stale_after, hold))
+    return assess(trace, level, cfg).line()
 
 
 def assess(trace: Trace, level: str, cfg: HealthConfig | None = None) -> Health:

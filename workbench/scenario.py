@@ -56,7 +56,13 @@ __all__ = [
 
 
 def from_mapping(data: Mapping[str, Any], *, source: str = "<scenario>") -> Scenario:
-    """Validate a parsed TOML document into a scenario; errors name ``source`` and the field."""
+    """Validate a parsed TOML document into a scenario; errors name ``source`` and the field.
+
+    Level-aware defaults: a document with ``level = "arm"`` and no ``[controller]`` table
+    gets the arm's default controller (:data:`ARM_PID_P_AVIC`), not the 1-D paper gains
+    (docs/arm.md, "Defaults per level")."""
+    if data.get("level") == "arm" and "controller" not in data:
+        data = {**data, "controller": to_dict(ARM_PID_P_AVIC)}
     try:
         return from_dict(Scenario, data)
     except ConfigError as e:

@@ -51,6 +51,7 @@ from avic.batch.jobs import (
 )
 from avic.batch.suite import (
     BUILTIN_SUITES,
+    PAPER_RAW_SUITE,
     PAPER_SUITE,
     SUITE_KEYS,
     Job,
@@ -62,6 +63,7 @@ from avic.batch.suite import (
     load_suite,
     make_jobs,
     paper_case_names,
+    paper_raw_suite,
     paper_suite,
     resolve_suite,
     suite_from_mapping,
@@ -88,6 +90,7 @@ __all__ = [
     "BUILTIN_SUITES",
     "GENERIC",
     "ID_COLUMNS",
+    "PAPER_RAW_SUITE",
     "PAPER_SUITE",
     "RESULTS_CSV",
     "STATUSES",
@@ -117,6 +120,7 @@ __all__ = [
     "make_jobs",
     "paper_case_names",
     "paper_cells",
+    "paper_raw_suite",
     "paper_suite",
     "read_results_csv",
     "resolve_suite",

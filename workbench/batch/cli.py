@@ -35,13 +35,17 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
             "avic compare                         # the paper suite (48 1-D runs) -> results/compare/",
             "avic compare --suite examples/suite-small.toml -j 2",
             "avic compare --controllers aic,pid_p_anfis_avic --seeds 0,1",
+            "avic compare --level arm             # the paper suite on the arm (the arm rule)",
+            "avic compare --suite paper-raw       # ... with Table 1's raw gains",
             "avic compare --resume                # after Ctrl-C: runs only what is missing",
             "avic compare --executor ray          # a local Ray instance",
             "avic compare --address ray://head:10001 --out /shared/cmp   # a Ray cluster",
         ),
     )
-    p.add_argument("--suite", default=PAPER_SUITE, metavar="paper|FILE",
-                   help="built-in suite 'paper' (default) or a suite TOML file")  # fmt: skip
+    p.add_argument("--suite", default=PAPER_SUITE, metavar="paper|paper-raw|FILE",
+                   help="built-in suite 'paper' (default; on --level arm each controller is "
+                        "mapped by the arm's rule, docs/arm.md), 'paper-raw' (the paper suite "
+                        "on the arm with Table 1's gains as published) or a suite TOML file")  # fmt: skip
     p.add_argument("--controllers", default=None, metavar="A,B,...",
                    help="controller kinds for every scenario (aic, avic, impedance, pid_p_avic, "
                         "pid_p_anfis_avic; `avic list`)")  # fmt: skip

@@ -20,8 +20,9 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
 
 
 PAPER_SUITE = "paper"
-BUILTIN_SUITES = (PAPER_SUITE,)
-SUITE_KEYS = ("name", "scenarios", "controllers", "levels", "seeds", "paper_ntd")
+PAPER_RAW_SUITE = "paper-raw"  # the paper suite on the arm with Table 1's gains as published
+BUILTIN_SUITES = (PAPER_SUITE, PAPER_RAW_SUITE)
+SUITE_KEYS = ("name", "scenarios", "controllers", "levels", "seeds", "paper_ntd", "arm_rule")
 
 # ----------------------------------------------------------------------------------------
 # suites and jobs
@@ -39,6 +40,9 @@ class Suite:
         seeds: seeds; empty: each scenario's own seed.
         paper_ntd: run the baselines without the NTD as the paper's tables do
             (``avic.paper.TABLE_NTD``), so the numbers equal ``avic reproduce``'s.
+        arm_rule: a 1-D scenario run on the arm gets its controller mapped by the arm's
+            rule (``avic.envs.arm.defaults.arm_controller``, docs/arm.md); False: the
+            gains as written (the ``paper-raw`` suite).
         source: where the suite came from (``"paper"`` or the file), for messages.
     """
 
@@ -49,6 +53,7 @@ class Suite:
     seeds: tuple[int, ...] = ()
     paper_ntd: bool = False
     source: str = ""
+    arm_rule: bool = True
 
     def override(
         self,
@@ -155,6 +160,15 @@ def paper_suite() -> Suite:
     )
 
 
+def paper_raw_suite() -> Suite:
+    """The paper suite on the arm with Table 1's gains as published (no arm rule: only the
+    loop's mass rule), for comparison with the mapped ``paper`` suite (docs/arm.md)."""
+    return dataclasses.replace(
+        paper_suite(), name=PAPER_RAW_SUITE, levels=("arm",), arm_rule=False,
+        source=PAPER_RAW_SUITE,
+    )  # fmt: skip
+
+
 def paper_case_names() -> dict[str, tuple[paper.TableCase, str]]:
     """Built-in scenario name -> (table case, ``"constant"``/``"sinusoidal"``)."""
     from avic import paper
@@ -170,7 +184,8 @@ def load_suite(path: str | Path) -> Suite:
     """Read a suite TOML file; errors name the file and the key.
 
     Keys: ``scenarios`` (built-in names or scenario TOML paths, relative to the suite file's
-    folder), optional ``controllers``, ``levels``, ``seeds``, ``name``, ``paper_ntd``.
+    folder), optional ``controllers``, ``levels``, ``seeds``, ``name``, ``paper_ntd``,
+    ``arm_rule`` (default true).
     """
     p = Path(path)
     if not p.exists():
@@ -213,6 +228,9 @@ def suite_from_mapping(
         paper_ntd = data.get("paper_ntd", False)
         if not isinstance(paper_ntd, bool):
             raise ConfigError(f"expected true or false, got {paper_ntd!r}", field="paper_ntd")
+        arm_rule = data.get("arm_rule", True)
+        if not isinstance(arm_rule, bool):
+            raise ConfigError(f"expected true or false, got {arm_rule!r}", field="arm_rule")
         controllers = (
             tuple(check_controllers(strings("controllers"))) if "controllers" in data else ()
         )
@@ -240,6 +258,7 @@ def suite_from_mapping(
         levels=levels,
         seeds=seeds,
         paper_ntd=paper_ntd,
+        arm_rule=arm_rule,
         source=source,
     )
 
@@ -280,6 +299,8 @@ def resolve_suite(source: str) -> Suite:
     """A built-in suite by name (``paper``) or a suite TOML file by path."""
     if source == PAPER_SUITE:
         return paper_suite()
+    if source == PAPER_RAW_SUITE:
+        return paper_raw_suite()
     p = Path(source)
     if p.suffix != ".toml" and not p.exists():
         raise ScenarioError(
@@ -291,16 +312,21 @@ def resolve_suite(source: str) -> Suite:
 
 def job_scenario(
     scn: Scenario, *, level: str | None, controller: str | None, seed: int | None,
-    paper_ntd: bool = False,
+    paper_ntd: bool = False, arm_rule: bool = True,
 ) -> Scenario:  # fmt: skip
     """A scenario with a level, controller and seed applied (None: keep the scenario's).
+
+    A 1-D scenario moved to the arm gets its controller mapped by the arm's rule
+    (``avic.envs.arm.defaults.arm_controller``) unless ``arm_rule`` is False.
 
     A controller of the scenario's own kind keeps the scenario's config (its gains); another
     kind gets that kind's defaults with the scenario's T, dt and NTD (``with_controller``).
     With ``paper_ntd`` the kinds in ``avic.paper.TABLE_NTD`` get their NTD switched as there.
     """
     from avic import paper
+    from avic.envs.arm.defaults import arm_controller
 
+    to_arm = level == "arm" and scn.level == "1d"
     if level is not None:
         scn = scn.with_level(level)
     if controller is not None and controller != scn.controller.KIND:
@@ -311,6 +337,9 @@ def job_scenario(
         scn = scn.replace(
             controller=ctl.replace(ntd=ctl.ntd.replace(enabled=paper.TABLE_NTD[kind]))
         )
+    if to_arm and arm_rule:
+        k_e = float(max(scn.stiffness.values))
+        scn = scn.replace(controller=arm_controller(scn.controller, k_e, scn.arm.servo_bandwidth))
     if seed is not None:
         scn = scn.replace(seed=seed)
     return scn
@@ -329,7 +358,8 @@ def make_jobs(suite: Suite) -> list[Job]:
                 for seed in seeds:
                     try:
                         s = job_scenario(scn, level=level, controller=ctl, seed=seed,
-                                         paper_ntd=suite.paper_ntd)  # fmt: skip
+                                         paper_ntd=suite.paper_ntd,
+                                         arm_rule=suite.arm_rule)  # fmt: skip
                     except ConfigError as e:
                         raise ScenarioError(
                             f"{suite.source or suite.name}: {scn.name}: {e}"
