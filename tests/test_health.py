@@ -57,10 +57,14 @@ def test_contact_loss_after_first_contact() -> None:
     f[1000:1003] = 0.0
     h = assess(_f(tr, contact=c, f_true=f), "1d")
     fl = {x.check: x for x in h.findings}["contact_loss"]
-    assert fl.value == pytest.approx(3 / 1800)
+    assert fl.value == pytest.approx(3 / 1780)  # counted from 20 ms after first contact
     assert h.verdict == "suspect"
     assert "contact_loss" in h.suspect_checks
     assert "contact lost 0.17 %" in h.reasons[0]
+    # a bounce at the touch-down (within the 20 ms impact window) is the approach's
+    c2 = tr.contact.copy()
+    c2[205:208] = False
+    assert "contact_loss" not in assess(_f(tr, contact=c2), "1d").suspect_checks
     # one sample (0.056 %) is within the 0.1 % threshold
     c[1001:1003] = True
     assert "contact_loss" not in assess(_f(tr, contact=c), "1d").suspect_checks

@@ -5,7 +5,9 @@ figure against a documented threshold (:class:`HealthConfig`, defaults and their
 in docs/metrics.md, "Health"); a run is ``healthy`` when every figure is within its
 threshold, else ``suspect`` with one reason per figure beyond it. Checks:
 
-* ``contact_loss`` — fraction of the samples after first contact out of contact;
+* ``contact_loss`` — fraction of the samples after first contact out of contact (the
+  ``impact`` window of the touch-down itself left out: a bounce there is the approach's,
+  measured by ``peak`` and the overshoot);
 * ``spikes`` — samples where the true force departs from its moving median (window
   ``spike_window``) by more than max(``spike_abs``, ``spike_rel`` · |f_d|) (arm only);
 * ``sensor_blind`` — time the controller's reading was NaN or stale (older than
@@ -91,6 +93,10 @@ class HealthConfig(Config):
     settle: float = param(
         0.1, lo=0.0, unit="s", doc="left out of the chatter check after contact and switches"
     )
+    impact: float = param(
+        0.02, lo=0.0, unit="s",
+        doc="left out of the contact-loss and spike checks after first contact (the touch-down)",
+    )  # fmt: skip
 
 
 @dataclass(frozen=True, slots=True)
@@ -191,8 +197,13 @@ def _first_contact(contact: NDArray[np.bool_]) -> int:
 # the checks
 
 
-def _contact_loss(tr: Trace, cfg: HealthConfig, i0: int) -> Finding:
-    after = tr.contact[i0:]
+def _impact_end(tr: Trace, cfg: HealthConfig, i0: int, dt: float) -> int:
+    """First sample after the touch-down window."""
+    return min(len(tr), i0 + round(cfg.impact / dt)) if i0 < len(tr) else len(tr)
+
+
+def _contact_loss(tr: Trace, cfg: HealthConfig, i0: int, dt: float) -> Finding:
+    after = tr.contact[_impact_end(tr, cfg, i0, dt) :]
     frac = float(np.count_nonzero(~after) / after.size) if after.size else math.nan
     lim = cfg.contact_loss_max
     bad = frac > lim
@@ -203,8 +214,9 @@ def _contact_loss(tr: Trace, cfg: HealthConfig, i0: int) -> Finding:
 
 def _spikes(tr: Trace, cfg: HealthConfig, i0: int, dt: float) -> Finding:
     f = np.asarray(tr.f_true, dtype=float)
-    dev = np.abs(f - moving_median(f, _odd_window(cfg.spike_window, dt)))[i0:]
-    thr = np.maximum(cfg.spike_abs, cfg.spike_rel * np.abs(np.asarray(tr.fd_raw)[i0:]))
+    j = _impact_end(tr, cfg, i0, dt)
+    dev = np.abs(f - moving_median(f, _odd_window(cfg.spike_window, dt)))[j:]
+    thr = np.maximum(cfg.spike_abs, cfg.spike_rel * np.abs(np.asarray(tr.fd_raw)[j:]))
     n = int(np.count_nonzero(dev > thr))
     worst = float(dev.max()) if dev.size else 0.0
     return Finding("spikes", float(n), float(cfg.spikes_max), "samples", n > cfg.spikes_max,
@@ -290,7 +302,7 @@ def assess(trace: Trace, level: str, cfg: HealthConfig | None = None) -> Health:
     out: list[Finding] = []
     for name in checks:
         if name == "contact_loss":
-            out.append(_contact_loss(trace, cfg, i0))
+            out.append(_contact_loss(trace, cfg, i0, dt))
         elif name == "spikes":
             out.append(_spikes(trace, cfg, i0, dt))
         elif name == "sensor_blind":
