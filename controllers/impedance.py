@@ -41,18 +41,20 @@ import math
 from dataclasses import dataclass
 from typing import ClassVar
 
+from avic.controllers.base import OneDLoop, OneDPlan
 from avic.controllers.filter import ImpedanceFilter
 from avic.controllers.ntd import NTD, NTDConfig
 from avic.controllers.rate import ConstantRate, RateSource
+from avic.controllers.registry import ControllerConfig
 from avic.controllers.stability import SigmaBounds, sigma_bounds
-from avic.core.config import Config, param
+from avic.core.config import param
 from avic.core.errors import ConfigError, StabilityError
 
 LAMBDA = 1e-8  # λ of Eq. 5: keeps the Δb, Δk denominators off zero (logging only)
 
 
 @dataclass(frozen=True, kw_only=True)
-class ImpedanceConfig(Config):
+class ImpedanceConfig(ControllerConfig):
     """Fixed position-based impedance: m ê̈ + b ê̇ + k ê = k_p Δf (Table 1 impedance)."""
 
     KIND: ClassVar[str] = "impedance"
@@ -329,6 +331,125 @@ class ImpedanceController:
         flt.e = e_new
         return e_new
 
+    # -- the 1-D model's fast path ----------------------------------------------------------
+    def oned_loop(self) -> OneDLoop | None:
+        """The fused 1-D loop (:class:`avic.controllers.base.FusedOneD`), or ``None`` for a
+        subclass that overrides :meth:`step` (it must be stepped)."""
+        if type(self).step is not ImpedanceController.step:
+            return None
+        return self._run_oned
+
+    def _run_oned(self, plan: OneDPlan) -> tuple[int, str]:
+        """The 1-D loop of ``plan`` with :meth:`step` inlined on local variables.
+
+        The same floating-point operations in the same order as ``step`` (so the same
+        trace, bit for bit: ``tests/test_fastpaths.py``); the slow part (:meth:`_adapt`:
+        NTD, adaptive law, σ source) runs every T with the state synchronised before and
+        after, and the attributes are brought up to date at every recorded sample and at
+        the end, so ``RECORD_FIELDS`` (including the ``delta_b``/``delta_k`` properties)
+        and the final state are what ``step`` would leave. The steps between two
+        adaptations run in an inner loop without the period bookkeeping. Returns ``(rows
+        recorded, stop reason)``.
+        """
+        n, every, fields, t = plan.n, plan.every, plan.fields, plan.t
+        x_e_l, x_ref_l, k_e_l, fd_l, a_lag = plan.x_e, plan.x_ref, plan.k_e, plan.f_d, plan.a_lag
+        f_rec, x_rec, e_rec, ctl_rec = plan.f_rec, plan.x_rec, plan.e_rec, plan.ctl_rec
+        x = plan.x0
+        ctl = self
+        flt = ctl._filter
+        a11, a12, a21, a22, b1, b2 = flt.a11, flt.a12, flt.a21, flt.a22, flt.b1, flt.b2
+        e, v = flt.e, flt.e_dot
+        n_T = ctl._n
+        dt_c, inv_dt, alpha = ctl._dt, ctl._inv_dt, ctl._alpha
+        kp, ki, kd = ctl._kp, ctl._ki, ctl._kd
+        vmax = ctl._vmax
+        vmax_dt = vmax * dt_c
+        adapt = ctl._adapt
+        tick, first = ctl._tick, ctl._first
+        fe_prev, fe_dot = ctl._fe_prev, ctl._fe_dot
+        integral, capped = ctl.integral, ctl._capped
+        fd_s, fd_dot, comp = ctl.fd_smooth, ctl.fd_dot, ctl.compensation
+        df = ctl.delta_f
+        u = ctl.u
+        sync = ctl._sync
+        j = 0
+        next_rec = 0  # index of the next recorded step
+        stop = ""
+        i = 0
+        while i < n:
+            if tick == 0:  # the adaptation instant: step's first branch
+                pen = x - x_e_l[i]
+                f_e = k_e_l[i] * pen if pen > 0.0 else 0.0
+                ctl._first, ctl._capped = first, capped
+                adapt(fd_l[i], f_e)
+                capped = False
+                fd_s, fd_dot, comp = ctl.fd_smooth, ctl.fd_dot, ctl.compensation
+                tick = n_T
+                if first:
+                    fe_prev = f_e
+                    first = False
+            i1 = min(n, i + tick)
+            for k, xe, ke, xr in zip(
+                range(i, i1), x_e_l[i:i1], k_e_l[i:i1], x_ref_l[i + 1 : i1 + 1], strict=True
+            ):
+                pen = x - xe
+                f_e = ke * pen if pen > 0.0 else 0.0
+                # ---- the per-dt part of step(f_d, f_e)
+                fe_dot = fe_dot + alpha * ((f_e - fe_prev) * inv_dt - fe_dot)
+                fe_prev = f_e
+                df = fd_s - f_e
+                u = kp * df + ki * integral + kd * (fd_dot - fe_dot) - comp
+                e_new = a11 * e + a12 * v + b1 * u
+                v_new = a21 * e + a22 * v + b2 * u
+                if vmax and (v_new > vmax or v_new < -vmax or abs(e_new - e) > vmax_dt):
+                    v_new = max(-vmax, min(vmax, v_new))
+                    e_new = e + max(-vmax_dt, min(vmax_dt, e_new - e))
+                    capped = True  # the integral holds still
+                else:
+                    integral = integral + df * dt_c
+                e = e_new
+                v = v_new
+                # ---- e is ê
+                if k == next_rec:
+                    next_rec += every
+                    f_rec[j] = f_e
+                    x_rec[j] = x
+                    e_rec[j] = e
+                    if fields:
+                        sync(tick - (k - i) - 1, first, fe_prev, fe_dot, integral, capped,
+                             df, u, e, v)  # fmt: skip
+                        ctl_rec[j] = [getattr(ctl, name) for name in fields]
+                    j += 1
+                x = x + a_lag * ((xr + e) - x)
+                if not (-10.0 < x < 10.0):  # NaN fails both comparisons
+                    stop = f"diverged at t = {t[k]:.4f} s (x = {x!r} m)"
+                    tick -= k - i + 1
+                    break
+            if stop:
+                break
+            tick -= i1 - i
+            i = i1
+        sync(tick, first, fe_prev, fe_dot, integral, capped, df, u, e, v)
+        return j, stop
+
+    def _sync(self, tick: int, first: bool, fe_prev: float, fe_dot: float, integral: float,
+              capped: bool, df: float, u: float, e: float, v: float) -> None:  # fmt: skip
+        """Write the fused loop's locals back into the controller (what ``step`` keeps)."""
+        self._tick, self._first, self._fe_prev, self._fe_dot = tick, first, fe_prev, fe_dot
+        self.integral, self._capped, self.delta_f, self.u = integral, capped, df, u
+        self._filter.e, self._filter.e_dot = e, v
+
+    # -- periods ---------------------------------------------------------------------------
+    @property
+    def dt(self) -> float:
+        """The loop period [s]: ``step`` must be called every ``dt``."""
+        return self._dt
+
+    @property
+    def T(self) -> float:
+        """The adaptation period [s] (NTD, adaptive law, σ), a whole multiple of ``dt``."""
+        return self._T
+
     # -- state for logging ----------------------------------------------------------------
     @property
     def e(self) -> float:
@@ -353,8 +474,3 @@ class ImpedanceController:
     def record(self) -> tuple[float, ...]:
         """Current internals in the order of :attr:`RECORD_FIELDS`."""
         return tuple(getattr(self, name) for name in self.RECORD_FIELDS)
-
-
-CONFIG_KINDS: dict[str, type[ImpedanceConfig]] = {
-    cls.KIND: cls for cls in (ImpedanceConfig, AICConfig, AVICConfig, PIDPAVICConfig)
-}

@@ -11,7 +11,10 @@ metadata (range, allowed values, unit, one-line doc) drives three things at once
 * the field-by-field documentation of scenarios (:func:`describe`).
 
 Tagged unions (a surface is a plane *or* a slope ...) are classes that carry a
-``KIND: ClassVar[str]``; in a dictionary they are chosen by the ``kind`` key.
+``KIND: ClassVar[str]``; in a dictionary they are chosen by the ``kind`` key. A union is
+either closed (``A | B | C``) or open: a field typed with an abstract subclass of
+:class:`OpenKind` takes any config its :meth:`OpenKind.kinds` lists at run time (the
+controllers, which other packages extend).
 """
 
 from __future__ import annotations
@@ -100,6 +103,25 @@ class Config:
         return dataclasses.replace(self, **changes)  # type: ignore[type-var]
 
 
+class OpenKind(Config):
+    """Base of an open tagged union, whose members are known only at run time.
+
+    A field annotated with an *abstract* subclass ``B`` (one that is not itself a
+    dataclass) takes an instance of any class in ``B.kinds()``; in a dictionary the
+    ``kind`` key chooses the class. Subclasses override :meth:`kinds`.
+    """
+
+    @classmethod
+    def kinds(cls) -> Mapping[str, type]:
+        """Kind name -> config class, in listing order."""
+        return {}
+
+
+def _open_kind(tp: Any) -> bool:
+    """Whether ``tp`` is the abstract base of an open tagged union."""
+    return isinstance(tp, type) and issubclass(tp, OpenKind) and not dataclasses.is_dataclass(tp)
+
+
 _HINTS: dict[type, dict[str, Any]] = {}
 
 
@@ -110,6 +132,8 @@ def _hints(cls: type) -> dict[str, Any]:
 
 
 def _type_name(tp: Any) -> str:
+    if _open_kind(tp):
+        return "a table of kind " + ", ".join(repr(k) for k in tp.kinds())
     if isinstance(tp, type):
         if dataclasses.is_dataclass(tp):
             kind = getattr(tp, "KIND", "")
@@ -206,7 +230,7 @@ def _check_value(name: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> Non
             for i, (v, a) in enumerate(zip(value, args, strict=True)):
                 _check_value(f"{name}[{i}]", v, a, meta)
         return
-    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
+    if (isinstance(tp, type) and dataclasses.is_dataclass(tp)) or _open_kind(tp):
         if not isinstance(value, tp):
             raise ConfigError(f"expected {tp.__name__}, got {type(value).__name__}", field=name)
         return
@@ -228,24 +252,30 @@ def _union_members(tp: Any) -> list[type]:
     return [a for a in get_args(tp) if isinstance(a, type) and dataclasses.is_dataclass(a)]
 
 
+def _by_kind(name: str, value: Any, kinds: Mapping[str, type]) -> Any:
+    """The config of the class that ``value['kind']`` names among ``kinds``."""
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"expected a table, got {value!r}", field=name)
+    kind = value.get("kind")
+    if not isinstance(kind, str) or kind not in kinds:
+        raise ConfigError(
+            f"'kind' must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}",
+            field=name,
+        )
+    body = {k: v for k, v in value.items() if k != "kind"}
+    return from_dict(kinds[kind], body, prefix=name)
+
+
 def _convert(name: str, value: Any, tp: Any) -> Any:
+    if _open_kind(tp):
+        return value if isinstance(value, tp) else _by_kind(name, value, tp.kinds())
     origin = get_origin(tp)
     if origin in (typing.Union, types.UnionType):
         members = _union_members(tp)
         if value is None and type(None) in get_args(tp):
             return None
         if members:
-            if not isinstance(value, Mapping):
-                raise ConfigError(f"expected a table, got {value!r}", field=name)
-            kinds = {getattr(m, "KIND", ""): m for m in members}
-            kind = value.get("kind")
-            if not isinstance(kind, str) or kind not in kinds:
-                raise ConfigError(
-                    f"'kind' must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}",
-                    field=name,
-                )
-            body = {k: v for k, v in value.items() if k != "kind"}
-            return from_dict(kinds[kind], body, prefix=name)
+            return _by_kind(name, value, {getattr(m, "KIND", ""): m for m in members})
         others = [a for a in get_args(tp) if a is not type(None)]
         return _convert(name, value, others[0]) if len(others) == 1 else value
     if origin is tuple:

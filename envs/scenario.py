@@ -16,14 +16,7 @@ import re
 from dataclasses import dataclass
 from typing import Literal
 
-from avic.controllers import (
-    CONFIG_KINDS,
-    AICConfig,
-    AVICConfig,
-    ImpedanceConfig,
-    PIDPANFISAVICConfig,
-    PIDPAVICConfig,
-)
+from avic.controllers import ControllerConfig, PIDPAVICConfig, registry
 from avic.core import __version__
 from avic.core.config import Config, param, to_dict
 from avic.core.errors import ConfigError
@@ -33,7 +26,8 @@ from avic.geometry.path import PathConfig, PathProfile
 from avic.geometry.profiles import ForceProfile, StiffnessSchedule
 from avic.geometry.surfaces import PlaneSurface, SurfaceKind
 
-ControllerKind = ImpedanceConfig | AICConfig | AVICConfig | PIDPAVICConfig | PIDPANFISAVICConfig
+ControllerKind = ControllerConfig
+"""A scenario's controller: the config of any registered kind (ours or a plug-in's)."""
 LEVELS = ("1d", "arm")
 # controller settings that belong to the loop, not to a controller's law
 # Carried over to another controller family by ``with_controller``. Not the NTD: whether a
@@ -120,13 +114,8 @@ class Scenario(Config):
         k_e_design); the gains and the NTD take the new kind's defaults, as its reference
         defines them (AIC and AVIC without the NTD).
         """
-        if kind not in CONFIG_KINDS:
-            raise ConfigError(
-                f"unknown controller {kind!r}; allowed {', '.join(CONFIG_KINDS)}",
-                field="controller",
-            )
+        new_cls = registry.get(kind).config
         cur = self.controller
-        new_cls = CONFIG_KINDS[kind]
         family = isinstance(cur, PIDPAVICConfig) and issubclass(new_cls, PIDPAVICConfig)
         shared = {f.name for f in dataclasses.fields(cur)} & {
             f.name for f in dataclasses.fields(new_cls)
@@ -144,7 +133,7 @@ class Scenario(Config):
 # level views
 
 
-def oned_config(scn: Scenario) -> tuple[OneDConfig, ImpedanceConfig]:
+def oned_config(scn: Scenario) -> tuple[OneDConfig, ControllerConfig]:
     """The 1-D model config and the controller config (dt = the 1-D loop period)."""
     one = OneDConfig(
         surface=PathProfile(gap=scn.oned.gap, surface=scn.surface, path=scn.path),

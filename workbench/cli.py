@@ -79,7 +79,7 @@ def _warn_line(msg: str) -> None:
 
 def cmd_list(args: argparse.Namespace) -> int:
     """List built-in scenarios, controllers and surface kinds."""
-    from avic.controllers import CONFIG_KINDS
+    from avic.controllers import registry
     from avic.geometry.surfaces import SURFACE_KINDS
     from avic.scenario import all_scenarios
 
@@ -90,9 +90,9 @@ def cmd_list(args: argparse.Namespace) -> int:
             print(f"  {name:<28} [{scn.level:>3}] {scn.description}")
     if what in ("all", "controllers"):
         print("controllers:")
-        for kind, cls in CONFIG_KINDS.items():
-            doc = (cls.__doc__ or "").strip().splitlines()[0]
-            print(f"  {kind:<28} {doc}")
+        for kind, spec in registry.specs().items():  # ours, then the plug-ins'
+            origin = "" if spec.origin == "avic" else f" [plug-in: {spec.origin}]"
+            print(f"  {kind:<28} {spec.line()}{origin}")
     if what in ("all", "surfaces"):
         print("surfaces:")
         for kind, surf in SURFACE_KINDS.items():

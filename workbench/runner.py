@@ -27,7 +27,7 @@ from avic import __version__
 from avic import coverage as C
 from avic import health as H
 from avic import metrics as M
-from avic.controllers import build
+from avic.controllers import ForceController, build
 from avic.core.errors import OutputError
 from avic.core.io import write_json, write_text, write_with
 from avic.core.trace import Trace
@@ -80,20 +80,29 @@ def footprint_radius(scn: Scenario) -> float:
     return 0.5 * float(scn.arm.robot.tool_radius)
 
 
-def run(scn: Scenario, observer: Any = None) -> RunResult:
-    """Run a scenario on its level; ``observer`` (a RunObserver) watches it fill."""
+def run(
+    scn: Scenario, observer: Any = None, *, controller: ForceController | None = None
+) -> RunResult:
+    """Run a scenario on its level; ``observer`` (a RunObserver) watches it fill.
+
+    Args:
+        controller: a controller object to run instead of the one ``scn.controller``
+            describes (reset here); its period ``dt`` must be the level's loop period
+            (``scn.oned.dt`` or ``scn.arm.control_dt``), or a :class:`ConfigError` says so.
+            The result's scenario still names ``scn.controller``.
+    """
     t0 = time.perf_counter()
     if scn.level == "1d":
         from avic.envs.oned import simulate
 
         one, ctl_cfg = oned_config(scn)
-        trace = simulate(one, build(ctl_cfg))
+        trace = simulate(one, controller if controller is not None else build(ctl_cfg))
         if observer is not None:
             _observe_after(observer, scn, trace, one.dt * one.record_every)
     else:
         from avic.envs.arm.run import simulate_arm
 
-        trace = simulate_arm(scn, observer=observer)
+        trace = simulate_arm(scn, controller, observer=observer)
     wall = time.perf_counter() - t0
     return RunResult(
         scenario=scn,

@@ -31,7 +31,7 @@ from typing import ClassVar
 
 import mujoco
 import numpy as np
-from avic.controllers import ImpedanceConfig, build
+from avic.controllers import ControllerConfig, ImpedanceConfig, build, check_period
 from avic.core.errors import ConfigError
 from avic.core.trace import Trace
 from avic.envs.arm.contact import contact_force_world
@@ -202,6 +202,32 @@ def _start_posture(kin: ArmKinematics, ik: DiffIK, q0: np.ndarray, p: np.ndarray
     return q
 
 
+def arm_controller_config(scn) -> ControllerConfig:  # scn: avic.scenario.Scenario
+    """The scenario's controller config on the arm: dt = ``control_dt``, the σ model of
+    the arm's loop for ``model = "builtin"``, and, for the impedance family, the mass rule
+    (:func:`loop_mass`; ``mass_rule = "keep"`` refuses a mass the loop cannot resolve)."""
+    arm = scn.arm
+    dt = arm.control_dt
+    k_e_max = float(max(scn.stiffness.values))
+    cfg = scn.controller.replace(dt=dt)
+    if getattr(cfg, "model", None) == "builtin":  # the built-in σ model of the arm's loop
+        cfg = cfg.replace(model="builtin-arm")
+    if not isinstance(cfg, ImpedanceConfig):
+        return cfg
+    m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
+    if m_need > cfg.m:
+        if arm.mass_rule == "keep":
+            raise ConfigError(
+                f"m = {cfg.m:g} kg is too small for control_dt = {dt:g} s with k_e up to "
+                f"{k_e_max:g} N/m (fastest contact pole {fastest_pole(cfg, k_e_max):.4g} rad/s, "
+                f"above min({POLE_STEP_LIMIT} / control_dt, servo_bandwidth)); use "
+                f"m >= {m_need:.4g} kg or mass_rule = 'auto'",
+                field="controller.m",
+            )
+        cfg = cfg.replace(m=m_need)
+    return cfg
+
+
 def simulate_arm(
     scn, controller=None, observer=None, *, scene: ArmScene | None = None,
     profile: LoopProfile | None = None,
@@ -221,23 +247,10 @@ def simulate_arm(
     dt = arm.control_dt
     n_sub = round(dt / arm.physics_dt)
     n = round(scn.duration / dt)
-    k_e_max = float(max(scn.stiffness.values))
     if controller is None:
-        cfg = scn.controller.replace(dt=dt)
-        if getattr(cfg, "model", None) == "builtin":  # the built-in σ model of the arm's loop
-            cfg = cfg.replace(model="builtin-arm")
-        m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
-        if m_need > cfg.m:
-            if arm.mass_rule == "keep":
-                raise ConfigError(
-                    f"m = {cfg.m:g} kg is too small for control_dt = {dt:g} s with k_e up to "
-                    f"{k_e_max:g} N/m (fastest contact pole {fastest_pole(cfg, k_e_max):.4g} rad/s, "
-                    f"above min({POLE_STEP_LIMIT} / control_dt, servo_bandwidth)); use "
-                    f"m >= {m_need:.4g} kg or mass_rule = 'auto'",
-                    field="controller.m",
-                )
-            cfg = cfg.replace(m=m_need)
-        controller = build(cfg)
+        controller = build(arm_controller_config(scn))
+    else:
+        check_period(controller, dt, where="arm (control_dt)")
     scene = scene or build_scene(scn)
     model, data = scene.model, scene.data
     from avic import robot_assets as ra
