@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol, runtime_checkable
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -37,7 +37,7 @@ from numpy.typing import NDArray
 class ForceController(Protocol):
     """A stateful force controller: ``reset(e0)``, then ``step(f_d, f_e) -> ê`` every ``dt``."""
 
-    RECORD_FIELDS: tuple[str, ...]
+    RECORD_FIELDS: ClassVar[tuple[str, ...]]
     """Names of float attributes recorded after every step (may be empty)."""
 
     @property

@@ -14,7 +14,7 @@ import hashlib
 import json
 import re
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal, cast
 
 from avic.controllers import ControllerConfig, PIDPAVICConfig, registry
 from avic.core import __version__
@@ -117,8 +117,8 @@ class Scenario(Config):
         new_cls = registry.get(kind).config
         cur = self.controller
         family = isinstance(cur, PIDPAVICConfig) and issubclass(new_cls, PIDPAVICConfig)
-        shared = {f.name for f in dataclasses.fields(cur)} & {
-            f.name for f in dataclasses.fields(new_cls)
+        shared = {f.name for f in dataclasses.fields(cast(Any, cur))} & {
+            f.name for f in dataclasses.fields(cast(Any, new_cls))
         }
         names = shared if family else shared & LOOP_FIELDS
         return self.replace(controller=new_cls(**{n: getattr(cur, n) for n in names}))

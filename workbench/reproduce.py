@@ -70,7 +70,7 @@ def controller_config(name: str, dt: float, **overrides: object) -> ImpedanceCon
     """The paper's config of a controller kind with the loop period ``dt`` [s]."""
     if name in paper.TABLE_NTD and "ntd" not in overrides:
         overrides["ntd"] = NTDConfig(enabled=paper.TABLE_NTD[name])
-    return CONFIG_KINDS[name](dt=dt, **overrides)  # type: ignore[arg-type]
+    return CONFIG_KINDS[name](dt=dt, **overrides)
 
 
 def second_order_overshoot(m: float, b: float, k_e: float, step: float) -> float:

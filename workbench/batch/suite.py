@@ -16,6 +16,7 @@ from avic.core.errors import ConfigError, ScenarioError
 
 if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
     from avic import paper
+    from avic.controllers import ImpedanceConfig
     from avic.scenario import Scenario
 
 
@@ -332,8 +333,8 @@ def job_scenario(
     if controller is not None and controller != scn.controller.KIND:
         scn = scn.with_controller(controller)
     kind = scn.controller.KIND
-    if paper_ntd and kind in paper.TABLE_NTD:
-        ctl = scn.controller
+    ctl = scn.controller
+    if paper_ntd and kind in paper.TABLE_NTD and isinstance(ctl, ImpedanceConfig):
         scn = scn.replace(
             controller=ctl.replace(ntd=ctl.ntd.replace(enabled=paper.TABLE_NTD[kind]))
         )
