@@ -16,7 +16,6 @@ from avic.core.errors import ConfigError, ScenarioError
 
 if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
     from avic import paper
-    from avic.controllers import ImpedanceConfig
     from avic.scenario import Scenario
 
 
@@ -325,6 +324,7 @@ def job_scenario(
     With ``paper_ntd`` the kinds in ``avic.paper.TABLE_NTD`` get their NTD switched as there.
     """
     from avic import paper
+    from avic.controllers import ImpedanceConfig
     from avic.envs.arm.defaults import arm_controller
 
     to_arm = level == "arm" and scn.level == "1d"
