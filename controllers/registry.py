@@ -187,10 +187,10 @@ def build(config: Any) -> ForceController:
     return spec.factory(config)
 
 
-class ConfigKinds(Mapping[str, type]):
+class ConfigKinds(Mapping[str, type[Any]]):
     """A live read-only view ``kind -> config class`` of the registry (``CONFIG_KINDS``)."""
 
-    def __getitem__(self, kind: str) -> type:
+    def __getitem__(self, kind: str) -> type[Any]:
         spec = _SPECS.get(kind) or specs().get(kind)
         if spec is None:
             raise KeyError(kind)
@@ -207,17 +207,26 @@ class ConfigKinds(Mapping[str, type]):
 
 
 def check_period(controller: object, dt: float, *, where: str) -> None:
-    """Refuse a controller whose period is not the loop's ``dt`` [s] (one-line ConfigError)."""
+    """Refuse a controller whose period is not the loop's ``dt`` [s] (one-line ConfigError;
+    ``where`` names the loop's period, e.g. ``"model's dt"``).
+
+    The period is the controller's ``dt`` (the protocol), else its ``config.dt``; a
+    controller that states neither is taken as it is (it cannot be checked).
+    """
     ctl_dt = getattr(controller, "dt", None)
+    if ctl_dt is None:
+        ctl_dt = getattr(getattr(controller, "config", None), "dt", None)
+        if ctl_dt is None:
+            return
     if isinstance(ctl_dt, bool) or not isinstance(ctl_dt, (int, float)):
         raise ConfigError(
-            f"the {type(controller).__name__} has no period 'dt' [s]; a controller must say "
-            f"it (the {where} loop runs every {dt:g} s)",
+            f"the {type(controller).__name__}'s period dt is {ctl_dt!r}, not a number of "
+            f"seconds (the {where} is {dt:g} s)",
             field="controller.dt",
         )
     if abs(float(ctl_dt) - dt) > 1e-9 * dt:
         raise ConfigError(
-            f"the controller's period dt = {float(ctl_dt):g} s differs from the {where} "
-            f"loop's {dt:g} s; build it with dt = {dt:g}",
+            f"the controller's period dt = {float(ctl_dt):g} s differs from the {where} = "
+            f"{dt:g} s; build it with dt = {dt:g}",
             field="controller.dt",
         )

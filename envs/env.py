@@ -62,7 +62,7 @@ class ToolTarget:
 Action = NormalOffset | ToolTarget | float
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class Obs:
     """What an environment shows at the start of a loop period.
 
@@ -83,6 +83,8 @@ class Obs:
         sensor_valid: ``f_meas`` is a finite number.
         saturated: the true force exceeds the safety limit (the arm's ``force_limit``; the
             next step retracts and stops).
+        sensor_age: time since the last fresh, finite sensor sample [s] (the arm stops
+            when it exceeds ``arm.sensor_timeout``; 0 on the 1-D level).
         done: the run is over: its time is up (``stop_reason`` empty) or it stopped.
         stop_reason: why it stopped early ("" if it did not).
         p_tool: tool tip position in world [m] (3,) (arm only).
@@ -90,6 +92,9 @@ class Obs:
         p_est: the estimated surface point under the tool in world [m] (3,) (arm only).
         f_sensor: the measured force (gravity-compensated, filtered, delayed) in world [N]
             (3,), the force on the surface (arm only).
+        tau_sensor: the measured torque in world [N m] (3,) (arm only).
+        f_contact: the true contact force the tool exerts on the surface, world [N] (3,)
+            (normal and tangential: friction) (arm only).
         q, qd: joint positions [rad] and velocities [rad/s] (7,) (arm only).
     """
 
@@ -105,12 +110,15 @@ class Obs:
     in_contact: bool
     sensor_valid: bool = True
     saturated: bool = False
+    sensor_age: float = 0.0
     done: bool = False
     stop_reason: str = ""
     p_tool: Vec3 | None = None
     n_est: Vec3 | None = None
     p_est: Vec3 | None = None
     f_sensor: Vec3 | None = None
+    tau_sensor: Vec3 | None = None
+    f_contact: Vec3 | None = None
     q: tuple[float, ...] | None = None
     qd: tuple[float, ...] | None = None
 
@@ -123,6 +131,32 @@ class Obs:
     def terminated(self) -> bool:
         """Done because the run stopped early (diverged, safety limit, bad action)."""
         return self.done and bool(self.stop_reason)
+
+
+_new = object.__new__
+_set = object.__setattr__
+
+
+def make_obs(
+    t: float, f_d: float, k_e: float, f_meas: float, f_true: float, x: float, x_e: float,
+    x_ref: float, e: float, in_contact: bool, sensor_valid: bool, saturated: bool,
+    sensor_age: float, done: bool, stop_reason: str, p_tool: Vec3 | None, n_est: Vec3 | None,
+    p_est: Vec3 | None, f_sensor: Vec3 | None, tau_sensor: Vec3 | None,
+    f_contact: Vec3 | None, q: tuple[float, ...] | None, qd: tuple[float, ...] | None,
+) -> Obs:  # fmt: skip
+    """``Obs(...)`` with every field given in order, built without the frozen ``__init__``'s
+    23 ``object.__setattr__`` calls (the same object at a third of the cost: the arm loop
+    builds one per tick; ``tests/test_env.py``)."""
+    o = _new(Obs)
+    _set(o, "__dict__", {
+        "t": t, "f_d": f_d, "k_e": k_e, "f_meas": f_meas, "f_true": f_true, "x": x,
+        "x_e": x_e, "x_ref": x_ref, "e": e, "in_contact": in_contact,
+        "sensor_valid": sensor_valid, "saturated": saturated, "sensor_age": sensor_age,
+        "done": done, "stop_reason": stop_reason, "p_tool": p_tool, "n_est": n_est,
+        "p_est": p_est, "f_sensor": f_sensor, "tau_sensor": tau_sensor, "f_contact": f_contact,
+        "q": q, "qd": qd,
+    })  # fmt: skip
+    return o
 
 
 class Env(Protocol):

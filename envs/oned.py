@@ -14,16 +14,18 @@ every T (see :mod:`avic.controllers.impedance`).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from avic.controllers.base import ForceController, OneDPlan
-from avic.controllers.registry import check_period
+from avic.controllers.registry import ControllerConfig, check_period
 from avic.core.config import Config, param
-from avic.core.errors import ConfigError
+from avic.core.errors import ConfigError, SimulationError
 from avic.core.trace import Trace
+from avic.envs.env import Action, Obs, ToolTarget, make_obs, normal_offset
 from avic.geometry.path import PathProfile
 from avic.geometry.profiles import (
     ForceProfile,
@@ -79,13 +81,102 @@ def servo_gain(config: OneDConfig) -> float:
     return 1.0 - math.exp(-config.dt / config.servo.tau)
 
 
+def oned_view(scn) -> tuple[OneDConfig, ControllerConfig]:  # scn: avic.envs.scenario.Scenario
+    """The 1-D model config of a scenario and its controller config (dt = the 1-D loop
+    period): the surface's height change along the path as x_e(t), ``scn.oned`` settings."""
+    one = OneDConfig(
+        surface=PathProfile(gap=scn.oned.gap, surface=scn.surface, path=scn.path),
+        force=scn.force,
+        stiffness=scn.stiffness,
+        servo=scn.oned.servo,
+        eta=scn.eta,
+        duration=scn.duration,
+        dt=scn.oned.dt,
+        record_every=scn.oned.record_every,
+    )
+    return one, scn.controller.replace(dt=scn.oned.dt)
+
+
+class OneDEnv:
+    """The 1-D contact model as an environment (:mod:`avic.envs.env`).
+
+    ``reset(scenario, seed)`` takes a :class:`OneDConfig` or a scenario (its 1-D view,
+    :func:`oned_view`) and returns the observation at t = 0: the tool at rest at ``x0``,
+    ``gap`` above the surface. ``step(action)`` holds ê (x_c = x̂_e + ê) or a
+    :class:`ToolTarget` (x_c itself) for one ``dt``, moves the servo, and returns the
+    next observation; the run stops when x leaves (−10, 10) m. The model has no noise:
+    ``seed`` is accepted and unused. After ``done``, ``step`` raises.
+
+    Attributes after ``reset``: ``config``, ``dt``, ``n`` (steps of the run), ``e0`` (ê at
+    the start), ``tick`` (the index of the current observation), ``x`` [m].
+    """
+
+    def __init__(self) -> None:
+        self.dt = 0.0
+        self.e0 = 0.0
+        self.n = 0
+        self.tick = 0
+        self.x = 0.0
+        self._done = True
+
+    def reset(self, scenario: object, seed: int | None = None) -> Obs:
+        """Start a run of ``scenario`` (a OneDConfig or a Scenario)."""
+        config = scenario if isinstance(scenario, OneDConfig) else oned_view(scenario)[0]
+        self.config = config
+        self.dt = config.dt
+        self.n = round(config.duration / config.dt)
+        self.t, x_e, x_ref, k_e, f_d = sample_profiles(config)
+        self.profiles = (x_e, x_ref, k_e, f_d)  # (n + 1,) each, for traces
+        self._x_e, self._x_ref = x_e.tolist(), x_ref.tolist()
+        self._k_e, self._f_d = k_e.tolist(), f_d.tolist()
+        self._a_lag = servo_gain(config)
+        self.x = config.x0
+        self.e0 = self.x - self._x_ref[0]
+        self.tick = 0
+        self._done = False
+        return self._obs(0)
+
+    def _obs(self, i: int) -> Obs:
+        x, xe, xr = self.x, self._x_e[i], self._x_ref[i]
+        pen = x - xe
+        f_e = self._k_e[i] * pen if pen > 0.0 else 0.0
+        done = i >= self.n
+        self._done = done
+        return make_obs(i * self.dt, self._f_d[i], self._k_e[i], f_e, f_e, x, xe, xr, x - xr,
+                        pen > 0.0, True, False, 0.0, done, "", None, None, None, None, None,
+                        None, None, None)  # fmt: skip
+
+    def step(self, action: Action) -> Obs:
+        """Hold ``action`` for one ``dt``; the next observation."""
+        if self._done:
+            raise SimulationError("the run is over; reset the environment", reason="done")
+        i = self.tick
+        e_hat = action if type(action) is float else normal_offset(action)
+        if e_hat is not None:
+            x_c = self._x_ref[i + 1] + e_hat
+        elif isinstance(action, ToolTarget) and isinstance(action.position, (int, float)):
+            x_c = float(action.position)  # the position along the normal
+        else:
+            raise TypeError(f"a 1-D tool target is a position along the normal, not {action!r}")
+        x = self.x
+        x = x + self._a_lag * (x_c - x)
+        self.x = x
+        self.tick = i + 1
+        obs = self._obs(i + 1)
+        if not (-10.0 < x < 10.0):  # NaN fails both comparisons
+            self._done = True
+            reason = f"diverged at t = {self.t[i]:.4f} s (x = {x!r} m)"
+            return dataclasses.replace(obs, done=True, stop_reason=reason)
+        return obs
+
+
 def simulate(
     config: OneDConfig, controller: ForceController, *, fused: bool | None = None
 ) -> Trace:
     """Run the 1-D model with ``controller`` (reset here) and return the trace.
 
     The controller's period ``dt`` must equal ``config.dt`` (a :class:`ConfigError`
-    otherwise).
+    otherwise). A thin loop over :class:`OneDEnv`, or the controller's own fused loop.
 
     Args:
         fused: let the controller run the loop itself (its ``oned_loop()``,
@@ -94,12 +185,11 @@ def simulate(
             (default) fuses when the controller offers it, ``False`` always calls
             ``controller.step``, ``True`` requires the fused loop.
     """
-    check_period(controller, config.dt, where="1-D model")
-    n = round(config.duration / config.dt)
-    t, x_e_all, x_ref_all, k_e_all, fd_all = sample_profiles(config)
-    x_e_l, x_ref_l = x_e_all.tolist(), x_ref_all.tolist()
-    k_e_l, fd_l = k_e_all.tolist(), fd_all.tolist()
-    a_lag = servo_gain(config)
+    check_period(controller, config.dt, where="model's dt")
+    env = OneDEnv()
+    obs = env.reset(config)
+    n, t = env.n, env.t
+    x_e_all, x_ref_all, k_e_all, fd_all = env.profiles
 
     every = config.record_every
     fields = tuple(getattr(controller, "RECORD_FIELDS", ()))
@@ -110,8 +200,7 @@ def simulate(
     e_rec = np.empty(m)
     ctl_rec = np.empty((m, len(fields)))
 
-    x = config.x0
-    controller.reset(e0=x - x_ref_l[0])
+    controller.reset(e0=env.e0)
     loop = None
     if fused is not False:
         offer = getattr(controller, "oned_loop", None)
@@ -122,33 +211,29 @@ def simulate(
             )
     if loop is not None:
         j, stop = loop(OneDPlan(
-            n=n, every=every, x0=x, x_e=x_e_l, x_ref=x_ref_l, k_e=k_e_l, f_d=fd_l,
-            a_lag=a_lag, t=t, fields=fields, f_rec=f_rec, x_rec=x_rec, e_rec=e_rec,
-            ctl_rec=ctl_rec,
+            n=n, every=every, x0=env.x, x_e=env._x_e, x_ref=env._x_ref, k_e=env._k_e,
+            f_d=env._f_d, a_lag=env._a_lag, t=t, fields=fields, f_rec=f_rec, x_rec=x_rec,
+            e_rec=e_rec, ctl_rec=ctl_rec,
         ))  # fmt: skip
         return _trace(config, t, x_e_all, x_ref_all, k_e_all, fd_all, fields, n, every, m, j,
                       stop, f_rec, x_rec, e_rec, ctl_rec)  # fmt: skip
     step = controller.step
+    env_step = env.step
     j = 0
-    stop = ""
     for i in range(n):
-        pen = x - x_e_l[i]
-        f_e = k_e_l[i] * pen if pen > 0.0 else 0.0
-        e_hat = step(fd_l[i], f_e)
+        e_hat = step(obs.f_d, obs.f_meas)
         if i % every == 0:
-            f_rec[j] = f_e
-            x_rec[j] = x
+            f_rec[j] = obs.f_meas
+            x_rec[j] = obs.x
             e_rec[j] = e_hat
             if fields:
                 ctl_rec[j] = [getattr(controller, name) for name in fields]
             j += 1
-        x_c = x_ref_l[i + 1] + e_hat
-        x = x + a_lag * (x_c - x)
-        if not (-10.0 < x < 10.0):  # NaN fails both comparisons
-            stop = f"diverged at t = {t[i]:.4f} s (x = {x!r} m)"
+        obs = env_step(e_hat)
+        if obs.done:
             break
-    return _trace(config, t, x_e_all, x_ref_all, k_e_all, fd_all, fields, n, every, m, j, stop,
-                  f_rec, x_rec, e_rec, ctl_rec)  # fmt: skip
+    return _trace(config, t, x_e_all, x_ref_all, k_e_all, fd_all, fields, n, every, m, j,
+                  obs.stop_reason, f_rec, x_rec, e_rec, ctl_rec)  # fmt: skip
 
 
 def _trace(config: OneDConfig, t, x_e_all, x_ref_all, k_e_all, fd_all, fields, n, every, m, j,

@@ -21,8 +21,8 @@ from avic.core import __version__
 from avic.core.config import Config, param, to_dict
 from avic.core.errors import ConfigError
 from avic.envs.arm.config import ArmSettings
-from avic.envs.oned import OneDConfig, ServoConfig
-from avic.geometry.path import PathConfig, PathProfile
+from avic.envs.oned import OneDConfig, ServoConfig, oned_view
+from avic.geometry.path import PathConfig
 from avic.geometry.profiles import ForceProfile, StiffnessSchedule
 from avic.geometry.surfaces import PlaneSurface, SurfaceKind
 
@@ -76,7 +76,9 @@ class Scenario(Config):
     arm: ArmSettings = param(default_factory=ArmSettings, doc="arm level settings")  # fmt: skip
 
     def check(self) -> None:
-        dt_default = next(f.default for f in dataclasses.fields(self.controller) if f.name == "dt")
+        dt_default = next(
+            f.default for f in dataclasses.fields(cast(Any, self.controller)) if f.name == "dt"
+        )
         if self.controller.dt != dt_default:
             # the loop period belongs to the level; a controller.dt would be overridden
             raise ConfigError(
@@ -135,14 +137,4 @@ class Scenario(Config):
 
 def oned_config(scn: Scenario) -> tuple[OneDConfig, ControllerConfig]:
     """The 1-D model config and the controller config (dt = the 1-D loop period)."""
-    one = OneDConfig(
-        surface=PathProfile(gap=scn.oned.gap, surface=scn.surface, path=scn.path),
-        force=scn.force,
-        stiffness=scn.stiffness,
-        servo=scn.oned.servo,
-        eta=scn.eta,
-        duration=scn.duration,
-        dt=scn.oned.dt,
-        record_every=scn.oned.record_every,
-    )
-    return one, scn.controller.replace(dt=scn.oned.dt)
+    return oned_view(scn)

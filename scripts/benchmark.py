@@ -19,6 +19,12 @@ Figures (arm: the built-in ``arm-plane`` scene, 1 kHz physics):
   ``bare_ratio_200hz`` / ``bare_ratio_1khz``: full-stack rate over bare rate;
 * ``stations``: time per control tick by station (``simulate_arm(profile=...)``: the loop with
   ``perf_counter`` marks between its stations), at 200 Hz and 1 kHz, and with the PID-P-ANFIS-AVIC controller;
+* ``env_step_ratio_200hz``, ``env_step_ratio_1khz``: the real-time factor through the
+  environment API (``simulate_arm``, a thin loop over ``ArmEnv.step()``) over that of the
+  pre-API fused loop (``scripts/reference_arm_loop.py``), on the same scene, measured
+  interleaved (old/new alternating, the order swapped every round; process CPU time, which
+  the other jobs on the machine disturb less than wall time): the median of the per-round
+  ratios; the note says whether the two traces are still equal;
 * ``rerun_ratio``: the 200 Hz run recording to an ``.rrd`` file, over the run without;
 * ``oned_suite_s``: ``avic.reproduce.run_fig2()`` + ``run_tables()`` (every controller);
 * ``anfis_eval_us``, ``anfis_train_s``: scripts/bench_anfis.py's figures (its functions);
@@ -40,6 +46,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
+import math
 import os
 import platform
 import statistics
@@ -58,7 +65,7 @@ if str(ROOT) not in sys.path:
 ARM_SCENE = "arm-plane"
 FIGURE_KEYS = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "env_step_ratio_200hz", "env_step_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -71,6 +78,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "bare_rtf": ("×", "", None),
     "bare_ratio_200hz": ("", ">=", 0.6),
     "bare_ratio_1khz": ("", "", None),
+    "env_step_ratio_200hz": ("", ">=", 0.9),
+    "env_step_ratio_1khz": ("", ">=", 0.9),
     "rerun_ratio": ("", ">=", 0.5),
     "oned_suite_s": ("s", "<=", 5.0),
     "anfis_eval_us": ("µs", "<=", 10.0),
@@ -284,6 +293,57 @@ def bench_arm(quick: bool, repeats: int) -> tuple[dict[str, Any], dict[str, Any]
     return figs, extra
 
 
+def bench_env_step(quick: bool, repeats: int) -> dict[str, Any]:
+    """The arm's real-time factor through ``ArmEnv.step()`` over the pre-API fused loop's."""
+    from avic.envs.arm.run import build_scene, simulate_arm
+
+    spec = importlib.util.spec_from_file_location(
+        "reference_arm_loop", ROOT / "scripts" / "reference_arm_loop.py"
+    )
+    assert spec is not None
+    assert spec.loader is not None
+    ref = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = ref  # dataclasses look their module up
+    spec.loader.exec_module(ref)
+    # short runs, many rounds: the two runs of a round see the same load on a shared machine
+    duration = 0.5 if quick else 1.0
+    rounds = 2 if quick else max(21, 4 * repeats + 1)
+    figs: dict[str, Any] = {}
+    for control_dt, label in ((0.005, "200hz"), (0.001, "1khz")):
+        scn = arm_scenario(control_dt, duration)
+        scene = build_scene(scn)
+        try:
+            same = ref.simulate_fused(scn, scene).equals(simulate_arm(scn, scene=scene))
+        except Exception as e:  # the reference no longer fits the loop's helpers
+            figs[f"env_step_ratio_{label}"] = figure(
+                None, f"env_step_ratio_{label}", f"reference loop broken: {type(e).__name__}: {e}"
+            )
+            continue
+
+        def cpu(fn: Callable[[], Any]) -> float:
+            t0 = time.process_time()
+            fn()
+            return time.process_time() - t0
+
+        ratios = []
+        best = [math.inf, math.inf]
+        for r in range(rounds):
+            old_new = [
+                lambda scn=scn, scene=scene: ref.simulate_fused(scn, scene),
+                lambda scn=scn, scene=scene: simulate_arm(scn, scene=scene),
+            ]
+            order = (0, 1) if r % 2 == 0 else (1, 0)
+            t = {k: cpu(old_new[k]) for k in order}
+            ratios.append(t[0] / t[1])  # RTF through step() over the fused loop's
+            best = [min(best[k], t[k]) for k in (0, 1)]
+        note = (
+            "traces equal" if same else "traces differ: the loop has features the reference lacks"
+        )
+        note += f"; best-of-rounds ratio {best[0] / best[1]:.3f}"
+        figs[f"env_step_ratio_{label}"] = figure(ratios, f"env_step_ratio_{label}", note)
+    return figs
+
+
 def bench_rerun(quick: bool, repeats: int) -> dict[str, Any]:
     """The 200 Hz arm run recording to an .rrd file, over the same run without."""
     from avic.envs.arm.run import build_scene, simulate_arm
@@ -481,6 +541,7 @@ def run_benchmark(
     figures: dict[str, Any] = {}
     arm_figs, extra = bench_arm(quick, reps)
     figures.update(arm_figs)
+    figures.update(bench_env_step(quick, reps))
     figures.update(bench_rerun(quick, reps))
     figures.update(bench_oned(quick, reps))
     figures.update(bench_anfis(quick, reps))

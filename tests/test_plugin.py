@@ -117,10 +117,14 @@ def test_a_bad_spec_is_refused_in_one_line() -> None:
 def test_both_levels_refuse_a_controller_of_another_period() -> None:
     scn = paper_scenarios()["plane-constant"]  # 1-D loop at 50 µs
     wrong = build(PIDPAVICConfig(dt=1e-4, T=0.005))
-    with pytest.raises(ConfigError, match=r"controller.dt: .*0.0001 s differs from the 1-D"):
+    with pytest.raises(
+        ConfigError, match=r"controller.dt: .*0.0001 s differs from the model's dt = 5e-05 s"
+    ):
         runner.run(scn, controller=wrong)
     arm = scn.with_level("arm")  # control_dt 1 ms: refused before any model is built
-    with pytest.raises(ConfigError, match=r"controller.dt: .*differs from the arm"):
+    with pytest.raises(
+        ConfigError, match=r"controller.dt: .*differs from the arm's control_dt = 0.001 s"
+    ):
         runner.run(arm, controller=build(PIDPAVICConfig()))
 
     class NoPeriod:
@@ -130,8 +134,11 @@ def test_both_levels_refuse_a_controller_of_another_period() -> None:
         def step(self, f_d: float, f_e: float) -> float:
             return 0.0
 
-    with pytest.raises(ConfigError, match="no period 'dt'"):
-        simulate(OneDConfig(duration=0.01), NoPeriod())  # type: ignore[arg-type]
+    assert len(simulate(OneDConfig(duration=0.01), NoPeriod())) == 200  # not checkable: run
+    bad = NoPeriod()
+    bad.dt = "fast"  # type: ignore[attr-defined]
+    with pytest.raises(ConfigError, match="not a number of seconds"):
+        simulate(OneDConfig(duration=0.01), bad)
 
 
 def test_runner_runs_a_supplied_controller() -> None:

@@ -175,12 +175,18 @@ def read_trace_columns(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+def ntd_on(scn: Scenario) -> bool | None:
+    """Whether the run's controller smooths f_d with the NTD (``None``: it has no NTD)."""
+    ntd = getattr(scn.controller, "ntd", None)
+    return None if ntd is None else bool(ntd.enabled)
+
+
 def metrics_record(res: RunResult) -> dict[str, Any]:
     """What ``metrics.json`` holds."""
     return {
         "scenario": res.scenario.name,
         "controller": res.scenario.controller.KIND,
-        "ntd": res.scenario.controller.ntd.enabled,
+        "ntd": ntd_on(res.scenario),
         "level": res.scenario.level,
         "seed": res.scenario.seed,
         "status": res.status,
@@ -239,8 +245,14 @@ def summary(res: RunResult) -> str:
         ("out of contact [s]", mt.t_out_of_contact, mm.t_out_of_contact),
     ]
     s = res.scenario
-    ntd = s.controller.ntd
-    ntd_text = f"NTD on (r {ntd.r:g}, h {ntd.h:g})" if ntd.enabled else "NTD off"
+    ntd = getattr(s.controller, "ntd", None)  # a plug-in controller may have none
+    ntd_text = (
+        "no NTD"
+        if ntd is None
+        else f"NTD on (r {ntd.r:g}, h {ntd.h:g})"
+        if ntd.enabled
+        else "NTD off"
+    )
     head = (f"{s.name} · {s.controller.KIND} · {ntd_text} · {s.level} · seed {s.seed} · "
             f"{res.trace.t[-1] if len(res.trace) else 0:.2f} s simulated in {res.wall:.2f} s")  # fmt: skip
     lines = [head, f"{'metric':<24}{'true force':>12}{'measured':>12}"]

@@ -22,17 +22,17 @@ the trace as it fills.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 import time
 from dataclasses import dataclass, field
-from types import SimpleNamespace
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import mujoco
 import numpy as np
 from avic.controllers import ControllerConfig, ImpedanceConfig, build, check_period
-from avic.core.errors import ConfigError
+from avic.core.errors import ConfigError, SimulationError
 from avic.core.trace import Trace
 from avic.envs.arm.contact import contact_force_world
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
@@ -41,6 +41,7 @@ from avic.envs.arm.kinematics import ArmKinematics
 from avic.envs.arm.mount import MountHandle, set_stiffness
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig
 from avic.envs.arm.surface_mount import ContactProxy, add_to_spec
+from avic.envs.env import Action, Obs, ToolTarget, make_obs, normal_offset
 from avic.envs.observer import RunInfo
 from avic.geometry.surfaces import (
     Surface,
@@ -228,15 +229,297 @@ def arm_controller_config(scn) -> ControllerConfig:  # scn: avic.scenario.Scenar
     return cfg
 
 
+class ArmEnv:
+    """The arm as an environment: ``reset(scn, seed) -> Obs``, ``step(action) -> Obs``
+    (:mod:`avic.envs.env`; the tick of the module docstring, split at the controller).
+
+    ``reset`` compiles the scene (or reuses the one given), puts the tool ``arm.gap`` above
+    the true surface at the path start with its axis along the estimated normal, and
+    returns the first observation (steps 1-2 of the tick at t = 0). ``step(action)``
+    does steps 4-5 with the action held over one ``control_dt`` and returns the next
+    observation; it retracts the tool and stops when the true force exceeds
+    ``arm.force_limit``, and stops when the action is not finite or MuJoCo diverges
+    (``obs.done``, ``obs.stop_reason``). After ``done``, ``step`` raises.
+
+    Attributes after ``reset``: ``scene`` (the compiled :class:`ArmScene`), ``model``,
+    ``data``, ``dt`` (= ``arm.control_dt``), ``n`` (ticks of the run), ``e0`` (ê at the
+    start, to reset a controller with), ``tick`` (the index of the current observation).
+
+    Args:
+        scene: a compiled scene to reuse for every reset (default: built per reset).
+        profile: if given, the stations of the tick are timed into it (the rest of a
+            loop's stations, ``controller`` and ``record``, are the caller's).
+    """
+
+    def __init__(self, scene: ArmScene | None = None, profile: LoopProfile | None = None) -> None:
+        self._scene_arg = scene
+        self.profile = profile
+        self.scene: ArmScene | None = None
+        self.dt = 0.0
+        self.e0 = 0.0
+        self.n = 0
+        self.tick = 0
+        self._done = True
+
+    # -- reset -----------------------------------------------------------------------------
+    def reset(self, scn, seed: int | None = None) -> Obs:  # scn: avic.scenario.Scenario
+        """Start a run of ``scn`` on the arm (``seed`` replaces ``scn.seed``)."""
+        from avic import robot_assets as ra
+
+        if seed is not None:
+            scn = scn.replace(seed=seed)
+        self.scn = scn
+        arm = scn.arm
+        dt = arm.control_dt
+        self.dt = dt
+        self.n_sub = round(dt / arm.physics_dt)
+        self.n = n = round(scn.duration / dt)
+        scene = self._scene_arg or build_scene(scn)
+        self.scene = scene
+        self.model, self.data = model, data = scene.model, scene.data
+        robot = arm.robot
+        self.robot = robot
+        ra.reset_home(model, data)
+        kin = ArmKinematics(robot)
+        ik = DiffIK(kin)
+        self.ik = ik
+
+        # sensor with the tool's identified mass for gravity compensation
+        tool_mass, tool_com = _tool_calibration(scene)
+        sensor_cfg: FTSensorConfig = arm.sensor.replace(
+            tool_mass=tool_mass, tool_com=tool_com, seed=arm.sensor.seed + scn.seed
+        )  # fmt: skip
+        self.sensor = FTSensor(sensor_cfg)
+        faults = arm.faults
+        self.faults = faults
+        self.sensor_faults = SensorFaults(faults, dt) if faults.active else None
+        self.shift_adr = int(model.jnt_qposadr[scene.mount.joint_id])
+
+        # time profiles (sampled once)
+        t_ctl = np.arange(n + 1) * dt  # (n+1,)
+        fd_all = np.minimum(
+            scn.force(t_ctl), arm.fd_limit
+        )  # a desired force beyond the limit is capped
+        ke_all = scn.stiffness(t_ctl)
+        cx, cy = arm.surface_center
+        xy_all = scn.path.xy(t_ctl) + np.array([cx, cy])  # (n+1, 2) world
+        truth = scene.surface
+        offset = scn.eta * arm.gap
+        z_plane = arm.surface_height + scn.surface.z0
+        est = SurfaceEstimate(truth, arm.estimate, offset, z_plane)
+        self.truth, self.est = truth, est
+        self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
+
+        # start: the tool `gap` above the true surface at the path start, along its normal
+        x0, y0 = xy_all[0]
+        z_true0 = float(truth.height(x0, y0))
+        n_true0 = np.asarray(truth.normal(x0, y0), dtype=float).reshape(3)
+        p_start = np.array([x0, y0, z_true0]) + arm.gap * n_true0
+        p_est0, n_est0 = est.point_normal(x0, y0)
+        q_start = _start_posture(kin, ik, np.asarray(robot.home), p_start, -n_est0)
+        data.qpos[:7] = q_start
+        data.qvel[:] = 0.0
+        data.ctrl[:7] = q_start
+        mujoco.mj_forward(model, data)
+        ik.reset(q_start)
+        self.e0 = float((p_start - p_est0) @ (-n_est0))  # ê: along −n̂ from the estimated surface
+        set_stiffness(model, scene.mount, float(ke_all[0]))
+        self.z_tool0 = float(p_start[2])
+
+        # the targets along the whole path on the estimated surface, evaluated once: row i
+        # of `inputs` is what tick i needs (f_d, k_e, the estimated point and normal at i + 1)
+        p_s_all, n_s_all = est.points_normals(xy_all[:, 0], xy_all[:, 1])
+        self.p_s_all, self.n_s_all = p_s_all, n_s_all
+        self._inputs = np.column_stack([fd_all[:n], ke_all[:n], p_s_all[1:], n_s_all[1:]])  # (n, 8)
+        self._blk: list = []
+        self._blk0 = self._blk_end = 0
+
+        # what every tick needs, unpacked in one go (plain floats: docs/performance.md)
+        sd = data.sensordata
+        self._c = (
+            model, data, ik, self.sensor.update_values, self.sensor_faults, truth.height_normal_at,
+            scene.adr_force, scene.adr_torque, sd,
+            data.site_xmat[scene.site_ft], data.site_xpos[scene.site_tool],  # views: current
+            data.qpos[:7], data.qvel[:7], scene.tool_geom, frozenset(scene.surface_geoms),
+            est.kind == "plane", est.offset, est.z_plane - est.offset * 1.0, self.z_tool0,
+            np.zeros(6), arm.force_limit, self.sensor,
+        )  # fmt: skip
+        self._sensor_timeout = arm.sensor_timeout
+        self._mount = scene.mount
+        self._t_fresh = 0.0  # time of the last fresh, finite sensor sample [s]
+        ff = np.asarray(robot.kv, dtype=float) / np.asarray(robot.kp, dtype=float)
+        self._shifting = bool(faults.surface_shift)
+        self._shift_now = 0.0
+        self._k_prev = float(ke_all[0])
+        self._clock = time.perf_counter if self.profile is not None else _no_clock
+        self._s = (
+            ik, ik.step_fast, data.qpos[:7], data.ctrl[:7], ff, arm.force_limit,
+            arm.sensor_timeout, model, data, self.n_sub, data.qpos, data.warning.number, dt,
+            self._clock, mujoco.mj_step if scene.proxy is None else scene.proxy.step,
+        )  # fmt: skip
+        self.t_phys = self.t_sens = self.t_surf = self.t_cont = self.t_ik = 0.0
+        self.tick = 0
+        self._done = False
+        return self._sense(0)
+
+    # -- the tick --------------------------------------------------------------------------
+    def _sense(self, i: int) -> Obs:
+        """Steps 1-2 of tick ``i``: stiffness and surface faults at t_i, the sensor, the
+        surface under the tool, the true contact force; the observation."""
+        (model, data, _ik, update, sensor_faults, truth_hn, a_f, a_t, sd, xmat_ft, xpos_tool,
+         qpos7, qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
+         force_limit, sensor) = self._c  # fmt: skip
+        clock = self._clock
+        t = i * self.dt
+        if i < self.n:
+            if i == self._blk_end:  # the per-tick inputs as floats, a chunk at a time
+                self._blk = blk = self._inputs[i : i + 1024].tolist()
+                self._blk0, self._blk_end = i, i + len(blk)
+            row = self._blk[i - self._blk0]
+            self._row = row
+            f_d, k_e = row[0], row[1]
+        else:  # the end of the run: the last observation
+            f_d, k_e = float(self.fd_all[i]), float(self.ke_all[i])
+        if k_e != self._k_prev:
+            set_stiffness(model, self._mount, k_e)
+            self._k_prev = k_e
+        if self._shifting:
+            dz = surface_shift_at(self.faults, t)
+            if dz != self._shift_now:  # move the spring's rest position: a gap or a lifted section
+                model.qpos_spring[self.shift_adr] = dz
+                self._shift_now = dz
+        shift_now = self._shift_now
+        # 1. sensor -> measured normal force along the estimate's normal
+        c0 = clock()
+        sdl = sd.tolist()
+        R = xmat_ft.tolist()
+        w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
+        fresh = True
+        if sensor_faults is not None:
+            w = sensor_faults.apply_values(t, w)
+            fresh = sensor_faults.fresh
+        w0, w1, w2, w3, w4, w5 = w
+        fwx = R[0] * w0 + R[1] * w1 + R[2] * w2  # R_ws @ w[:3]
+        fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
+        fwz = R[6] * w0 + R[7] * w1 + R[8] * w2
+        c1 = clock()
+        ptx, pty, ptz = xpos_tool.tolist()
+        h, nx, ny, nz = truth_hn(ptx, pty)
+        if plane_est:
+            nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
+            pex, pey = ptx, pty
+        else:
+            nex, ney, nez, zest = nx, ny, nz, h - offset * nz
+            pex, pey = ptx - offset * nx, pty - offset * ny
+        f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
+        valid = math.isfinite(f_meas)
+        if valid and fresh:
+            self._t_fresh = sensor.last_sample_time
+        # 2. ground truth
+        c2 = clock()
+        fcx, fcy, fcz, n_con = contact_force_world(model, data, tool_geom, surf_geoms, cbuf)
+        f_true = -(fcx * nx + fcy * ny + fcz * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
+        in_contact = bool(n_con and f_true > 0.0)
+        if self.profile is not None:
+            c3 = clock()
+            self.t_sens += c1 - c0
+            self.t_surf += c2 - c1
+            self.t_cont += c3 - c2
+        self.tick = i
+        done = i >= self.n
+        self._done = done
+        self._obs = obs = make_obs(
+            t, f_d, k_e, f_meas, f_true, z_tool0 - ptz, z_tool0 - h - shift_now, z_tool0 - zest,
+            (pex - ptx) * nex + (pey - pty) * ney + (zest - ptz) * nez,
+            in_contact, valid, f_true > force_limit, t - self._t_fresh, done, "",
+            (ptx, pty, ptz), (nex, ney, nez), (pex, pey, zest), (fwx, fwy, fwz),
+            (R[0] * w3 + R[1] * w4 + R[2] * w5, R[3] * w3 + R[4] * w4 + R[5] * w5,
+             R[6] * w3 + R[7] * w4 + R[8] * w5), (fcx, fcy, fcz),
+            tuple(qpos7.tolist()), tuple(qvel7.tolist()),
+        )  # fmt: skip
+        return obs
+
+    def _stop(self, reason: str) -> Obs:
+        """The last observation again, now done with ``reason`` (the run stopped)."""
+        self._done = True
+        return dataclasses.replace(self._obs, done=True, stop_reason=reason)
+
+    def step(self, action: Action) -> Obs:
+        """Hold ``action`` (ê, :class:`NormalOffset` or :class:`ToolTarget`) for one tick."""
+        if self._done:
+            raise SimulationError("the run is over; reset the environment", reason="done")
+        (ik, ik_step, qpos7, ctrl7, ff, force_limit, sensor_timeout, model, data, n_sub, qpos,
+         warn, dt, clock, phys) = self._s  # fmt: skip
+        i = self.tick
+        t = i * dt
+        _f_d, _k_e, tx, ty, tz, nsx, nsy, nsz = self._row
+        c4 = clock()
+        e_hat = action if type(action) is float else normal_offset(action)
+        if e_hat is not None:
+            if not math.isfinite(e_hat):
+                return self._stop(f"the controller returned {e_hat!r} at t = {t:.3f} s")
+            # 4. target for the next period: path point on the estimated surface, ê along −n̂
+            ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
+            zx, zy, zz = -nsx, -nsy, -nsz
+        else:  # a ToolTarget (normal_offset refuses anything else)
+            target = cast(ToolTarget, action)
+            ptgx, ptgy, ptgz = (float(v) for v in target.position)  # type: ignore[union-attr]
+            zx, zy, zz = (
+                (-nsx, -nsy, -nsz) if target.axis is None else (float(v) for v in target.axis)
+            )
+            if not all(map(math.isfinite, (ptgx, ptgy, ptgz, zx, zy, zz))):
+                return self._stop(f"the tool target is not finite at t = {t:.3f} s")
+        ik_step(qpos7, ptgx, ptgy, ptgz, zx, zy, zz, dt)
+        np.multiply(ff, ik.qdot_cmd, out=ctrl7)  # servo_ctrl: q + (kv/kp) qdot
+        ctrl7 += ik.q_cmd
+        c5 = clock()
+        self.t_ik += c5 - c4
+        # safety: bounded true force and a seeing sensor, or retract and stop
+        f_true = self._obs.f_true
+        if f_true > force_limit:
+            self._retract(ptgx, ptgy, ptgz, nsx, nsy, nsz)
+            return self._stop(
+                f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
+            )
+        t_fresh = self._t_fresh
+        if t - t_fresh > sensor_timeout:  # blind: NaN, dropout or no new sample
+            self._retract(ptgx, ptgy, ptgz, nsx, nsy, nsz)
+            return self._stop(
+                f"sensor blind for {1e3 * (t - t_fresh):.0f} ms (no fresh finite reading "
+                f"since t = {t_fresh:.3f} s; arm.sensor_timeout = {sensor_timeout:g} s) "
+                f"at t = {t:.3f} s"
+            )
+        # 5. physics
+        phys(model, data, nstep=n_sub)
+        bad = not math.isfinite(qpos[0]) or any(warn.tolist())
+        self.t_phys += clock() - c5
+        if bad:
+            return self._stop(_diverged(data, t))
+        return self._sense(i + 1)
+
+    def _retract(self, px: float, py: float, pz: float, nx: float, ny: float, nz: float) -> None:
+        """Move the tool 2 cm off the target along the estimated normal (a clean stop)."""
+        from avic import robot_assets as ra
+
+        p_up = np.array([px, py, pz]) + 0.02 * np.array([nx, ny, nz])
+        _retract(self.scene, self.ik, ra, self.robot, p_up, -np.array([nx, ny, nz]), self.dt,
+                 self.n_sub)  # fmt: skip
+
+
 def simulate_arm(
     scn, controller=None, observer=None, *, scene: ArmScene | None = None,
     profile: LoopProfile | None = None,
 ) -> Trace:  # fmt: skip
     """Run scenario ``scn`` (an ``avic.scenario.Scenario``) on the arm; return the trace.
 
+    A thin loop over :class:`ArmEnv`: the controller steps on each observation's desired
+    and measured force, its ê is the action (a NaN reading is never passed on: the last
+    finite one is held, docs/robustness.md).
+
     Args:
-        controller: a controller object (reset here); default: built from ``scn.controller``
-            with the loop period ``scn.arm.control_dt`` and the mass rule applied.
+        controller: a controller object (reset here) whose period ``dt`` is
+            ``scn.arm.control_dt`` (a :class:`ConfigError` otherwise); default: built from
+            ``scn.controller`` (:func:`arm_controller_config`).
         observer: optional ``RunObserver`` (``start``/``update``/``finish``).
         scene: a compiled scene to reuse (it is reset); default: built from the scenario.
         profile: if given, the loop marks its stations with ``perf_counter`` and adds the
@@ -245,59 +528,15 @@ def simulate_arm(
     """
     arm = scn.arm
     dt = arm.control_dt
-    n_sub = round(dt / arm.physics_dt)
-    n = round(scn.duration / dt)
     if controller is None:
         controller = build(arm_controller_config(scn))
     else:
-        check_period(controller, dt, where="arm (control_dt)")
-    scene = scene or build_scene(scn)
-    model, data = scene.model, scene.data
-    from avic import robot_assets as ra
-
-    robot = arm.robot
-    ra.reset_home(model, data)
-    kin = ArmKinematics(robot)
-    ik = DiffIK(kin)
-
-    # gravity compensation with the calibration the controller believes: the configured
-    # tool mass and COM, or (unset) the tool identified from the model
-    sensor_cfg: FTSensorConfig = arm.sensor.calibrated(*_tool_calibration(scene)).replace(
-        seed=arm.sensor.seed + scn.seed
-    )
-    sensor = FTSensor(sensor_cfg)
-    faults = arm.faults
-    sensor_faults = SensorFaults(faults, dt) if faults.active else None
-    shift_adr = int(model.jnt_qposadr[scene.mount.joint_id])
-
-    # time profiles (sampled once)
-    t_ctl = np.arange(n + 1) * dt  # (n+1,)
-    fd_all = np.minimum(
-        scn.force(t_ctl), arm.fd_limit
-    )  # a desired force beyond the limit is capped
-    ke_all = scn.stiffness(t_ctl)
-    cx, cy = arm.surface_center
-    xy_all = scn.path.xy(t_ctl) + np.array([cx, cy])  # (n+1, 2) world
-    truth = scene.surface
-    offset = scn.eta * arm.gap
-    z_plane = arm.surface_height + scn.surface.z0
-    est = SurfaceEstimate(truth, arm.estimate, offset, z_plane)
-
-    # start: the tool `gap` above the true surface at the path start, along its normal
-    x0, y0 = xy_all[0]
-    z_true0 = float(truth.height(x0, y0))
-    n_true0 = np.asarray(truth.normal(x0, y0), dtype=float).reshape(3)
-    p_start = np.array([x0, y0, z_true0]) + arm.gap * n_true0
-    p_est0, n_est0 = est.point_normal(x0, y0)
-    q_start = _start_posture(kin, ik, np.asarray(robot.home), p_start, -n_est0)
-    data.qpos[:7] = q_start
-    data.qvel[:] = 0.0
-    data.ctrl[:7] = q_start
-    mujoco.mj_forward(model, data)
-    ik.reset(q_start)
-    e0 = float((p_start - p_est0) @ (-n_est0))  # ê: along −n̂ from the estimated surface
-    controller.reset(e0=e0)
-    set_stiffness(model, scene.mount, float(ke_all[0]))
+        check_period(controller, dt, where="arm's control_dt")
+    env = ArmEnv(scene=scene, profile=profile)
+    clock = time.perf_counter if profile is not None else _no_clock
+    obs = env.reset(scn)
+    controller.reset(e0=env.e0)
+    n = env.n
 
     # preallocated trace
     every = arm.record_every
@@ -306,52 +545,81 @@ def simulate_arm(
     cols = {name: np.zeros(m_rec) for name in
             ("t", "fd_raw", "fd_smooth", "f_meas", "f_true", "x", "x_e", "x_ref", "e_hat", "k_e")}  # fmt: skip
     contact = np.zeros(m_rec, dtype=bool)
-    q_rec = np.zeros((m_rec, 7))
-    p_tool = np.zeros((m_rec, 3))
-    p_ref = np.zeros((m_rec, 3))
-    n_rec = np.zeros((m_rec, 3))
-    f_sens = np.zeros((m_rec, 3))
-    tau_sens = np.zeros((m_rec, 3))
-    age_rec = np.zeros(m_rec)
-    f_con = np.zeros((m_rec, 3))
     ctl_rec = {name: np.zeros(m_rec) for name in fields}
     breaks = tuple(sorted(set(scn.force.breakpoints) | set(scn.stiffness.breakpoints)))
     trace = Trace(t=cols["t"], fd_raw=cols["fd_raw"], fd_smooth=cols["fd_smooth"],
                   f_meas=cols["f_meas"], f_true=cols["f_true"], x=cols["x"], x_e=cols["x_e"],
                   x_ref=cols["x_ref"], e_hat=cols["e_hat"], k_e=cols["k_e"], contact=contact,
-                  controller=ctl_rec, q=q_rec, p_tool=p_tool, p_ref=p_ref, n_est=n_rec,
-                  f_sensor=f_sens, tau_sensor=tau_sens, sensor_age=age_rec, f_contact=f_con,
+                  controller=ctl_rec, q=np.zeros((m_rec, 7)), p_tool=np.zeros((m_rec, 3)),
+                  p_ref=np.zeros((m_rec, 3)), n_est=np.zeros((m_rec, 3)),
+                  f_sensor=np.zeros((m_rec, 3)), tau_sensor=np.zeros((m_rec, 3)),
+                  sensor_age=np.zeros(m_rec), f_contact=np.zeros((m_rec, 3)),
                   breakpoints=breaks)  # fmt: skip
     if observer is not None:
         from avic.core.config import to_dict
 
-        observer.start(RunInfo(name=scn.name, level="arm", model=model, scenario=to_dict(scn),
+        observer.start(RunInfo(name=scn.name, level="arm", model=env.model, scenario=to_dict(scn),
                                dt_record=dt * every))  # fmt: skip
-
-    # the targets along the whole path on the estimated surface, evaluated once: row i of
-    # `inputs` is what tick i needs (f_d, k_e, the estimated point and normal at i + 1)
-    p_s_all, n_s_all = est.points_normals(xy_all[:, 0], xy_all[:, 1])
-    inputs = np.column_stack([fd_all[:n], ke_all[:n], p_s_all[1:], n_s_all[1:]])  # (n, 8)
     fd_mode = "field" if "fd_smooth" in fields else "attr" if hasattr(controller, "fd_smooth") else "raw"  # fmt: skip
-    rec = _Rows(trace, fields, fd_mode, every, t_ctl, fd_all, ke_all, p_s_all, n_s_all,
-                float(p_start[2]))  # fmt: skip
-    ctx = _Loop(
-        scn=scn, model=model, data=data, scene=scene, controller=controller, ik=ik,
-        sensor=sensor, sensor_faults=sensor_faults, faults=faults, shift_adr=shift_adr,
-        truth=truth, est=est, inputs=inputs, rec=rec, observer=observer, trace=trace,
-        n=n, n_sub=n_sub, dt=dt, every=every, robot=robot, k0=float(ke_all[0]),
-        z_tool0=float(p_start[2]),
-        obs_every=max(1, round(0.1 / (dt * every))),
-        get_ctl=_getter(fields + (("fd_smooth",) if fd_mode == "attr" else ())),
-    )  # fmt: skip
-    stop = _loop(ctx, profile)
+    rec = _Rows(trace, fields, fd_mode, every, env.t_ctl, env.fd_all, env.ke_all, env.p_s_all,
+                env.n_s_all, env.z_tool0)  # fmt: skip
+    rows = rec.rows
+    get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))
+    obs_every = max(1, round(0.1 / (dt * every)))
+    ctl_step = controller.step
+    env_step = env.step
+    isfinite = math.isfinite
+    t_ctl = t_rec = 0.0
+    f_last_good = 0.0
+    last_obs = 0
+    j = 0  # rows recorded
+    env.t_phys = env.t_sens = env.t_surf = env.t_cont = env.t_ik = 0.0  # the loop's stations
+    t_start = clock()
+    for i in range(n):
+        # 3. controller (a NaN reading is never passed on: the last finite one is held)
+        f_meas = obs.f_meas
+        if isfinite(f_meas):
+            f_last_good = f_meas
+        c3 = clock()
+        e_hat = ctl_step(obs.f_d, f_last_good)
+        c4 = clock()
+        t_ctl += c4 - c3
+        if i % every == 0 and isfinite(e_hat):
+            rows.append((f_meas, obs.f_true, obs.x_e, obs.x_ref, e_hat, obs.in_contact, *obs.q,  # type: ignore[misc]
+                         *obs.p_tool, *obs.n_est, *obs.f_sensor, *obs.tau_sensor,
+                         obs.sensor_age, *obs.f_contact, *get_ctl(controller)))  # fmt: skip
+            j += 1
+            if len(rows) >= _CHUNK:
+                rec.flush()
+            if observer is not None and j - last_obs >= obs_every:
+                rec.flush()
+                observer.update(trace, last_obs, j)
+                last_obs = j
+            t_rec += clock() - c4
+        obs = env_step(e_hat)  # 4-5, then 1-2 of the next tick
+        if obs.done:
+            break
+    stop = obs.stop_reason
     j = rec.flush()
     if stop:
         trace = _truncate(trace, j, stop)
     if observer is not None:
-        if ctx.last_obs < j:
-            observer.update(trace, ctx.last_obs, j)
+        if last_obs < j:
+            observer.update(trace, last_obs, j)
         observer.finish(trace)
+    if profile is not None:
+        wall = clock() - t_start
+        stations = (env.t_phys, env.t_sens, env.t_surf, env.t_cont, t_ctl, env.t_ik, t_rec)
+        profile.physics += env.t_phys
+        profile.sensor += env.t_sens
+        profile.surface += env.t_surf
+        profile.contact += env.t_cont
+        profile.controller += t_ctl
+        profile.ik += env.t_ik
+        profile.record += t_rec
+        profile.other += wall - sum(stations)
+        profile.wall += wall
+        profile.ticks += env.tick + (1 if stop else 0)  # a stopped tick counts
     return trace
 
 
@@ -363,12 +631,6 @@ def _getter(names: tuple[str, ...]):
         name = names[0]
         return lambda c: (getattr(c, name),)
     return lambda c: ()
-
-
-class _Loop(SimpleNamespace):
-    """What the loop functions need (set up by :func:`simulate_arm`)."""
-
-    last_obs: int = 0
 
 
 _CHUNK = 256  # recorded rows buffered as tuples before they are written to the trace arrays
@@ -440,176 +702,6 @@ def _arm(a: np.ndarray | None) -> np.ndarray:
     if a is None:
         raise TypeError("an arm trace array is missing")
     return a
-
-
-def _loop(c: _Loop, prof: LoopProfile | None = None) -> str:
-    """The control loop (module docstring, steps 1-5); returns the stop reason ("" if none).
-
-    Plain floats between the calls that must happen each tick; see docs/performance.md.
-    With ``prof``, ``perf_counter`` marks the stations and their times add up in it (the
-    same calls in the same order, so the same trace); otherwise the marks are a no-op.
-    """
-    from avic import robot_assets as ra
-
-    clock = time.perf_counter if prof is not None else _no_clock
-    t_phys = t_sens = t_surf = t_cont = t_ctl = t_ik = t_rec = 0.0
-    t_start = clock()
-    stop = ""
-    ticks = 0
-
-    model, data, controller, ik, sensor = c.model, c.data, c.controller, c.ik, c.sensor
-    sensor_faults, faults, truth, est = c.sensor_faults, c.faults, c.truth, c.est
-    arm = c.scn.arm
-    n, n_sub, dt, every, z_tool0 = c.n, c.n_sub, c.dt, c.every, c.z_tool0
-    rec, observer, trace, get_ctl = c.rec, c.observer, c.trace, c.get_ctl
-    rows = rec.rows
-    inputs = c.inputs
-    scene = c.scene
-    mount, tool_geom = scene.mount, scene.tool_geom
-    surf_geoms = frozenset(scene.surface_geoms)
-    a_f, a_t = scene.adr_force, scene.adr_torque
-    sd = data.sensordata
-    xmat_ft = data.site_xmat[scene.site_ft]  # views into MjData: always current
-    xpos_tool = data.site_xpos[scene.site_tool]
-    qpos7 = data.qpos[:7]
-    qpos = data.qpos
-    ctrl7 = data.ctrl[:7]
-    warn = data.warning.number
-    ff = np.asarray(c.robot.kv, dtype=float) / np.asarray(c.robot.kp, dtype=float)
-    cbuf = np.zeros(6)
-    truth_hn = truth.height_normal_at
-    ctl_step = controller.step
-    ik_step = ik.step_fast
-    update = sensor.update_values
-    mj_step = mujoco.mj_step if scene.proxy is None else scene.proxy.step
-    plane_est = est.kind == "plane"
-    offset = est.offset
-    zest_plane = est.z_plane - offset * 1.0
-    force_limit = arm.force_limit
-    sensor_timeout = arm.sensor_timeout
-    t_fresh = 0.0  # time of the last fresh, finite sensor sample [s]
-    obs_every = c.obs_every
-    shifting = bool(faults.surface_shift)
-    shift_now = 0.0
-    k_prev = c.k0
-    f_last_good = 0.0
-    j = 0  # rows recorded
-    blk_end = 0
-    blk: list = []
-    blk0 = 0
-    for i in range(n):
-        ticks += 1
-        if i == blk_end:  # the per-tick inputs as floats, a chunk at a time
-            blk = inputs[i : i + 1024].tolist()
-            blk0, blk_end = i, i + len(blk)
-        f_d, k_e, tx, ty, tz, nsx, nsy, nsz = blk[i - blk0]
-        t = i * dt
-        if k_e != k_prev:
-            set_stiffness(model, mount, k_e)
-            k_prev = k_e
-        if shifting:
-            dz = surface_shift_at(faults, t)
-            if dz != shift_now:  # move the spring's rest position: a gap or a lifted section
-                model.qpos_spring[c.shift_adr] = dz
-                shift_now = dz
-        # 1. sensor -> measured normal force along the estimate's normal
-        c0 = clock()
-        sdl = sd.tolist()
-        R = xmat_ft.tolist()
-        w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
-        fresh = True
-        if sensor_faults is not None:
-            w = sensor_faults.apply_values(t, w)
-            fresh = sensor_faults.fresh
-        w0, w1, w2 = w[0], w[1], w[2]
-        fwx = R[0] * w0 + R[1] * w1 + R[2] * w2  # R_ws @ w[:3]
-        fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
-        fwz = R[6] * w0 + R[7] * w1 + R[8] * w2
-        c1 = clock()
-        ptx, pty, ptz = xpos_tool.tolist()
-        h, nx, ny, nz = truth_hn(ptx, pty)
-        if plane_est:
-            nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
-        else:
-            nex, ney, nez, zest = nx, ny, nz, h - offset * nz
-        f_meas = -(fwx * nex + fwy * ney + fwz * nez) / math.sqrt(nex * nex + ney * ney + nez * nez)
-        # 2. ground truth
-        c2 = clock()
-        fcx, fcy, fcz, n_con = contact_force_world(model, data, tool_geom, surf_geoms, cbuf)
-        f_true = -(fcx * nx + fcy * ny + fcz * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
-        in_contact = bool(n_con and f_true > 0.0)
-        if math.isfinite(f_meas):
-            f_last_good = f_meas
-            if fresh:
-                t_fresh = sensor.last_sample_time
-        # a NaN reading is never passed on: the last finite one is held (docs/robustness.md)
-        # 3. controller
-        c3 = clock()
-        e_hat = ctl_step(f_d, f_last_good)
-        c4 = clock()
-        t_sens += c1 - c0
-        t_surf += c2 - c1
-        t_cont += c3 - c2
-        t_ctl += c4 - c3
-        if not math.isfinite(e_hat):
-            stop = f"the controller returned {e_hat!r} at t = {t:.3f} s"
-            break
-        # 4. target for the next period: path point on the estimated surface, ê along −n̂
-        ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
-        ik_step(qpos7, ptgx, ptgy, ptgz, -nsx, -nsy, -nsz, dt)
-        np.multiply(ff, ik.qdot_cmd, out=ctrl7)  # servo_ctrl: q + (kv/kp) qdot
-        ctrl7 += ik.q_cmd
-        c5 = clock()
-        if i % every == 0:
-            w3, w4, w5 = w[3], w[4], w[5]
-            rows.append((f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, e_hat,
-                         in_contact, *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez,
-                         fwx, fwy, fwz, R[0] * w3 + R[1] * w4 + R[2] * w5,
-                         R[3] * w3 + R[4] * w4 + R[5] * w5, R[6] * w3 + R[7] * w4 + R[8] * w5,
-                         t - t_fresh, fcx, fcy, fcz, *get_ctl(controller)))  # fmt: skip
-            j += 1
-            if len(rows) >= _CHUNK:
-                rec.flush()
-            if observer is not None and j - c.last_obs >= obs_every:
-                rec.flush()
-                observer.update(trace, c.last_obs, j)
-                c.last_obs = j
-        c6 = clock()
-        t_ik += c5 - c4
-        t_rec += c6 - c5
-        # safety: bounded true force, or retract and stop
-        if f_true > force_limit:
-            p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
-            _retract(scene, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
-            stop = f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
-            break
-        if t - t_fresh > sensor_timeout:  # blind: NaN, dropout or no new sample
-            p_up = np.array([ptgx, ptgy, ptgz]) + 0.02 * np.array([nsx, nsy, nsz])
-            _retract(scene, ik, ra, c.robot, p_up, -np.array([nsx, nsy, nsz]), dt, n_sub)
-            stop = (f"sensor blind for {1e3 * (t - t_fresh):.0f} ms (no fresh finite reading "
-                    f"since t = {t_fresh:.3f} s; arm.sensor_timeout = {sensor_timeout:g} s) "
-                    f"at t = {t:.3f} s")  # fmt: skip
-            break
-        # 5. physics
-        mj_step(model, data, nstep=n_sub)
-        bad = not math.isfinite(qpos[0]) or any(warn.tolist())
-        t_phys += clock() - c6
-        if bad:
-            stop = _diverged(data, t)
-            break
-    if prof is not None:
-        wall = clock() - t_start
-        prof.physics += t_phys
-        prof.sensor += t_sens
-        prof.surface += t_surf
-        prof.contact += t_cont
-        prof.controller += t_ctl
-        prof.ik += t_ik
-        prof.record += t_rec
-        prof.other += wall - (t_phys + t_sens + t_surf + t_cont + t_ctl + t_ik + t_rec)
-        prof.wall += wall
-        prof.ticks += ticks
-    return stop
 
 
 def _diverged(data: mujoco.MjData, t: float) -> str:

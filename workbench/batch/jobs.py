@@ -53,7 +53,7 @@ def failed_row(job: Job, err: BaseException, wall: float = math.nan) -> dict[str
     s = job.scenario
     msg = " ".join(f"{type(err).__name__}: {err}".split())
     return {"scenario": s.name, "controller": s.controller.KIND,
-            "ntd": s.controller.ntd.enabled, "level": s.level,
+            "ntd": getattr(getattr(s.controller, "ntd", None), "enabled", None), "level": s.level,
             "seed": s.seed, "status": "failed", "error": msg, "stop_reason": "",
             "samples": 0, "wall_s": wall, "key": job.key, "run_dir": ""}  # fmt: skip
 
