@@ -18,7 +18,7 @@ SCRIPT = ROOT / "scripts" / "benchmark.py"
 
 EXPECTED_FIGURES = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "env_step_ratio_200hz", "env_step_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -77,3 +77,11 @@ def test_station_profile_adds_up(quick: dict) -> None:
         st = quick["stations"][name]
         assert set(st) == {*LoopProfile.STATIONS, "total"}
         assert all(v["median"] >= 0.0 for v in st.values())
+
+
+def test_env_step_ratio_compares_equal_traces(quick: dict) -> None:
+    """The RTF through ArmEnv.step() is measured against a loop giving the same trace."""
+    for label in ("200hz", "1khz"):
+        f = quick["figures"][f"env_step_ratio_{label}"]
+        assert f["note"].startswith("traces equal"), f["note"]
+        assert f["target"] == 0.9
