@@ -284,11 +284,11 @@ class ArmEnv:
         ik = DiffIK(kin)
         self.ik = ik
 
-        # sensor with the tool's identified mass for gravity compensation
-        tool_mass, tool_com = _tool_calibration(scene)
-        sensor_cfg: FTSensorConfig = arm.sensor.replace(
-            tool_mass=tool_mass, tool_com=tool_com, seed=arm.sensor.seed + scn.seed
-        )  # fmt: skip
+        # gravity compensation with the calibration the controller believes: the configured
+        # tool mass and COM, or (unset) the tool identified from the model
+        sensor_cfg: FTSensorConfig = arm.sensor.calibrated(*_tool_calibration(scene)).replace(
+            seed=arm.sensor.seed + scn.seed
+        )
         self.sensor = FTSensor(sensor_cfg)
         faults = arm.faults
         self.faults = faults
