@@ -228,3 +228,12 @@ def test_the_example_plugin_installs_and_runs_through_the_cli(tmp_path: Path) ->
     assert bad.returncode == 2
     assert "'kind' must be one of" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_the_arm_rule_leaves_a_plugin_config_alone() -> None:
+    from avic.envs.arm.defaults import arm_controller
+
+    cfg = HoldConfig(speed=0.02)
+    assert arm_controller(cfg, 1e4, 50.0) is cfg  # type: ignore[type-var]
+    mapped = arm_controller(PIDPAVICConfig(), 1e4, 50.0)
+    assert mapped.max_rate > 0.0  # the impedance family is mapped

@@ -45,7 +45,10 @@ def max_derivative_gain(cfg: ImpedanceConfig, k_e: float, bandwidth: float) -> f
 
 def arm_controller(cfg: C, k_e: float, bandwidth: float) -> C:
     """The paper controller ``cfg`` mapped to the arm by the rule of the module docstring
-    (the mass rule, part 4, is applied by the loop)."""
+    (the mass rule, part 4, is applied by the loop). A controller outside the impedance
+    family (a plug-in kind) is returned as it is: the rule needs its gains."""
+    if not hasattr(cfg, "max_rate") or not hasattr(cfg, "k_d"):
+        return cfg
     return cfg.replace(
         max_rate=cfg.max_rate or ARM_MAX_RATE,
         derivative_cutoff=cfg.derivative_cutoff or ARM_DERIVATIVE_CUTOFF,
