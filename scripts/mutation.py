@@ -184,7 +184,7 @@ def _mutmut(where: Path, *args: str) -> subprocess.CompletedProcess[str]:
     )
 
 
-def run(source: str, children: int, fresh: bool = False) -> None:
+def run(source: str, children: int, fresh: bool = False, survivors_only: bool = False) -> None:
     tests = MODULES.get(source)
     if tests is None:
         raise SystemExit(f"{source}: add it with its fast tests to MODULES in {__file__}")
@@ -196,7 +196,14 @@ def run(source: str, children: int, fresh: bool = False) -> None:
         tests = [t for t in tests if t not in missing]
     where = stage(source, tests, fresh)
     print(f"== {source}: mutmut in {where.relative_to(ROOT)} (tests: {' '.join(tests)})")
-    res = _mutmut(where, "run", "--max-children", str(children))
+    names: list[str] = []
+    if survivors_only:  # re-check only what survived last time (after new tests)
+        eq = equivalents()
+        names = [n for n, st in (statuses(source) or {}).items()
+                 if st in ("survived", "no tests") and n not in eq]  # fmt: skip
+        if not names:
+            return
+    res = _mutmut(where, "run", "--max-children", str(children), *names)
     if res.returncode != 0:
         print(res.stdout, res.stderr)
         raise SystemExit(f"mutmut failed on {source} (exit {res.returncode})")
@@ -313,6 +320,9 @@ def main() -> None:
     )
     ap.add_argument("--survivors", action="store_true", help="show surviving mutants (no run)")
     ap.add_argument("--fresh", action="store_true", help="forget the cached verdicts first")
+    ap.add_argument(
+        "--rerun-survivors", action="store_true", help="re-check only the last run's survivors"
+    )
     ap.add_argument("--children", type=int, default=1, help="parallel mutant workers (1)")
     a = ap.parse_args()
     mods = list(MODULES) if a.all or not a.modules else a.modules
@@ -332,7 +342,7 @@ def main() -> None:
             survivors(m)
     else:
         for m in expanded:
-            run(m, a.children, a.fresh)
+            run(m, a.children, a.fresh, a.rerun_survivors)
         print(table(expanded))
 
 

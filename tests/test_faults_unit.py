@@ -126,3 +126,36 @@ def test_bad_faults_name_the_field(kwargs: dict, field: str, message: str) -> No
 
 def test_edge_values_are_allowed() -> None:
     FaultConfig(dropout=((0.0, 1e-3),), surface_shift=((0.0, 1.0, 0.05), (2.0, 3.0, -0.05)))
+
+
+def test_fresh_says_whether_the_sensor_reading_got_through() -> None:
+    f = SensorFaults(FaultConfig(dropout=((1.0, 2.0),), nan=((3.0, 4.0),)), period=0.01)
+    assert f.fresh is True  # nothing held yet
+    f.apply_values(0.5, _w(0))
+    assert f.fresh is True
+    f.apply_values(1.5, _w(1))
+    assert f.fresh is False  # held: the controller sees an old reading
+    f.apply_values(2.5, _w(2))
+    assert f.fresh is True
+    f.apply_values(3.5, _w(3))
+    assert f.fresh is False  # NaN: no reading
+    f.reset()
+    assert f.fresh is True
+
+
+def test_spike_window_is_open_at_half_a_period() -> None:
+    f = SensorFaults(FaultConfig(spikes=(1.0,), spike_force=10.0), period=0.5)
+    assert f.apply_values(1.25, _w(0)) == _w(0)  # |t − t_spike| = period / 2: outside
+    assert f.apply_values(0.75, _w(0)) == _w(0)
+    assert f.apply_values(1.2, _w(0))[2] == pytest.approx(W[2] + 10.0)
+
+
+def test_apply_returns_floats_for_integer_readings() -> None:
+    f = SensorFaults(FaultConfig(), period=0.01)
+    out = f.apply(0.0, np.array([1, 2, 3, 4, 5, 6]))
+    assert out.dtype == np.float64
+
+
+def test_bad_interval_message_shows_start_and_end() -> None:
+    with pytest.raises(ConfigError, match=r"got \(2\.0, 1\.0\)$"):
+        FaultConfig(surface_shift=((2.0, 1.0, 0.01),))

@@ -180,3 +180,22 @@ def test_fused_and_plain_loops_give_the_same_run(every: int) -> None:
     for name in ("integral", "u", "delta_f", "e", "e_dot", "_fe_prev", "_fe_dot"):
         assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-12, abs=1e-15), name
     assert (a._tick, a._first, a._capped) == (b._tick, b._first, b._capped)
+
+
+@pytest.mark.parametrize("every", [1, 7])
+def test_fused_and_plain_loops_agree_with_a_binding_speed_cap(every: int) -> None:
+    cfg = _cfg(duration=0.05, record_every=every, eta=0.0)
+    c = ImpedanceConfig(T=0.001, dt=1e-4, k_p=4.0, k_i=5.0, max_rate=0.005,
+                        ntd=NTDConfig(enabled=False))  # fmt: skip
+    a, b = build(c), build(c)
+    ta, tb = simulate(cfg, a, fused=True), simulate(cfg, b, fused=False)
+    # the cap binds: the tool approaches at exactly max_rate for most of the run
+    speed = np.diff(tb.e_hat) / (every * 1e-4)
+    assert np.isclose(np.abs(speed), 0.005, rtol=1e-6).mean() > 0.5
+    assert ta.allclose(tb)  # rtol 1e-12: the same law inlined
+    for name in ("integral", "u", "delta_f", "e", "e_dot", "_fe_prev", "_fe_dot"):
+        assert getattr(a, name) == pytest.approx(getattr(b, name), rel=1e-12, abs=1e-15), name
+    assert (a._tick, a._first, a._capped) == (b._tick, b._first, b._capped)
+    for name in a.RECORD_FIELDS:  # the internals recorded mid-period are step's too
+        np.testing.assert_allclose(ta.controller[name], tb.controller[name], rtol=1e-12,
+                                   atol=1e-15, err_msg=name)  # fmt: skip
