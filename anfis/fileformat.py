@@ -237,7 +237,49 @@ def parse_model_dict(data: Any) -> tuple[list[InputMFs], list[list[float]], dict
         "output_name": out_name,
         "output_bounds": bounds,
     }
+    _check_finite_on_box(inputs, cons, ranges)
     return inputs, cons, kwargs
+
+
+def _check_finite_on_box(inputs: list[InputMFs], cons: list[list[float]],
+                         ranges: list[tuple[float, float]]) -> None:  # fmt: skip
+    """Refuse MF parameters or consequents that make the model non-finite on its input
+    box: every MF (array and scalar forms) and the output Σ w (p·x + r) / Σ w are
+    evaluated on a grid over each input's range (its ends, its MF centres inside it, and
+    evenly spaced points; at most ~20 000 grid points in all)."""
+    import numpy as np
+
+    d = len(inputs)
+    n = max(3, min(33, int(20000 ** (1.0 / d))))
+    grids, mus = [], []
+    with np.errstate(all="ignore"):
+        for i, (mfs, (lo, hi)) in enumerate(zip(inputs, ranges, strict=True)):
+            c = np.asarray(mfs.centres(), dtype=float)
+            g = np.unique(np.concatenate([np.linspace(lo, hi, n), c[(c >= lo) & (c <= hi)]]))
+            where = f"inputs[{i}].mf"
+            try:
+                mu = np.asarray(mfs.membership(g), dtype=float)  # (len(g), m)
+                fn = mfs.scalar_fn()
+                mu_s = [fn(float(x)) for x in (lo, hi, float(g[len(g) // 2]))]
+            except (ArithmeticError, ValueError) as e:
+                raise _fail(where, f"parameters make the MFs non-finite ({type(e).__name__}: "
+                                   f"{e}); widths must be well above 0") from None  # fmt: skip
+            if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(mu_s))):
+                raise _fail(where, "parameters make the MFs non-finite on the input range "
+                                   f"[{lo:g}, {hi:g}]; widths must be well above 0")  # fmt: skip
+            grids.append(g)
+            mus.append(mu)
+        k = np.asarray(cons, dtype=float)  # (rules, d + 1)
+        w = mus[0]
+        for mu in mus[1:]:  # firing strengths over the grid (points, rules), rule order
+            w = np.einsum("pa,qb->pqab", w, mu).reshape(w.shape[0] * mu.shape[0], -1)
+        x = np.stack(np.meshgrid(*grids, indexing="ij"), axis=-1).reshape(-1, d)  # (points, d)
+        f = x @ k[:, :d].T + k[:, d]  # (points, rules)
+        y = (w * f).sum(axis=1) / np.maximum(w.sum(axis=1), 1e-300)
+    if not np.all(np.isfinite(f)) or not np.all(np.isfinite(y)):
+        bad = int(np.flatnonzero(~np.isfinite(y) | ~np.all(np.isfinite(f), axis=1))[0])
+        raise _fail("consequents", f"make the output non-finite at input {x[bad].tolist()} "
+                                   "inside the input ranges")  # fmt: skip
 
 
 def constructor_error(e: ConfigError) -> ModelFileError:

@@ -61,20 +61,23 @@ class ImpedanceConfig(ControllerConfig):
     ADAPT_DAMPING: ClassVar[bool] = False
     ADAPT_STIFFNESS: ClassVar[bool] = False
 
-    m: float = param(1.0, lo=0.0, lo_open=True, unit="kg", doc="impedance mass m")
-    b: float = param(120.0, lo=0.0, unit="N s/m", doc="impedance damping b")
-    k: float = param(800.0, lo=0.0, unit="N/m", doc="impedance stiffness k")
-    k_p: float = param(1.0, lo=0.0, lo_open=True, doc="proportional gain on the force error")
-    k_i: float = param(0.0, lo=0.0, unit="1/s", doc="integral gain on the force error")
-    k_d: float = param(0.0, lo=0.0, unit="s", doc="derivative gain on the force error")
+    # upper bounds keep every derived number (ZOH matrices, Routh bounds) finite
+    m: float = param(1.0, lo=0.0, lo_open=True, hi=1e6, unit="kg", doc="impedance mass m")
+    b: float = param(120.0, lo=0.0, hi=1e9, unit="N s/m", doc="impedance damping b")
+    k: float = param(800.0, lo=0.0, hi=1e9, unit="N/m", doc="impedance stiffness k")
+    k_p: float = param(
+        1.0, lo=0.0, lo_open=True, hi=1e4, doc="proportional gain on the force error"
+    )
+    k_i: float = param(0.0, lo=0.0, hi=1e6, unit="1/s", doc="integral gain on the force error")
+    k_d: float = param(0.0, lo=0.0, hi=1e3, unit="s", doc="derivative gain on the force error")
     T: float = param(0.005, lo=1e-5, hi=1.0, unit="s", doc="adaptation and NTD period T")
     dt: float = param(
-        5e-5, lo=1e-6, hi=1.0, unit="s",
+        5e-5, lo=1e-7, hi=1.0, unit="s",
         doc="loop period (T a whole multiple); in a scenario the level sets it (oned.dt, "
         "arm.control_dt): refused there",
     )  # fmt: skip
     derivative_cutoff: float = param(
-        0.0, lo=0.0, unit="Hz", doc="low-pass on the measured-force derivative; 0 = off"
+        0.0, lo=0.0, hi=1e6, unit="Hz", doc="low-pass on the measured-force derivative; 0 = off"
     )
     max_rate: float = param(
         0.0,
@@ -126,7 +129,12 @@ class _AdaptiveConfig(ImpedanceConfig):
 
     sigma: float = param(0.01, lo=-1.0, hi=10.0, doc="fixed update rate σ")
     k_e_design: float = param(
-        10000.0, lo=0.0, lo_open=True, unit="N/m", doc="environment stiffness for the σ bound"
+        10000.0,
+        lo=0.0,
+        lo_open=True,
+        hi=1e9,
+        unit="N/m",
+        doc="environment stiffness for the σ bound",
     )
     allow_unstable: bool = param(False, doc="accept σ outside the Routh bounds (studies)")
 
@@ -174,7 +182,7 @@ class AVICConfig(_AdaptiveConfig):
     KIND: ClassVar[str] = "avic"
     ADAPT_DAMPING: ClassVar[bool] = True
 
-    k: float = param(0.0, lo=0.0, unit="N/m", doc="impedance stiffness k (Duan: 0)")
+    k: float = param(0.0, lo=0.0, hi=1e9, unit="N/m", doc="impedance stiffness k (Duan: 0)")
     ntd: NTDConfig = param(
         default_factory=lambda: NTDConfig(enabled=False),
         doc="tracking differentiator (off: ref. 22 has none; the NTD is the paper's own)",
@@ -189,9 +197,9 @@ class PIDPAVICConfig(_AdaptiveConfig):
     ADAPT_DAMPING: ClassVar[bool] = True
     ADAPT_STIFFNESS: ClassVar[bool] = True
 
-    k_p: float = param(4.0, lo=0.0, lo_open=True, doc="proportional gain k_p")
-    k_i: float = param(0.01, lo=0.0, unit="1/s", doc="integral gain k_i")
-    k_d: float = param(2.0, lo=0.0, unit="s", doc="derivative gain k_d")
+    k_p: float = param(4.0, lo=0.0, lo_open=True, hi=1e4, doc="proportional gain k_p")
+    k_i: float = param(0.01, lo=0.0, hi=1e6, unit="1/s", doc="integral gain k_i")
+    k_d: float = param(2.0, lo=0.0, hi=1e3, unit="s", doc="derivative gain k_d")
 
     @property
     def law_gain(self) -> float:

@@ -47,8 +47,8 @@ class NTDConfig(Config):
     """Tracking-differentiator settings (Table 1: r = 3500, h = 0.007)."""
 
     enabled: bool = param(True, doc="smooth f_d with the NTD before the impedance law")
-    r: float = param(3500.0, lo=0.0, lo_open=True, unit="1/s^2", doc="speed factor r")
-    h: float = param(0.007, lo=0.0, lo_open=True, unit="s", doc="filter factor h")
+    r: float = param(3500.0, lo=0.0, lo_open=True, hi=1e9, unit="1/s^2", doc="speed factor r")
+    h: float = param(0.007, lo=0.0, lo_open=True, hi=10.0, unit="s", doc="filter factor h")
 
 
 class NTD:

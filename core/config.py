@@ -80,10 +80,27 @@ def range_text(meta: Mapping[str, Any]) -> str:
         return "any finite value" + (f" [{meta['unit']}]" if meta.get("unit") else "")
     left = "(" if (lo is None or meta.get("lo_open")) else "["
     right = ")" if (hi is None or meta.get("hi_open")) else "]"
-    lo_s = "-inf" if lo is None else f"{lo:g}"
-    hi_s = "inf" if hi is None else f"{hi:g}"
+    lo_s = "-inf" if lo is None else _num(lo)
+    hi_s = "inf" if hi is None else _num(hi)
     unit = f" {meta['unit']}" if meta.get("unit") else ""
     return f"{left}{lo_s}, {hi_s}{right}{unit}"
+
+
+def _num(x: float) -> str:
+    """A bound as text: integers exactly (``9223372036854775807``), floats with ``%g``."""
+    if isinstance(x, int) and not isinstance(x, bool):
+        return str(x)
+    return f"{x:g}"
+
+
+def did_you_mean(word: Any, options: Any) -> str:
+    """``" (did you mean 'x'?)"`` for the closest of ``options`` (difflib), or ``""``."""
+    import difflib
+
+    if not isinstance(word, str):
+        return ""
+    close = difflib.get_close_matches(word, [str(o) for o in options], n=1, cutoff=0.6)
+    return f" (did you mean {close[0]!r}?)" if close else ""
 
 
 class Config:
@@ -170,7 +187,7 @@ def _check_scalar(name: str, value: Any, tp: Any, meta: Mapping[str, Any]) -> No
     elif tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"expected an integer, got {value!r}", field=name)
-        v = float(value)
+        v = value  # compared exactly (float(2**63 - 1) > 2**63 - 1)
     elif tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"expected true or false, got {value!r}", field=name)
@@ -314,7 +331,9 @@ def from_dict(cls: type[T], data: Mapping[str, Any], *, prefix: str = "") -> T:
     if unknown:
         where = f"{prefix}.{unknown[0]}" if prefix else str(unknown[0])
         raise ConfigError(
-            f"unknown key; allowed keys: {', '.join(sorted(fields)) or '(none)'}", field=where
+            f"unknown key{did_you_mean(unknown[0], fields)}; allowed keys: "
+            f"{', '.join(sorted(fields)) or '(none)'}",
+            field=where,
         )
     kwargs = {}
     for key, value in data.items():

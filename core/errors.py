@@ -9,7 +9,13 @@ from __future__ import annotations
 
 
 class AvicError(Exception):
-    """Base of every error this project raises on purpose."""
+    """Base of every error this project raises on purpose.
+
+    ``exit_code``: the CLI's exit status for it: 2 for a user's mistake (the default), 1 for
+    a fault of the environment (a full disk, an unreachable cluster, not enough memory).
+    """
+
+    exit_code: int = 2
 
 
 class ConfigError(AvicError, ValueError):
@@ -64,3 +70,18 @@ class SimulationError(AvicError):
 
 class OutputError(AvicError):
     """An output path cannot be used (it is a file, outside the output folder, ...)."""
+
+
+class EnvironmentFault(AvicError):
+    """The machine, not the user, is at fault: a full disk, an I/O error, too little memory,
+    an unreachable Ray cluster. The CLI exits with status 1."""
+
+    exit_code = 1
+
+
+class OutputFault(EnvironmentFault, OutputError):
+    """An output cannot be written because of the environment (ENOSPC, EIO, ...)."""
+
+
+class BusyError(AvicError):
+    """Another process holds the lock of a results folder."""

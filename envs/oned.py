@@ -55,9 +55,9 @@ class OneDConfig(Config):
     servo: ServoConfig = param(default_factory=ServoConfig, doc="arm servo model")
     eta: float = param(0.1, lo=-0.9, hi=10.0, doc="η: surface estimate x̂_e = (1 + η) x_e")
     x0: float = param(0.0, lo=-1.0, hi=1.0, unit="m", doc="start position of the tool")
-    duration: float = param(2.0, lo=0.0, lo_open=True, hi=600.0, unit="s", doc="run length")
+    duration: float = param(2.0, lo=0.0, lo_open=True, hi=3600.0, unit="s", doc="run length")
     dt: float = param(5e-5, lo=1e-7, hi=0.1, unit="s", doc="loop period (controller dt)")
-    record_every: int = param(1, lo=1, doc="keep every n-th sample in the trace")
+    record_every: int = param(1, lo=1, hi=1_000_000, doc="keep every n-th sample in the trace")
 
     def check(self) -> None:
         if self.duration / self.dt > 5e7:

@@ -10,16 +10,20 @@ seeds, the duration, and per-level settings (``[oned]``, ``[arm]``). Scenario fi
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
+import math
+import os
 import re
 from dataclasses import dataclass
 from typing import Any, Literal, cast
 
 from avic.controllers import ControllerConfig, PIDPAVICConfig, registry
+from avic.controllers.impedance import _AdaptiveConfig
 from avic.core import __version__
-from avic.core.config import Config, param, to_dict
-from avic.core.errors import ConfigError
+from avic.core.config import Config, did_you_mean, param, to_dict
+from avic.core.errors import AvicError, ConfigError
 from avic.envs.arm.config import ArmSettings
 from avic.envs.oned import OneDConfig, ServoConfig, oned_view
 from avic.geometry.path import PathConfig
@@ -34,16 +38,25 @@ LEVELS = ("1d", "arm")
 # kind tracks f_d through the NTD is part of what the kind means (AIC and AVIC: off, as
 # their references; the PID-P family: on), the same in ``avic run`` and ``avic compare``.
 LOOP_FIELDS = frozenset({"T", "dt", "max_rate", "derivative_cutoff", "k_e_design"})
+MAX_RECORD_EVERY = 1_000_000
+SEED_MAX = 2**63 - 1
+MAX_STEPS = 50_000_000  # loop steps of one run (1-D: duration / oned.dt)
+MEMORY_BUDGET_ENV = "AVIC_MEMORY_BUDGET"
+DEFAULT_MEMORY_BUDGET = 4 << 30  # [bytes]
 
 
 @dataclass(frozen=True, kw_only=True)
 class OneDSettings(Config):
     """Settings of the 1-D level."""
 
-    dt: float = param(5e-5, lo=1e-7, hi=0.01, unit="s", doc="loop period (controller dt)")
+    dt: float = param(
+        5e-5, lo=1e-7, hi=0.01, unit="s", doc="loop period; controller.T a whole multiple of it"
+    )
     gap: float = param(0.01, lo=0.0, hi=1.0, unit="m", doc="initial distance to the surface")
     servo: ServoConfig = param(default_factory=ServoConfig, doc="arm servo model")
-    record_every: int = param(20, lo=1, doc="keep every n-th loop sample in the trace")
+    record_every: int = param(
+        20, lo=1, hi=MAX_RECORD_EVERY, doc="keep every n-th loop sample in the trace (≥ 2 kept)"
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -55,7 +68,11 @@ class Scenario(Config):
     level: Literal["1d", "arm"] = param("1d", choices=LEVELS, doc="default level")
     duration: float = param(2.0, lo=0.0, lo_open=True, hi=3600.0, unit="s", doc="simulated time")
     seed: int = param(
-        0, lo=0, hi=2**63 - 1, doc="seed of every random draw of the run (sensor noise)"
+        0,
+        lo=0,
+        hi=SEED_MAX,
+        doc="seed of every random draw of the run (sensor noise; on the arm seed + "
+        "arm.sensor.seed must not exceed the maximum either)",
     )
     eta: float = param(
         0.1,
@@ -92,6 +109,7 @@ class Scenario(Config):
                 f"{self.name!r}: use letters, digits, '.', '_' and '-' (it names output folders)",
                 field="name",
             )
+        _check_surface_cost(self.surface)
         if self.level == "arm" and self.surface.HFIELD:
             # the height field is checked against the tool before anything runs
             from avic.geometry.surfaces import check_hfield_resolution
@@ -104,7 +122,10 @@ class Scenario(Config):
     def with_level(self, level: str) -> Scenario:
         """This scenario on ``level``."""
         if level not in LEVELS:
-            raise ConfigError(f"got {level!r}; allowed {', '.join(LEVELS)}", field="level")
+            raise ConfigError(
+                f"got {level!r}{did_you_mean(level, LEVELS)}; allowed {', '.join(LEVELS)}",
+                field="level",
+            )
         return self.replace(level=level)
 
     def with_controller(self, kind: str) -> Scenario:
@@ -131,6 +152,36 @@ class Scenario(Config):
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
+SURFACE_CHECK_UNITS = 3_000_000
+"""Most mode × sample evaluations a freeform surface may cost to check (about 0.6 s at the
+2·10⁻⁷ s each measured on a shared 2-core machine): more is refused, so that validating any
+surface takes well under a second."""
+
+
+def _check_surface_cost(surface: object) -> None:
+    """Refuse a freeform surface whose geometry checks would take more than about a second:
+    its modes are summed on a 129 × 129 normalisation grid and on a curvature grid of
+    ℓ/12 spacing (up to 801 × 801)."""
+    from avic.geometry.surfaces import FreeformSurface
+
+    if not isinstance(surface, FreeformSurface):
+        return
+    lu, lv = surface.size
+    step = surface.correlation_length / 12.0
+    nu = min(801, max(33, math.ceil(lu / step) + 1))
+    nv = min(801, max(33, math.ceil(lv / step) + 1))
+    points = 129 * 129 + nu * nv
+    if surface.n_modes * points > SURFACE_CHECK_UNITS:
+        n_max = max(1, SURFACE_CHECK_UNITS // points)
+        raise ConfigError(
+            f"{surface.n_modes} modes over a {lu:g} × {lv:g} m patch with correlation_length "
+            f"{surface.correlation_length:g} m take about {surface.n_modes * points * 2e-7:.0f} s "
+            f"to check; allowed at most {n_max} modes here (fewer modes, a smaller size or a "
+            "longer correlation_length)",
+            field="surface.n_modes",
+        )
+
+
 # ----------------------------------------------------------------------------------------
 # level views
 
@@ -138,3 +189,321 @@ class Scenario(Config):
 def oned_config(scn: Scenario) -> tuple[OneDConfig, ControllerConfig]:
     """The 1-D model config and the controller config (dt = the 1-D loop period)."""
     return oned_view(scn)
+
+
+# ----------------------------------------------------------------------------------------
+# runnability: every check a run makes before its first step, made when the scenario is
+# loaded (file, suite, --set), naming the user's fields (docs/robustness.md)
+
+
+def memory_budget() -> int:
+    """The most memory [bytes] one run may need: ``$AVIC_MEMORY_BUDGET`` (bytes, or with a
+    K/M/G/T suffix: ``8G``) or :data:`DEFAULT_MEMORY_BUDGET`."""
+    raw = os.environ.get(MEMORY_BUDGET_ENV, "").strip()
+    if not raw:
+        return DEFAULT_MEMORY_BUDGET
+    m = re.fullmatch(r"(\d+(?:\.\d+)?)\s*([kKmMgGtT]?)i?[bB]?", raw)
+    if not m:
+        raise ConfigError(
+            f"{raw!r} is not a size; use bytes or a K/M/G/T suffix, e.g. 8G",
+            field=MEMORY_BUDGET_ENV,
+        )
+    scale = {"": 1, "k": 1 << 10, "m": 1 << 20, "g": 1 << 30, "t": 1 << 40}[m.group(2).lower()]
+    return int(float(m.group(1)) * scale)
+
+
+def _gib(n: float) -> str:
+    return f"{n / (1 << 30):.2f} GiB" if n >= 1 << 28 else f"{n / (1 << 20):.0f} MiB"
+
+
+# bytes per loop step and per recorded row, measured with /usr/bin/time on 2·10⁶-step runs
+# (1-D: 191 B/step + 150 B/row; arm: the per-tick inputs and the 39 recorded columns), with
+# margin for the copies made when the trace is cut, written and plotted
+_MEM = {"1d": (220, 250, 300 << 20), "arm": (250, 900, 500 << 20)}  # (B/step, B/row, base)
+
+
+def run_steps(scn: Scenario) -> tuple[int, int]:
+    """(loop steps, recorded rows) of a run of ``scn`` on its level."""
+    if scn.level == "1d":
+        dt, every = scn.oned.dt, scn.oned.record_every
+    else:
+        dt, every = scn.arm.control_dt, scn.arm.record_every
+    n = max(0, round(scn.duration / dt))
+    return n, (n + every - 1) // every
+
+
+def estimate_memory(scn: Scenario) -> int:
+    """Memory [bytes] a run of ``scn`` will need at its peak (an upper estimate)."""
+    n, m = run_steps(scn)
+    per_step, per_row, base = _MEM[scn.level]
+    return base + per_step * n + per_row * m
+
+
+def preflight(scn: Scenario) -> None:
+    """Refuse ``scn`` now if a run of it on its level would refuse it later.
+
+    Checks every cross-field rule of its level (rates and periods, the run length, the
+    stability bound of σ at the loop's own mass, the mount's stiffness limit, memory, the
+    arm's reach and the room under it) and builds what the run builds before its first step
+    (the controller, its σ model, on the arm the MuJoCo scene). Raises
+    :class:`ConfigError` whose field is the user's (``oned.dt``, ``controller.T``,
+    ``stiffness.values[0]``). Arm checks are cached per geometry (a suite's controllers
+    share one scene).
+    """
+    if scn.level == "1d":
+        _preflight_1d(scn)
+    else:
+        _preflight_arm(scn)
+    need, budget = estimate_memory(scn), memory_budget()
+    if need > budget:
+        n, m = run_steps(scn)
+        dt_name = "oned.dt" if scn.level == "1d" else "arm.control_dt"
+        every = "oned.record_every" if scn.level == "1d" else "arm.record_every"
+        raise ConfigError(
+            f"{scn.duration:g} s needs about {_gib(need)} ({n} steps, {m} recorded rows), "
+            f"above the memory budget of {_gib(budget)}; shorten it, raise {dt_name} or "
+            f"{every}, or set {MEMORY_BUDGET_ENV} (e.g. {MEMORY_BUDGET_ENV}=16G)",
+            field="duration",
+        )
+
+
+def _period_rule(T: float, dt: float, dt_name: str) -> None:
+    ratio = T / dt
+    if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
+        k = max(1, round(ratio))
+        raise ConfigError(
+            f"controller.T = {T:g} s must be a whole multiple of {dt_name} = {dt:g} s "
+            f"(T / dt = {ratio:.6g}); use {dt_name} = {T / k:.6g} or controller.T = "
+            f"{k * dt:.6g}",
+            field=dt_name,
+        )
+
+
+def _length_rules(scn: Scenario, period: float, dt: float, dt_name: str, every: int,
+                  every_name: str) -> None:  # fmt: skip
+    T = scn.controller.T
+    if scn.duration < max(T, period) * (1.0 - 1e-9):
+        raise ConfigError(
+            f"{scn.duration:g} s is shorter than one control period (controller.T = {T:g} s"
+            f"{f', {dt_name} = {period:g} s' if period > T else ''}); allowed >= "
+            f"{max(T, period):g} s",
+            field="duration",
+        )
+    n = round(scn.duration / dt)
+    if n > MAX_STEPS:
+        raise ConfigError(
+            f"duration / {dt_name} = {scn.duration:g} / {dt:g} = {n:.3g} steps, more than "
+            f"{MAX_STEPS:.0e}; shorten the run or raise {dt_name} (allowed duration <= "
+            f"{MAX_STEPS * dt:g} s at this {dt_name})",
+            field="duration",
+        )
+    if (n + every - 1) // every < 2:
+        raise ConfigError(
+            f"{every} keeps fewer than 2 of the run's {n} samples; allowed <= {max(1, n // 2)}",
+            field=every_name,
+        )
+
+
+def _controller_error(e: Exception, dt_name: str) -> ConfigError:
+    """A controller's own error with the user's field name."""
+    if isinstance(e, ConfigError):
+        f = e.field or ""
+        if f == "dt":
+            return ConfigError(str(e)[len(f) + 2 :], field=dt_name)
+        return e.within("controller") if f else ConfigError(str(e), field="controller")
+    return ConfigError(str(e), field="controller.model")
+
+
+def _build_controller(cfg: ControllerConfig, dt_name: str) -> None:
+    from avic.controllers import build
+
+    try:
+        build(cfg)
+    except (AvicError, OSError, ValueError, ArithmeticError) as e:
+        raise _controller_error(e, dt_name) from None
+
+
+def _preflight_1d(scn: Scenario) -> None:
+
+    o = scn.oned
+    _period_rule(scn.controller.T, o.dt, "oned.dt")
+    _length_rules(scn, scn.controller.T, o.dt, "oned.dt", o.record_every, "oned.record_every")
+    try:
+        cfg = scn.controller.replace(dt=o.dt)
+    except AvicError as e:
+        raise _controller_error(e, "oned.dt") from None
+    names = {"dt": "oned.dt", "servo": "oned.servo", "record_every": "oned.record_every"}
+    try:
+        oned_config(scn)
+    except ConfigError as e:
+        f = (e.field or "").split(".")[0]
+        if f in names:
+            raise ConfigError(str(e)[len(f) + 2 :], field=names[f]) from None
+        raise
+    _build_controller(cfg, "oned.dt")
+
+
+def _preflight_arm(scn: Scenario) -> None:
+    arm = scn.arm
+    dt = arm.control_dt
+    _period_rule(scn.controller.T, dt, "arm.control_dt")
+    _length_rules(scn, dt, dt, "arm.control_dt", arm.record_every, "arm.record_every")
+    if scn.seed + arm.sensor.seed > SEED_MAX:
+        raise ConfigError(
+            f"seed + arm.sensor.seed = {scn.seed + arm.sensor.seed} exceeds {SEED_MAX} (the "
+            "sensor's noise is seeded by their sum)",
+            field="seed",
+        )
+    from avic.envs.arm.mount import K_E_RANGE, check_spring_step
+
+    mount = arm.mount
+    for i, k_e in enumerate(scn.stiffness.values):
+        name = f"stiffness.values[{i}]"
+        if not K_E_RANGE[0] <= k_e <= K_E_RANGE[1]:
+            raise ConfigError(
+                f"{k_e:g} N/m is out of range on the arm; allowed [{K_E_RANGE[0]:g}, "
+                f"{K_E_RANGE[1]:g}] N/m",
+                field=name,
+            )
+        try:
+            check_spring_step(k_e, mount.mass, arm.physics_dt, field=name)
+        except ConfigError as e:
+            raise ConfigError(
+                str(e)[len(name) + 2 :].replace("timestep", "arm.physics_dt")
+                .replace("mount.mass", "arm.mount.mass"), field=name,
+            ) from None  # fmt: skip
+    if mount.contact_timeconst < 2.0 * arm.physics_dt:
+        raise ConfigError(
+            f"{mount.contact_timeconst:g} s is below 2 × arm.physics_dt = "
+            f"{2 * arm.physics_dt:g} s (MuJoCo would clamp it silently); allowed >= "
+            f"{2 * arm.physics_dt:g} s",
+            field="arm.mount.contact_timeconst",
+        )
+    cfg = _arm_controller(scn)
+    _build_controller(cfg, "arm.control_dt")
+    _arm_geometry(_geometry_key(scn), scn)
+
+
+def _arm_controller(scn: Scenario) -> ControllerConfig:
+    """The controller the arm loop builds (its period, its σ model, the mass rule), with
+    every refusal naming the user's field."""
+    from avic.envs.arm.run import POLE_STEP_LIMIT, fastest_pole, loop_mass
+
+    arm = scn.arm
+    dt = arm.control_dt
+    try:
+        cfg = scn.controller.replace(dt=dt)
+    except AvicError as e:
+        raise _controller_error(e, "arm.control_dt") from None
+    if getattr(cfg, "model", None) == "builtin":
+        cfg = cfg.replace(model="builtin-arm")
+    values = scn.stiffness.values
+    i_max = max(range(len(values)), key=lambda i: values[i])
+    k_e_max = float(values[i_max])
+    m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
+    if m_need <= cfg.m:
+        return cfg
+    if arm.mass_rule == "keep":
+        raise ConfigError(
+            f"m = {cfg.m:g} kg is too small for arm.control_dt = {dt:g} s with k_e up to "
+            f"{k_e_max:g} N/m (stiffness.values[{i_max}]; fastest contact pole "
+            f"{fastest_pole(cfg, k_e_max):.4g} rad/s, above min({POLE_STEP_LIMIT} / "
+            f"control_dt, arm.servo_bandwidth)); use m >= {m_need:.4g} kg or "
+            "arm.mass_rule = 'auto'",
+            field="controller.m",
+        )
+    try:
+        return cfg.replace(m=m_need)
+    except ConfigError as e:
+        if e.field == "sigma" and isinstance(cfg, _AdaptiveConfig):
+            bnd = cfg.replace(m=m_need, allow_unstable=True).bounds(cfg.k_e_design)
+            raise ConfigError(
+                f"{cfg.sigma:g} is outside the Routh-Hurwitz bounds {bnd} of the arm's loop: "
+                f"with k_e up to {k_e_max:g} N/m (stiffness.values[{i_max}]) the mass rule "
+                f"raises m to {m_need:.4g} kg (docs/arm.md); lower controller.sigma or "
+                f"stiffness.values[{i_max}], or set controller.allow_unstable = true",
+                field="controller.sigma",
+            ) from None
+        raise e.within("controller") from None
+
+
+def _geometry_key(scn: Scenario) -> str:
+    """What the arm's scene and start posture depend on (a cache key)."""
+    blob = json.dumps(
+        {"surface": to_dict(scn.surface), "arm": to_dict(scn.arm), "k0": scn.stiffness.values[0],
+         "path": to_dict(scn.path), "eta": scn.eta},
+        sort_keys=True,
+    )  # fmt: skip
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+CLEARANCE = 0.005  # [m] nearest the surface may come to any robot body but the tool at the start
+
+
+@functools.lru_cache(maxsize=64)
+def _arm_geometry(key: str, scn: Scenario) -> None:
+    """Build the scene as the run does, put the arm at its start posture, and refuse a
+    start out of reach or a surface that touches the robot (reaches under it)."""
+    del key  # the cache key; ``scn`` is hashable too but its controller does not matter
+    import mujoco
+    import numpy as np
+    from avic import robot_assets as ra
+    from avic.envs.arm.ik import DiffIK
+    from avic.envs.arm.kinematics import ArmKinematics
+    from avic.envs.arm.run import SurfaceEstimate, _start_posture, build_scene
+
+    arm = scn.arm
+    try:
+        scene = build_scene(scn)
+    except ConfigError as e:
+        f = e.field or ""
+        msg = str(e)[len(f) + 2 :] if f else str(e)
+        if f == "k_e":
+            user = "stiffness.values[0]"
+        elif f.startswith("mount."):
+            user = f"arm.{f}"
+        elif f.startswith(("surface", "arm", "stiffness", "path")):
+            user = f
+        else:
+            user = f"surface.{f}" if f else "surface"
+        raise ConfigError(msg, field=user) from None
+    model, data = scene.model, scene.data
+    ra.reset_home(model, data)
+    kin = ArmKinematics(arm.robot)
+    ik = DiffIK(kin)
+    cx, cy = arm.surface_center
+    x0, y0 = scn.path.xy(np.array([0.0]))[0] + np.array([cx, cy])
+    truth = scene.surface
+    z0 = float(truth.height(x0, y0))
+    n0 = np.asarray(truth.normal(x0, y0), dtype=float).reshape(3)
+    p_start = np.array([x0, y0, z0]) + arm.gap * n0
+    est = SurfaceEstimate(
+        truth, arm.estimate, scn.eta * arm.gap, arm.surface_height + scn.surface.z0
+    )
+    _, n_est0 = est.point_normal(x0, y0)
+    q = _start_posture(kin, ik, np.asarray(arm.robot.home), p_start, -n_est0)
+    data.qpos[:7] = q
+    data.qvel[:] = 0.0
+    mujoco.mj_forward(model, data)
+    surf = set(scene.surface_geoms)
+    tool_body = int(model.geom_bodyid[scene.tool_geom])
+    for geom in range(model.ngeom):
+        body = int(model.geom_bodyid[geom])
+        if geom in surf or body == 0 or body == tool_body:
+            continue
+        for sg in surf:
+            collides = (model.geom_contype[geom] & model.geom_conaffinity[sg]) or (
+                model.geom_contype[sg] & model.geom_conaffinity[geom]
+            )
+            if int(model.geom_bodyid[sg]) == body or not collides:
+                continue
+            dist = mujoco.mj_geomDistance(model, data, geom, sg, CLEARANCE, None)
+            if dist < CLEARANCE:
+                name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, body) or f"body {body}"
+                raise ConfigError(
+                    f"the surface ({scn.surface.size[0]:g} × {scn.surface.size[1]:g} m at "
+                    f"{list(arm.surface_center)}, height {arm.surface_height:g} m) touches the "
+                    f"robot's {name} at the start posture: it reaches under the robot; use a "
+                    "smaller surface.size or move arm.surface_center away from the base",
+                    field="surface.size",
+                )

@@ -22,6 +22,7 @@ import pytest
 from avic import batch, paper, runner
 from avic import metrics as M
 from avic.controllers import PIDPANFISAVICConfig, build
+from avic.controllers.anfis_rate import builtin_model_path
 from avic.core.errors import AvicError, OutputError, ScenarioError
 from avic.envs.oned import simulate
 from avic.reproduce import CellResult, controller_config
@@ -72,6 +73,8 @@ def _metrics_mtimes(out: Path) -> dict[str, int]:
 
 def _check_no_partial_files(out: Path) -> None:
     for p in out.rglob("*"):
+        if p.name == ".avic-compare.lock":  # the lock file stays (filelock: unlocked, not removed)
+            continue
         assert not p.name.startswith("."), f"temporary file left: {p}"
         assert not p.name.endswith(".tmp"), f"temporary file left: {p}"
     for d in (out / "runs").iterdir():
@@ -215,7 +218,7 @@ def test_parser_options_and_examples() -> None:
         assert kind in p.format_help()
     a = _namespace()
     assert (a.suite, a.out, a.plots, a.resume, a.jobs, a.executor) == (
-        "paper", "results/compare", True, False, None, None)  # fmt: skip
+        "paper", "", True, False, None, None)  # fmt: skip  # "": results/compare/SUITE-LEVEL
     a = _namespace("--no-plots", "-j", "2", "--level", "arm", "--executor", "ray")
     assert (a.plots, a.jobs, a.level, a.executor) == (False, 2, "arm", "ray")
 
@@ -288,6 +291,7 @@ def test_outputs_summary_and_plots(reference: Path) -> None:
         assert f"(plots/{scn}.png)" in summary
     for d in (reference / "runs").iterdir():  # no per-run PNGs by default
         assert sorted(p.name for p in d.iterdir()) == [
+            "manifest.json",
             "metrics.json",
             "scenario.toml",
             "trace.parquet",
@@ -352,10 +356,11 @@ def test_ray_equals_local(ray_local: Any, reference: Path, suite4: Path, tmp_pat
 
 
 def test_failed_run_is_a_row_and_the_others_go_on(tmp_path: Path) -> None:
-    """A scenario that validates but fails at run time, on the process pool: its ANFIS model
-    file is corrupt (the path is only a string until the controller is built)."""
-    model = tmp_path / "corrupt_model.json"
-    model.write_text('{"schema": "something else"}')
+    """A job that fails at run time, on the process pool: its ANFIS model file is corrupted
+    after the suite was checked (a model that is corrupt already is refused up front:
+    tests/test_robustness.py)."""
+    model = tmp_path / "model.json"
+    model.write_bytes(builtin_model_path().read_bytes())
     scn = paper_scenarios()["plane-constant"].replace(
         name="bad-model", controller=PIDPANFISAVICConfig(model=str(model))
     )
@@ -363,8 +368,10 @@ def test_failed_run_is_a_row_and_the_others_go_on(tmp_path: Path) -> None:
     suite = tmp_path / "suite.toml"
     suite.write_text('scenarios = ["plane-constant", "bad-model.toml", "force-change-constant"]\n')
     out = tmp_path / "out"
-    args = _namespace("--suite", str(suite), "--out", str(out), "-j", "2", "--quiet")
-    assert batch.cmd_compare(args) == 1
+    jobs = batch.load_suite(suite).jobs()
+    model.write_text('{"schema": "something else"}')
+    res = batch.run_suite(jobs, out, workers=2)
+    assert res.count("failed") == 1
     rows = batch.read_results_csv(out / "results.csv")
     assert [(r["scenario"], r["status"]) for r in rows] == [
         ("plane-constant", "ok"), ("bad-model", "failed"), ("force-change-constant", "ok")]  # fmt: skip
@@ -382,10 +389,10 @@ def test_failed_run_in_process(
 ) -> None:
     real = runner.run
 
-    def flaky(scn: Any, observer: Any = None) -> runner.RunResult:
+    def flaky(scn: Any, observer: Any = None, **kw: Any) -> runner.RunResult:
         if scn.name == "force-change-sine" and scn.controller.KIND == "aic":
             raise RuntimeError("boom\nsecond line")
-        return real(scn, observer)
+        return real(scn, observer, **kw)
 
     monkeypatch.setattr(runner, "run", flaky)
     res = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path, workers=1, plots=False)
@@ -479,7 +486,11 @@ def test_results_table_is_rewritten_atomically(
     def spy(path: Path, rows: Any) -> None:
         real(path, rows)
         seen.append(len(batch.read_results_csv(path)))
-        assert not [p for p in path.parent.iterdir() if p.name.startswith(".")]
+        assert not [
+            p
+            for p in path.parent.iterdir()
+            if p.name.startswith(".") and p.name != ".avic-compare.lock"
+        ]
 
     monkeypatch.setattr(batch.driver, "write_results_csv", spy)  # where the driver looks it up
     jobs = batch.paper_suite().override(controllers=["pid_p_avic"]).jobs()[:3]

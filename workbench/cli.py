@@ -1,71 +1,157 @@
 """The ``avic`` command line.
 
 Every user mistake is an :class:`avic.core.errors.AvicError`; it is printed as one line and the
-command exits with status 2. Anything else is a bug and keeps its traceback.
+command exits with status 2 (1 when the environment is at fault: a full disk, an
+unreachable cluster). A file-system error is one line too; anything else is a bug and keeps
+its traceback. Argument errors are one line with "did you mean" (:mod:`avic.helptext`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import hashlib
+import os
+import signal
 import sys
 import textwrap
+import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import FrameType
 
 from avic import __version__
-from avic.core.errors import AvicError, OutputError
-from avic.helptext import examples_epilog
+from avic.core.errors import AvicError, ConfigError, EnvironmentFault, OutputError, ScenarioError
+from avic.helptext import OneLineParser, clean, examples_epilog, parser_kwargs
 
 
 def _out_dir(path: str) -> Path:
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise OutputError(f"--out {path}: exists and is not a folder")
-    return p
+    from avic.core.io import ensure_writable_dir
+
+    return ensure_writable_dir(Path(path))
 
 
 # ----------------------------------------------------------------------------------------
 # commands
 
 
+def _blame(field: str, message: str, args: argparse.Namespace) -> str:
+    """Where a refused field came from: the ``--set`` that set it, else the scenario."""
+    for item in reversed(getattr(args, "set", None) or []):
+        key = item.split("=", 1)[0].strip()
+        if (field == key or field.startswith((key + ".", key + "[")) or key.startswith(field + ".")
+                or (key and key in message)):  # fmt: skip
+            return f"--set {item.strip()}"
+    src = args.scenario
+    if getattr(args, "controller", "") and field.startswith("controller"):
+        src += f" with --controller {args.controller}"
+    if getattr(args, "level", ""):
+        src += f" at --level {args.level}"
+    return src
+
+
 def _scenario_from_args(args: argparse.Namespace):
-    """The scenario named on the command line with --level, --controller and --set applied."""
-    from avic.scenario import apply_sets, resolve
+    """The scenario named on the command line with --controller, --level and --set
+    applied, then checked as a run of it would check it (errors name the file or --set)."""
+    from avic.scenario import apply_sets, preflight, resolve
 
-    scn = resolve(args.scenario)
-    if args.controller:
-        scn = scn.with_controller(args.controller)
-    if args.level == "arm":  # a 1-D scenario gets its controller mapped by the arm's rule
-        from avic.envs.arm.defaults import arm_scenario
+    scn = resolve(args.scenario, check=False)
+    try:
+        if args.controller:
+            scn = scn.with_controller(args.controller)
+        if args.level == "arm":  # a 1-D scenario gets its controller mapped by the arm's rule
+            from avic.envs.arm.defaults import arm_scenario
 
-        scn = arm_scenario(scn)
-    elif args.level:
-        scn = scn.with_level(args.level)
+            scn = arm_scenario(scn)
+        elif args.level:
+            scn = scn.with_level(args.level)
+    except ConfigError as e:
+        flag = "--controller" if e.field == "controller" else "--level"
+        raise ScenarioError(f"{flag}: {str(e).split(': ', 1)[-1]}") from None
     if args.set:
-        scn = apply_sets(scn, args.set)
+        scn = apply_sets(scn, args.set, check=False)
+    try:
+        preflight(scn)
+    except ConfigError as e:
+        raise ScenarioError(f"{_blame(e.field, str(e), args)}: {e}") from None
     return scn
+
+
+def default_run_dir(scn, sets: Sequence[str]) -> Path:
+    """``results/runs/<scenario>__<controller>__<level>[__set-<digest>]``: what was run, so
+    that another controller, level or set of ``--set`` overrides gets its own folder."""
+    name = f"{scn.name}__{scn.controller.KIND}__{scn.level}"
+    if sets:
+        blob = "\n".join(sorted(" ".join(s.split()) for s in sets))
+        name += f"__set-{hashlib.sha256(blob.encode()).hexdigest()[:8]}"
+    return Path("results") / "runs" / name
+
+
+def _check_run_out(out: Path, scn, *, explicit: bool, force: bool) -> bool:
+    """Refuse an ``--out`` that holds something else; return whether to write in place
+    (an existing folder that is not ours, with --force)."""
+    from avic.runner import folder_kind, run_identity
+
+    kind = folder_kind(out)
+    if kind == "file":
+        raise OutputError(f"--out {out}: exists and is not a folder")
+    if kind in ("missing", "empty"):
+        return False
+    if kind == "run":
+        ident = run_identity(out)
+        if not explicit or force or ident.get("key") == scn.key():
+            return False
+        what = " · ".join(str(ident.get(k, "?")) for k in ("scenario", "controller", "level"))
+        raise OutputError(
+            f"--out {out}: holds another run ({what}); pass --force to replace it or choose "
+            "another --out"
+        )
+    if force:
+        return True
+    what = "an avic compare folder" if kind == "compare" else "not an avic run folder"
+    try:
+        entries = sorted(os.listdir(out))
+    except OSError:
+        entries = []
+    shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+    raise OutputError(
+        f"--out {out}: {what} (it holds {shown}); pass --force to write into it or choose "
+        "another --out"
+    )
 
 
 def cmd_run(args: argparse.Namespace) -> int:
     """Run one scenario (a built-in name or a TOML file) headless; write the trace
-    (Parquet), metrics.json, the resolved scenario and plots; print a summary."""
-    from avic.runner import check_out_dir, run, summary, write_run
+    (Parquet), metrics.json, the resolved scenario and plots into one folder, which
+    appears complete or not at all; print a summary. Exit status 0, 1 if the run stopped
+    early (a safety stop, divergence)."""
+    from avic.core.io import ensure_writable_dir
+    from avic.runner import run, summary, write_run
 
     scn = _scenario_from_args(args)
-    out = Path(args.out) if args.out else Path("results") / "runs" / scn.name
-    check_out_dir(out)
+    explicit = bool(args.out)
+    out = Path(args.out) if explicit else default_run_dir(scn, args.set)
+    in_place = _check_run_out(out, scn, explicit=explicit, force=args.force)
+    existed = out.exists()
+    ensure_writable_dir(out)  # before any simulation: created and proven writable
     observer = None
-    if args.rerun:
-        from avic.recorder.modes import quiet_logs
+    try:
+        if args.rerun:
+            from avic.recorder.modes import quiet_logs
 
-        quiet_logs(verbose=args.verbose)  # before rerun is imported: it reads RUST_LOG then
-        from avic.recorder import RerunRecorder
+            quiet_logs(verbose=args.verbose)  # before rerun is imported: it reads RUST_LOG then
+            from avic.recorder import RerunRecorder
 
-        # checks the mode here, before the run: the path, a display for spawn, a viewer
-        # listening for connect
-        observer = RerunRecorder(args.rerun, say=print, warn=_warn_line)
-    res = run(scn, observer=observer)
-    write_run(res, out, plots=not args.no_plots)
+            # checks the mode here, before the run: the path, a display for spawn, a viewer
+            # listening for connect
+            observer = RerunRecorder(args.rerun, say=print, warn=_warn_line)
+        res = run(scn, observer=observer)
+        write_run(res, out, plots=not args.no_plots, in_place=in_place)
+    except BaseException:
+        if not existed:  # nothing of ours is left behind
+            with contextlib.suppress(OSError):
+                out.rmdir()
+        raise
     print(summary(res))
     print(f"wrote {out}/")
     if observer is not None:
@@ -77,36 +163,83 @@ def _warn_line(msg: str) -> None:
     print(f"avic: warning: {msg}", file=sys.stderr)
 
 
+def _describe_case(scn) -> str:
+    """What a built-in scenario is, with what changes during it (force and stiffness
+    steps) spelt out."""
+    text = scn.description
+    st = scn.stiffness
+    if st.times:
+        steps = " → ".join(f"{v:g}" for v in st.values)
+        at = ", ".join(f"{t:g}" for t in st.times)
+        text += f"; k_e steps {steps} N/m at t = {at} s"
+    fp = scn.force
+    if fp.times:
+        parts = []
+        for i, off in enumerate(fp.offset):
+            amp = fp.amplitude[i] if i < len(fp.amplitude) else 0.0
+            om = fp.omega[i] if i < len(fp.omega) else 0.0
+            parts.append(f"{off:g}" + (f" + {amp:g} sin {om:g}t" if amp else ""))
+        at = ", ".join(f"{t:g}" for t in fp.times)
+        text += f"; f_d {' → '.join(parts)} N at t = {at} s"
+    return text
+
+
+def _listing(rows: Sequence[tuple[str, str]], width: int) -> list[str]:
+    """``name  text`` rows wrapped to ``width`` columns, text in a hanging column."""
+    col = min(28, max((len(n) for n, _ in rows), default=0) + 4)
+    out = []
+    for name, text in rows:
+        first = f"  {name}"
+        if len(first) >= col - 1:
+            out.append(first)
+            first = ""
+        wrapped = textwrap.wrap(text, width=max(20, width - col)) or [""]
+        out.append(first.ljust(col) + wrapped[0])
+        out += [" " * col + w for w in wrapped[1:]]
+    return out
+
+
 def cmd_list(args: argparse.Namespace) -> int:
-    """List built-in scenarios, controllers and surface kinds."""
+    """List built-in scenarios (with what each varies), controllers and surface kinds."""
+    import shutil
+
     from avic.controllers import registry
     from avic.geometry.surfaces import SURFACE_KINDS
     from avic.scenario import all_scenarios
 
+    width = min(100, shutil.get_terminal_size((80, 24)).columns)
     what = args.what
+    lines: list[str] = []
     if what in ("all", "scenarios"):
-        print("scenarios:")
-        for name, scn in all_scenarios().items():
-            print(f"  {name:<28} [{scn.level:>3}] {scn.description}")
+        scns = all_scenarios()
+        for level, title in (("1d", "the paper's cases (1-D model by default)"),
+                             ("arm", "arm demonstrations (MuJoCo Panda)")):  # fmt: skip
+            rows = [(n, _describe_case(s)) for n, s in scns.items() if s.level == level]
+            lines += [f"scenarios: {title}, {len(rows)}", *_listing(rows, width), ""]
     if what in ("all", "controllers"):
-        print("controllers:")
+        rows = []
         for kind, spec in registry.specs().items():  # ours, then the plug-ins'
             origin = "" if spec.origin == "avic" else f" [plug-in: {spec.origin}]"
-            print(f"  {kind:<28} {spec.line()}{origin}")
+            rows.append((kind, f"{spec.line()}{origin}"))
+        lines += ["controllers:", *_listing(rows, width), ""]
     if what in ("all", "surfaces"):
-        print("surfaces:")
-        for kind, surf in SURFACE_KINDS.items():
-            doc = (surf.__doc__ or "").strip().splitlines()[0]
-            print(f"  {kind:<28} {doc}")
+        rows = [(k, clean(surf.__doc__).split("\n\n")[0].replace("\n", " "))
+                for k, surf in SURFACE_KINDS.items()]  # fmt: skip
+        lines += ["surfaces:", *_listing(rows, width), ""]
+    if what == "all":
+        lines.append("run one: avic run NAME; change a field: --set key=value (docs/scenarios.md)")
+    print("\n".join(lines).rstrip())
     return 0
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    """Check scenario files without running them; print what each resolves to."""
-    from avic.scenario import load
-
+    """Check scenarios without running them: every check `avic run` makes before its first
+    step, on the scenario's level (or --level), with --controller and --set applied. Print
+    what each resolves to. Exit status 0 when all are accepted, 2 at the first refusal."""
     for f in args.files:
-        scn = load(f)
+        ns = argparse.Namespace(scenario=f, controller=args.controller, level=args.level,
+                                set=args.set)  # fmt: skip
+        scn = _scenario_from_args(ns)
         print(f"{f}: ok ({scn.name}: {scn.level}, {scn.controller.KIND}, "
               f"{scn.surface.KIND} surface, {scn.duration:g} s)")  # fmt: skip
     return 0
@@ -165,17 +298,35 @@ def cmd_train_anfis(args: argparse.Namespace) -> int:
 # parser
 
 
+TOP_EXAMPLES = (
+    "avic list                                 # scenarios, controllers, surfaces",
+    "avic run plane-constant                   # a paper case, 1-D model",
+    "avic run arm-plane --rerun spawn          # the arm, watched live",
+    "avic run arm-raster --rerun save=r.rrd    # a recording to open later",
+    "avic run plane-constant --controller pid_p_anfis_avic --set controller.k_p=4.5",
+    "avic run my.toml --out /tmp/r --force     # replace what /tmp/r holds",
+    "avic validate examples/*/*.toml           # check files, run nothing",
+    "avic compare                              # Tables 2-7, 1-D: 48 runs",
+    "avic compare --level arm -j 2             # the same cases on the arm",
+    "avic compare --suite my-suite.toml --resume# continue after Ctrl-C",
+    "avic compare --address ray://head:10001   # on a Ray cluster",
+    "avic reproduce                            # Figure 2, Tables 2-7: a report",
+    "avic train-anfis --quick --no-study       # a seconds-long σ training",
+    "avic COMMAND --help                       # options and more examples",
+)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every subcommand."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineParser(
         prog="avic",
-        description=textwrap.dedent(
-            """\
-            Force-tracking impedance controllers (PID-P-ANFIS-AVIC and baselines) on the
-            paper's 1-D contact model and on a MuJoCo Franka Panda cleaning surfaces."""
+        description=clean(
+            """Force-tracking impedance controllers (PID-P-ANFIS-AVIC and baselines) on the
+            paper's 1-D contact model and on a MuJoCo Franka Panda cleaning surfaces.
+            A mistake is one line on stderr and exit status 2 (docs/robustness.md)."""
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=examples_epilog("avic reproduce --out report", "avic reproduce --help"),
+        epilog=examples_epilog(*TOP_EXAMPLES),
     )
     parser.add_argument("--version", action="version", version=f"avic {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
@@ -183,9 +334,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "run",
         help="run one scenario headless (optionally streamed to Rerun)",
-        description=cmd_run.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=examples_epilog(
+        **parser_kwargs(
+            cmd_run.__doc__,
             "avic run plane-constant                       # the paper's plane case, 1-D",
             "avic run arm-plane --rerun spawn              # the arm, watched live",
             "avic run plane-constant --level arm --controller pid_p_anfis_avic",
@@ -195,11 +345,13 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("scenario", help="built-in scenario name (avic list) or a TOML file")
-    p.add_argument("--controller", default="", help="controller kind (avic list controllers)")
-    p.add_argument("--level", choices=("1d", "arm"), default="", help="simulation level")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario field, e.g. controller.sigma=0.02 (repeatable)")  # fmt: skip
-    p.add_argument("--out", default="", help="output folder (default results/runs/NAME)")
+    _scenario_options(p)
+    p.add_argument("--out", default="",
+                   help="output folder (default: results/runs/SCENARIO__CONTROLLER__LEVEL, "
+                        "plus __set-DIGEST with --set)")  # fmt: skip
+    p.add_argument("--force", action="store_true",
+                   help="replace another run in --out, or write into a folder that is not an "
+                        "avic run folder")  # fmt: skip
     p.add_argument("--rerun", default="", metavar="spawn|connect[=ADDR]|serve[=PORT]|save=FILE",
                    help="watch the run in Rerun: spawn a viewer, connect to one, serve the "
                         "web viewer (headless or remote machines: open the printed URL; "
@@ -216,30 +368,31 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "list",
         help="list built-in scenarios, controllers and surfaces",
-        description=cmd_list.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=examples_epilog("avic list", "avic list controllers"),
+        **parser_kwargs(cmd_list.__doc__, "avic list", "avic list controllers"),
     )
     p.add_argument("what", nargs="?", default="all",
-                   choices=("all", "scenarios", "controllers", "surfaces"))  # fmt: skip
+                   choices=("all", "scenarios", "controllers", "surfaces"),
+                   help="what to list (default: all)")  # fmt: skip
     p.set_defaults(func=cmd_list)
 
     p = sub.add_parser(
         "validate",
-        help="check scenario files without running them",
-        description=cmd_validate.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=examples_epilog("avic validate examples/*/*.toml"),
+        help="check scenarios as `avic run` would, without running them",
+        **parser_kwargs(
+            cmd_validate.__doc__,
+            "avic validate examples/*/*.toml",
+            "avic validate my.toml --level arm --set controller.sigma=0.02",
+        ),
     )
-    p.add_argument("files", nargs="+", help="scenario TOML files")
+    p.add_argument("files", nargs="+", help="scenario TOML files or built-in names")
+    _scenario_options(p)
     p.set_defaults(func=cmd_validate)
 
     p = sub.add_parser(
         "reproduce",
         help="reproduce Figure 2 and Tables 2-7 on the 1-D model (seconds)",
-        description=cmd_reproduce.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=examples_epilog(
+        **parser_kwargs(
+            cmd_reproduce.__doc__,
             "avic reproduce                       # writes results/reproduce/report.md",
             "avic reproduce --out /tmp/rep --controllers aic,pid_p_avic",
             "avic reproduce --no-plots",
@@ -253,9 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser(
         "train-anfis",
         help="train the σ ANFIS from 1-D simulations (about a minute on 2 cores)",
-        description=cmd_train_anfis.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=examples_epilog(
+        **parser_kwargs(
+            cmd_train_anfis.__doc__,
             "avic train-anfis                     # writes results/anfis/",
             "avic train-anfis --install           # also replace the built-in model",
             "avic train-anfis --loop arm --install  # the model the arm uses",
@@ -263,9 +415,10 @@ def build_parser() -> argparse.ArgumentParser:
         ),
     )
     p.add_argument("--out", default="results/anfis", help="output folder")
-    p.add_argument("--mfs", type=int, default=7, help="MFs per input of the model (default 7)")
-    p.add_argument("--epochs", type=int, default=100, help="hybrid-learning epochs")
-    p.add_argument("-j", "--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--mfs", type=_bounded_int(2, 15), default=7, help="MFs per input of the model")
+    p.add_argument("--epochs", type=_bounded_int(1, 10000), default=100,
+                   help="hybrid-learning epochs")  # fmt: skip
+    p.add_argument("-j", "--jobs", type=_bounded_int(1, 64), default=2, help="worker processes")
     p.add_argument("--install", action="store_true", help="replace the built-in model")
     p.add_argument("--loop", choices=("paper", "arm"), default="paper",
                    help="train for the paper's 1-D loop or the arm's loop (gains, servo lag, 1 kHz)")  # fmt: skip
@@ -276,25 +429,75 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _scenario_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller", default="", help="controller kind (avic list controllers)")
+    p.add_argument("--level", choices=("1d", "arm"), default="",
+                   help="simulation level (default: the scenario's own)")  # fmt: skip
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario field, e.g. controller.sigma=0.02 (repeatable; "
+                        "one line each)")  # fmt: skip
+
+
+def _bounded_int(lo: int, hi: int) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not lo <= v <= hi:
+            raise argparse.ArgumentTypeError(f"{v} is out of range; allowed [{lo}, {hi}]")
+        return v
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    raise KeyboardInterrupt  # the same clean stop as Ctrl-C (temporaries removed)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``avic`` console script."""
+    warnings.simplefilter("ignore", RuntimeWarning)  # numpy overflow etc.: never on stderr
+    os.environ.setdefault("PYTHONWARNINGS", "ignore::RuntimeWarning")  # worker processes
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:
+        return int(e.code or 0)
     func: Callable[[argparse.Namespace], int] | None = getattr(args, "func", None)
     if func is None:
         parser.print_help()
         return 2
+    name = f"avic {args.command}"
+    old = None
+    with contextlib.suppress(ValueError):  # not the main thread
+        old = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return func(args)
     except AvicError as e:
-        print(f"avic {args.command}: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"avic {args.command}: interrupted", file=sys.stderr)
-        return 130
+        print(f"{name}: error: {' '.join(str(e).split())}", file=sys.stderr)
+        return e.exit_code
     except BrokenPipeError:  # `avic list | head`
-        sys.stderr.close()
+        with contextlib.suppress(OSError):
+            sys.stdout = None  # nothing more to flush
         return 0
+    except OSError as e:
+        from avic.core.io import fs_error
+
+        err = fs_error(e)
+        print(f"{name}: error: {err}", file=sys.stderr)
+        return err.exit_code
+    except MemoryError:
+        print(f"{name}: error: out of memory (lower the run's size or AVIC_MEMORY_BUDGET)",
+              file=sys.stderr)  # fmt: skip
+        return EnvironmentFault.exit_code
+    except KeyboardInterrupt:
+        print(f"{name}: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)
 
 
 if __name__ == "__main__":  # pragma: no cover

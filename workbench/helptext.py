@@ -1,8 +1,92 @@
-"""Help text shared by every command of the CLI."""
+"""Help text shared by every command of the CLI: examples, clean descriptions, defaults,
+one-line argparse errors with "did you mean"."""
 
 from __future__ import annotations
+
+import argparse
+import difflib
+import inspect
+import re
+import sys
+import textwrap
+from typing import Any, NoReturn
 
 
 def examples_epilog(*lines: str) -> str:
     """The ``examples:`` block under a command's --help."""
     return "examples:\n" + "\n".join(f"  {line}" for line in lines)
+
+
+def clean(doc: str | None, width: int = 78) -> str:
+    """A docstring as help text: indentation removed (:func:`inspect.cleandoc`), each
+    paragraph refilled to ``width`` columns."""
+    paras = inspect.cleandoc(doc or "").split("\n\n")
+    return "\n\n".join(textwrap.fill(" ".join(p.split()), width) for p in paras)
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written (examples keep their columns); every option
+    with a meaningful default says it: ``(default: results/reproduce)``."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        d = action.default
+        if "%(default)" in text or "default" in text or action.option_strings == []:
+            return text
+        if d is None or d is argparse.SUPPRESS or d is False or d == "" or d == []:
+            return text
+        if isinstance(action, argparse.BooleanOptionalAction):
+            return f"{text} (default: {'on' if d else 'off'})"
+        return f"{text} (default: %(default)s)"
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (with "did you mean" for a misspelt
+    choice or option) and exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        message = " ".join(message.split())
+        m = re.search(r"invalid choice: '([^']*)' \(choose from (.*)\)", message)
+        if m:
+            options = [o.strip().strip("'") for o in m.group(2).split(",")]
+            close = difflib.get_close_matches(m.group(1), options, n=1, cutoff=0.5)
+            if close:
+                message += f"; did you mean {close[0]!r}?"
+        m = re.search(r"unrecognized arguments: (\S+)", message)
+        if m and m.group(1).startswith("--"):
+            opts = sorted(set(_options(self)))
+            close = difflib.get_close_matches(m.group(1).split("=")[0], opts, n=1, cutoff=0.6)
+            if close:
+                message += f"; did you mean {close[0]}?"
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+    def exit(self, status: int = 0, message: str | None = None) -> NoReturn:
+        if message:
+            sys.stderr.write(message)
+        raise SystemExit(status)
+
+
+def _options(parser: argparse.ArgumentParser) -> list[str]:
+    """Every option string of ``parser`` and of its subcommands' parsers."""
+    out = []
+    for a in parser._actions:
+        out += [o for o in a.option_strings if o not in ("-h", "--help")]
+        if isinstance(a, argparse._SubParsersAction):
+            for sub in a.choices.values():
+                out += _options(sub)
+    return out
+
+
+def parser_kwargs(doc: str | None, *examples: str) -> dict[str, Any]:
+    """The keyword arguments of ``add_parser`` for a command: description, examples,
+    formatter."""
+    return {
+        "description": clean(doc),
+        "epilog": examples_epilog(*examples) if examples else None,
+        "formatter_class": HelpFormatter,
+    }
+
+
+def plural(n: int, word: str, many: str | None = None) -> str:
+    """``"1 run"``, ``"2 runs"``."""
+    return f"{n} {word if n == 1 else (many or word + 's')}"

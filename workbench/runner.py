@@ -10,13 +10,21 @@ returns a :class:`RunResult`: the trace and the metrics on the measured and the 
   cleaning quality of an arm run (:mod:`avic.coverage`) and wall time;
 * ``scenario.toml`` — the resolved scenario (every field), which reruns the same run;
 * ``force.png``, ``controller.png`` — force against time, and the controller's internals;
-  ``coverage.png`` (arm) — the wiped surface coloured by force and in-tolerance time.
+  ``coverage.png`` (arm) — the wiped surface coloured by force and in-tolerance time;
+* ``manifest.json`` — written last: the run's identity (key, scenario, controller, level,
+  seed, status) and every other file's size and SHA-256 (what ``--resume`` checks).
+
+The folder is staged beside its final place and published with one rename, so it is
+visible complete or not at all (docs/robustness.md).
 """
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import json
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,8 +36,19 @@ from avic import coverage as C
 from avic import health as H
 from avic import metrics as M
 from avic.controllers import ForceController, build
-from avic.core.errors import OutputError
-from avic.core.io import write_json, write_text, write_with
+from avic.core.errors import AvicError
+from avic.core.io import (
+    MANIFEST,
+    ensure_writable_dir,
+    fs_error,
+    read_input_text,
+    read_manifest,
+    staged_dir,
+    write_json,
+    write_manifest,
+    write_text,
+    write_with,
+)
 from avic.core.trace import Trace
 from avic.scenario import Scenario, dumps, oned_config
 
@@ -81,7 +100,11 @@ def footprint_radius(scn: Scenario) -> float:
 
 
 def run(
-    scn: Scenario, observer: Any = None, *, controller: ForceController | None = None
+    scn: Scenario,
+    observer: Any = None,
+    *,
+    controller: ForceController | None = None,
+    check: bool = True,
 ) -> RunResult:
     """Run a scenario on its level; ``observer`` (a RunObserver) watches it fill.
 
@@ -90,7 +113,14 @@ def run(
             describes (reset here); its period ``dt`` must be the level's loop period
             (``scn.oned.dt`` or ``scn.arm.control_dt``), or a :class:`ConfigError` says so.
             The result's scenario still names ``scn.controller``.
+        check: first refuse what ``avic validate`` refuses (:func:`avic.scenario.preflight`,
+            the same path as loading), so that the two never disagree; ``False`` skips it
+            (the property test compares the two).
     """
+    if check:
+        from avic.scenario import preflight
+
+        preflight(scn)
     t0 = time.perf_counter()
     if scn.level == "1d":
         from avic.envs.oned import simulate
@@ -203,33 +233,111 @@ def metrics_record(res: RunResult) -> dict[str, Any]:
 
 
 def check_out_dir(out: Path) -> Path:
-    """An output folder that exists or can be created (not a file)."""
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"{out}: exists and is not a folder")
+    """An output folder that exists or can be created (not a file), proven writable."""
+    return ensure_writable_dir(out)
+
+
+RUN_FILES = ("trace.parquet", "scenario.toml", "metrics.json")
+"""Files every run folder has (plus ``force.png``/``controller.png`` with plots, and the
+``manifest.json`` that vouches for them all, written last)."""
+
+
+def folder_kind(path: Path) -> str:
+    """What ``path`` holds: ``missing``, ``empty``, ``run`` (an avic run folder: a manifest
+    of kind run, or the files of one), ``compare`` (an avic compare folder), ``file`` or
+    ``foreign`` (anything else: not written into without --force)."""
+    if not path.exists() and not path.is_symlink():
+        return "missing"
+    if not path.is_dir():
+        return "file"
     try:
-        out.mkdir(parents=True, exist_ok=True)
+        names = {e.name for e in os.scandir(path)}
+    except OSError:
+        return "foreign"
+    if not names:
+        return "empty"
+    man = read_manifest(path)
+    if man is not None and man.get("kind") in ("run", "compare"):
+        return str(man["kind"])
+    if COMPARE_MARKER in names:
+        return "compare"
+    if {"metrics.json", "trace.parquet"} <= names:  # written before manifests existed
+        return "run"
+    return "foreign"
+
+
+COMPARE_MARKER = "avic-compare.json"
+"""The file that marks a compare folder (written before its first run)."""
+
+
+def run_identity(path: Path) -> dict[str, Any]:
+    """The identity of the run in an avic run folder (its manifest or metrics.json), or {}."""
+    man = read_manifest(path)
+    if man is not None and man.get("kind") == "run":
+        return man
+    try:
+        rec = json.loads(read_input_text(path / "metrics.json", what="metrics file"))
+    except (AvicError, ValueError, RecursionError):
+        return {}
+    return rec if isinstance(rec, dict) else {}
+
+
+def write_run(res: RunResult, out: Path, plots: bool = True, *, in_place: bool = False,
+              progress: Any = None) -> list[Path]:  # fmt: skip
+    """Write a run's files to folder ``out``; return their paths (the manifest last).
+
+    By default the files go into a staging sibling of ``out`` that replaces ``out`` with
+    one rename (:func:`avic.core.io.staged_dir`): ``out`` is visible complete or not at
+    all, an interrupted write leaves the previous folder untouched. ``in_place`` (an
+    existing folder that is not ours, written with ``--force``) writes each file
+    atomically into ``out`` itself, removes an old manifest first and writes the new one
+    last, so a reader that checks the manifest never takes a half-written folder for a run.
+    A folder that holds anything but a run is always written in place (its other files
+    stay). ``progress(label)`` is called before each stage (writing, plotting).
+    """
+    if folder_kind(out) in ("foreign", "compare"):
+        in_place = True  # never replace a folder that holds anything but a run
+    try:
+        if in_place:
+            ensure_writable_dir(out)
+            with contextlib.suppress(FileNotFoundError):
+                (out / MANIFEST).unlink()
+            names = _write_files(res, out, plots, progress)
+        else:
+            with staged_dir(out) as stage:
+                names = _write_files(res, stage, plots, progress)
     except OSError as e:
-        raise OutputError(f"{out}: cannot create the folder ({e.strerror})") from None
-    return out
+        raise fs_error(e, out, "cannot write the run") from None
+    return [out / n for n in names]
 
 
-def write_run(res: RunResult, out: Path, plots: bool = True) -> list[Path]:
-    """Write a run's files into ``out``; return their paths (the metrics file last)."""
-    check_out_dir(out)
-    paths = [out / "trace.parquet", out / "scenario.toml"]
-    write_trace(paths[0], res.trace)
-    write_text(paths[1], dumps(res.scenario))
+def _write_files(res: RunResult, folder: Path, plots: bool, progress: Any) -> list[str]:
+    """Write trace, scenario, plots, metrics and (last) the manifest into ``folder``."""
+    if progress:
+        progress("writing the trace")
+    write_trace(folder / "trace.parquet", res.trace)
+    write_text(folder / "scenario.toml", dumps(res.scenario))
+    names = ["trace.parquet", "scenario.toml"]
     if plots:
+        if progress:
+            progress("plotting")
         from avic.plots import plot_run
 
-        paths += plot_run(res.trace, res.scenario.name, out, res.scenario.controller.KIND)
+        names += [p.name for p in plot_run(res.trace, res.scenario.name, folder,
+                                           res.scenario.controller.KIND)]  # fmt: skip
         if res.cleaning is not None and not math.isnan(res.cleaning.path_fraction):
-            paths.append(C.plot_coverage(res.trace, out / "coverage.png",
+            names.append(C.plot_coverage(res.trace, folder / "coverage.png",
                                          title=res.scenario.name,
-                                         radius=footprint_radius(res.scenario)))  # fmt: skip
-    paths.append(out / "metrics.json")
-    write_json(paths[-1], metrics_record(res))  # last: its presence marks a complete run
-    return paths
+                                         radius=footprint_radius(res.scenario)).name)  # fmt: skip
+    rec = metrics_record(res)
+    write_json(folder / "metrics.json", rec)
+    names.append("metrics.json")
+    s = res.scenario
+    write_manifest(folder, names, kind="run", key=rec["key"], scenario=s.name,
+                   controller=s.controller.KIND, level=s.level, seed=s.seed,
+                   status=rec["status"], version=__version__)  # fmt: skip
+    names.append(MANIFEST)
+    return names
 
 
 def summary(res: RunResult) -> str:

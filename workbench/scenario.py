@@ -9,15 +9,18 @@ whole file is valid.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import re
 import tomllib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from avic.controllers import ImpedanceConfig, PIDPANFISAVICConfig, PIDPAVICConfig
-from avic.core.config import from_dict, to_dict
+from avic.core.config import did_you_mean, from_dict, to_dict
 from avic.core.errors import ConfigError, ScenarioError
+from avic.core.io import read_input_text
 from avic.envs.arm.config import ArmSettings
 from avic.envs.arm.sensor import FTSensorConfig
 from avic.envs.scenario import (
@@ -27,6 +30,7 @@ from avic.envs.scenario import (
     OneDSettings,
     Scenario,
     oned_config,
+    preflight,
 )
 from avic.geometry.path import PathConfig
 from avic.geometry.profiles import ForceProfile, StiffnessSchedule
@@ -47,6 +51,9 @@ __all__ = [
     "load",
     "oned_config",
     "paper_scenarios",
+    "parse_toml",
+    "preflight",
+    "ready",
     "resolve",
 ]
 
@@ -55,36 +62,78 @@ __all__ = [
 # TOML
 
 
-def from_mapping(data: Mapping[str, Any], *, source: str = "<scenario>") -> Scenario:
+MAX_DEPTH = 12
+"""Deepest nesting of tables and arrays a scenario or suite document may have (the schema
+needs 4: ``arm.faults.surface_shift[0][2]``)."""
+
+
+def from_mapping(data: Mapping[str, Any], *, source: str = "<scenario>",
+                 check: bool = True) -> Scenario:  # fmt: skip
     """Validate a parsed TOML document into a scenario; errors name ``source`` and the field.
+
+    ``check``: also refuse what a run on the scenario's level would refuse
+    (:func:`avic.envs.scenario.preflight`); off only where more changes follow (``--set``,
+    ``--level``) and the caller checks the final scenario.
 
     Level-aware defaults: a document with ``level = "arm"`` and no ``[controller]`` table
     gets the arm's default controller (:data:`ARM_PID_P_AVIC`), not the 1-D paper gains
-    (docs/arm.md, "Defaults per level")."""
+    (docs/arm.md, "Defaults per level").
+    """
     if data.get("level") == "arm" and "controller" not in data:
         data = {**data, "controller": to_dict(ARM_PID_P_AVIC)}
     try:
-        return from_dict(Scenario, data)
+        scn = from_dict(Scenario, data)
     except ConfigError as e:
         raise ScenarioError(f"{source}: {e}") from None
+    if check:
+        ready(scn, source)
+    return scn
 
 
-def load(path: str | Path) -> Scenario:
-    """Read a scenario TOML file."""
-    p = Path(path)
-    if not p.exists():
-        raise ScenarioError(f"{p}: no such file")
-    if p.is_dir():
-        raise ScenarioError(f"{p}: is a folder, not a scenario file")
+def ready(scn: Scenario, source: str) -> Scenario:
+    """``scn`` if a run of it can start, else a :class:`ScenarioError` naming ``source``."""
     try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{p}: cannot read it ({e})") from None
+        preflight(scn)
+    except ConfigError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    return scn
+
+
+def parse_toml(text: str, source: str) -> dict[str, Any]:
+    """Parse a TOML document of bounded nesting (:data:`MAX_DEPTH`); one-line errors."""
+    depth = _bracket_depth(text)
+    if depth > MAX_DEPTH:
+        raise ScenarioError(
+            f"{source}: nested {depth} levels deep; allowed at most {MAX_DEPTH} levels"
+        )
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{p}: not valid TOML ({e})") from None
-    return from_mapping(data, source=str(p))
+        raise ScenarioError(f"{source}: not valid TOML ({' '.join(str(e).split())})") from None
+    except RecursionError:
+        raise ScenarioError(f"{source}: nested too deeply") from None
+
+
+def _bracket_depth(text: str) -> int:
+    """Upper bound of the nesting of ``[``/``{`` in a TOML text (strings not skipped: a
+    bracket inside a string only makes the bound larger, never smaller)."""
+    depth = best = 0
+    for ch in text:
+        if ch in "[{":
+            depth += 1
+            best = max(best, depth)
+        elif ch in "]}":
+            depth = max(0, depth - 1)
+    return best
+
+
+def load(path: str | Path, *, check: bool = True) -> Scenario:
+    """Read a scenario TOML file (a regular file of at most 1 MiB) and validate it;
+    ``check`` as in :func:`from_mapping`."""
+    p = Path(path)
+    text = read_input_text(p, what="scenario file")
+    data = parse_toml(text, str(p))
+    return from_mapping(data, source=str(p), check=check)
 
 
 def dumps(scn: Scenario) -> str:
@@ -102,16 +151,28 @@ def _tomlable(x: Any) -> Any:
     return x
 
 
-def apply_sets(scn: Scenario, sets: Sequence[str]) -> Scenario:
-    """Apply ``--set key=value`` overrides (dotted keys, TOML values) and revalidate."""
+MAX_SET_CHARS = 10_000
+
+
+def apply_sets(scn: Scenario, sets: Sequence[str], *, check: bool = True) -> Scenario:
+    """Apply ``--set key=value`` overrides (dotted keys, TOML values, one line each) and
+    revalidate; ``check`` as in :func:`from_mapping`."""
     data = to_dict(scn)
     for item in sets:
         if "=" not in item:
             raise ScenarioError(f"--set {item!r}: expected key=value")
+        if "\n" in item or "\r" in item:
+            raise ScenarioError(f"--set {item.splitlines()[0]!r}...: a value must be one line")
+        if len(item) > MAX_SET_CHARS:
+            raise ScenarioError(f"--set {item[:40]!r}...: longer than {MAX_SET_CHARS} characters")
         key, raw = (s.strip() for s in item.split("=", 1))
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*", key):
+            raise ScenarioError(f"--set {key!r}: expected a dotted key such as controller.sigma")
         try:
-            value = tomllib.loads(f"v = {raw}")["v"]
-        except tomllib.TOMLDecodeError:
+            value = parse_toml(f"v = {raw}", f"--set {key}")["v"]
+        except ScenarioError as e:
+            if "nested" in str(e):
+                raise
             value = raw  # a bare word is a string
         node = data
         parts = key.split(".")
@@ -120,14 +181,42 @@ def apply_sets(scn: Scenario, sets: Sequence[str]) -> Scenario:
                 where = ".".join(parts[: depth + 1])
                 tables = sorted(k for k, v in node.items() if isinstance(v, dict))
                 raise ScenarioError(
-                    f"--set {key}: {where!r} is not a table of the scenario; tables here: "
-                    f"{', '.join(tables) or '(none)'}"
+                    f"--set {key}: {where!r} is not a table of the scenario"
+                    f"{did_you_mean(part, tables)}; tables here: {', '.join(tables) or '(none)'}"
                 )
             node = node[part]
         if parts[-1] == "kind" and isinstance(value, str):
             node.clear()  # a new kind starts from its defaults
         node[parts[-1]] = value
-    return from_mapping(data, source="--set")
+    try:
+        scn = from_dict(Scenario, data)
+    except ConfigError as e:
+        raise ScenarioError(f"{_set_source(e.field, sets, str(e))}: {e}") from None
+    if check:
+        try:
+            preflight(scn)
+        except ConfigError as e:
+            raise ScenarioError(f"{_set_source(e.field, sets, str(e))}: {e}") from None
+    return scn
+
+
+def _set_source(field: str, sets: Sequence[str], message: str = "") -> str:
+    """The ``--set`` item that set ``field`` (or a table above or below it, or a sibling
+    the message names)."""
+    for item in reversed(sets):
+        key = item.split("=", 1)[0].strip()
+        if field == key or field.startswith((key + ".", key + "[")) or key.startswith(field + "."):
+            return f"--set {item.strip()}"
+    for item in reversed(sets):
+        key = item.split("=", 1)[0].strip()
+        parent, _, last = key.rpartition(".")
+        if (
+            last
+            and re.search(rf"\b{re.escape(last)}\b", message)
+            and (field.rpartition(".")[0] == parent or key in message)
+        ):
+            return f"--set {item.strip()}"
+    return "--set"
 
 
 # ----------------------------------------------------------------------------------------
@@ -162,7 +251,7 @@ def _paper(name: str, table: str, surface: str, force: ForceProfile, force_kind:
            stiffness: StiffnessSchedule | None = None, dt: float = 5e-5) -> Scenario:  # fmt: skip
     return Scenario(
         name=name,
-        description=f"{table}: {surface} surface, {force_kind} force (paper section 4)",
+        description=f"{table}: {surface} surface, {force_kind} force",
         duration=2.0,
         controller=PIDPAVICConfig(),
         force=force,
@@ -293,18 +382,27 @@ def arm_scenarios() -> dict[str, Scenario]:
 
 
 def all_scenarios() -> dict[str, Scenario]:
-    """Built-in scenarios: the paper's (1-D by default) and the arm demonstrations."""
+    """Built-in scenarios: the paper's (1-D by default) and the arm demonstrations (built
+    once per process: scenarios are frozen; a new dict each call)."""
+    return dict(_all_scenarios())
+
+
+@functools.lru_cache(maxsize=1)
+def _all_scenarios() -> dict[str, Scenario]:
     return {**paper_scenarios(), **arm_scenarios()}
 
 
-def resolve(source: str) -> Scenario:
-    """A built-in scenario by name, or a TOML file by path."""
+def resolve(source: str, *, check: bool = True) -> Scenario:
+    """A built-in scenario by name, or a TOML file by path; ``check`` as in
+    :func:`from_mapping`."""
     builtins = all_scenarios()
     if source in builtins:
-        return builtins[source]
+        return ready(builtins[source], source) if check else builtins[source]
     p = Path(source)
     if p.suffix == ".toml" or p.exists():
-        return load(p)
+        return load(p, check=check)
+    hint = did_you_mean(source, builtins)
     raise ScenarioError(
-        f"{source!r} is neither a built-in scenario nor a file; built-in: {', '.join(builtins)}"
+        f"{source!r} is neither a built-in scenario nor a file{hint}"
+        + ("" if hint else "; `avic list scenarios` names the built-in ones")
     )

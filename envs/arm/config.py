@@ -53,7 +53,9 @@ class ArmSettings(Config):
     surface_height: float = param(
         0.1, lo=-1.0, hi=1.5, unit="m", doc="world z of the surface centre (z0 adds to it)"
     )
-    record_every: int = param(1, lo=1, doc="keep every n-th control tick in the trace")
+    record_every: int = param(
+        1, lo=1, hi=1_000_000, doc="keep every n-th control tick in the trace (≥ 2 kept)"
+    )
     force_limit: float = param(
         150.0,
         lo=0.0,
@@ -97,8 +99,10 @@ class ArmSettings(Config):
             )
         ratio = self.control_dt / self.physics_dt
         if abs(ratio - round(ratio)) > 1e-6 * ratio:
+            k = max(1, round(ratio))
             raise ConfigError(
                 f"control_dt = {self.control_dt:g} s is not a whole multiple of physics_dt = "
-                f"{self.physics_dt:g} s",
+                f"{self.physics_dt:g} s; use control_dt = {k * self.physics_dt:.6g} or "
+                f"physics_dt = {self.control_dt / k:.6g}",
                 field="control_dt",
             )

@@ -12,7 +12,8 @@ from avic.batch.executors import available_cpus
 from avic.batch.suite import PAPER_SUITE, make_jobs, resolve_suite
 from avic.batch.summary import REPORT_HTML
 from avic.batch.table import RESULTS_CSV, SUMMARY_MD
-from avic.core.errors import AvicError, ConfigError, OutputError, ScenarioError
+from avic.core.errors import AvicError, ConfigError, EnvironmentFault, OutputError, ScenarioError
+from avic.helptext import plural
 
 if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
     pass
@@ -24,21 +25,23 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
 
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add the ``compare`` subcommand to an ``add_subparsers()`` object."""
-    from avic.helptext import examples_epilog as _examples
+
+    from avic.helptext import parser_kwargs
 
     p = subparsers.add_parser(
         "compare",
         help="run a suite of scenarios × controllers (× levels × seeds) in parallel; tables and plots",
-        description=cmd_compare.__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
-        epilog=_examples(
-            "avic compare                         # the paper suite (48 1-D runs) -> results/compare/",
+        **parser_kwargs(
+            cmd_compare.__doc__,
+            "avic compare                  # the paper suite, 48 runs: results/compare/paper-1d",
+            "avic compare --level arm -j 2 # the same on the arm: results/compare/paper-arm",
             "avic compare --suite examples/suite-small.toml -j 2",
             "avic compare --controllers aic,pid_p_anfis_avic --seeds 0,1",
-            "avic compare --level arm             # the paper suite on the arm (the arm rule)",
-            "avic compare --suite paper-raw       # ... with Table 1's raw gains",
-            "avic compare --resume                # after Ctrl-C: runs only what is missing",
-            "avic compare --executor ray          # a local Ray instance",
+            "avic compare --level arm      # the paper suite on the arm (the arm rule)",
+            "avic compare --suite paper-raw   # ... with Table 1's raw gains",
+            "avic compare --resume         # after Ctrl-C: runs only what is missing or bad",
+            "avic compare --out /tmp/c --force   # write over what /tmp/c holds",
+            "avic compare --executor ray   # a local Ray instance",
             "avic compare --address ray://head:10001 --out /shared/cmp   # a Ray cluster",
         ),
     )
@@ -59,8 +62,14 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--address", default=None, metavar="ADDR",
                    help="Ray cluster address (implies --executor ray)")  # fmt: skip
     p.add_argument("--resume", action="store_true",
-                   help="skip runs already complete in --out (same scenario and version)")  # fmt: skip
-    p.add_argument("--out", default="results/compare", help="output folder")
+                   help="reuse the runs in --out whose files verify (manifest, hashes, "
+                        "scenario, controller, seed, status); recompute the rest")  # fmt: skip
+    p.add_argument("--out", default="",
+                   help="output folder (default: results/compare/SUITE-LEVEL, plus -DIGEST "
+                        "with --controllers or --seeds)")  # fmt: skip
+    p.add_argument("--force", action="store_true",
+                   help="write into an --out that holds another compare or is not an avic "
+                        "results folder")  # fmt: skip
     p.add_argument("--plots", action=argparse.BooleanOptionalAction, default=True,
                    help="overlay plots per scenario in OUT/plots (default: on)")  # fmt: skip
     p.add_argument("--run-plots", action="store_true",
@@ -68,6 +77,125 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--quiet", action="store_true", help="no progress bar or failure lines")
     p.set_defaults(func=cmd_compare)
     return p
+
+
+def default_compare_dir(suite: Any, args: argparse.Namespace) -> Path:
+    """``results/compare/<suite>-<level>``, plus ``-<digest>`` of ``--controllers`` and
+    ``--seeds`` when given: another suite, level or subset gets its own folder."""
+    import hashlib
+    import re
+
+    levels = sorted({lvl for lvl in suite.levels} or {s.level for s in suite.scenarios})
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", suite.name).strip(".") or "suite"
+    name += "-" + ("-".join(levels) if len(levels) <= 2 else "mixed")
+    picks = [f"controllers={args.controllers}" if args.controllers is not None else "",
+             f"seeds={args.seeds}" if args.seeds is not None else ""]  # fmt: skip
+    blob = "\n".join(" ".join(x.split()) for x in picks if x)
+    if blob:
+        name += "-" + hashlib.sha256(blob.encode()).hexdigest()[:8]
+    return Path("results") / "compare" / name
+
+
+def _check_compare_out(out: Path, identity: str, *, resume: bool, force: bool) -> None:
+    """Refuse an ``--out`` that holds another compare (unless --resume or --force) or that
+    is not an avic compare folder (unless --force)."""
+    import json
+    import os
+
+    from avic.core.io import read_input_text
+    from avic.runner import COMPARE_MARKER, folder_kind
+
+    kind = folder_kind(out)
+    if kind == "file":
+        raise OutputError(f"--out {out}: exists and is not a folder")
+    if kind in ("missing", "empty") or force:
+        return
+    if kind == "compare":
+        try:
+            marker = json.loads(read_input_text(out / COMPARE_MARKER, what="marker"))
+        except (AvicError, ValueError):
+            marker = {}
+        if resume or (isinstance(marker, dict) and marker.get("identity") == identity):
+            return
+        what = (
+            f"suite {marker.get('suite', '?')!r}, {marker.get('jobs', '?')} jobs"
+            if isinstance(marker, dict)
+            else "?"
+        )
+        raise OutputError(
+            f"--out {out}: holds the results of another compare ({what}); pass --resume to "
+            "reuse what matches, --force to write over it, or choose another --out"
+        )
+    try:
+        entries = sorted(os.listdir(out))
+    except OSError:
+        entries = []
+    shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+    what = "an avic run folder" if kind == "run" else "not an avic results folder"
+    raise OutputError(
+        f"--out {out}: {what} (it holds {shown}); pass --force to write into it or choose "
+        "another --out"
+    )
+
+
+RAY_CONNECT_TIMEOUT = 4.0  # [s] to open a TCP connection to the head
+RAY_PROBE_TIMEOUT = 20.0  # [s] for a probe process to connect with ray.init (both: < 30 s)
+_PROBE = """
+import logging, sys
+import ray
+kw = {"logging_level": logging.ERROR, "log_to_driver": False}
+if not sys.argv[1].startswith("ray://"):
+    kw["include_dashboard"] = False
+ray.init(address=sys.argv[1], **kw)
+print(int(ray.cluster_resources().get("CPU", 0)))
+"""
+
+
+def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT,
+                      probe_timeout: float | None = RAY_PROBE_TIMEOUT) -> None:  # fmt: skip
+    """Refuse a Ray address that does not answer, in one line and in less than 30 s
+    (``ray.init`` alone retries for minutes): a TCP connection within ``timeout`` seconds,
+    then a probe process that must connect with ``ray.init`` within ``probe_timeout``
+    (``None``: no probe). ``auto`` and ``local`` are left to Ray."""
+    import re
+    import socket
+
+    if address in ("auto", "local"):
+        return
+    m = re.fullmatch(r"(?:ray://)?\[?([^\]\s/]+?)\]?:(\d{1,5})/?", address.strip())
+    if not m:
+        raise AvicError(f"--address {address!r}: expected HOST:PORT or ray://HOST:PORT")
+    host, port = m.group(1), int(m.group(2))
+    if not 0 < port < 65536:
+        raise AvicError(f"--address {address}: port {port} is out of range; allowed [1, 65535]")
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except TimeoutError:
+        raise EnvironmentFault(
+            f"--address {address}: the Ray head does not answer (no reply within "
+            f"{timeout:g} s); check the address and that the cluster is up"
+        ) from None
+    except OSError as e:
+        raise EnvironmentFault(
+            f"--address {address}: cannot reach the Ray head ({e.strerror or e}); check the "
+            "address and that the cluster is up"
+        ) from None
+    if probe_timeout is None:
+        return
+    import subprocess
+
+    try:
+        p = subprocess.run([sys.executable, "-c", _PROBE, address], capture_output=True,
+                           text=True, timeout=probe_timeout)  # fmt: skip
+    except subprocess.TimeoutExpired:
+        raise EnvironmentFault(
+            f"--address {address}: the Ray head does not answer (ray.init did not connect "
+            f"within {probe_timeout:g} s); check the address and that the cluster is up"
+        ) from None
+    if p.returncode != 0:
+        last = (p.stderr.strip().splitlines() or ["no message"])[-1]
+        raise EnvironmentFault(f"--address {address}: cannot connect to Ray ({last[:200]})")
 
 
 def _split(text: str) -> list[str]:
@@ -101,18 +229,22 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise AvicError("--address needs --executor ray")
     if args.jobs is not None and args.jobs < 1:
         raise AvicError(f"-j {args.jobs}: expected a positive number")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise OutputError(f"--out {args.out}: exists and is not a folder")
+    from avic.batch.driver import job_identity
+
+    identity = job_identity(jobs)
+    out = Path(args.out) if args.out else default_compare_dir(suite, args)
+    _check_compare_out(out, identity, resume=args.resume, force=args.force)
+    if executor == "ray" and args.address:
+        check_ray_address(args.address)
     res = run_suite(jobs, out, workers=args.jobs, executor=executor, address=args.address,
                     resume=args.resume, plots=args.plots, run_plots=args.run_plots,
-                    quiet=args.quiet, suite_name=suite.name)  # fmt: skip
+                    quiet=args.quiet, suite_name=suite.name, identity=identity)  # fmt: skip
     if res.interrupted:
-        print(f"compare: interrupted: {len(res.rows)} of {res.total} runs finished "
+        print(f"compare: interrupted: {len(res.rows)} of {plural(res.total, 'run')} finished "
               f"(in {out / RESULTS_CSV}); run again with --resume to continue", file=sys.stderr)  # fmt: skip
         return 130
     n_plots = len(res.plots)
-    plots = f", {n_plots} plot{'s' if n_plots != 1 else ''} in {out / 'plots'}" if n_plots else ""
+    plots = f", {plural(n_plots, 'plot')} in {out / 'plots'}" if n_plots else ""
     print(f"compare: {res.line()} -> {out / RESULTS_CSV}, {out / SUMMARY_MD} "
           f"(and {out / REPORT_HTML}, one file with the figures){plots}")  # fmt: skip
     return 1 if res.count("failed") else 0

@@ -26,7 +26,7 @@ from avic.batch.executors import (
     _one_blas_thread,
     available_cpus,
 )
-from avic.batch.jobs import STATUSES, finished_row, run_dir_of
+from avic.batch.jobs import STATUSES, finished_row, verify_run
 from avic.batch.suite import Job
 from avic.batch.summary import (
     REPORT_HTML,
@@ -35,8 +35,9 @@ from avic.batch.summary import (
     write_overlay_plots,
 )
 from avic.batch.table import RESULTS_CSV, SUMMARY_MD, write_results_csv
-from avic.core.errors import ConfigError
-from avic.core.io import write_text
+from avic.core.errors import BusyError, ConfigError
+from avic.core.io import fs_error, sweep_stale, write_json, write_text
+from avic.helptext import plural
 
 if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
     pass
@@ -59,6 +60,8 @@ class BatchResult:
     interrupted: bool
     out: Path
     plots: list[Path] = field(default_factory=list)
+    recomputed: list[tuple[str, str]] = field(default_factory=list)  # (job label, why)
+    swept: list[Path] = field(default_factory=list)  # temporaries of killed writers removed
 
     def count(self, status: str) -> int:
         """Rows with ``status``."""
@@ -68,7 +71,9 @@ class BatchResult:
         """The final one-line summary."""
         parts = ", ".join(f"{self.count(s)} {s}" for s in STATUSES)
         res = f", {self.resumed} resumed" if self.resumed else ""
-        return f"{len(self.rows)} of {self.total} runs: {parts}{res}; {self.wall:.1f} s"
+        again = f", {len(self.recomputed)} recomputed" if self.recomputed else ""
+        return (f"{len(self.rows)} of {plural(self.total, 'run')}: {parts}{res}{again}; "
+                f"{self.wall:.1f} s")  # fmt: skip
 
 
 class _Interrupts:
@@ -95,6 +100,17 @@ class _Interrupts:
             signal.signal(signal.SIGINT, self._old)
 
 
+LOCK_FILE = ".avic-compare.lock"
+
+
+def compare_lock(out: Path) -> Any:
+    """The lock of compare folder ``out`` (``filelock``: an OS lock on ``OUT/.avic-compare.lock``,
+    released by the OS when its holder dies, so a killed compare never blocks the next)."""
+    from filelock import FileLock
+
+    return FileLock(str(out / LOCK_FILE), timeout=0)
+
+
 def run_suite(
     jobs: Sequence[Job],
     out: Path,
@@ -107,34 +123,105 @@ def run_suite(
     run_plots: bool = False,
     quiet: bool = True,
     suite_name: str = "",
+    identity: str = "",
 ) -> BatchResult:
     """Run jobs and write ``results.csv`` (after every finished job), then ``summary.md`` and
     ``plots/`` (unless interrupted).
 
+    The folder is locked for the whole compare (:func:`compare_lock`): a second writer is
+    refused at once (:class:`BusyError`). ``avic-compare.json`` marks it as a compare folder
+    (suite, identity, version) before the first run; temporaries that killed writers left in
+    it are swept.
+
     Args:
         jobs: from :func:`make_jobs`.
-        out: output folder (created; an OutputError if it is a file).
+        out: output folder (created and proven writable; an OutputError if it is a file).
         workers: processes of the local pool (1: every job in this process); for Ray the
             CPUs to use (twice as many tasks are kept in flight). None: every CPU of the
             machine (local) or of the cluster (Ray).
         executor: ``"local"`` or ``"ray"``; address: Ray cluster address (None: a local
             instance, or ``RAY_ADDRESS``).
-        resume: skip jobs whose complete run (same key and version) is in ``out/runs``.
+        resume: reuse the jobs whose run folder verifies (:func:`verify_run`: manifest,
+            sizes and hashes, identity, status, a readable trace); every other one is
+            recomputed and listed in ``recomputed`` with the reason.
         plots: write the overlay plots; run_plots: also each run's own PNGs.
         quiet: no progress bar (it is also off when stderr is not a terminal).
+        identity: what the folder's marker records as the compare's identity (the CLI's
+            digest of the job keys); default: computed from ``jobs``.
     """
     from avic import runner
+    from filelock import Timeout
 
-    t0 = time.perf_counter()
-    out = runner.check_out_dir(Path(out))
     if executor not in ("local", "ray"):
         raise ConfigError(f"got {executor!r}; allowed local, ray", field="executor")
     if workers is not None and workers < 1:
         raise ConfigError(f"expected a positive number, got {workers}", field="workers")
+    out = runner.check_out_dir(Path(out))
+    lock = compare_lock(out)
+    try:
+        lock.acquire()
+    except Timeout:
+        raise BusyError(
+            f"--out {out}: another avic compare is writing into it (it holds {out / LOCK_FILE}); "
+            "wait for it to finish or choose another --out"
+        ) from None
+    except OSError as e:
+        raise fs_error(e, out / LOCK_FILE, "cannot lock the folder") from None
+    try:
+        return _run_locked(jobs, out, workers=workers, executor=executor, address=address,
+                           resume=resume, plots=plots, run_plots=run_plots, quiet=quiet,
+                           suite_name=suite_name, identity=identity or job_identity(jobs))  # fmt: skip
+    finally:
+        lock.release()
+
+
+def job_identity(jobs: Sequence[Job]) -> str:
+    """A short digest of the jobs' keys: which compare a folder holds."""
+    import hashlib
+
+    return hashlib.sha256("\n".join(sorted(j.key for j in jobs)).encode()).hexdigest()[:16]
+
+
+def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor: str,
+                address: str | None, resume: bool, plots: bool, run_plots: bool, quiet: bool,
+                suite_name: str, identity: str) -> BatchResult:  # fmt: skip
+    from avic import __version__
+    from avic.core.errors import OutputError
+    from avic.core.io import ensure_writable_dir
+    from avic.runner import COMPARE_MARKER
+
+    t0 = time.perf_counter()
+    runs = out / "runs"
+    for name in (RESULTS_CSV, SUMMARY_MD, COMPARE_MARKER):  # what the compare will write
+        if (out / name).is_dir():
+            raise OutputError(f"--out {out}: {name} is a folder; remove it or choose another --out")
+    folders = [runs] + ([out / "plots"] if plots else [])
+    for d in folders:  # a file there: one error, not N failed rows or a late traceback
+        if d.exists() and not d.is_dir():
+            raise OutputError(f"--out {out}: {d.name} is a file, where the {d.name}/ folder goes")
+    for d in folders:
+        ensure_writable_dir(d, what=f"--out {d.name}/")
+    swept = sweep_stale([out, runs, out / "plots"])
+    if runs.is_dir():
+        with contextlib.suppress(OSError):
+            swept += sweep_stale([e.path for e in os.scandir(runs) if e.is_dir()])
+    write_json(out / COMPARE_MARKER, {"kind": "compare", "suite": suite_name,
+                                      "identity": identity, "jobs": len(jobs),
+                                      "version": __version__, "pid": os.getpid()})  # fmt: skip
     rows: list[dict[str, Any] | None] = [None] * len(jobs)
+    recomputed: list[tuple[str, str]] = []
     if resume:
         for i, job in enumerate(jobs):
-            rows[i] = finished_row(job, out)
+            rows[i], why = verify_run(job, out)
+            if rows[i] is None and why != "not run yet":
+                recomputed.append((job.label, why))
+        if recomputed and not quiet:
+            print(f"compare: resume: recomputing {plural(len(recomputed), 'run')} whose files "
+                  "do not verify:", file=sys.stderr)  # fmt: skip
+            for label, why in recomputed[:10]:
+                print(f"  {label}: {why}", file=sys.stderr)
+            if len(recomputed) > 10:
+                print(f"  ... and {len(recomputed) - 10} more", file=sys.stderr)
     resumed = sum(r is not None for r in rows)
     todo = deque(i for i, r in enumerate(rows) if r is None)
     table = out / RESULTS_CSV
@@ -146,7 +233,8 @@ def run_suite(
     aborted: list[int] = []
     ex = _executor(executor, workers, out, run_plots, address, len(todo)) if todo else None
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
-    bar = _progress(len(jobs), resumed, quiet)
+    groups = len({r_scn.scenario.name for r_scn in jobs}) if plots else 0
+    bar = _progress(len(jobs) + groups, resumed, quiet)
 
     last_write = [0.0]
 
@@ -162,6 +250,8 @@ def run_suite(
     def stop_message() -> str:
         return "compare: interrupted: letting the running runs finish (Ctrl-C again aborts them)"
 
+    result = BatchResult([], len(jobs), resumed, 0.0, False, out, recomputed=recomputed,
+                         swept=swept)  # fmt: skip
     try:
         with _Interrupts(stop_message) as sig:
             try:
@@ -187,30 +277,48 @@ def run_suite(
                     aborted = ex.in_flight()
                     ex.abort()
             finally:
-                bar.close()
                 if ex is not None:
                     ex.close()
-    except KeyboardInterrupt:  # while closing: the table is consistent already
-        interrupted = True
+            for i in aborted:  # a job may have finished its files while being aborted
+                sweep_stale([runs])
+                if rows[i] is None:
+                    rows[i] = finished_row(jobs[i], out)
+            done = [r for r in rows if r is not None]
+            write_results_csv(table, done)
+            result.rows, result.interrupted = done, interrupted
+            if not interrupted and not sig.stop:
+                if plots:
+                    result.plots = _plots_with_progress(done, out, bar)
+                result.wall = time.perf_counter() - t0
+                summary = summary_markdown(done, suite_name=suite_name, plots=result.plots,
+                                           out=out, wall=result.wall)  # fmt: skip
+                write_html_report(out / REPORT_HTML, summary, result.plots, suite_name)
+                write_text(out / SUMMARY_MD, summary)  # last: its presence says it finished
+            elif not interrupted:
+                result.interrupted = True
+    except KeyboardInterrupt:  # while closing or plotting: the table is consistent already
+        result.interrupted = True
+        if not result.rows:
+            result.rows = [r for r in rows if r is not None]
     finally:
+        bar.close()
         blas.restore_original_limits()
-    for i in aborted:  # a job may have finished its files while being aborted
-        _sweep_temporaries([run_dir_of(jobs[i], out)])
-        if rows[i] is None:
-            rows[i] = finished_row(jobs[i], out)
-    done = [r for r in rows if r is not None]
-    write_results_csv(table, done)
-    result = BatchResult(done, len(jobs), resumed, 0.0, interrupted, out)
-    if not interrupted:
-        if plots:
-            result.plots = write_overlay_plots(done, out)
-        result.wall = time.perf_counter() - t0
-        summary = summary_markdown(done, suite_name=suite_name, plots=result.plots, out=out,
-                                   wall=result.wall)  # fmt: skip
-        write_html_report(out / REPORT_HTML, summary, result.plots, suite_name)
-        write_text(out / SUMMARY_MD, summary)  # last: its presence says the suite finished
     result.wall = time.perf_counter() - t0
     return result
+
+
+def _plots_with_progress(rows: Sequence[dict[str, Any]], out: Path, bar: Any) -> list[Path]:
+    """The overlay plots, one scenario at a time, each a step of the progress bar."""
+    by_scn: dict[str, list[dict[str, Any]]] = {}
+    for r in rows:
+        by_scn.setdefault(r["scenario"], []).append(r)
+    with contextlib.suppress(AttributeError):
+        bar.set_description("compare: plotting")
+    paths: list[Path] = []
+    for group in by_scn.values():
+        paths += write_overlay_plots(group, out)
+        bar.update(1)
+    return paths
 
 
 def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: str | None,
@@ -219,15 +327,6 @@ def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: s
         return RayExecutor(workers, out, plots, address)
     n = min(workers or available_cpus(), n_jobs)
     return InProcess(out, plots) if n <= 1 else LocalPool(n, out, plots)
-
-
-def _sweep_temporaries(run_dirs: Sequence[Path]) -> None:
-    """Remove temporary files (``.name.*``) an aborted job may have left in its folder."""
-    for d in run_dirs:
-        with contextlib.suppress(FileNotFoundError):
-            for p in d.iterdir():
-                if p.name.startswith(".") and p.is_file():
-                    p.unlink(missing_ok=True)
 
 
 class _NoBar:
@@ -240,11 +339,14 @@ class _NoBar:
     def close(self) -> None:
         pass
 
+    def set_description(self, s: str) -> None:
+        pass
+
 
 def _progress(total: int, initial: int, quiet: bool) -> Any:
     if quiet or not sys.stderr.isatty():
         return _NoBar()
     from tqdm import tqdm
 
-    return tqdm(total=total, initial=initial, unit="run", file=sys.stderr, dynamic_ncols=True,
-                desc="compare")  # fmt: skip
+    return tqdm(total=total, initial=initial, unit="step", file=sys.stderr, dynamic_ncols=True,
+                desc="compare: running")  # fmt: skip

@@ -37,7 +37,7 @@ def run_job(job: Job, out_root: Path, plots: bool = False) -> dict[str, Any]:
     run_dir = run_dir_of(job, out_root)
     t0 = time.perf_counter()
     try:
-        res = runner.run(job.scenario)
+        res = runner.run(job.scenario, check=False)  # checked when the suite was made
         runner.write_run(res, run_dir, plots=plots)
         return row_from_record(runner.metrics_record(res), _rel(run_dir, out_root))
     except Exception as e:
@@ -87,17 +87,53 @@ def row_from_record(rec: Mapping[str, Any], run_dir: str) -> dict[str, Any]:
 
 
 def finished_row(job: Job, out_root: Path) -> dict[str, Any] | None:
-    """The row of a job whose complete run is on disk (same key and version), else None."""
+    """The row of a job whose complete run is on disk, else None (see :func:`verify_run`)."""
+    row, _ = verify_run(job, out_root)
+    return row
+
+
+def verify_run(job: Job, out_root: Path) -> tuple[dict[str, Any] | None, str]:
+    """(row, "") if the job's run folder holds this job's complete, untouched run, else
+    (None, why not).
+
+    Checked: the manifest (written last) lists every file with the size and SHA-256 it
+    has; the manifest's and ``metrics.json``'s scenario key, scenario, controller, level,
+    seed and status equal the job's (the status one of ok/stopped); the version is this
+    one; the trace opens as Parquet with as many rows as the record says.
+    """
+    from avic.core.io import read_input_text, read_manifest, verify_manifest
+
     run_dir = run_dir_of(job, out_root)
+    if not run_dir.exists():
+        return None, "not run yet"
+    why = verify_manifest(run_dir)
+    if why:
+        return None, why
+    man = read_manifest(run_dir) or {}
     try:
-        rec = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
-    except (OSError, ValueError):
-        return None
-    if not isinstance(rec, dict) or rec.get("key") != job.key or rec.get("version") != __version__:
-        return None
-    if not (run_dir / "trace.parquet").exists():
-        return None
+        rec = json.loads(read_input_text(run_dir / "metrics.json", what="metrics file"))
+    except Exception as e:
+        return None, f"metrics.json unreadable ({' '.join(str(e).split())[:80]})"
+    if not isinstance(rec, dict):
+        return None, "metrics.json is not a record"
+    s = job.scenario
+    want = {"key": job.key, "scenario": s.name, "controller": s.controller.KIND,
+            "level": s.level, "seed": s.seed, "version": __version__}  # fmt: skip
+    for name, value in want.items():
+        for src, data in (("manifest", man), ("metrics.json", rec)):
+            if data.get(name) != value:
+                return None, f"{src} {name} is {data.get(name)!r}, the job's is {value!r}"
+    if rec.get("status") not in ("ok", "stopped") or man.get("status") != rec.get("status"):
+        return None, f"status {rec.get('status')!r} is not a finished run's"
     try:
-        return row_from_record(rec, _rel(run_dir, out_root))
-    except (KeyError, TypeError, ValueError, AttributeError):
-        return None
+        import pyarrow.parquet as pq
+
+        n_rows = pq.read_metadata(run_dir / "trace.parquet").num_rows
+    except Exception as e:
+        return None, f"trace.parquet unreadable ({' '.join(str(e).split())[:80]})"
+    if n_rows != rec.get("samples"):
+        return None, f"trace.parquet has {n_rows} rows, metrics.json says {rec.get('samples')}"
+    try:
+        return row_from_record(rec, _rel(run_dir, out_root)), ""
+    except (KeyError, TypeError, ValueError, AttributeError) as e:
+        return None, f"metrics.json incomplete ({type(e).__name__}: {e})"

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import dataclasses
 import re
-import tomllib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -113,8 +112,11 @@ def check_controllers(names: Sequence[str]) -> list[str]:
     names = [n.strip() for n in names if n.strip()]
     unknown = [n for n in names if n not in CONFIG_KINDS]
     if unknown:
+        from avic.core.config import did_you_mean
+
         raise ConfigError(
-            f"unknown {', '.join(repr(n) for n in unknown)}; allowed {', '.join(CONFIG_KINDS)}",
+            f"unknown {', '.join(repr(n) for n in unknown)}{did_you_mean(unknown[0], CONFIG_KINDS)}"
+            f"; allowed {', '.join(CONFIG_KINDS)}",
             field="controllers",
         )
     if not names:
@@ -187,19 +189,15 @@ def load_suite(path: str | Path) -> Suite:
     folder), optional ``controllers``, ``levels``, ``seeds``, ``name``, ``paper_ntd``,
     ``arm_rule`` (default true).
     """
+    from avic.core.io import read_input_text
+    from avic.scenario import parse_toml
+
     p = Path(path)
-    if not p.exists():
+    if not p.exists() and not p.is_symlink():
         raise ScenarioError(
             f"{p}: no such suite file; built-in suites: {', '.join(BUILTIN_SUITES)}"
         )
-    if p.is_dir():
-        raise ScenarioError(f"{p}: is a folder, not a suite file")
-    try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{p}: cannot read it ({e})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ScenarioError(f"{p}: not valid TOML ({e})") from None
+    data = parse_toml(read_input_text(p, what="suite file"), str(p))
     return suite_from_mapping(data, source=str(p), base=p.parent, default_name=p.stem)
 
 
@@ -271,14 +269,18 @@ def _resolve_entry(
     p = Path(entry)
     p = p if p.is_absolute() else base / p
     if p.suffix != ".toml" and not p.exists():
+        from avic.core.config import did_you_mean
+
+        hint = did_you_mean(entry, builtins)
         raise ScenarioError(
             f"{source}: scenarios[{i}]: {entry!r} is neither a built-in scenario nor a file "
-            f"(paths are relative to the suite file's folder); built-in: {', '.join(builtins)}"
+            f"(paths are relative to the suite file's folder){hint}"
+            + ("" if hint else "; `avic list scenarios` names the built-in ones")
         )
     from avic.scenario import load
 
     try:
-        return load(p)
+        return load(p, check=False)  # checked as jobs, at their level (make_jobs)
     except ScenarioError as e:
         raise ScenarioError(f"{source}: scenarios[{i}]: {e}") from None
 
@@ -346,13 +348,35 @@ def job_scenario(
     return scn
 
 
+MAX_JOBS = 100_000
+
+
+def _ready(s: Scenario, suite: Suite, base: Scenario) -> None:
+    """Refuse the suite now if a job of it would be refused when it runs."""
+    from avic.scenario import preflight
+
+    try:
+        preflight(s)
+    except ConfigError as e:
+        where = f"{s.name} ({s.controller.KIND}, {s.level}, seed {s.seed})"
+        raise ScenarioError(f"{suite.source or suite.name}: {where}: {e}") from None
+
+
 def make_jobs(suite: Suite) -> list[Job]:
-    """Scenarios (outer) × levels × controllers × seeds (inner), duplicates dropped."""
+    """Scenarios (outer) × levels × controllers × seeds (inner), duplicates dropped; every
+    job checked as its run will check it (:func:`avic.scenario.preflight`), so a suite with
+    a job that cannot start is refused before anything runs."""
     jobs: list[Job] = []
     seen: set[str] = set()
     levels: Sequence[str | None] = suite.levels or (None,)
     controllers: Sequence[str | None] = suite.controllers or (None,)
     seeds: Sequence[int | None] = suite.seeds or (None,)
+    n_max = len(suite.scenarios) * len(levels) * len(controllers) * len(seeds)
+    if n_max > MAX_JOBS:
+        raise ScenarioError(
+            f"{suite.source or suite.name}: {n_max} jobs (scenarios × levels × controllers × "
+            f"seeds); allowed at most {MAX_JOBS}"
+        )
     for scn in suite.scenarios:
         for level in levels:
             for ctl in controllers:
@@ -365,6 +389,7 @@ def make_jobs(suite: Suite) -> list[Job]:
                         raise ScenarioError(
                             f"{suite.source or suite.name}: {scn.name}: {e}"
                         ) from None
+                    _ready(s, suite, scn)
                     job = Job.of(s)
                     if job.key not in seen:
                         seen.add(job.key)
