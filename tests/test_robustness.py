@@ -804,9 +804,9 @@ def _model(tmp: Path, edit: Any) -> Path:
 
 MODEL_CASES = {
     "width-1e-300": (lambda d: d["inputs"][0]["mf"]["sigma"].__setitem__(0, 1e-300), "inputs[0].mf"),
-    "width-1e-200-second-input": (lambda d: d["inputs"][1]["mf"]["sigma"].__setitem__(3, 1e-200), "inputs[1].mf"),
+    "width-1e-200-another-mf": (lambda d: d["inputs"][0]["mf"]["sigma"].__setitem__(3, 1e-200), "inputs[0].mf"),
     "consequent-1e308": (lambda d: d["consequents"][5].__setitem__(0, 1e308), "consequents"),
-    "huge-range": (lambda d: d["inputs"][0].__setitem__("range", [-1e307, 1e307]), "non-finite"),
+    "second-coefficient-minus-1e308": (lambda d: d["consequents"][0].__setitem__(1, -1e308), "non-finite"),
     "negative-width": (lambda d: d["inputs"][0]["mf"]["sigma"].__setitem__(0, -1.0), "inputs[0].mf.sigma"),
 }  # fmt: skip
 
