@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any, Literal, cast
 
 from avic.controllers import ControllerConfig, PIDPAVICConfig, registry
-from avic.controllers.impedance import _AdaptiveConfig
+from avic.controllers.impedance import ImpedanceConfig, _AdaptiveConfig
 from avic.core import __version__
 from avic.core.config import Config, did_you_mean, param, to_dict
 from avic.core.errors import AvicError, ConfigError
@@ -279,9 +279,15 @@ def _period_rule(T: float, dt: float, dt_name: str) -> None:
         )
 
 
+def _controller_T(scn: Scenario, dt: float) -> float:
+    """The controller's adaptation period T [s]; a plug-in kind without one runs every ``dt``."""
+    T = getattr(scn.controller, "T", None)
+    return float(T) if isinstance(T, (int, float)) else dt
+
+
 def _length_rules(scn: Scenario, period: float, dt: float, dt_name: str, every: int,
                   every_name: str) -> None:  # fmt: skip
-    T = scn.controller.T
+    T = _controller_T(scn, dt)
     if scn.duration < max(T, period) * (1.0 - 1e-9):
         raise ConfigError(
             f"{scn.duration:g} s is shorter than one control period (controller.T = {T:g} s"
@@ -326,8 +332,9 @@ def _build_controller(cfg: ControllerConfig, dt_name: str) -> None:
 def _preflight_1d(scn: Scenario) -> None:
 
     o = scn.oned
-    _period_rule(scn.controller.T, o.dt, "oned.dt")
-    _length_rules(scn, scn.controller.T, o.dt, "oned.dt", o.record_every, "oned.record_every")
+    T = _controller_T(scn, o.dt)
+    _period_rule(T, o.dt, "oned.dt")
+    _length_rules(scn, T, o.dt, "oned.dt", o.record_every, "oned.record_every")
     try:
         cfg = scn.controller.replace(dt=o.dt)
     except AvicError as e:
@@ -346,7 +353,7 @@ def _preflight_1d(scn: Scenario) -> None:
 def _preflight_arm(scn: Scenario) -> None:
     arm = scn.arm
     dt = arm.control_dt
-    _period_rule(scn.controller.T, dt, "arm.control_dt")
+    _period_rule(_controller_T(scn, dt), dt, "arm.control_dt")
     _length_rules(scn, dt, dt, "arm.control_dt", arm.record_every, "arm.record_every")
     if scn.seed + arm.sensor.seed > SEED_MAX:
         raise ConfigError(
@@ -397,6 +404,8 @@ def _arm_controller(scn: Scenario) -> ControllerConfig:
         raise _controller_error(e, "arm.control_dt") from None
     if getattr(cfg, "model", None) == "builtin":
         cfg = cfg.replace(model="builtin-arm")
+    if not isinstance(cfg, ImpedanceConfig):
+        return cfg  # the mass rule needs the impedance family's m, b, k_p, k_d
     values = scn.stiffness.values
     i_max = max(range(len(values)), key=lambda i: values[i])
     k_e_max = float(values[i_max])

@@ -340,7 +340,8 @@ def job_scenario(
         scn = scn.replace(
             controller=ctl.replace(ntd=ctl.ntd.replace(enabled=paper.TABLE_NTD[kind]))
         )
-    if to_arm and arm_rule:
+    if to_arm and arm_rule and isinstance(scn.controller, ImpedanceConfig):
+        # the rule needs the impedance family's gains; a plug-in kind runs as configured
         k_e = float(max(scn.stiffness.values))
         scn = scn.replace(controller=arm_controller(scn.controller, k_e, scn.arm.servo_bandwidth))
     if seed is not None:
