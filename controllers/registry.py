@@ -170,8 +170,12 @@ def get(kind: str) -> ControllerSpec:
     if spec is None:
         spec = specs().get(kind)
     if spec is None:
+        from avic.core.config import did_you_mean
+
         raise ConfigError(
-            f"unknown controller {kind!r}; allowed {', '.join(specs())}", field="controller"
+            f"unknown controller {kind!r}{did_you_mean(kind, specs())}; allowed "
+            f"{', '.join(specs())}",
+            field="controller",
         )
     return spec
 

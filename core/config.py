@@ -276,7 +276,8 @@ def _by_kind(name: str, value: Any, kinds: Mapping[str, type]) -> Any:
     kind = value.get("kind")
     if not isinstance(kind, str) or kind not in kinds:
         raise ConfigError(
-            f"'kind' must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}",
+            f"'kind' must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}"
+            f"{did_you_mean(kind, kinds)}",
             field=name,
         )
     body = {k: v for k, v in value.items() if k != "kind"}

@@ -901,17 +901,25 @@ class _Started(Exception):
 
 
 def _starts(scn: Any) -> tuple[bool, str]:
-    """Whether a run of ``scn`` without the preflight gets to its loop (and why not)."""
+    """Whether a run of ``scn`` without the preflight gets to its loop (and why not): the
+    level's environment is reset (every check of the run has passed), then the run is
+    stopped."""
     from unittest import mock
 
     from avic import runner
     from avic.core.errors import AvicError
+    from avic.envs.arm.run import ArmEnv
+    from avic.envs.oned import OneDEnv
 
-    def started(*a: Any, **k: Any) -> Any:
-        raise _Started
+    def stop_after(real: Any) -> Any:
+        def reset(self: Any, *a: Any, **k: Any) -> Any:
+            real(self, *a, **k)
+            raise _Started
 
-    with mock.patch("avic.envs.oned.sample_profiles", started), \
-            mock.patch("avic.envs.arm.run._loop", started):  # fmt: skip
+        return reset
+
+    with mock.patch.object(OneDEnv, "reset", stop_after(OneDEnv.reset)), \
+            mock.patch.object(ArmEnv, "reset", stop_after(ArmEnv.reset)):  # fmt: skip
         try:
             runner.run(scn, check=False)
         except _Started:
@@ -961,11 +969,6 @@ _DTS = [1e-7, 1e-6, 1e-5, 2.5e-5, 5e-5, 1e-4, 2.5e-4, 5e-4, 1e-3, 3e-3, 1e-2]
     k_p=st.just(4.0) | st.floats(1e-3, 1e4),
     seed=st.integers(0, 2**63 - 1),
     eta=st.floats(-0.9, 10.0),
-)
-@pytest.mark.xfail(
-    reason="the 1-D loop moved into OneDEnv (arch, 09:00): the patch point that "
-    "stops a run at its first step must follow it",
-    strict=False,
 )
 def test_property_validate_iff_run_starts_1d(dt, ratio, periods, every, kind, sigma, m, k_p,
                                              seed, eta):  # fmt: skip
