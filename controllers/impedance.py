@@ -39,8 +39,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import Any, ClassVar
 
+from avic.controllers.arith import SCALAR, Ops
 from avic.controllers.base import OneDLoop, OneDPlan
 from avic.controllers.filter import ImpedanceFilter
 from avic.controllers.ntd import NTD, NTDConfig
@@ -220,6 +221,26 @@ class ImpedanceController:
         "delta_b", "delta_k", "integral", "u",
     )  # fmt: skip
 
+    # the state (reset_state): floats here, (N,) rows in an ImpedanceBatch
+    fd_smooth: float
+    fd_dot: float
+    delta_f: float
+    delta_r: float
+    sigma: float
+    gamma_b: float
+    gamma_k: float
+    compensation: float
+    integral: float
+    u: float
+    _tick: int
+    _first: bool
+    _capped: bool
+    _fe_prev: float
+    _fe_dot: float
+    _fd_prev: float
+    _df_last: float
+    _sigma_last: float
+
     def __init__(self, config: ImpedanceConfig, rate: RateSource | None = None) -> None:
         self.config = config
         self.rate: RateSource = rate if rate is not None else config.rate_source()
@@ -234,8 +255,11 @@ class ImpedanceController:
         self._adapt_k = c.ADAPT_STIFFNESS
         self._kp, self._ki, self._kd = c.k_p, c.k_i, c.k_d
         self._vmax = c.max_rate
+        self._vmax_on = c.max_rate > 0.0
         self._g_b = c.law_gain / c.b if c.ADAPT_DAMPING else 0.0
         self._g_k = c.law_gain / c.k if c.ADAPT_STIFFNESS else 0.0
+        self._b, self._k = c.b, c.k
+        self._ntd_on: bool = self._ntd is not None
         self._alpha = (
             1.0 - math.exp(-2.0 * math.pi * c.derivative_cutoff * c.dt)
             if c.derivative_cutoff > 0.0
@@ -249,95 +273,51 @@ class ImpedanceController:
         if self._ntd is not None:
             self._ntd.reset()
         self.rate.reset()
-        self._tick = 0
-        self._first = True
-        self._fe_prev = 0.0
-        self._fe_dot = 0.0
-        self._fd_prev = 0.0
-        self._df_last = 0.0  # Δf at the last adaptation instant
-        self._sigma_last = 0.0
-        self._capped = False
-        self.fd_smooth = 0.0
-        self.fd_dot = 0.0
-        self.delta_f = 0.0
-        self.delta_r = 0.0
-        self.sigma = 0.0
-        self.gamma_b = 0.0
-        self.gamma_k = 0.0
-        self.compensation = 0.0
-        self.integral = 0.0
-        self.u = 0.0
+        reset_state(self, 0.0, False)
 
-    # -- the slow part, every T -----------------------------------------------------------
+    @property
+    def delta_b(self) -> float:
+        """Δb = b Γ_b / (ê̇ + λ) [N s/m], as the paper defines it (spikes where ê̇ ~ 0)."""
+        return self._b * self.gamma_b / (self._filter.e_dot + LAMBDA)
+
+    @property
+    def delta_k(self) -> float:
+        """Δk = k Γ_k / (ê + λ) [N/m]."""
+        return self._k * self.gamma_k / (self._filter.e + LAMBDA)
+
+    # -- the law (one implementation: impedance_step, adapt_law, loop_law) ---------------
     def _adapt(self, f_d: float, f_e: float) -> None:
-        if self._ntd is not None:
-            self.fd_smooth, self.fd_dot = self._ntd.step(f_d)
-        else:
-            self.fd_dot = 0.0 if self._first else (f_d - self._fd_prev) / self._T
-            self._fd_prev = f_d
-            self.fd_smooth = f_d
-        df = self.fd_smooth - f_e
-        self.delta_r = 0.0 if self._first else (df - self._df_last) / self._T
-        # Γ(t) = Γ(t − T) − σ(t − T) g Δf(t − T) / (b or k); frozen while the speed cap
-        # held the filter during the last period (anti-windup)
-        step = 0.0 if self._capped else self._sigma_last * self._df_last
-        self._capped = False
-        c = self.config
-        if self._adapt_b:
-            self.gamma_b -= step * self._g_b
-        if self._adapt_k:
-            self.gamma_k -= step * self._g_k
-        self.compensation = c.b * self.gamma_b + c.k * self.gamma_k
-        self.sigma = self.rate(df, self.delta_r)
-        self._sigma_last = self.sigma
-        self._df_last = df
+        adapt_law(self, f_d, f_e, SCALAR)
 
-    # -- the loop, every dt ---------------------------------------------------------------
+    def _rate_step(self, df: float, dr: float) -> float:
+        return self.rate(df, dr)
+
     def step(self, f_d: float, f_e: float) -> float:
         """One loop period: desired force ``f_d`` [N], measured normal force ``f_e`` [N].
 
         Returns:
             ê [m]: the commanded position relative to the reference surface, along the
-            normal into the surface, to hold for the next ``dt``.
+            normal into the surface, to hold for the next ``dt`` (:func:`impedance_step`,
+            the law's one implementation, bound as this method).
         """
-        if self._tick == 0:
-            self._adapt(f_d, f_e)
-            self._tick = self._n
-            if self._first:
-                self._fe_prev = f_e
-                self._first = False
-        self._tick -= 1
-        # plain floats and locals: this is the hot path (up to 20 kHz in the 1-D model)
-        fe_dot = self._fe_dot + self._alpha * ((f_e - self._fe_prev) * self._inv_dt - self._fe_dot)
-        self._fe_dot = fe_dot
-        self._fe_prev = f_e
-        df = self.fd_smooth - f_e
-        self.delta_f = df
-        integral = self.integral
-        u = (
-            self._kp * df
-            + self._ki * integral
-            + self._kd * (self.fd_dot - fe_dot)
-            - self.compensation
-        )
-        self.integral = integral + df * self._dt
-        self.u = u
-        flt = self._filter
-        e, v = flt.e, flt.e_dot
-        e_new = flt.a11 * e + flt.a12 * v + flt.b1 * u
-        v_new = flt.a21 * e + flt.a22 * v + flt.b2 * u
-        vmax = self._vmax
-        if vmax and (v_new > vmax or v_new < -vmax or abs(e_new - e) > vmax * self._dt):
-            # speed cap: the filter moves at most vmax; while it is capped the integral
-            # and the adaptive law hold still (anti-windup by conditional integration)
-            v_new = max(-vmax, min(vmax, v_new))
-            step = max(-vmax * self._dt, min(vmax * self._dt, e_new - e))
-            e_new = e + step
-            self.integral = integral
-            self._capped = True
-        flt.e_dot = v_new
-        flt.e = e_new
-        return e_new
+        return impedance_step(self, f_d, f_e)
+
+    # -- N runs stepped together (avic.controllers.batch) -------------------------------
+    def batch_key(self) -> Any:
+        """What the rows of one batch share (the adaptation period in loop steps), or
+        ``None`` when this controller must be stepped on its own (a subclass that
+        overrides ``step``)."""
+        if type(self).step is not ImpedanceController.step:
+            return None
+        return self._n
+
+    @classmethod
+    def batch_of(cls, controllers: Any, rows: Any) -> Any:
+        """An :class:`avic.controllers.batch.ImpedanceBatch` of ``controllers`` (equal
+        :meth:`batch_key`), for the engine's rows ``rows``."""
+        from avic.controllers.batch import ImpedanceBatch
+
+        return ImpedanceBatch(controllers, rows)
 
     # -- the 1-D model's fast path ----------------------------------------------------------
     def oned_loop(self) -> OneDLoop | None:
@@ -469,16 +449,109 @@ class ImpedanceController:
         """ê̇ [m/s]."""
         return self._filter.e_dot
 
-    @property
-    def delta_b(self) -> float:
-        """Δb = b Γ_b / (ê̇ + λ) [N s/m], as the paper defines it (spikes where ê̇ ~ 0)."""
-        return self.config.b * self.gamma_b / (self._filter.e_dot + LAMBDA)
-
-    @property
-    def delta_k(self) -> float:
-        """Δk = k Γ_k / (ê + λ) [N/m]."""
-        return self.config.k * self.gamma_k / (self._filter.e + LAMBDA)
-
     def record(self) -> tuple[float, ...]:
         """Current internals in the order of :attr:`RECORD_FIELDS`."""
         return tuple(getattr(self, name) for name in self.RECORD_FIELDS)
+
+
+# ----------------------------------------------------------------------------------------
+# the law, once: on a controller's floats (SCALAR) or on a batch's (N,) rows (ROWS)
+#
+# ``c`` is an ImpedanceController or an avic.controllers.batch.ImpedanceBatch: the same
+# attribute names, holding floats or (N,) arrays. The operations and their order are those
+# of the scalar law; the fused 1-D loop (_run_oned) inlines the fast part with the same ones.
+
+
+def reset_state(c: Any, zero: Any, no: Any) -> None:
+    """The state of a run's start: ``zero`` is 0.0 or an (N,) array of zeros, ``no``
+    False or an (N,) array of False (the filter, NTD and rate source are reset apart)."""
+    c._tick = 0
+    c._first = True
+    c._fe_prev = c._fe_dot = c._fd_prev = zero
+    c._df_last = zero  # Δf at the last adaptation instant
+    c._sigma_last = zero
+    c._capped = no
+    c.fd_smooth = c.fd_dot = c.delta_f = c.delta_r = c.sigma = zero
+    c.gamma_b = c.gamma_k = c.compensation = c.integral = c.u = zero
+
+
+def adapt_law(c: Any, f_d: Any, f_e: Any, ops: Ops) -> None:
+    """The slow part, every T: the NTD (or the raw f_d and its backward difference), Δr,
+    the adaptive law Γ(t) = Γ(t − T) − σ(t − T) g Δf(t − T) / (b or k) (frozen while the
+    speed cap held the filter during the last period: anti-windup), the compensation
+    b Γ_b + k Γ_k and the next σ. A term that is not adapted has g / b = 0 (Γ stays 0)."""
+    first = c._first
+    ntd = c._ntd
+    if ntd is not None:
+        v1, v2 = ntd.step(f_d)
+    if c._ntd_on is True:  # every row smooths f_d
+        fd_s, fd_dot = v1, v2
+    else:
+        fd_dot = 0.0 if first else (f_d - c._fd_prev) / c._T
+        c._fd_prev = f_d
+        fd_s = f_d
+        if ntd is not None:  # a batch whose rows differ: the NTD's rows where it is on
+            fd_s = ops.where(c._ntd_on, v1, fd_s)
+            fd_dot = ops.where(c._ntd_on, v2, fd_dot)
+    c.fd_smooth, c.fd_dot = fd_s, fd_dot
+    df = fd_s - f_e
+    c.delta_r = dr = 0.0 if first else (df - c._df_last) / c._T
+    step = ops.where(c._capped, 0.0, c._sigma_last * c._df_last)
+    c._capped = c._capped & False
+    c.gamma_b = c.gamma_b - step * c._g_b
+    c.gamma_k = c.gamma_k - step * c._g_k
+    c.compensation = c._b * c.gamma_b + c._k * c.gamma_k
+    c.sigma = c._sigma_last = c._rate_step(df, dr)
+    c._df_last = df
+
+
+def impedance_step(c: Any, f_d: Any, f_e: Any, ops: Ops = SCALAR) -> Any:
+    """One loop period of controller (or batch) ``c``: desired force ``f_d`` [N] and
+    measured normal force ``f_e`` [N] (floats, or (N,) rows with ``ops = ROWS``) -> ê [m].
+
+    Every ``c._n``-th call (the first included) runs the slow part (:func:`adapt_law`)
+    first; a batch's rows share that period. Then the fast part, every dt: the filtered
+    derivative of f_e, Δf, the PID force law u = k_p Δf + k_i ∫Δf + k_d (ḟ_d − ḟ_e) −
+    (b Γ_b + k Γ_k), the exact-ZOH filter step and the speed cap (while capped, the
+    integral holds still). The fused 1-D loop (``_run_oned``) inlines this part with the
+    same operations.
+    """
+    if c._tick == 0:
+        adapt_law(c, f_d, f_e, ops)
+        c._tick = c._n
+        if c._first:
+            c._fe_prev = f_e
+            c._first = False
+    c._tick -= 1
+    fe_dot = c._fe_dot + c._alpha * ((f_e - c._fe_prev) * c._inv_dt - c._fe_dot)
+    c._fe_dot = fe_dot
+    c._fe_prev = f_e
+    df = c.fd_smooth - f_e
+    c.delta_f = df
+    integral = c.integral
+    u = c._kp * df + c._ki * integral + c._kd * (c.fd_dot - fe_dot) - c.compensation
+    c.integral = integral + df * c._dt
+    c.u = u
+    flt = c._filter
+    e, v = flt.e, flt.e_dot
+    e_new = flt.a11 * e + flt.a12 * v + flt.b1 * u
+    v_new = flt.a21 * e + flt.a22 * v + flt.b2 * u
+    if c._vmax_on:
+        vmax = c._vmax
+        vdt = vmax * c._dt
+        de = e_new - e
+        cap = (vmax > 0.0) & ((v_new > vmax) | (v_new < -vmax) | (abs(de) > vdt))
+        if ops.any(cap):
+            # speed cap: the filter moves at most vmax; while it is capped the integral
+            # and the adaptive law hold still (anti-windup by conditional integration)
+            v_new = ops.where(cap, ops.clip(v_new, -vmax, vmax), v_new)
+            e_new = ops.where(cap, e + ops.clip(de, -vdt, vdt), e_new)
+            c.integral = ops.where(cap, integral, c.integral)
+            c._capped = c._capped | cap
+    flt.e_dot = v_new
+    flt.e = e_new
+    return e_new
+
+
+ImpedanceController.step = impedance_step  # type: ignore[assignment,method-assign]
+"""The controller's step is the law itself (no wrapper call on the scalar hot path)."""

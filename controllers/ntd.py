@@ -7,22 +7,22 @@ Han (2007), written exactly as docs/equations.md gives it.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from typing import Any
 
+from avic.controllers.arith import SCALAR, Ops
 from avic.core.config import Config, param
 
 
-def _sign(x: float) -> float:
-    return (x > 0.0) - (x < 0.0)
+def fsg(x: Any, d: Any, ops: Ops = SCALAR) -> Any:
+    """(sign(x + d) - sign(x - d)) / 2: 1 inside (-d, d), 1/2 on its edge, 0 outside.
+
+    Floats, or (N,) arrays with ``ops = avic.controllers.arith.ROWS``."""
+    sign = ops.sign
+    return (sign(x + d) - sign(x - d)) / 2.0
 
 
-def fsg(x: float, d: float) -> float:
-    """(sign(x + d) - sign(x - d)) / 2: 1 inside (-d, d), 1/2 on its edge, 0 outside."""
-    return (_sign(x + d) - _sign(x - d)) / 2.0
-
-
-def fhan(x1: float, x2: float, r: float, h: float) -> float:
+def fhan(x1: Any, x2: Any, r: Any, h: Any, ops: Ops = SCALAR) -> Any:
     """Han's fhan(x1, x2, r, h) [N/s^2 when x1 is in N].
 
     Args:
@@ -30,16 +30,18 @@ def fhan(x1: float, x2: float, r: float, h: float) -> float:
         x2: derivative state v2.
         r: speed factor (> 0).
         h: filter factor [s] (> 0).
+        ops: the arithmetic backend: floats (default) or (N,) rows (``arith.ROWS``).
     """
+    sign = ops.sign
     d = r * h * h
     a0 = h * x2
     y = x1 + a0
-    a1 = math.sqrt(d * (d + 8.0 * abs(y)))
-    a2 = a0 + _sign(y) * (a1 - d) / 2.0
-    sy = fsg(y, d)
+    a1 = ops.sqrt(d * (d + 8.0 * abs(y)))
+    a2 = a0 + sign(y) * (a1 - d) / 2.0
+    sy = fsg(y, d, ops)
     a = (a0 + y) * sy + a2 * (1.0 - sy)
-    sa = fsg(a, d)
-    return -r * (a / d) * sa - r * _sign(a) * (1.0 - sa)
+    sa = fsg(a, d, ops)
+    return -r * (a / d) * sa - r * sign(a) * (1.0 - sa)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -56,23 +58,26 @@ class NTD:
 
     v1 and v2 start at 0 (no force before contact). :meth:`step` returns the state at
     sample k (the smoothed force and its rate) and advances to k + 1.
+
+    The parameters and the state are floats, or (N,) arrays of N runs stepped together
+    with ``ops = avic.controllers.arith.ROWS`` (the same code).
     """
 
-    __slots__ = ("T", "h", "r", "v1", "v2")
+    __slots__ = ("T", "h", "ops", "r", "v1", "v2")
 
-    def __init__(self, r: float, h: float, T: float) -> None:
-        self.r, self.h, self.T = r, h, T
-        self.v1 = 0.0
-        self.v2 = 0.0
+    def __init__(self, r: Any, h: Any, T: Any, ops: Ops = SCALAR) -> None:
+        self.r, self.h, self.T, self.ops = r, h, T, ops
+        self.v1: Any = 0.0
+        self.v2: Any = 0.0
 
-    def reset(self, v1: float = 0.0, v2: float = 0.0) -> None:
+    def reset(self, v1: Any = 0.0, v2: Any = 0.0) -> None:
         """Set the state: smoothed force v1 [N] and its rate v2 [N/s]."""
         self.v1, self.v2 = v1, v2
 
-    def step(self, f_d: float) -> tuple[float, float]:
+    def step(self, f_d: Any) -> tuple[Any, Any]:
         """Advance one sample with desired force ``f_d`` [N]; return (v1, v2) at sample k."""
         v1, v2 = self.v1, self.v2
-        fh = fhan(v1 - f_d, v2, self.r, self.h)
+        fh = fhan(v1 - f_d, v2, self.r, self.h, self.ops)
         self.v1 = v1 + self.T * v2
         self.v2 = v2 + self.T * fh
         return v1, v2

@@ -1,0 +1,139 @@
+"""A batch of controllers (avic.controllers.batch) against the same controllers stepped alone.
+
+The batch runs the scalar law's own code on (N,) arrays; the expected values are the
+scalar controllers' (the law's reference implementation, itself checked against the
+paper's equations in test_controllers_unit.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from avic.controllers import CONFIG_KINDS, ImpedanceController, build
+from avic.controllers.batch import ImpedanceBatch, PerRun, stack
+
+# element-wise IEEE operations in the same order: equal to rounding; 1e-12 leaves room
+# for numpy kernels that fuse or reorder (none do today: the check is bit-exact in practice)
+RTOL = 1e-12
+
+
+def _configs(T: float = 0.005) -> list:
+    out = []
+    for kind in ("impedance", "aic", "avic", "pid_p_avic", "pid_p_anfis_avic"):
+        for vmax, cut, ntd in ((0.0, 0.0, None), (0.02, 30.0, True), (0.02, 30.0, False)):
+            cfg = CONFIG_KINDS[kind](dt=0.001, T=T, max_rate=vmax, derivative_cutoff=cut)
+            if ntd is not None:
+                cfg = cfg.replace(ntd=cfg.ntd.replace(enabled=ntd))
+            out.append(cfg)
+    return out
+
+
+def _closed_loop(
+    single: list, groups: list, n: int = 1500, records: bool = True
+) -> tuple[float, float, int]:
+    """Step both on a spring contact (f_e = k_e max(0, ê − x_e) + a disturbance);
+    return (max |Δê| / (1 + |ê|), max relative difference of the records, capped steps)."""
+    N = len(single)
+    e0 = np.linspace(-0.01, -0.005, N)
+    for c, e in zip(single, e0, strict=True):
+        c.reset(e0=float(e))
+    for g in groups:
+        g.reset(e0[g.rows])
+    fe_s = np.zeros(N)
+    fe_b = np.zeros(N)
+    d_e = d_rec = 0.0
+    capped = 0
+    for i in range(n):
+        fd = 20.0 + 5.0 * np.sin(i * 0.01) + 0.1 * np.arange(N)
+        es = np.array(
+            [c.step(float(a), float(b)) for c, a, b in zip(single, fd, fe_s, strict=True)]
+        )
+        eb = np.empty(N)
+        for g in groups:
+            eb[g.rows] = g.step(fd[g.rows], fe_b[g.rows])
+        if records:
+            rs = np.array([c.record() for c in single])
+            rb = np.empty_like(rs)
+            for g in groups:
+                rb[g.rows] = g.record()
+            capped += sum(bool(c._capped) for c in single)
+            d_rec = max(d_rec, float(np.nanmax(np.abs(rs - rb) / (1.0 + np.abs(rs)))))
+        d_e = max(d_e, float(np.max(np.abs(es - eb) / (1.0 + np.abs(es)))))
+        dist = 0.1 * np.sin(i * 0.37 + np.arange(N))
+        fe_s = np.maximum(0.0, 1e4 * (es + 0.002 * np.sin(i * 0.003))) + dist
+        fe_b = np.maximum(0.0, 1e4 * (eb + 0.002 * np.sin(i * 0.003))) + dist
+    return d_e, d_rec, capped
+
+
+def test_batch_equals_the_scalar_controllers_for_every_kind() -> None:
+    cfgs = _configs()
+    groups = stack([build(c) for c in cfgs])
+    # one batch: every built-in kind, NTD on and off, cap on and off, ANFIS σ per row
+    assert [type(g) for g in groups] == [ImpedanceBatch]
+    d_e, d_rec, capped = _closed_loop([build(c) for c in cfgs], groups)
+    assert capped > 0  # the speed cap and its anti-windup were exercised
+    assert d_e <= RTOL
+    assert d_rec <= RTOL
+
+
+def test_rows_with_another_adaptation_period_form_their_own_batch() -> None:
+    cfgs = _configs(0.005)[:3] + _configs(0.01)[:3]
+    groups = stack([build(c) for c in cfgs])
+    assert sorted(g.rows.tolist() for g in groups) == [[0, 1, 2], [3, 4, 5]]
+    d_e, d_rec, _ = _closed_loop([build(c) for c in cfgs], groups, n=400)
+    assert d_e <= RTOL
+    assert d_rec <= RTOL
+
+
+class _Plugin:
+    """A controller without batch support (a plug-in): ê = gain · (f_d − f_e)."""
+
+    RECORD_FIELDS = ("gain",)
+    dt = 0.001
+
+    def __init__(self) -> None:
+        self.gain = 1e-5
+
+    def reset(self, e0: float = 0.0) -> None:
+        self.e = e0
+
+    def step(self, f_d: float, f_e: float) -> float:
+        self.e = self.e + self.gain * (f_d - f_e)
+        return self.e
+
+
+class _Override(ImpedanceController):
+    def step(self, f_d: float, f_e: float) -> float:  # type: ignore[override]
+        return 2.0 * super().step(f_d, f_e)
+
+
+def test_controllers_without_batch_support_are_stepped_one_by_one() -> None:
+    cfg = _configs()[9]  # pid_p_avic
+    ctls = [_Plugin(), build(cfg), _Override(cfg), build(cfg), _Plugin()]
+    groups = stack(ctls)
+    kinds = {tuple(g.rows.tolist()): type(g) for g in groups}
+    assert kinds[(1, 3)] is ImpedanceBatch
+    assert kinds[(2,)] is PerRun  # overrides step: the law is not its own
+    assert kinds[(0, 4)] is PerRun
+    ref = [_Plugin(), build(cfg), _Override(cfg), build(cfg), _Plugin()]
+    d_e, _, _ = _closed_loop(ref, groups, n=200, records=False)
+    assert d_e <= RTOL
+
+
+def test_a_broken_batch_differs() -> None:
+    """The comparison can fail: a batch whose integral gain is off by 1 % drifts away."""
+    cfgs = _configs()
+    groups = stack([build(c) for c in cfgs])
+    groups[0]._ki = groups[0]._ki * 1.01  # type: ignore[attr-defined]
+    d_e, _, _ = _closed_loop([build(c) for c in cfgs], groups, n=300)
+    assert d_e > 1e-9
+
+
+@pytest.mark.parametrize("kind", ["aic", "pid_p_avic"])
+def test_the_scalar_step_is_the_shared_law(kind: str) -> None:
+    """One implementation: the scalar controller's step is impedance_step itself."""
+    from avic.controllers.impedance import impedance_step
+
+    c = build(CONFIG_KINDS[kind](dt=0.001, T=0.005))
+    assert type(c).step is impedance_step
+    assert c.batch_key() == 5
