@@ -38,10 +38,12 @@ low-passed (``derivative_cutoff``), which a noisy sensor needs.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from avic.controllers.arith import SCALAR, Ops
+import numpy as np
+from avic.controllers.arith import ROWS, SCALAR, Ops
 from avic.controllers.base import OneDLoop, OneDPlan
 from avic.controllers.filter import ImpedanceFilter
 from avic.controllers.ntd import NTD, NTDConfig
@@ -50,6 +52,7 @@ from avic.controllers.registry import ControllerConfig
 from avic.controllers.stability import SigmaBounds, sigma_bounds
 from avic.core.config import param
 from avic.core.errors import ConfigError, StabilityError
+from numpy.typing import NDArray
 
 LAMBDA = 1e-8  # λ of Eq. 5: keeps the Δb, Δk denominators off zero (logging only)
 
@@ -315,8 +318,6 @@ class ImpedanceController:
     def batch_of(cls, controllers: Any, rows: Any) -> Any:
         """An :class:`avic.controllers.batch.ImpedanceBatch` of ``controllers`` (equal
         :meth:`batch_key`), for the engine's rows ``rows``."""
-        from avic.controllers.batch import ImpedanceBatch
-
         return ImpedanceBatch(controllers, rows)
 
     # -- the 1-D model's fast path ----------------------------------------------------------
@@ -551,6 +552,118 @@ def impedance_step(c: Any, f_d: Any, f_e: Any, ops: Ops = SCALAR) -> Any:
     flt.e_dot = v_new
     flt.e = e_new
     return e_new
+
+
+# ----------------------------------------------------------------------------------------
+# N runs on (N,) rows
+
+
+class _FilterRows:
+    """The impedance filter's ZOH coefficients and state, one row per run."""
+
+    def __init__(self, filters: Sequence[Any]) -> None:
+        for name in ("a11", "a12", "a21", "a22", "b1", "b2"):
+            setattr(self, name, np.array([getattr(f, name) for f in filters], dtype=float))
+        self.e: Any = np.zeros(len(filters))
+        self.e_dot: Any = np.zeros(len(filters))
+
+
+class ImpedanceBatch:
+    """N :class:`~avic.controllers.impedance.ImpedanceController` s on (N,) rows.
+
+    The state attributes have the controller's names and hold (N,) arrays; ``step`` is
+    :func:`avic.controllers.impedance.impedance_step` with the rows backend, the same code
+    the scalar controller runs. The rows share the adaptation period (T / dt steps: the
+    batch key); gains, adapted terms, NTD on/off, speed cap and derivative filter may
+    differ per row. σ comes from each run's own rate source (one call per row every T).
+    """
+
+    RECORD_FIELDS: ClassVar[tuple[str, ...]] = (
+        "fd_smooth", "fd_dot", "delta_f", "sigma", "gamma_b", "gamma_k",
+        "delta_b", "delta_k", "integral", "u",
+    )  # fmt: skip
+    # the state (reset_state), (N,) rows (a float 0.0 where a first step broadcasts)
+    fd_smooth: Any
+    fd_dot: Any
+    delta_f: Any
+    delta_r: Any
+    sigma: Any
+    gamma_b: Any
+    gamma_k: Any
+    compensation: Any
+    integral: Any
+    u: Any
+
+    def __init__(self, controllers: Sequence[Any], rows: Sequence[int]) -> None:
+        self.controllers = ctl = list(controllers)
+        self.rows = np.asarray(rows, dtype=np.intp)
+        ns = {c._n for c in ctl}
+        if len(ns) != 1:
+            raise ValueError("the rows of an ImpedanceBatch share T / dt")
+        self._n = ns.pop()
+
+        def arr(name: str) -> NDArray[np.float64]:
+            return np.array([float(getattr(c, name)) for c in ctl], dtype=float)
+
+        self._dt, self._inv_dt, self._T = arr("_dt"), arr("_inv_dt"), arr("_T")
+        self._alpha, self._kp, self._ki, self._kd = (
+            arr("_alpha"),
+            arr("_kp"),
+            arr("_ki"),
+            arr("_kd"),
+        )
+        self._vmax = arr("_vmax")
+        self._vmax_on = bool(np.any(self._vmax > 0.0))
+        self._g_b, self._g_k, self._b, self._k = arr("_g_b"), arr("_g_k"), arr("_b"), arr("_k")
+        self._filter = _FilterRows([c._filter for c in ctl])
+        on = np.array([c._ntd is not None for c in ctl])
+        default = NTDConfig()
+        r = np.array([c._ntd.r if c._ntd is not None else default.r for c in ctl], dtype=float)
+        h = np.array([c._ntd.h if c._ntd is not None else default.h for c in ctl], dtype=float)
+        self._ntd = NTD(r, h, self._T, ROWS) if on.any() else None
+        self._ntd_on: Any = True if on.all() else on
+        self._rates = [c.rate for c in ctl]
+        const = [getattr(rt, "sigma", None) if type(rt).__name__ == "ConstantRate" else None
+                 for rt in self._rates]  # fmt: skip
+        self._sigma_const = (
+            np.array(const, dtype=float) if all(s is not None for s in const) else None
+        )
+        self.reset(np.zeros(len(ctl)))
+
+    def reset(self, e0: NDArray[np.float64]) -> None:
+        n = len(self.controllers)
+        self._filter.e = np.array(e0, dtype=float).reshape(n)
+        self._filter.e_dot = np.zeros(n)
+        if self._ntd is not None:
+            self._ntd.reset(np.zeros(n), np.zeros(n))
+        for rt in self._rates:
+            rt.reset()
+        reset_state(self, np.zeros(n), np.zeros(n, dtype=bool))
+
+    def _rate_step(self, df: NDArray[np.float64], dr: Any) -> NDArray[np.float64]:
+        if self._sigma_const is not None:
+            return self._sigma_const.copy()
+        dr_rows = np.broadcast_to(dr, df.shape).tolist()
+        return np.array([rt(a, b) for rt, a, b in zip(self._rates, df.tolist(), dr_rows,
+                                                      strict=True)])  # fmt: skip
+
+    def step(self, f_d: NDArray[np.float64], f_e: NDArray[np.float64]) -> NDArray[np.float64]:
+        return impedance_step(self, f_d, f_e, ROWS)
+
+    @property
+    def delta_b(self) -> NDArray[np.float64]:
+        return self._b * self.gamma_b / (self._filter.e_dot + LAMBDA)
+
+    @property
+    def delta_k(self) -> NDArray[np.float64]:
+        return self._k * self.gamma_k / (self._filter.e + LAMBDA)
+
+    def record(self) -> NDArray[np.float64]:
+        n = len(self.controllers)
+        out = np.empty((n, len(self.RECORD_FIELDS)))
+        for j, name in enumerate(self.RECORD_FIELDS):
+            out[:, j] = getattr(self, name)  # a float (the first steps) broadcasts
+        return out
 
 
 ImpedanceController.step = impedance_step  # type: ignore[assignment,method-assign]

@@ -10,7 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from avic.controllers import CONFIG_KINDS, ImpedanceController, build
-from avic.controllers.batch import ImpedanceBatch, PerRun, stack
+from avic.controllers.batch import PerRun, stack
+from avic.controllers.impedance import ImpedanceBatch
 
 # element-wise IEEE operations in the same order: equal to rounding; 1e-12 leaves room
 # for numpy kernels that fuse or reorder (none do today: the check is bit-exact in practice)
