@@ -2,43 +2,46 @@
 
 Usage::
 
-    python scripts/benchmark.py [--json PATH] [--quick] [--no-ray] [--blas-threads N]
+    python scripts/benchmark.py [--json PATH] [--quick] [--no-ray] [--rounds N]
+                                [--only SECTION,...] [--before REV[,REV...]]
 
-Prints one table (figure, median, spread min–max over the repeats, target, reached) and,
-with ``--json PATH``, writes every figure, its samples and the environment atomically
-(``avic.core.io.write_json``). ``--quick`` shrinks every workload to a smoke run (about a
-minute; ``tests/test_benchmark.py``): the figures are then not comparable to the targets.
+Prints one table (figure, median, spread min–max, target, reached / not reached, the load
+average while it was measured) and, with ``--json PATH``, writes every figure, its samples
+and the environment atomically (``avic.core.io.write_json``). ``--quick`` shrinks every
+workload to a smoke run (``tests/test_benchmark.py``): its figures are not comparable to
+the targets. ``--only arm,memory`` runs some sections (names in ``SECTIONS``).
 
-Figures (arm: the built-in ``arm-plane`` scene, 1 kHz physics):
+**The arm tick** (section ``arm``; the built-in ``arm-plane`` scene, 1 kHz physics, control
+at 200 Hz and at 1 kHz; ``avic run arm-plane`` uses 1 kHz). The figures of record are
+*ratios measured round by round*: each round runs the whole loop
+(``simulate_arm(scn, scene=scene)``, setup and trace included, on a scene compiled once)
+and then *bare* MuJoCo replaying the identical run: the same model and data, the run's
+start state (``mj_setState``) and, per control tick, the controls the loop wrote and one
+``mj_step(nstep)`` call, nothing else. The controls are recorded once per rate (an
+untimed pass with ``mujoco.mj_step`` wrapped) and the replay is checked to end in the
+run's final state bit for bit ("replay identical"). The order run/bare alternates every
+round, so a drift of the machine's load lands in both. Per round, ratio = bare time / run
+time on thread-CPU time (``time.thread_time``: what the process itself used, less
+disturbed by the other jobs than wall time), the fraction of bare ``mj_step`` throughput
+the loop keeps; the table shows the median and min–max over the rounds, the same ratio on
+wall time in the note, and the real-time factors (simulated s / CPU s; wall in the note).
+Several runs of each kind warm up first. Each code version runs in its own worker process
+(``--worker``); ``--before REV`` adds a worker on the code of a git revision (its
+``avic`` package assembled from ``git archive`` in a temporary folder, checked to be the
+one imported), interleaved with the current code round by round: the "before and after"
+table of one invocation, and with several revisions, what each change bought.
 
-* ``arm_rtf_200hz``, ``arm_rtf_1khz``: real-time factor (simulated s / wall s) of
-  ``avic.envs.arm.run.simulate_arm`` on a compiled scene, full stack (sensor model, controller,
-  Pinocchio DiffIK, MuJoCo, trace), no viewer, control at 200 Hz and at 1 kHz;
-* ``bare_rtf``: ``mj_step`` alone on the same scene and the same states (snapshots taken
-  during a run of this process, each stepped as far as the run did), and
-  ``bare_ratio_200hz`` / ``bare_ratio_1khz``: full-stack rate over bare rate;
-* ``stations``: time per control tick by station (``simulate_arm(profile=...)``: the loop with
-  ``perf_counter`` marks between its stations), at 200 Hz and 1 kHz, and with the PID-P-ANFIS-AVIC controller;
-* ``env_step_ratio_200hz``, ``env_step_ratio_1khz``: the real-time factor through the
-  environment API (``simulate_arm``, a thin loop over ``ArmEnv.step()``) over that of the
-  pre-API fused loop (``scripts/reference_arm_loop.py``), on the same scene, measured
-  interleaved (old/new alternating, the order swapped every round; process CPU time, which
-  the other jobs on the machine disturb less than wall time): the median of the per-round
-  ratios; the note says whether the two traces are still equal;
-* ``rerun_ratio``: the 200 Hz run recording to an ``.rrd`` file, over the run without;
-* ``oned_suite_s``: ``avic.reproduce.run_fig2()`` + ``run_tables()`` (every controller);
-* ``anfis_eval_us``, ``anfis_train_s``: scripts/bench_anfis.py's figures (its functions);
-* ``batch_jobs_per_s_1``, ``batch_jobs_per_s_2``, ``batch_speedup``: ``avic.batch.run_suite``
-  on the paper suite's 1-D jobs with 1 and 2 local workers (files written, no plots);
-* ``ray_overhead_ms``: per task, Ray executor (local instance, 1 CPU, started beforehand)
-  against in-process, the same jobs; ``ray_init_s``: starting that instance;
-* ``mem_arm_run_mb``, ``mem_compare_small_mb``, ``mem_compare_large_mb``,
-  ``mem_growth_mb``: peak resident memory (``ru_maxrss`` of a child process) of
-  ``avic run arm-plane`` and of ``avic compare -j 1`` with 10 and 200 1-D runs;
-* ``trace_mb_per_min``: ``trace.parquet`` of a 60 s arm-plane run at ``control_dt`` 5 ms.
+Other sections: ``stations`` (time per tick by station, ``LoopProfile``: informational,
+wall clock), ``rerun`` (recording to an .rrd over not), ``oned`` (the 1-D paper suite),
+``anfis`` (scripts/bench_anfis.py), ``batch`` (1-D batches on 1 and 2 workers, Ray's
+overhead), ``memory`` (peak RSS of child processes: ``mem_arm_run_mb`` is ``avic run
+arm-plane --no-plots``, ``ru_maxrss`` of the child through ``os.wait4``), ``trace`` (trace
+size per simulated minute). Further sections come from ``scripts/bench_batch.py`` when it
+exists: its ``SECTIONS`` (a list of ``(name, function(opts) -> {figure: record})``, records
+made with ``opts.figure``) and ``TARGETS`` are added to this module's (``extra_sections``).
 
-The machine has 2 cores shared with other jobs: every timed figure is a median of several
-repeats with its min–max, and the load average is printed beside the table.
+The machine has 2 cores shared with other jobs: the load average is printed beside every
+timed figure and in the header; compare ratios, not absolute rates, between invocations.
 """
 
 from __future__ import annotations
@@ -46,7 +49,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import importlib.util
-import math
+import json
 import os
 import platform
 import statistics
@@ -54,22 +57,30 @@ import subprocess
 import sys
 import tempfile
 import time
+import tomllib
+import traceback
 from collections.abc import Callable
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = Path(__file__).resolve()
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 ARM_SCENE = "arm-plane"
+ARM_RATES: tuple[tuple[str, float], ...] = (("200hz", 0.005), ("1khz", 0.001))
+"""The arm's control rates: (label, control_dt [s])."""
+
 FIGURE_KEYS = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "env_step_ratio_200hz", "env_step_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
-"""Every figure the benchmark reports (``tests/test_benchmark.py`` checks them all)."""
+"""This module's own figures, in table order (``tests/test_benchmark.py`` checks them all);
+figures of extra sections follow them."""
 
 # figure -> (unit, comparison, target); comparison ">=", "<=" or "" (measured only)
 TARGETS: dict[str, tuple[str, str, float | None]] = {
@@ -77,9 +88,7 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "arm_rtf_1khz": ("×", ">=", 30.0),
     "bare_rtf": ("×", "", None),
     "bare_ratio_200hz": ("", ">=", 0.6),
-    "bare_ratio_1khz": ("", "", None),
-    "env_step_ratio_200hz": ("", ">=", 0.9),
-    "env_step_ratio_1khz": ("", ">=", 0.9),
+    "bare_ratio_1khz": ("", ">=", 0.27),
     "rerun_ratio": ("", ">=", 0.5),
     "oned_suite_s": ("s", "<=", 5.0),
     "anfis_eval_us": ("µs", "<=", 10.0),
@@ -89,7 +98,7 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "batch_speedup": ("×", ">=", 1.8),
     "ray_overhead_ms": ("ms", "", None),
     "ray_init_s": ("s", "", None),
-    "mem_arm_run_mb": ("MB", "", None),
+    "mem_arm_run_mb": ("MB", "<=", 250.0),
     "mem_compare_small_mb": ("MB", "", None),
     "mem_compare_large_mb": ("MB", "", None),
     "mem_growth_mb": ("MB", "<=", 10.0),
@@ -101,8 +110,17 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
 # helpers
 
 
-def figure(samples: list[float] | float | None, key: str, note: str = "") -> dict[str, Any]:
-    """A figure record: median, min, max of ``samples``, its target and whether reached."""
+def load_average() -> float:
+    """The 1-minute load average (``os.getloadavg``)."""
+    return float(os.getloadavg()[0])
+
+
+def figure(
+    samples: list[float] | float | None, key: str, note: str = "",
+    load: list[float] | None = None,
+) -> dict[str, Any]:  # fmt: skip
+    """A figure record: median, min, max of ``samples``, its target (``TARGETS[key]``),
+    whether reached, and the load average [min, max] while it was measured (default: now)."""
     unit, op, target = TARGETS[key]
     if samples is None:
         vals: list[float] = []
@@ -114,6 +132,7 @@ def figure(samples: list[float] | float | None, key: str, note: str = "") -> dic
     reached = None
     if med is not None and target is not None:
         reached = med >= target if op == ">=" else med <= target
+    loads = load if load else [load_average()]
     return {
         "median": med,
         "min": min(vals) if vals else None,
@@ -124,6 +143,7 @@ def figure(samples: list[float] | float | None, key: str, note: str = "") -> dic
         "op": op,
         "reached": reached,
         "note": note,
+        "load": [min(loads), max(loads)],
     }
 
 
@@ -134,15 +154,11 @@ def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
     return time.perf_counter() - t0, out
 
 
-def scene_identity(model: Any) -> dict[str, int]:
-    """What identifies a compiled MuJoCo scene: the object and its sizes."""
-    return {
-        "id": id(model),
-        "nq": int(model.nq),
-        "nv": int(model.nv),
-        "ngeom": int(model.ngeom),
-        "nbody": int(model.nbody),
-    }
+def timed2(fn: Callable[[], Any]) -> tuple[float, float]:
+    """(wall seconds, thread-CPU seconds) of ``fn()``."""
+    w0, c0 = time.perf_counter(), time.thread_time()
+    fn()
+    return time.perf_counter() - w0, time.thread_time() - c0
 
 
 def arm_scenario(control_dt: float, duration: float, controller: str | None = None) -> Any:
@@ -154,56 +170,364 @@ def arm_scenario(control_dt: float, duration: float, controller: str | None = No
     return scn.with_controller(controller) if controller else scn
 
 
-class StateSnapshots:
-    """A RunObserver that keeps MuJoCo's state (time, qpos, qvel, act, warm start, ctrl)
-    at every observer update (every 0.1 s of simulated time): the states the bare-step
-    figure steps from."""
+@dataclass(frozen=True)
+class Options:
+    """What every section is given: the run's size, and :func:`figure` for its records."""
 
-    def __init__(self, model: Any, data: Any) -> None:
+    quick: bool = False
+    repeats: int = 7
+    rounds: int = 21
+    ray: bool = True
+    before: tuple[str, ...] = ()
+    figure: Callable[..., dict[str, Any]] = field(default=figure, repr=False)
+
+
+# ----------------------------------------------------------------------------------------
+# the arm tick: the loop and bare MuJoCo replaying it, interleaved round by round
+
+
+class ArmWorkload:
+    """The arm runs of one code version (in a worker process): per control rate a compiled
+    scene, the scenario, and the recorded controls of its run for the bare replay."""
+
+    def __init__(self, duration: float, warmup: int) -> None:
         import mujoco
+        from avic.envs.arm.run import build_scene
 
-        self.model, self.data = model, data
+        self.duration = duration
         self.spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        self.size = mujoco.mj_stateSize(model, self.spec)
-        self.states: list[Any] = []
+        self.cases: dict[str, dict[str, Any]] = {}
+        for label, control_dt in ARM_RATES:
+            scn = arm_scenario(control_dt, duration)
+            scene = build_scene(scn)
+            case = {"scn": scn, "scene": scene}
+            self.cases[label] = case
+            self._record(case)
+            for _ in range(warmup):
+                self.run(label)
+                self.replay(label)
 
-    def _take(self) -> None:
+    def _state(self, scene: Any) -> Any:
         import mujoco
         import numpy as np
 
-        s = np.empty(self.size)
-        mujoco.mj_getState(self.model, self.data, s, self.spec)
-        self.states.append(s)
+        s = np.empty(mujoco.mj_stateSize(scene.model, self.spec))
+        mujoco.mj_getState(scene.model, scene.data, s, self.spec)
+        return s
 
-    def start(self, info: Any) -> None:
-        self._take()
+    def _record(self, case: dict[str, Any]) -> None:
+        """Run once with ``mujoco.mj_step`` wrapped: the start state and, per call, the
+        controls and ``nstep``; then replay and compare the final states."""
+        import mujoco
+        import numpy as np
+        from avic.envs.arm.run import simulate_arm
 
-    def update(self, trace: Any, i0: int, i1: int) -> None:
-        self._take()
+        scene = case["scene"]
+        model = scene.model
+        real = mujoco.mj_step
+        start: list[Any] = []
+        ctrls: list[Any] = []
+        nsteps: list[int] = []
 
-    def finish(self, trace: Any) -> None:
-        pass
+        def recording(m: Any, d: Any, nstep: int = 1) -> None:
+            if m is model:
+                if not start:
+                    start.append(self._state(scene))
+                ctrls.append(d.ctrl.copy())
+                nsteps.append(int(nstep))
+            real(m, d, nstep=nstep)
+
+        mujoco.mj_step = recording
+        try:
+            tr = simulate_arm(case["scn"], scene=scene)
+        finally:
+            mujoco.mj_step = real
+        if tr.stop_reason:
+            raise RuntimeError(f"{ARM_SCENE} stopped: {tr.stop_reason}")
+        if not start:
+            raise RuntimeError("the loop made no mujoco.mj_step call the recorder could see")
+        end = self._state(scene)
+        case.update(start=start[0], ctrls=ctrls, nsteps=nsteps, steps=sum(nsteps))
+        self.replay_of(case)
+        diff = float(np.max(np.abs(self._state(scene) - end)))
+        case["replay_diff"] = diff
+        case["ticks"] = len(ctrls)
+
+    def replay_of(self, case: dict[str, Any]) -> None:
+        """Bare MuJoCo: the recorded run again, controls and ``mj_step`` only."""
+        import mujoco
+
+        scene = case["scene"]
+        m, d = scene.model, scene.data
+        mujoco.mj_setState(m, d, case["start"], self.spec)
+        ctrl = d.ctrl
+        step = mujoco.mj_step
+        for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
+            ctrl[:] = c
+            step(m, d, k)
+
+    def replay(self, label: str) -> None:
+        self.replay_of(self.cases[label])
+
+    def run(self, label: str) -> None:
+        from avic.envs.arm.run import simulate_arm
+
+        case = self.cases[label]
+        simulate_arm(case["scn"], scene=case["scene"])
+
+    def describe(self) -> dict[str, Any]:
+        import avic
+
+        out: dict[str, Any] = {"avic_file": str(Path(avic.__file__)), "cases": {}}
+        for label, case in self.cases.items():
+            m = case["scene"].model
+            out["cases"][label] = {
+                "ticks": case["ticks"], "physics_steps": case["steps"],
+                "replay_diff": case["replay_diff"],
+                "model": {"id": id(m), "nq": int(m.nq), "nv": int(m.nv), "ngeom": int(m.ngeom),
+                          "nbody": int(m.nbody)},
+            }  # fmt: skip
+        return out
+
+    def round(self, k: int) -> dict[str, Any]:
+        """One round: per rate the run and its bare replay (order alternating with ``k``)."""
+        out: dict[str, Any] = {}
+        for label in self.cases:
+            if k % 2 == 0:
+                run = timed2(lambda label=label: self.run(label))
+                bare = timed2(lambda label=label: self.replay(label))
+            else:
+                bare = timed2(lambda label=label: self.replay(label))
+                run = timed2(lambda label=label: self.run(label))
+            out[label] = {"run_wall": run[0], "run_cpu": run[1], "bare_wall": bare[0],
+                          "bare_cpu": bare[1], "load": load_average()}  # fmt: skip
+        return out
+
+    def stations(self, runs: int) -> dict[str, Any]:
+        """Time per tick by station (``LoopProfile``, wall clock) at each rate, and with the
+        PID-P-ANFIS-AVIC controller at 200 Hz; {} if the code has no profile."""
+        try:
+            from avic.envs.arm.run import LoopProfile, simulate_arm
+        except ImportError:
+            return {}
+        out: dict[str, Any] = {}
+        for label, control_dt in (*ARM_RATES, ("200hz_anfis", 0.005)):
+            ctl = "pid_p_anfis_avic" if label.endswith("anfis") else None
+            scn = arm_scenario(control_dt, self.duration, ctl)
+            scene = self.cases[label.split("_")[0]]["scene"]
+            per = []
+            for _ in range(runs):
+                prof = LoopProfile()
+                simulate_arm(scn, scene=scene, profile=prof)
+                per.append(prof.per_tick_us())
+            out[label] = {
+                key: {"median": statistics.median(p[key] for p in per),
+                      "min": min(p[key] for p in per), "max": max(p[key] for p in per)}
+                for key in per[0]
+            }  # fmt: skip
+        return out
 
 
-def bare_step_time(
-    model: Any, data: Any, states: list[Any], steps: int, repeats: int
-) -> list[float]:
-    """Seconds per ``mj_step`` from each of ``states`` (``steps`` steps each, controls as
-    in the state), one sample per repeat over all states."""
-    import mujoco
+def worker_main(duration: float, warmup: int) -> int:
+    """``--worker``: answer JSON commands on stdin, one line each (setup, round, stations,
+    quit); prints go to stderr."""
+    out = sys.stdout
+    sys.stdout = sys.stderr
+    work: ArmWorkload | None = None
+    for line in sys.stdin:
+        cmd = json.loads(line)
+        try:
+            if cmd["cmd"] == "setup":
+                work = ArmWorkload(duration, warmup)
+                reply: dict[str, Any] = work.describe()
+            elif cmd["cmd"] == "quit":
+                break
+            elif work is None:
+                raise RuntimeError("no setup")
+            elif cmd["cmd"] == "round":
+                reply = work.round(int(cmd["k"]))
+            elif cmd["cmd"] == "stations":
+                reply = work.stations(int(cmd["runs"]))
+            else:
+                raise RuntimeError(f"unknown command {cmd!r}")
+        except Exception as e:
+            reply = {"error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
+        out.write(json.dumps(reply) + "\n")
+        out.flush()
+    return 0
 
-    spec = mujoco.mjtState.mjSTATE_INTEGRATION
-    out = []
-    for _ in range(repeats):
-        total = 0.0
-        for s in states:
-            mujoco.mj_setState(model, data, s, spec)
-            mujoco.mj_forward(model, data)
-            t0 = time.perf_counter()
-            mujoco.mj_step(model, data, nstep=steps)
-            total += time.perf_counter() - t0
-        out.append(total / (steps * len(states)))
-    return out
+
+def import_root(rev: str, tmp: Path) -> Path:
+    """A folder from which ``import avic`` gives the code of git revision ``rev``: its tree
+    from ``git archive``, the package folders linked as its pyproject maps them."""
+    src = tmp / f"src-{rev}"
+    src.mkdir(parents=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], capture_output=True,
+                             check=True).stdout  # fmt: skip
+    subprocess.run(["tar", "-x", "-C", str(src)], input=archive, check=True)
+    mapping = tomllib.loads((src / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-dir"
+    ]
+    imp = tmp / f"imp-{rev}"
+    pkg = imp / "avic"
+    pkg.mkdir(parents=True)
+    for entry in (src / mapping["avic"]).iterdir():
+        (pkg / entry.name).symlink_to(entry)
+    for name, folder in mapping.items():
+        parts = name.split(".")[1:]
+        if parts:
+            link = pkg.joinpath(*parts)
+            if not link.exists():
+                link.symlink_to(src / folder)
+    return imp
+
+
+class Worker:
+    """A worker process (``--worker``) on the current code or on ``import_root``."""
+
+    def __init__(self, name: str, root: Path | None, duration: float, warmup: int) -> None:
+        env = dict(os.environ)
+        if root is not None:
+            env["PYTHONPATH"] = os.pathsep.join(p for p in (str(root), env.get("PYTHONPATH")) if p)
+        self.name, self.root = name, root
+        self.proc = subprocess.Popen(
+            [sys.executable, str(SCRIPT), "--worker", "--duration", repr(duration),
+             "--warmup", str(warmup)],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=ROOT,
+        )  # fmt: skip
+
+    def ask(self, **cmd: Any) -> dict[str, Any]:
+        assert self.proc.stdin is not None
+        assert self.proc.stdout is not None
+        self.proc.stdin.write(json.dumps(cmd) + "\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise RuntimeError(f"worker {self.name} died (exit {self.proc.wait()})")
+        reply = json.loads(line)
+        if "error" in reply:
+            raise RuntimeError(f"worker {self.name}: {reply['error']}\n{reply['traceback']}")
+        return dict(reply)
+
+    def close(self) -> None:
+        with contextlib.suppress(Exception):
+            assert self.proc.stdin is not None
+            self.proc.stdin.write(json.dumps({"cmd": "quit"}) + "\n")
+            self.proc.stdin.close()
+        try:
+            self.proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            self.proc.wait()
+
+
+def _summary(rounds: list[dict[str, Any]], label: str, duration: float) -> dict[str, Any]:
+    """Per-round ratios and real-time factors of one version at one rate."""
+    rs = [r[label] for r in rounds]
+    return {
+        "ratio_cpu": [r["bare_cpu"] / r["run_cpu"] for r in rs],
+        "ratio_wall": [r["bare_wall"] / r["run_wall"] for r in rs],
+        "rtf_cpu": [duration / r["run_cpu"] for r in rs],
+        "rtf_wall": [duration / r["run_wall"] for r in rs],
+        "bare_rtf_cpu": [duration / r["bare_cpu"] for r in rs],
+        "bare_rtf_wall": [duration / r["bare_wall"] for r in rs],
+        "run_cpu_s": [r["run_cpu"] for r in rs],
+        "load": [r["load"] for r in rs],
+    }
+
+
+def _med(v: list[float]) -> float:
+    return statistics.median(v)
+
+
+def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
+    """The arm's figures of record (see the module docstring) and, with ``opts.before``,
+    the same measured on older revisions in the same rounds."""
+    duration = 0.5 if opts.quick else 3.0
+    rounds = opts.rounds
+    warmup = 1 if opts.quick else 3
+    with tempfile.TemporaryDirectory() as tmp:
+        versions: list[tuple[str, Path | None]] = [("current", None)]
+        versions += [(rev, import_root(rev, Path(tmp))) for rev in opts.before]
+        workers = [Worker(name, root, duration, warmup) for name, root in versions]
+        try:
+            setup = {w.name: w.ask(cmd="setup") for w in workers}
+            for w in workers[1:]:
+                if not setup[w.name]["avic_file"].startswith(str(w.root)):
+                    raise RuntimeError(f"{w.name}: imported {setup[w.name]['avic_file']}")
+            results: dict[str, list[dict[str, Any]]] = {w.name: [] for w in workers}
+            for k in range(rounds):
+                for w in workers if k % 2 == 0 else workers[::-1]:
+                    results[w.name].append(w.ask(cmd="round", k=k))
+            stations = workers[0].ask(cmd="stations", runs=2 if opts.quick else 3)
+        finally:
+            for w in workers:
+                w.close()
+    summ = {name: {label: _summary(results[name], label, duration) for label, _ in ARM_RATES}
+            for name in results}  # fmt: skip
+    cur = summ["current"]
+    cases = setup["current"]["cases"]
+    figs: dict[str, Any] = {}
+    for label, _ in ARM_RATES:
+        s = cur[label]
+        same = "replay identical" if cases[label]["replay_diff"] == 0.0 else (
+            f"replay differs by {cases[label]['replay_diff']:.2g}")  # fmt: skip
+        figs[f"arm_rtf_{label}"] = figure(
+            s["rtf_cpu"], f"arm_rtf_{label}",
+            f"sim s / thread-CPU s, whole run; wall {_med(s['rtf_wall']):.1f}×", s["load"],
+        )  # fmt: skip
+        figs[f"bare_ratio_{label}"] = figure(
+            s["ratio_cpu"], f"bare_ratio_{label}",
+            f"bare/run thread-CPU per round ({rounds} rounds, {same}); wall "
+            f"{_med(s['ratio_wall']):.3f} ({min(s['ratio_wall']):.3f}–{max(s['ratio_wall']):.3f})",
+            s["load"],
+        )  # fmt: skip
+    b = cur["200hz"]
+    figs["bare_rtf"] = figure(b["bare_rtf_cpu"], "bare_rtf",
+                              f"mj_step replaying the 200 Hz run; wall {_med(b['bare_rtf_wall']):.0f}×",
+                              b["load"])  # fmt: skip
+    # per round: the current run's CPU time over each older version's, the same round
+    speedup = {
+        name: {label: [o / c for o, c in zip(summ[name][label]["run_cpu_s"],
+                                             cur[label]["run_cpu_s"], strict=True)]
+               for label, _ in ARM_RATES}
+        for name in summ if name != "current"
+    }  # fmt: skip
+    extra = {
+        "stations": stations,
+        "scene": {label: c["model"] for label, c in cases.items()},
+        "arm_cases": cases,
+        "arm_duration_s": duration,
+        "arm_rounds": rounds,
+        "arm_versions": summ,
+        "arm_speedup_vs": speedup,
+    }
+    return figs, extra
+
+
+def before_after_table(extra: dict[str, Any]) -> str:
+    """The arm figures of every version measured (``--before``), one row each: medians of
+    the per-round figures, and the current code's speedup over each, the same rounds."""
+    summ = extra["arm_versions"]
+    rows = [("version", "ratio 200 Hz", "ratio 1 kHz", "RTF 200 Hz", "RTF 1 kHz",
+             "bare RTF", "current faster by (200 Hz / 1 kHz)")]  # fmt: skip
+    for name, s in summ.items():
+        sp = extra["arm_speedup_vs"].get(name)
+        rows.append((
+            name,
+            f"{_med(s['200hz']['ratio_cpu']):.3f} ({min(s['200hz']['ratio_cpu']):.3f}–"
+            f"{max(s['200hz']['ratio_cpu']):.3f})",
+            f"{_med(s['1khz']['ratio_cpu']):.3f} ({min(s['1khz']['ratio_cpu']):.3f}–"
+            f"{max(s['1khz']['ratio_cpu']):.3f})",
+            f"{_med(s['200hz']['rtf_cpu']):.1f}×",
+            f"{_med(s['1khz']['rtf_cpu']):.1f}×",
+            f"{_med(s['200hz']['bare_rtf_cpu']):.0f}×",
+            "-" if sp is None else f"{_med(sp['200hz']):.2f}× / {_med(sp['1khz']):.2f}×",
+        ))  # fmt: skip
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = ["  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
 
 
 _LAUNCHER = """
@@ -235,113 +559,7 @@ def avic_cmd(*args: str) -> list[str]:
 
 
 # ----------------------------------------------------------------------------------------
-# the figures
-
-
-def bench_arm(quick: bool, repeats: int) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Real-time factors, the bare-step rate on the same scene and states, the stations."""
-    from avic.envs.arm.run import LoopProfile, build_scene, simulate_arm
-
-    duration = 1.0 if quick else 3.0
-    figs: dict[str, Any] = {}
-    extra: dict[str, Any] = {"scene": {}, "stations": {}, "arm_duration_s": duration}
-    rtf: dict[float, list[float]] = {}
-    for control_dt, label in ((0.005, "200hz"), (0.001, "1khz")):
-        scn = arm_scenario(control_dt, duration)
-        build_s, scene = timed(lambda scn=scn: build_scene(scn))
-        extra[f"scene_build_s_{label}"] = build_s
-        simulate_arm(scn, scene=scene)  # warm up (imports, caches)
-        walls = []
-        for _ in range(repeats):
-            w, tr = timed(lambda scn=scn, scene=scene: simulate_arm(scn, scene=scene))
-            if tr.stop_reason:
-                raise RuntimeError(f"{ARM_SCENE} stopped: {tr.stop_reason}")
-            walls.append(w)
-        rtf[control_dt] = [duration / w for w in walls]
-        figs[f"arm_rtf_{label}"] = figure(rtf[control_dt], f"arm_rtf_{label}")
-        extra["scene"][f"run_{label}"] = scene_identity(scene.model)
-        # the states of a run, for the bare rate (a separate, observed pass)
-        snaps = StateSnapshots(scene.model, scene.data)
-        simulate_arm(scn, scene=scene, observer=snaps)
-        steps = round(0.1 / scn.arm.physics_dt)
-        per_step = bare_step_time(scene.model, scene.data, snaps.states, steps, repeats)
-        extra["scene"][f"bare_{label}"] = scene_identity(scene.model)
-        extra[f"bare_step_us_{label}"] = [s * 1e6 for s in per_step]
-        bare = [scn.arm.physics_dt / s for s in per_step]
-        if control_dt == 0.005:
-            figs["bare_rtf"] = figure(bare, "bare_rtf", "mj_step alone, the run's states")
-        bare_med = statistics.median(bare)
-        figs[f"bare_ratio_{label}"] = figure(
-            [r / bare_med for r in rtf[control_dt]], f"bare_ratio_{label}"
-        )
-        # stations
-        for ctl in (None, "pid_p_anfis_avic"):
-            if ctl and control_dt != 0.005:
-                continue
-            s2 = arm_scenario(control_dt, duration, ctl)
-            runs = []
-            for _ in range(max(2, repeats // 2)):
-                prof = LoopProfile()
-                simulate_arm(s2, scene=scene, profile=prof)
-                runs.append(prof.per_tick_us())
-            name = label + ("_anfis" if ctl else "")
-            extra["stations"][name] = {
-                k: {"median": statistics.median(r[k] for r in runs),
-                    "min": min(r[k] for r in runs), "max": max(r[k] for r in runs)}
-                for k in runs[0]
-            }  # fmt: skip
-    return figs, extra
-
-
-def bench_env_step(quick: bool, repeats: int) -> dict[str, Any]:
-    """The arm's real-time factor through ``ArmEnv.step()`` over the pre-API fused loop's."""
-    from avic.envs.arm.run import build_scene, simulate_arm
-
-    spec = importlib.util.spec_from_file_location(
-        "reference_arm_loop", ROOT / "scripts" / "reference_arm_loop.py"
-    )
-    assert spec is not None
-    assert spec.loader is not None
-    ref = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = ref  # dataclasses look their module up
-    spec.loader.exec_module(ref)
-    # short runs, many rounds: the two runs of a round see the same load on a shared machine
-    duration = 0.5 if quick else 1.0
-    rounds = 2 if quick else max(21, 4 * repeats + 1)
-    figs: dict[str, Any] = {}
-    for control_dt, label in ((0.005, "200hz"), (0.001, "1khz")):
-        scn = arm_scenario(control_dt, duration)
-        scene = build_scene(scn)
-        try:
-            same = ref.simulate_fused(scn, scene).equals(simulate_arm(scn, scene=scene))
-        except Exception as e:  # the reference no longer fits the loop's helpers
-            figs[f"env_step_ratio_{label}"] = figure(
-                None, f"env_step_ratio_{label}", f"reference loop broken: {type(e).__name__}: {e}"
-            )
-            continue
-
-        def cpu(fn: Callable[[], Any]) -> float:
-            t0 = time.process_time()
-            fn()
-            return time.process_time() - t0
-
-        ratios = []
-        best = [math.inf, math.inf]
-        for r in range(rounds):
-            old_new = [
-                lambda scn=scn, scene=scene: ref.simulate_fused(scn, scene),
-                lambda scn=scn, scene=scene: simulate_arm(scn, scene=scene),
-            ]
-            order = (0, 1) if r % 2 == 0 else (1, 0)
-            t = {k: cpu(old_new[k]) for k in order}
-            ratios.append(t[0] / t[1])  # RTF through step() over the fused loop's
-            best = [min(best[k], t[k]) for k in (0, 1)]
-        note = (
-            "traces equal" if same else "traces differ: the loop has features the reference lacks"
-        )
-        note += f"; best-of-rounds ratio {best[0] / best[1]:.3f}"
-        figs[f"env_step_ratio_{label}"] = figure(ratios, f"env_step_ratio_{label}", note)
-    return figs
+# the other figures
 
 
 def bench_rerun(quick: bool, repeats: int) -> dict[str, Any]:
@@ -526,38 +744,86 @@ def bench_trace_size(quick: bool) -> dict[str, Any]:
                                        f"{len(res.trace)} rows, {duration:g} s at 200 Hz")}  # fmt: skip
 
 
+# ----------------------------------------------------------------------------------------
+# sections
+
+
+Section = tuple[str, Callable[[Options], dict[str, Any]]]
+
+
+def _arm_section(opts: Options) -> dict[str, Any]:
+    figs, extra = bench_arm(opts)
+    _EXTRA.update(extra)
+    return figs
+
+
+_EXTRA: dict[str, Any] = {}  # what the arm section reports beside its figures
+
+SECTIONS: list[Section] = [
+    ("arm", _arm_section),
+    ("rerun", lambda o: bench_rerun(o.quick, o.repeats)),
+    ("oned", lambda o: bench_oned(o.quick, o.repeats)),
+    ("anfis", lambda o: bench_anfis(o.quick, o.repeats)),
+    ("batch", lambda o: bench_batch(o.quick, o.ray)),
+    ("memory", lambda o: bench_memory(o.quick)),
+    ("trace", lambda o: bench_trace_size(o.quick)),
+]
+"""This module's sections, in order: (name, function(opts) -> {figure key: record})."""
+
+
+def extra_sections() -> list[Section]:
+    """The sections of ``scripts/bench_batch.py`` (its ``SECTIONS``; its ``TARGETS`` are
+    added to :data:`TARGETS`), or none when the file does not exist."""
+    path = ROOT / "scripts" / "bench_batch.py"
+    if not path.exists():
+        return []
+    spec = importlib.util.spec_from_file_location("bench_batch", path)
+    assert spec is not None
+    assert spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+    TARGETS.update(getattr(mod, "TARGETS", {}))
+    return list(getattr(mod, "SECTIONS", []))
+
+
 def run_benchmark(
-    quick: bool = False, repeats: int | None = None, ray: bool = True
-) -> dict[str, Any]:
+    quick: bool = False, repeats: int | None = None, ray: bool = True,
+    rounds: int | None = None, only: tuple[str, ...] = (), before: tuple[str, ...] = (),
+) -> dict[str, Any]:  # fmt: skip
     """Every figure (see the module docstring); ``{"figures": ..., "stations": ...,
     "scene": ..., "environment": ...}``."""
     import mujoco
     import numpy as np
     import pinocchio
 
-    reps = repeats or (2 if quick else 7)
-    load0 = os.getloadavg()
+    opts = Options(quick=quick, repeats=repeats or (2 if quick else 7),
+                   rounds=rounds or (2 if quick else 21), ray=ray, before=before)  # fmt: skip
+    sections = SECTIONS + extra_sections()
+    names = [n for n, _ in sections]
+    unknown = [n for n in only if n not in names]
+    if unknown:
+        raise SystemExit(f"unknown section(s) {unknown}; sections: {', '.join(names)}")
+    load0 = load_average()
     t0 = time.perf_counter()
+    _EXTRA.clear()
     figures: dict[str, Any] = {}
-    arm_figs, extra = bench_arm(quick, reps)
-    figures.update(arm_figs)
-    figures.update(bench_env_step(quick, reps))
-    figures.update(bench_rerun(quick, reps))
-    figures.update(bench_oned(quick, reps))
-    figures.update(bench_anfis(quick, reps))
-    figures.update(bench_batch(quick, ray))
-    figures.update(bench_memory(quick))
-    figures.update(bench_trace_size(quick))
+    for name, fn in sections:
+        if not only or name in only:
+            figures.update(fn(opts))
+    ordered = {k: figures[k] for k in FIGURE_KEYS if k in figures}
+    ordered.update({k: v for k, v in figures.items() if k not in ordered})
     missing = [k for k in FIGURE_KEYS if k not in figures]
-    if missing:
+    if missing and not only:
         raise RuntimeError(f"figures not measured: {missing}")
     return {
-        "figures": {k: figures[k] for k in FIGURE_KEYS},
-        "stations": extra.pop("stations"),
-        "scene": extra.pop("scene"),
-        "details": extra,
+        "figures": ordered,
+        "stations": _EXTRA.pop("stations", {}),
+        "scene": _EXTRA.pop("scene", {}),
+        "details": dict(_EXTRA),
         "quick": quick,
-        "repeats": reps,
+        "repeats": opts.repeats,
+        "rounds": opts.rounds,
         "wall_s": time.perf_counter() - t0,
         "environment": {
             "python": platform.python_version(),
@@ -566,7 +832,7 @@ def run_benchmark(
             "pinocchio": pinocchio.__version__,
             "cpus": os.cpu_count(),
             "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default"),
-            "load_average": [load0[0], os.getloadavg()[0]],
+            "load_average": [load0, load_average()],
         },
     }
 
@@ -584,21 +850,24 @@ def _fmt(v: float | None) -> str:
 
 def table(result: dict[str, Any]) -> str:
     """The figures as a plain-text table."""
-    rows = [("figure", "median", "spread (min–max)", "target", "reached", "note")]
+    rows = [("figure", "median", "spread (min–max)", "target", "reached", "load", "note")]
     for key, f in result["figures"].items():
         unit = f" {f['unit']}" if f["unit"] else ""
         tgt = f"{f['op']} {_fmt(f['target'])}{unit}" if f["target"] is not None else "-"
         spread = f"{_fmt(f['min'])}–{_fmt(f['max'])}" if f["median"] is not None else "-"
-        reached = {True: "yes", False: "NO", None: "-"}[f["reached"]]
-        rows.append((key, f"{_fmt(f['median'])}{unit}", spread, tgt, reached, f["note"]))
+        reached = {True: "reached", False: "NOT REACHED", None: "-"}[f["reached"]]
+        lo, hi = f.get("load", [None, None])
+        load = "-" if lo is None else f"{lo:.1f}" if abs(hi - lo) < 0.05 else f"{lo:.1f}–{hi:.1f}"
+        rows.append((key, f"{_fmt(f['median'])}{unit}", spread, tgt, reached, load, f["note"]))
     for name, st in result["stations"].items():
         parts = ", ".join(f"{k} {v['median']:.1f}" for k, v in st.items())
-        rows.append((f"stations {name} [µs/tick]", "", "", "", "", parts))
-    widths = [max(len(r[i]) for r in rows) for i in range(5)]
+        rows.append((f"stations {name} [µs/tick]", "", "", "", "", "", parts))
+    n = len(rows[0]) - 1
+    widths = [max(len(r[i]) for r in rows) for i in range(n)]
     lines = []
     for k, r in enumerate(rows):
         lines.append(
-            "  ".join(c.ljust(w) for c, w in zip(r[:5], widths, strict=True)) + "  " + r[5]
+            "  ".join(c.ljust(w) for c, w in zip(r[:n], widths, strict=True)) + "  " + r[n]
         )
         if k == 0:
             lines.append("  ".join("-" * w for w in widths))
@@ -612,14 +881,28 @@ def main(argv: list[str] | None = None) -> int:
         "--quick", action="store_true", help="short smoke run (figures not comparable)"
     )
     parser.add_argument(
-        "--repeats", type=int, default=None, help="timed repeats (default 7; quick 2)"
+        "--repeats",
+        type=int,
+        default=None,
+        help="timed repeats of the other sections (default 7; quick 2)",
     )
+    parser.add_argument("--rounds", type=int, default=None,
+                        help="interleaved rounds of the arm section (default 21; quick 2)")  # fmt: skip
+    parser.add_argument("--only", default="", help="comma-separated sections to run (default all)")
+    parser.add_argument("--before", default="",
+                        help="comma-separated git revisions measured beside the current code "
+                        "in the arm section's rounds (e.g. main)")  # fmt: skip
     parser.add_argument("--no-ray", action="store_true", help="skip the Ray figures")
     parser.add_argument("--blas-threads", type=int, default=1,
                         help="OPENBLAS_NUM_THREADS (default 1, as bench_anfis; 0: leave it)")  # fmt: skip
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--duration", type=float, default=3.0, help=argparse.SUPPRESS)
+    parser.add_argument("--warmup", type=int, default=3, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
-    if args.repeats is not None and args.repeats < 1:
-        parser.error("--repeats must be >= 1")
+    for name in ("repeats", "rounds"):
+        v = getattr(args, name)
+        if v is not None and v < 1:
+            parser.error(f"--{name} must be >= 1")
     if args.blas_threads > 0:
         for var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
             os.environ[var] = str(args.blas_threads)
@@ -627,15 +910,24 @@ def main(argv: list[str] | None = None) -> int:
             from threadpoolctl import threadpool_limits
 
             threadpool_limits(limits=args.blas_threads)
-    result = run_benchmark(quick=args.quick, repeats=args.repeats, ray=not args.no_ray)
+    if args.worker:
+        return worker_main(args.duration, args.warmup)
+    only = tuple(s for s in args.only.split(",") if s)
+    before = tuple(s for s in args.before.split(",") if s)
+    result = run_benchmark(quick=args.quick, repeats=args.repeats, ray=not args.no_ray,
+                           rounds=args.rounds, only=only, before=before)  # fmt: skip
     env = result["environment"]
     print(
         f"avic-sim benchmark{' (quick: not comparable to the targets)' if args.quick else ''} — "
         f"Python {env['python']}, numpy {env['numpy']}, MuJoCo {env['mujoco']}, Pinocchio "
         f"{env['pinocchio']}, {env['cpus']} CPUs, load average {env['load_average'][0]:.2f} → "
-        f"{env['load_average'][1]:.2f}, {result['repeats']} repeats, {result['wall_s']:.0f} s"
+        f"{env['load_average'][1]:.2f}, {result['repeats']} repeats, {result['rounds']} arm "
+        f"rounds, {result['wall_s']:.0f} s"
     )
     print(table(result))
+    if result["details"].get("arm_versions") and len(result["details"]["arm_versions"]) > 1:
+        print("\narm tick, every version in the same interleaved rounds (medians, thread CPU):")
+        print(before_after_table(result["details"]))
     if args.json is not None:
         from avic.core.io import write_json
 

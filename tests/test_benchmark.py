@@ -18,7 +18,7 @@ SCRIPT = ROOT / "scripts" / "benchmark.py"
 
 EXPECTED_FIGURES = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "env_step_ratio_200hz", "env_step_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -48,12 +48,14 @@ def _keys() -> tuple[str, ...]:
 
 def test_quick_benchmark_writes_every_figure(quick: dict) -> None:
     figures = quick["figures"]
-    # the figures docs/performance.md reports, written here (not read from the script)
-    assert tuple(figures) == EXPECTED_FIGURES == _keys()
+    # the figures docs/performance.md reports, written here (not read from the script), in
+    # order; the figures of scripts/bench_batch.py's sections follow them
+    assert tuple(figures)[: len(EXPECTED_FIGURES)] == EXPECTED_FIGURES == _keys()
     for key, f in figures.items():
-        assert {"median", "min", "max", "samples", "unit", "target", "reached", "note"} <= set(f)
-        # Ray is optional; the frozen pre-API arm loop may no longer fit the loop's helpers
-        if key.startswith(("ray_", "env_step_")) and f["median"] is None:
+        assert {"median", "min", "max", "samples", "unit", "target", "reached", "note",
+                "load"} <= set(f)  # fmt: skip
+        # Ray is optional
+        if key.startswith("ray_") and f["median"] is None:
             assert f["note"], key
             continue
         assert f["median"] is not None, key
@@ -63,11 +65,16 @@ def test_quick_benchmark_writes_every_figure(quick: dict) -> None:
     assert quick["quick"] is True
 
 
-def test_bare_rate_is_measured_on_the_same_scene(quick: dict) -> None:
-    scene = quick["scene"]
+def test_bare_rate_replays_the_run_on_its_scene(quick: dict) -> None:
+    """Bare stepping replays the loop's own run: same model, same final state bit for bit."""
     for label in ("200hz", "1khz"):
-        assert scene[f"run_{label}"] == scene[f"bare_{label}"]  # the same object and sizes
-        assert scene[f"run_{label}"]["nq"] == 8  # seven arm joints and the surface's slide
+        case = quick["details"]["arm_cases"][label]
+        assert case["replay_diff"] == 0.0
+        assert case["model"]["nq"] == 8  # seven arm joints and the surface's slide
+        assert case["physics_steps"] == case["ticks"] * (5 if label == "200hz" else 1)
+        f = quick["figures"][f"bare_ratio_{label}"]
+        assert len(f["samples"]) == quick["rounds"]
+        assert "replay identical" in f["note"]
 
 
 def test_station_profile_adds_up(quick: dict) -> None:
@@ -77,11 +84,3 @@ def test_station_profile_adds_up(quick: dict) -> None:
         st = quick["stations"][name]
         assert set(st) == {*LoopProfile.STATIONS, "total"}
         assert all(v["median"] >= 0.0 for v in st.values())
-
-
-def test_env_step_ratio_compares_equal_traces(quick: dict) -> None:
-    """The RTF through ArmEnv.step() is measured against a loop giving the same trace."""
-    for label in ("200hz", "1khz"):
-        f = quick["figures"][f"env_step_ratio_{label}"]
-        assert f["note"].startswith("traces equal"), f["note"]
-        assert f["target"] == 0.9
