@@ -23,6 +23,7 @@ origin and the angular velocity, both in world axes (MuJoCo ``mj_jacSite`` order
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -104,6 +105,13 @@ def build_pin_model(cfg: ArmConfig | None = None) -> pin.Model:
     return model
 
 
+@functools.lru_cache(maxsize=16)
+def _shared_pin_model(cfg: ArmConfig) -> pin.Model:
+    """:func:`build_pin_model`, once per configuration (a frozen, hashable dataclass): the
+    URDF parse and the tool bodies cost about 0.5 ms, a copy of the result 5 µs."""
+    return build_pin_model(cfg)
+
+
 class ArmKinematics:
     """Tool pose, Jacobian, mass matrix and gravity of the arm for a joint vector ``q``.
 
@@ -120,7 +128,8 @@ class ArmKinematics:
 
     def __init__(self, cfg: ArmConfig | None = None) -> None:
         self.cfg = cfg or ArmConfig()
-        self.model = build_pin_model(self.cfg)
+        # a copy of the model built once per configuration: each instance may edit its own
+        self.model = pin.Model(_shared_pin_model(self.cfg))
         self.data = self.model.createData()
         self.q_lower: Vec = self.model.lowerPositionLimit.copy()
         self.q_upper: Vec = self.model.upperPositionLimit.copy()

@@ -93,6 +93,7 @@ class ArmScene:
     adr_torque: int
     surface_geoms: tuple[int, ...] = field(default_factory=tuple)
     proxy: ContactProxy | None = None  # height fields: the tangent-plane contact proxy
+    cache: dict = field(default_factory=dict)  # per-scene objects of ArmEnv.reset (IK)
 
     def step(self, nstep: int = 1) -> None:
         """``nstep`` physics steps (the contact proxy, if any, moved under the tool before
@@ -184,9 +185,31 @@ def _tool_calibration(scene: ArmScene) -> tuple[float, tuple[float, float, float
     return mass, (float(com[0]), float(com[1]), float(com[2]))
 
 
+_START_POSTURES: dict[tuple, tuple[float, ...]] = {}
+_START_POSTURES_MAX = 256  # remembered start postures (oldest dropped first)
+
+
 def _start_posture(kin: ArmKinematics, ik: DiffIK, q0: np.ndarray, p: np.ndarray, z: np.ndarray,
                    tol: float = 1e-7) -> np.ndarray:  # fmt: skip
-    """Iterate the IK on a static target until the tool is there (before the run)."""
+    """Iterate the IK on a static target until the tool is there (before the run).
+
+    The iteration is deterministic: its result is remembered per (arm config, IK config,
+    q0, p, z, tol), the exact floats (about 2 ms saved per run; ``ik`` is then left as it
+    was). Out of reach raises every time."""
+    key = (kin.cfg, ik.cfg, tuple(np.asarray(q0, dtype=float).tolist()),
+           tuple(np.asarray(p, dtype=float).tolist()),
+           tuple(np.asarray(z, dtype=float).tolist()), tol)  # fmt: skip
+    q = _START_POSTURES.get(key)
+    if q is None:
+        q = tuple(_solve_start_posture(kin, ik, q0, p, z, tol).tolist())
+        while len(_START_POSTURES) >= _START_POSTURES_MAX:
+            _START_POSTURES.pop(next(iter(_START_POSTURES)))
+        _START_POSTURES[key] = q
+    return np.array(q)
+
+
+def _solve_start_posture(kin: ArmKinematics, ik: DiffIK, q0: np.ndarray, p: np.ndarray,
+                         z: np.ndarray, tol: float) -> np.ndarray:  # fmt: skip
     ik.reset(q0)
     q = q0
     for _ in range(4000):
@@ -279,9 +302,19 @@ class ArmEnv:
         self.model, self.data = model, data = scene.model, scene.data
         robot = arm.robot
         self.robot = robot
+        if scene.proxy is not None:  # as built: the proxy's pose and its foot point
+            b = scene.proxy.body_id
+            pose0 = scene.cache.setdefault(
+                "proxy_pose0", (model.body_pos[b].copy(), model.body_quat[b].copy())
+            )
+            model.body_pos[b], model.body_quat[b] = pose0
+            scene.proxy.reset()
         ra.reset_home(model, data)
-        kin = ArmKinematics(robot)
-        ik = DiffIK(kin)
+        # the kinematics and IK of this scene, built once per arm config (reset below)
+        ik = scene.cache.get(("ik", robot))
+        if ik is None:
+            ik = scene.cache[("ik", robot)] = DiffIK(ArmKinematics(robot))
+        kin = ik.kin
         self.ik = ik
 
         # gravity compensation with the calibration the controller believes: the configured
@@ -294,6 +327,11 @@ class ArmEnv:
         self.faults = faults
         self.sensor_faults = SensorFaults(faults, dt) if faults.active else None
         self.shift_adr = int(model.jnt_qposadr[scene.mount.joint_id])
+        # the spring's rest position as compiled (a surface-shift fault of an earlier run on
+        # this scene may have moved it)
+        model.qpos_spring[self.shift_adr] = scene.cache.setdefault(
+            "qpos_spring0", float(model.qpos_spring[self.shift_adr])
+        )
 
         # time profiles (sampled once)
         t_ctl = np.arange(n + 1) * dt  # (n+1,)

@@ -112,9 +112,12 @@ class ContactProxy:
     _foot_prev: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
 
     def reset(self) -> None:
-        """Forget the last tool position (after a reset of MjData)."""
+        """Forget the last tool position and foot (after a reset of MjData): the next run
+        starts as on a freshly built scene."""
         self._last = None
         self._last_time = -1.0
+        self.foot_local = [0.0, 0.0, 0.0]
+        self._foot_prev = (0.0, 0.0)
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Place the proxy's top face on the tangent plane under the tool's sphere centre."""
