@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from avic import paper
 from avic.controllers import PIDPAVICConfig, build
-from avic.envs.arm.contact import contact_normal_along, contact_reading
+from avic.envs.arm.contact import contact_force_total, contact_normal_along, contact_reading
 from avic.envs.arm.faults import FaultConfig
 from avic.envs.arm.ik import LEAN_MIN_SINGULAR, DiffIK, DiffIKConfig, LeanDLS, dls_solve
 from avic.envs.arm.kinematics import ArmKinematics
@@ -78,6 +78,18 @@ class _ContactCheck:
         )
         assert f == pytest.approx(ref.normal_force, rel=1e-12, abs=1e-12)
         assert c == ref.in_contact
+        # the loop's path: MuJoCo's own sum on the surface bodies (cfrc_ext); 1e-12: MuJoCo
+        # sums the same contact forces in C, maybe in another order
+        bodies = sorted({int(model.geom_bodyid[g]) for g in sc.surface_geoms})
+        *fw, count = contact_force_total(model, data, sc.tool_geom, frozenset(sc.surface_geoms),
+                                         tuple(data.cfrc_ext[b] for b in bodies), self.buf)  # fmt: skip
+        np.testing.assert_allclose(fw, ref.force_world, rtol=1e-12, atol=1e-12)
+        assert count == ref.n_contacts
+        if ref.n_contacts:  # another contact (here: not with these geoms) is not in cfrc_ext's sum
+            other = frozenset({-5})
+            *f0, n0 = contact_force_total(model, data, sc.tool_geom, other,
+                                          tuple(data.cfrc_ext[b] for b in bodies), self.buf)  # fmt: skip
+            assert (f0, n0) == ([0.0, 0.0, 0.0], 0)
         self.ncon.append(data.ncon)
 
     def finish(self, trace) -> None:

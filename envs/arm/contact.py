@@ -151,6 +151,53 @@ def contact_force_world(
     return fx, fy, fz, count
 
 
+def contact_force_total(
+    model: mujoco.MjModel,
+    data: mujoco.MjData,
+    tool_geom_id: int,
+    surface_geom_ids: frozenset[int] | set[int],
+    ext_rows: tuple[NDArray[np.float64], ...],
+    buf: NDArray[np.float64],
+) -> tuple[float, float, float, int]:
+    """:func:`contact_force_world` from what MuJoCo has already summed, for the loop.
+
+    When every contact of the step is a tool-surface one (the common case: with the arm's
+    links filtered out of collisions, nothing else touches), the sum over them is the
+    contact force on the surface bodies, ``data.cfrc_ext[body, 3:]`` (world axes; computed
+    by ``mj_rnePostConstraint`` every step, which the F/T sensor needs anyway): one read
+    instead of ``mj_contactForce`` and a rotation per contact. Any other contact (an arm
+    link on the surface, the stem, another body) falls back to :func:`contact_force_world`.
+    The two agree to rounding (``tests/test_fastpaths.py``); without ``xfrc_applied`` on
+    the surface bodies (nothing in this package sets it).
+
+    Args:
+        ext_rows: ``data.cfrc_ext[b]`` (views) of the bodies holding the surface geoms.
+        buf: a scratch array of 6 floats for the fallback.
+
+    Returns:
+        ``(f_x, f_y, f_z [N], n_contacts)`` as :func:`contact_force_world`.
+    """
+    ncon = data.ncon
+    if not ncon:
+        return 0.0, 0.0, 0.0, 0
+    for g1, g2 in data.contact.geom.tolist():
+        if not (
+            (g1 == tool_geom_id and g2 in surface_geom_ids)
+            or (g2 == tool_geom_id and g1 in surface_geom_ids)
+        ):
+            return contact_force_world(model, data, tool_geom_id, surface_geom_ids, buf)
+    if len(ext_rows) == 1:
+        _, _, _, fx, fy, fz = ext_rows[0].tolist()
+        return fx, fy, fz, ncon
+    fx = fy = fz = 0.0
+    for row in ext_rows:
+        _, _, _, ax, ay, az = row.tolist()
+        fx += ax
+        fy += ay
+        fz += az
+    return fx, fy, fz, ncon
+
+
 def contact_normal_along(
     model: mujoco.MjModel,
     data: mujoco.MjData,

@@ -34,7 +34,7 @@ import numpy as np
 from avic.controllers import ControllerConfig, ImpedanceConfig, build, check_period
 from avic.core.errors import ConfigError, SimulationError
 from avic.core.trace import Trace
-from avic.envs.arm.contact import contact_force_world
+from avic.envs.arm.contact import contact_force_total
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
 from avic.envs.arm.ik import DiffIK
 from avic.envs.arm.kinematics import ArmKinematics
@@ -383,6 +383,8 @@ class ArmEnv:
             np.zeros(6), arm.force_limit, self.sensor,
         )  # fmt: skip
         self._sensor_timeout = arm.sensor_timeout
+        self._ext_rows = tuple(data.cfrc_ext[b] for b in
+                               sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms}))  # fmt: skip
         self._mount = scene.mount
         self._t_fresh = 0.0  # time of the last fresh, finite sensor sample [s]
         ff = np.asarray(robot.kv, dtype=float) / np.asarray(robot.kp, dtype=float)
@@ -455,7 +457,8 @@ class ArmEnv:
             self._t_fresh = sensor.last_sample_time
         # 2. ground truth
         c2 = clock()
-        fcx, fcy, fcz, n_con = contact_force_world(model, data, tool_geom, surf_geoms, cbuf)
+        fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms,
+                                                   self._ext_rows, cbuf)  # fmt: skip
         f_true = -(fcx * nx + fcy * ny + fcz * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
         in_contact = bool(n_con and f_true > 0.0)
         if self.profile is not None:
