@@ -79,11 +79,13 @@ MODULES: dict[str, list[str]] = {
     ],
     "envs/arm/sensor.py": [
         "tests/test_sensor.py",
+        "tests/test_sensor_model.py",
         "tests/test_fastpaths.py::test_sensor_update_values_equals_update",
     ],
     # the whole report (tests/test_reproduce.py) takes a minute: its parts on short runs
     "workbench/reproduce.py": [
         "tests/test_reproduce_parts.py",
+        "tests/test_reproduce_checks.py",
         "tests/test_reproduce.py::test_fig2_impedance_only_is_the_closed_form_second_order_overshoot",
         "tests/test_reproduce.py::test_fixed_impedance_steady_state_is_the_closed_form",
     ],
@@ -175,7 +177,7 @@ def _mutmut(where: Path, *args: str) -> subprocess.CompletedProcess[str]:
     env = dict(os.environ)
     env.pop("PYTHONPATH", None)
     return subprocess.run(
-        ["nice", "-n", "10", sys.executable, "-m", "mutmut", *args],
+        ["nice", "-n", "15", sys.executable, "-m", "mutmut", *args],
         cwd=where,
         env=env,
         text=True,

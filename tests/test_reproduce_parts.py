@@ -223,6 +223,8 @@ def test_write_report_runs_what_the_controllers_need(short_cases, tmp_path, monk
     from avic import plots
 
     calls: list[tuple[str, object]] = []
+    # the σ surface's data: tests/test_reproduce_checks.py (rendering it takes seconds)
+    monkeypatch.setattr(R, "plot_sigma_surface", lambda path: calls.append(("sigma", path.name)))
     monkeypatch.setattr(plots, "plot_fig2", lambda tr, out: calls.append(("fig2", sorted(tr))))
     monkeypatch.setattr(plots, "plot_tables", lambda tr, out: calls.append(("tables", len(tr))))
     monkeypatch.setattr(plots, "plot_force_overlay",
@@ -231,6 +233,7 @@ def test_write_report_runs_what_the_controllers_need(short_cases, tmp_path, monk
     assert "## Figure 12" in md
     assert "## Why our AIC and AVIC come out in the other order" in md
     assert calls == [
+        ("sigma", "sigma_surface.png"),  # the ANFIS column is there
         ("fig2", [settings[0][1]]),
         ("tables", 2 * 3),  # two plane cases × three controllers
         ("fig12_k_p.png", ["k_p = 3.5", "k_p = 4", "k_p = 4.5"]),
