@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 
+import matplotlib as mpl
 import matplotlib.colors as mcolors
 import numpy as np
 import pytest
@@ -86,6 +87,16 @@ def test_held_out_rows_pair_the_same_cell_of_both_controllers() -> None:
             "Table 7", "Stiffness_Change, k_e 1e4 -> 5e3", "constant", 3.0, 3.1, 0.5, 0.6, 1.0, 1.0
         ),
     ]
+
+
+def test_held_out_tolerance_edges_are_inclusive_for_no_worse_strict_for_better() -> None:
+    tol = lambda a: max(0.01 * abs(a), 0.005)  # noqa: E731 (the documented tolerance)
+    for fixed in (2.0, 0.25):
+        edge_up, edge_down = fixed + tol(fixed), fixed - tol(fixed)
+        assert _row(fixed, edge_up, 0.2, 0.2).no_worse()  # at the tolerance: no worse
+        assert _row(1.0, 1.0, fixed, edge_up).no_worse()
+        assert not _row(fixed, edge_down, 0.2, 0.2).better()  # at the tolerance: not better
+        assert not _row(1.0, 1.0, fixed, edge_down).better()
 
 
 def test_held_out_markdown_counts_and_marks() -> None:
@@ -197,14 +208,22 @@ def test_sigma_surface_plot_shows_the_model_and_both_bounds(monkeypatch, tmp_pat
     # the shipped model stays inside its bounds on its box (bounded consequents): scaled up,
     # its unclipped surface rises above σ_max, so the plot must not clip
     model = shipped.with_consequents(shipped.consequents * 3.0)
-    monkeypatch.setattr(anfis_rate, "load_model", lambda name: model)
+    asked: list[str] = []
+    monkeypatch.setattr(anfis_rate, "load_model", lambda name: asked.append(name) or model)
     calls: list[tuple[tuple, dict]] = []
-    monkeypatch.setattr(Axes3D, "plot_surface", lambda self, *a, **kw: calls.append((a, kw)))
+
+    def record(self, *a, **kw):  # what matplotlib would check, without drawing
+        if "cmap" in kw:
+            mpl.colormaps[kw["cmap"]]
+        calls.append((a, kw))
+
+    monkeypatch.setattr(Axes3D, "plot_surface", record)
     saved = []
     monkeypatch.setattr(plots, "save_figure", lambda fig, path: saved.append((fig, path)))
     out = R.plot_sigma_surface(tmp_path / "s.png")
     assert out == tmp_path / "s.png"
     assert [p for _, p in saved] == [out]
+    assert asked == ["builtin"]  # the shipped model
 
     (f0, f1), (r0, r1) = (-2.0, 2.0), (-100.0, 100.0)  # the shipped model's box
     assert model.input_ranges == ((f0, f1), (r0, r1))
@@ -223,6 +242,7 @@ def test_sigma_surface_plot_shows_the_model_and_both_bounds(monkeypatch, tmp_pat
                                       (calls[2], model.output_bounds[1], "orange")):  # fmt: skip
         np.testing.assert_array_equal(args[0], F)
         np.testing.assert_array_equal(args[1], Rr)
+        assert args[2].shape == (81, 81)
         np.testing.assert_array_equal(args[2], np.full((81, 81), level))
         assert mcolors.same_color(kw["color"], colour)
         assert 0.0 < kw["alpha"] < 0.5  # see-through: the σ surface stays visible

@@ -8,6 +8,8 @@ copies of the paper's cases whose overshoot is computed here from the trace.
 from __future__ import annotations
 
 import math
+import re
+import time
 
 import numpy as np
 import pytest
@@ -121,6 +123,30 @@ def test_report_markdown_has_every_part() -> None:
     assert "| k_p | 3.5 | 0.123 | 0.40 | 0.001 |" in lines
     assert "| 10 | 7.90 | 6.00 | 0.76 |" in lines
     assert "| 0 | 2.00 | 3.00 | 1.50 |" in lines
+    # the sections' layout (the report is the product): heading, blank, header, rule
+    i = lines.index("## Figure 12: sensitivity of PID-P-ANFIS-AVIC (plane, constant 20 N)")
+    assert lines[i + 1 : i + 6] == [
+        "",
+        "| gain | value | overshoot [N] | settling [s] | ss error [N] |",
+        "|---|---|---|---|---|",
+        "| k_p | 3.5 | 0.123 | 0.40 | 0.001 |",
+        "",
+    ]
+    assert lines[i + 6].startswith("The paper (no numbers): a larger k_p")
+    assert lines[i + 7] == ""
+    j = lines.index("## Why our AIC and AVIC come out in the other order (plane, constant 20 N)")
+    assert lines[j + 1] == ""
+    # Table 2 of the paper: AIC 7.65 N, AVIC 11.24 N (constant f_d)
+    assert lines[j + 2] == (
+        "The paper: AIC 7.65 N < AVIC 11.24 N (ratio 1.47). The impact overshoot of both is "
+        "set by the speed at first contact, and that depends on the approach, which the paper "
+        "does not give:"
+    )
+    assert lines[j + 3 : j + 6] == [
+        "",
+        "| initial gap [mm] | AIC [N] | AVIC [N] | AVIC / AIC |",
+        "|---|---|---|---|",
+    ]
     p = paper.PAPER_OVERSHOOT[("plane", "")]
     assert f"AIC {p['aic'][0]:.2f} N < AVIC {p['avic'][0]:.2f} N" in md
     assert "the paper's order comes back (ratio 1.50)" in md  # from the gap-0 row
@@ -225,17 +251,32 @@ def test_write_report_runs_what_the_controllers_need(short_cases, tmp_path, monk
     calls: list[tuple[str, object]] = []
     # the σ surface's data: tests/test_reproduce_checks.py (rendering it takes seconds)
     monkeypatch.setattr(R, "plot_sigma_surface", lambda path: calls.append(("sigma", path.name)))
-    monkeypatch.setattr(plots, "plot_fig2", lambda tr, out: calls.append(("fig2", sorted(tr))))
-    monkeypatch.setattr(plots, "plot_tables", lambda tr, out: calls.append(("tables", len(tr))))
+    out_b = tmp_path / "b" / "nested"  # folders made as needed
+    monkeypatch.setattr(plots, "plot_fig2",
+                        lambda tr, out: calls.append(("fig2", sorted(tr), out)))  # fmt: skip
+    monkeypatch.setattr(plots, "plot_tables",
+                        lambda tr, out: calls.append(("tables", len(tr), out)))  # fmt: skip
     monkeypatch.setattr(plots, "plot_force_overlay",
-                        lambda group, title, path: calls.append((path.name, sorted(group))))  # fmt: skip
-    md = R.write_report(tmp_path / "b", ["aic", "avic", "pid_p_anfis_avic"]).read_text()
+                        lambda group, title, path: calls.append((path, sorted(group), title)))  # fmt: skip
+    t0 = time.perf_counter()
+    md = R.write_report(out_b, ["aic", "avic", "pid_p_anfis_avic"]).read_text()
+    took = time.perf_counter() - t0
     assert "## Figure 12" in md
     assert "## Why our AIC and AVIC come out in the other order" in md
     assert calls == [
         ("sigma", "sigma_surface.png"),  # the ANFIS column is there
-        ("fig2", [settings[0][1]]),
-        ("tables", 2 * 3),  # two plane cases × three controllers
-        ("fig12_k_p.png", ["k_p = 3.5", "k_p = 4", "k_p = 4.5"]),
-        ("fig12_k_d.png", ["k_d = 0.6", "k_d = 0.8", "k_d = 1"]),
-    ]
+        ("fig2", [settings[0][1]], out_b),
+        ("tables", 2 * 3, out_b),  # two plane cases × three controllers
+        (out_b / "fig12_k_p.png", ["k_p = 3.5", "k_p = 4", "k_p = 4.5"],
+         "Figure 12(a): PID-P-ANFIS-AVIC, varying k_p"),
+        (out_b / "fig12_k_d.png", ["k_d = 0.6", "k_d = 0.8", "k_d = 1"],
+         "Figure 12(b): PID-P-ANFIS-AVIC, varying k_d"),
+    ]  # fmt: skip
+    wall = float(re.search(r"Wall time of the whole run: ([0-9.]+) s\.", md).group(1))
+    assert 0.0 < wall <= took + 0.05  # the report's own run time, not a clock reading
+    # again into the same folder (it exists now), exactly the two baselines: the order study
+    calls.clear()
+    md = R.write_report(out_b, ["aic", "avic"], plots=False).read_text()
+    assert "## Why our AIC and AVIC come out in the other order" in md
+    assert "## Figure 12" not in md
+    assert calls == []
