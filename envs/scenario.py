@@ -109,13 +109,17 @@ class Scenario(Config):
                 f"{self.name!r}: use letters, digits, '.', '_' and '-' (it names output folders)",
                 field="name",
             )
-        _check_surface_cost(self.surface)
         if self.level == "arm" and self.surface.HFIELD:
             # the height field is checked against the tool before anything runs
             from avic.geometry.surfaces import check_hfield_resolution
+            from avic.geometry.surfaces.hfield import check_hfield_size
 
+            radius = self.arm.robot.tool_radius
             try:
-                check_hfield_resolution(self.surface, tool_radius=self.arm.robot.tool_radius)
+                check_hfield_size(self.surface, tool_radius=radius)
+                _check_surface_cost(self.surface)
+                plan = check_hfield_resolution(self.surface, tool_radius=radius)
+                _check_surface_cost(self.surface, plan.nrow * plan.ncol)
             except ConfigError as e:
                 raise e.within("surface") from None
 
@@ -152,33 +156,80 @@ class Scenario(Config):
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
-SURFACE_CHECK_UNITS = 3_000_000
-"""Most mode × sample evaluations a freeform surface may cost to check (about 0.6 s at the
-2·10⁻⁷ s each measured on a shared 2-core machine): more is refused, so that validating any
-surface takes well under a second."""
+SURFACE_CHECK_UNITS = 1_500_000_000
+"""Most work the geometry checks of one height-field surface may cost, in BLAS multiply-adds
+(one BLAS thread does 3-25·10⁹ a second on the shared 2-core machine, so about 0.1-0.5 s):
+a freeform surface costs 2 per mode and point of its scaling grid and of its height field,
+6 per mode and point of its curvature grid, and every point :data:`SURFACE_POINT_UNITS` more.
+More is refused, so that validating any surface takes well under a second."""
+SURFACE_POINT_UNITS = 500
+"""Work per grid point independent of the modes (elementwise passes, MuJoCo's height field:
+100-175 ns a point measured, 0.3 ns a multiply-add)."""
 
 
-def _check_surface_cost(surface: object) -> None:
-    """Refuse a freeform surface whose geometry checks would take more than about a second:
-    its modes are summed on a 129 × 129 normalisation grid and on a curvature grid of
-    ℓ/12 spacing (up to 801 × 801)."""
+def surface_check_units(surface: object, samples: int = 0) -> tuple[int, int]:
+    """(work of the geometry checks of ``surface``, work per mode) in multiply-adds, with
+    ``samples`` height-field samples (0: before the resolution is known)."""
+    from avic.geometry.surfaces import FreeformSurface
+    from avic.geometry.surfaces.freeform import NORM_GRID, curvature_grid
+
+    if not isinstance(surface, FreeformSurface):
+        return SURFACE_POINT_UNITS * samples, 0
+    nu, nv = curvature_grid(surface)
+    per_mode = 2 * NORM_GRID**2 + 6 * nu * nv + 2 * samples
+    points = NORM_GRID**2 + nu * nv + samples
+    return surface.n_modes * per_mode + SURFACE_POINT_UNITS * points, per_mode
+
+
+def largest_freeform_patch(n_modes: int, correlation_length: float, tool_radius: float) -> float:
+    """The side [m] (to 1 cm) of the largest square freeform patch of ``n_modes`` modes
+    whose checks fit :data:`SURFACE_CHECK_UNITS`, with the height field at its coarsest
+    (cells of half the tool radius; a sharper shape needs finer cells and a little more)."""
+    from avic.geometry.surfaces import FreeformSurface
+
+    def fits(side: float) -> bool:
+        cfg = FreeformSurface(n_modes=n_modes, correlation_length=correlation_length,
+                              size=(side, side))  # fmt: skip
+        samples = (math.floor(side / (tool_radius / 2)) + 1) ** 2
+        return surface_check_units(cfg, samples)[0] <= SURFACE_CHECK_UNITS
+
+    lo, hi = 1, 2000  # [cm]
+    if not fits(lo / 100):
+        return 0.0
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if fits(mid / 100) else (lo, mid)
+    return lo / 100
+
+
+def _check_surface_cost(surface: object, samples: int = 0) -> None:
+    """Refuse a freeform surface whose geometry checks (scaling, curvature bounds and, once
+    ``samples`` is known, its height field) would take more than about a second."""
     from avic.geometry.surfaces import FreeformSurface
 
     if not isinstance(surface, FreeformSurface):
         return
+    units, per_mode = surface_check_units(surface, samples)
     lu, lv = surface.size
-    step = surface.correlation_length / 12.0
-    nu = min(801, max(33, math.ceil(lu / step) + 1))
-    nv = min(801, max(33, math.ceil(lv / step) + 1))
-    points = 129 * 129 + nu * nv
-    if surface.n_modes * points > SURFACE_CHECK_UNITS:
-        n_max = max(1, SURFACE_CHECK_UNITS // points)
+    ell = surface.correlation_length
+    if units > SURFACE_CHECK_UNITS:
+        n_max = max(0, (SURFACE_CHECK_UNITS - (units - surface.n_modes * per_mode)) // per_mode)
+        what = f", {samples} height-field samples" if samples else ""
+        if n_max < 1:
+            raise ConfigError(
+                f"a {lu:g} × {lv:g} m patch is {max(lu, lv) / ell:.0f} correlation lengths "
+                f"across (correlation_length {ell:g} m{what}): too large to check in about "
+                "a second at any number of modes; use a smaller size or a longer "
+                "correlation_length",
+                field="size",
+            )
         raise ConfigError(
             f"{surface.n_modes} modes over a {lu:g} × {lv:g} m patch with correlation_length "
-            f"{surface.correlation_length:g} m take about {surface.n_modes * points * 2e-7:.0f} s "
-            f"to check; allowed at most {n_max} modes here (fewer modes, a smaller size or a "
-            "longer correlation_length)",
-            field="surface.n_modes",
+            f"{ell:g} m{what} cost {units:.2g} multiply-adds to check, more than "
+            f"{SURFACE_CHECK_UNITS:.2g} (about a second); allowed at most about {n_max} modes here "
+            "(or a smaller size, a longer correlation_length"
+            + (", a coarser resolution)" if samples else ")"),
+            field="n_modes",
         )
 
 

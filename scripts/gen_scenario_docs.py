@@ -29,16 +29,7 @@ the loader checks (`python scripts/gen_scenario_docs.py`; a test keeps it curren
 rules join several fields; they are checked when the scenario is loaded too (file, suite,
 `--set`), so `avic validate` accepts exactly what `avic run` accepts (docs/robustness.md):
 
-* `controller.T` a whole multiple of the level's loop period (`oned.dt`, or
-  `arm.control_dt`, itself a whole multiple of `arm.physics_dt`); `duration` at least one
-  control period; at least 2 samples kept (`record_every`);
-* at most 5·10⁷ loop steps, and the run's estimated memory within the budget (4 GiB, or
-  `AVIC_MEMORY_BUDGET`);
-* σ inside the Routh–Hurwitz bounds at the gains the loop uses (on the arm after the mass
-  rule); on the arm each `stiffness.values[i]` below the mount's spring-step limit for
-  `arm.physics_dt`, `arm.mount.contact_timeconst` ≥ 2 × `arm.physics_dt`,
-  `seed + arm.sensor.seed` ≤ 2⁶³ − 1, the start point within the arm's reach and the
-  surface clear of the robot; a freeform surface cheap enough to check (`surface.n_modes`).
+{rules}
 Start from a built-in: `avic list` names them, `examples/*.toml` are some of them written
 out, and `avic run NAME --out DIR` writes the resolved `scenario.toml` of any run.
 
@@ -88,8 +79,65 @@ def sections() -> list[tuple[str, type]]:
     return out
 
 
+def _sup(n: int) -> str:
+    return str(n).translate(str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻"))
+
+
+def _sci(x: float) -> str:
+    """5e7 -> 5·10⁷."""
+    m, e = f"{x:.1e}".split("e")
+    return f"{m.removesuffix('.0')}·10{_sup(int(e))}"
+
+
+def rules() -> str:
+    """The cross-field rules, with the limits the checks use (avic.envs.scenario)."""
+    from avic.envs import scenario as S
+    from avic.envs.arm.config import ArmSettings
+    from avic.geometry.surfaces import FreeformSurface
+    from avic.geometry.surfaces.freeform import NORM_GRID
+
+    radius = ArmSettings().robot.tool_radius
+    ell = FreeformSurface().correlation_length
+    modes = (64, 256, 1024, 4096)
+    table = [
+        "  | `n_modes` | " + " | ".join(str(n) for n in modes) + " |",
+        "  |---|" + "---|" * len(modes),
+    ]
+    for length in (ell / 4, ell, 4 * ell):
+        sides = [f"{S.largest_freeform_patch(n, length, radius):.2f} m" for n in modes]
+        table.append(f"  | ℓ = {length:g} m | " + " | ".join(sides) + " |")
+    seed_max = "2⁶³ − 1" if S.SEED_MAX == 2**63 - 1 else str(S.SEED_MAX)
+    return "\n".join(
+        [
+            "* `controller.T` a whole multiple of the level's loop period (`oned.dt`, or",
+            "  `arm.control_dt`, itself a whole multiple of `arm.physics_dt`); `duration` at least one",
+            "  control period; at least 2 samples kept (`record_every`);",
+            f"* at most {_sci(S.MAX_STEPS)} loop steps, and the run's estimated memory within the budget "
+            f"({S.DEFAULT_MEMORY_BUDGET >> 30} GiB, or",
+            f"  `{S.MEMORY_BUDGET_ENV}`);",
+            "* σ inside the Routh–Hurwitz bounds at the gains the loop uses (on the arm after the mass",
+            "  rule); on the arm each `stiffness.values[i]` below the mount's spring-step limit for",
+            "  `arm.physics_dt`, `arm.mount.contact_timeconst` ≥ 2 × `arm.physics_dt`,",
+            f"  `seed + arm.sensor.seed` ≤ {seed_max}, the start point within the arm's reach and the",
+            "  surface clear of the robot;",
+            "* on the arm, a height-field surface's automatic resolution within the sample limit",
+            "  (`surface.size`), and a freeform surface's checks within a work budget so that",
+            "  validating it takes well under a second: `n_modes` × (2 × "
+            f"{NORM_GRID}² + 6 × the curvature grid",
+            "  (spacing ℓ/12) + 2 × the height-field samples) + "
+            f"{S.SURFACE_POINT_UNITS} × the points ≤ {_sci(S.SURFACE_CHECK_UNITS)}",
+            "  multiply-adds (refused naming `surface.n_modes`, or `surface.size` when no number of",
+            "  modes fits). The largest square patch this admits (height field of the default tool's",
+            "  coarsest cells; on the 1-D level there is no such limit):",
+            "",
+            *table,
+            "",
+        ]
+    )
+
+
 def render() -> str:
-    lines = [INTRO]
+    lines = [INTRO.replace("{rules}", rules())]
     for title, cls in sections():
         doc = " ".join((cls.__doc__ or "").strip().split("\n\n")[0].split())
         lines += [f"## {title}", "", doc, "", "| field | type | default | allowed, meaning |",

@@ -65,7 +65,7 @@ def proc(*argv: str, cwd: Path | None = None, env: dict[str, str] | None = None,
 
 
 # ========================================================================================
-# class 1: validate accepts exactly what run accepts (cross-field rules, 1-D), 40 cases
+# class 1: validate accepts exactly what run accepts (cross-field rules, 1-D), 45 cases
 
 PARITY_1D = [
     # (--set items, the user's field the message must name)
@@ -146,7 +146,7 @@ def test_parity_1d_accepted_edges(capsys, tmp_path, sets):
 
 
 # ========================================================================================
-# class 2: the arm's cross-field rules (periods, mount, mass rule, reach, room), 11 cases
+# class 2: the arm's cross-field rules (periods, mount, mass rule, reach, room), 12 cases
 
 PARITY_ARM = [
     (["stiffness.values=[1e7]"], "stiffness.values[0]: k_e = 1e+07 N/m on a 0.25 kg surface body"),
@@ -189,7 +189,7 @@ def test_arm_refusal_is_the_same_in_run_and_compare(capsys, tmp_path):
 
 
 # ========================================================================================
-# class 3: bounded input files, 14 cases
+# class 3: bounded input files, 15 cases
 
 
 def _files(tmp: Path) -> dict[str, tuple[Path, str]]:
@@ -249,7 +249,7 @@ def test_bad_suite_file(capsys, tmp_path, case):
 
 
 # ========================================================================================
-# class 4: other bounds (integers, memory, job counts, surfaces), 9 cases
+# class 4: other bounds (integers, memory, job counts, surfaces), 15 cases
 
 
 @pytest.mark.parametrize(("env", "needle"), [
@@ -307,20 +307,53 @@ def test_surface_integer_bounds(capsys, sets, needle):
     assert needle in line, line
 
 
-@pytest.mark.parametrize("n_modes", [4096, 200])
-def test_surface_validation_is_fast_or_refuses(capsys, n_modes):
-    """A freeform surface with the most modes allowed by the range took 4 minutes to check;
-    now it is refused at once, or checked in well under a second."""
+@pytest.mark.parametrize("sets", [
+    ["surface.n_modes=4096"],  # the documented maximum at the default size: accepted
+    ["surface.n_modes=4096", "surface.size=[1.2, 0.8]"],
+])  # fmt: skip
+def test_largest_freeform_surface_is_checked_in_well_under_a_second(capsys, sets):
+    """4096 modes took four minutes to refuse, then were refused beyond ~135 modes; the
+    checks are now matrix products (separable sums): accepted, in CPU time well under a
+    second (CPU time: the wall clock of a shared machine says little)."""
+    from avic.geometry.surfaces.freeform import _curvature, freeform_modes
+
+    freeform_modes.cache_clear()
+    _curvature.cache_clear()
     assert cli(capsys, "validate", "arm-plane")[0] == 0  # imports and the built-ins: warm
-    t0 = time.perf_counter()
-    code, _, err = cli(capsys, "validate", "arm-freeform", "--set", f"surface.n_modes={n_modes}")
-    if code:
-        assert "surface.n_modes" in one_line(err, code)
-    assert time.perf_counter() - t0 < 3.0  # generous on a shared machine; 240 s before
+    args = [a for x in sets for a in ("--set", x)]
+    t0 = time.process_time()
+    code, _, err = cli(capsys, "validate", "arm-freeform", *args)
+    assert code == 0, err
+    assert time.process_time() - t0 < 1.0
+
+
+@pytest.mark.parametrize(("sets", "needle"), [
+    # the checks would cost more than the budget: refused before they run, naming the modes
+    (["surface.n_modes=4096", "surface.size=[2.0, 2.0]"],
+     "surface.n_modes: 4096 modes over a 2 × 2 m patch"),
+    (["surface.n_modes=4096", "surface.correlation_length=0.005"], "allowed at most about"),
+    # too many correlation lengths across for any number of modes: the size
+    (["surface.n_modes=1", "surface.size=[10.0, 10.0]"], "surface.size: a 10 × 10 m patch"),
+    # an automatic height field beyond the sample limit: known before any curvature
+    (["surface.size=[20.0, 20.0]"], "surface.size: a 20 × 20 m height field needs cells"),
+])  # fmt: skip
+def test_too_costly_surface_is_refused_at_once(capsys, sets, needle):
+    args = [a for x in sets for a in ("--set", x)]
+    t0 = time.process_time()
+    line = refused(capsys, "validate", "arm-freeform", *args)
+    assert needle in line, line
+    assert time.process_time() - t0 < 1.0
+
+
+def test_freeform_checks_do_not_apply_on_the_1d_level(capsys):
+    """The 1-D model needs only heights along the path: no curvature, no height field."""
+    assert cli(capsys, "validate", "plane-constant", "--set", "surface.kind='freeform'",
+               "--set", "surface.n_modes=4096", "--set", "surface.size=[20.0, 20.0]",
+               "--set", "surface.correlation_length=0.005")[0] == 0  # fmt: skip
 
 
 # ========================================================================================
-# class 5: messages and the command line, 27 cases
+# class 5: messages and the command line, 33 cases
 
 ARGV_CASES = [
     (["bogus"], "invalid choice: 'bogus'"),
@@ -348,6 +381,10 @@ ARGV_CASES = [
     (["compare", "--seeds", "x"], "seeds"),
     (["compare", "--suite", "nope"], "neither a built-in suite nor a file"),
     (["compare", "--address", "h:1", "--executor", "local"], "--address needs --executor ray"),
+    # an option of another command: named as such, with the command's own help
+    (["compare", "--set", "duration=1"], "avic compare: error: unrecognized arguments: --set duration=1; --set is not an option of avic compare (see avic compare --help)"),
+    (["run", "plane-constant", "-j", "2"], "avic run: error: unrecognized arguments: -j 2; -j is not an option of avic run (see avic run --help)"),
+    (["reproduce", "--contrllers", "aic"], "avic reproduce: error: unrecognized arguments: --contrllers aic; did you mean --controllers?"),
 ]  # fmt: skip
 
 
@@ -357,6 +394,26 @@ ARGV_CASES = [
 def test_command_line_mistake_is_one_line(capsys, argv, needle):
     line = refused(capsys, *argv)
     assert needle in line, line
+
+
+@pytest.mark.parametrize(("suite", "scenario", "needle"), [
+    # a field of the scenario file: the scenario file is what to edit
+    ("scenarios = ['bad.toml']\n", "[oned]\ndt = 0.003\n",
+     "{d}/bad.toml: oned.dt: controller.T = 0.005 s must be a whole multiple of oned.dt = 0.003 s"),
+    ("scenarios = ['bad.toml']\nlevels = ['arm']\n", "[stiffness]\nvalues = [1e7]\n",
+     "{d}/bad.toml: stiffness.values[0]: k_e = 1e+07 N/m"),
+    # the seed the suite sets: the suite's seeds
+    ("scenarios = ['bad.toml']\nseeds = [9223372036854775807]\n",
+     "level = 'arm'\n[arm.sensor]\nseed = 5\n",
+     "{d}/suite.toml: seeds: seed: seed + arm.sensor.seed = 9223372036854775812 exceeds"),
+])  # fmt: skip
+def test_suite_job_error_names_the_file_to_edit(capsys, tmp_path, suite, scenario, needle):
+    (tmp_path / "suite.toml").write_text(suite)
+    (tmp_path / "bad.toml").write_text('name = "bad"\n' + scenario)
+    line = refused(capsys, "compare", "--suite", str(tmp_path / "suite.toml"),
+                   "--out", str(tmp_path / "c"))  # fmt: skip
+    assert needle.format(d=tmp_path) in line, line
+    assert not (tmp_path / "c").exists()
 
 
 def test_no_numpy_warning_reaches_stderr(tmp_path):
@@ -378,7 +435,7 @@ def test_top_level_help_has_examples_for_every_command():
 
 
 # ========================================================================================
-# class 6: file-system errors, 14 cases
+# class 6: file-system errors, 17 cases
 
 
 def _fs_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
@@ -434,7 +491,7 @@ def test_write_error_after_the_run_is_one_line(capsys, tmp_path, monkeypatch, er
 
 
 # ========================================================================================
-# class 7: output folders of what was run (issue 16.1), 10 cases
+# class 7: output folders of what was run (issue 16.1), 16 cases
 
 
 def test_default_run_folders_encode_what_ran(capsys, tmp_path, monkeypatch):
@@ -549,6 +606,72 @@ def test_run_into_compare_folder_needs_force(capsys, small_compare, tmp_path):
     _, out = _copy(small_compare, tmp_path)
     line = refused(capsys, "run", "plane-constant", "--out", str(out))
     assert "an avic compare folder" in line
+
+
+def _holder(kind: str, tmp_path: Path) -> Path:
+    """A folder that holds ``kind``: the user's own files, a run, a compare, or the other
+    command's results."""
+    d = tmp_path / kind
+    d.mkdir()
+    if kind == "foreign":
+        (d / "report.md").write_text("# my own report\n")
+    elif kind == "run":
+        (d / "metrics.json").write_text("{}")
+        (d / "trace.parquet").write_text("")
+    elif kind == "compare":
+        (d / "avic-compare.json").write_text('{"kind": "compare"}')
+    elif kind == "reproduce":
+        (d / "report.md").write_text("# Reproduction of the seed paper on the 1-D contact model\n")
+    else:
+        (d / "avic-train-anfis.json").write_text('{"kind": "train-anfis"}')
+    return d
+
+
+class _Reached(Exception):
+    """The stubbed computation was reached: the folder was accepted."""
+
+
+@pytest.fixture
+def stub_reports(monkeypatch: pytest.MonkeyPatch) -> None:
+    """reproduce and train-anfis stop where their computation would start."""
+    import avic.reproduce
+    import avic.sigma_training
+
+    def reached(*a: Any, **k: Any) -> Any:
+        raise _Reached
+
+    monkeypatch.setattr(avic.reproduce, "write_report", reached)
+    monkeypatch.setattr(avic.sigma_training, "write_training", reached)
+
+
+@pytest.mark.parametrize(("command", "held", "needle"), [
+    ("reproduce", "foreign", "not an avic results folder (it holds report.md)"),
+    ("reproduce", "run", "an avic run folder (it holds metrics.json, trace.parquet), not an avic reproduce"),
+    ("reproduce", "train-anfis", "an avic train-anfis folder"),
+    ("train-anfis", "foreign", "not an avic results folder"),
+    ("train-anfis", "compare", "an avic compare folder"),
+    ("train-anfis", "reproduce", "an avic reproduce folder (it holds report.md), not an avic train-anfis"),
+])  # fmt: skip
+def test_reproduce_and_train_anfis_ask_for_force(capsys, tmp_path, stub_reports, command, held,
+                                                 needle):  # fmt: skip
+    out = _holder(held, tmp_path)
+    before = sorted(os.listdir(out))
+    line = refused(capsys, command, "--out", str(out))
+    assert needle in line, line
+    assert "pass --force" in line, line
+    assert sorted(os.listdir(out)) == before  # nothing written
+    with pytest.raises(_Reached):  # --force: accepted, marked as the command's folder
+        main([command, "--out", str(out), "--force"])
+    assert f"avic-{command}.json" in os.listdir(out)
+
+
+@pytest.mark.parametrize("command", ["reproduce", "train-anfis"])
+def test_reproduce_and_train_anfis_reuse_their_own_folders(tmp_path, stub_reports, command):
+    for d in (tmp_path / "new", _holder(command, tmp_path)):  # a new folder, an earlier one
+        with pytest.raises(_Reached):
+            main([command, "--out", str(d)])
+        with pytest.raises(_Reached):  # and again: now marked
+            main([command, "--out", str(d)])
 
 
 # ========================================================================================
@@ -715,7 +838,7 @@ def test_two_runs_in_one_parent_at_once(tmp_path):
 
 
 # ========================================================================================
-# class 10: resume verifies, 14 cases
+# class 10: resume verifies, 15 cases
 
 
 def _edit_record(d: Path, **changes: Any) -> None:

@@ -167,6 +167,49 @@ def test_hessian_and_curvature_bounds(name: str) -> None:
     assert eig.max() <= kappa * (1 + 1e-9)
 
 
+def test_freeform_grid_sums_equal_the_direct_sum() -> None:
+    """The separable grid evaluation (two matrix products) against the sum of cosines
+    written out point by point (tolerance: rounding of two summation orders)."""
+    from avic.geometry.surfaces.freeform import grid_sums
+
+    rng = np.random.default_rng(1)
+    n = 300
+    kx, ky, ph = rng.normal(0, 40, n), rng.normal(0, 40, n), rng.uniform(0, 2 * np.pi, n)
+    w = rng.normal(size=(2, n))
+    u, v = np.linspace(-0.4, 0.3, 23), np.linspace(-0.2, 0.25, 17)
+    c, s_ = grid_sums(u, v, kx, ky, ph, w, w[::-1])
+    arg = u[None, :, None] * kx + v[:, None, None] * ky + ph  # (nv, nu, n)
+    for i in range(2):
+        np.testing.assert_allclose(c[i], np.cos(arg) @ w[i], atol=1e-12 * np.abs(w[i]).sum())
+        np.testing.assert_allclose(s_[i], np.sin(arg) @ w[1 - i], atol=1e-12 * np.abs(w).sum())
+    surf = make_surface(FreeformSurface(n_modes=200, seed=4))
+    U, V = np.meshgrid(u, v)
+    np.testing.assert_allclose(surf.local_height_grid(u, v), surf.local_height(U, V)[0],
+                               atol=1e-15)  # fmt: skip
+
+
+@pytest.mark.parametrize(("n_modes", "ell"), [(64, 0.08), (4096, 0.08), (512, 0.03)])
+def test_freeform_curvature_bounds_hold_between_grid_points(n_modes: int, ell: float) -> None:
+    """The bounds are rigorous (grid extremes plus a Taylor remainder): never below the
+    Hessian's eigenvalues on a grid 5× finer than the bound's own, offset from it, and not
+    loose by more than a third (the fine grid by the grid sums, checked against the direct
+    sum above)."""
+    from avic.geometry.surfaces.freeform import curvature_grid, grid_sums
+
+    cfg = FreeformSurface(n_modes=n_modes, correlation_length=ell, size=(0.3, 0.2), seed=2)
+    s = make_surface(cfg)
+    nu, nv = curvature_grid(cfg)
+    m = s.modes
+    w = -np.stack([m.amplitude * m.kx**2, m.amplitude * m.kx * m.ky, m.amplitude * m.ky**2])
+    u, v = np.linspace(-0.15, 0.15, 5 * nu + 1), np.linspace(-0.1, 0.1, 5 * nv + 1)
+    huu, huv, hvv = grid_sums(u, v, m.kx, m.ky, m.phase, w)[0]
+    eig = np.linalg.eigvalsh(np.stack([np.stack([huu, huv], -1), np.stack([huv, hvv], -1)], -1))
+    m_bound, kappa = s.curvature_bounds()
+    assert np.abs(eig).max() <= m_bound
+    assert eig.max() <= kappa
+    assert m_bound < 1.35 * np.abs(eig).max()
+
+
 def test_freeform_is_seeded_zero_mean_with_requested_rms() -> None:
     cfg = FreeformSurface(rms_height=0.003, correlation_length=0.05, seed=7)
     a, b = make_surface(cfg), make_surface(cfg)

@@ -108,7 +108,7 @@ def _check_run_out(out: Path, scn, *, explicit: bool, force: bool) -> bool:
         )
     if force:
         return True
-    what = "an avic compare folder" if kind == "compare" else "not an avic run folder"
+    what = "not an avic run folder" if kind == "foreign" else f"an avic {kind} folder"
     try:
         entries = sorted(os.listdir(out))
     except OSError:
@@ -245,11 +245,47 @@ def cmd_validate(args: argparse.Namespace) -> int:
     return 0
 
 
+_KIND_NAMES = {
+    "run": "an avic run folder",
+    "compare": "an avic compare folder",
+    "reproduce": "an avic reproduce folder",
+    "train-anfis": "an avic train-anfis folder",
+    "foreign": "not an avic results folder",
+}
+
+
+def _own_out(path: str, kind: str, *, force: bool) -> Path:
+    """``--out`` of a command that writes folders of ``kind``: refused, unless ``force``,
+    when it holds anything but such a folder (another command's, a run's, the user's own
+    files); then created, proven writable and marked as ``kind`` (the marker first, so a
+    folder left by an interrupted command is still recognised)."""
+    from avic.core.io import write_json
+    from avic.runner import FOLDER_MARKERS, folder_kind
+
+    out = Path(path)
+    held = folder_kind(out)
+    if held == "file":
+        raise OutputError(f"--out {out}: exists and is not a folder")
+    if held not in ("missing", "empty", kind) and not force:
+        try:
+            entries = sorted(os.listdir(out))
+        except OSError:
+            entries = []
+        shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
+        what = "" if held == "foreign" else f", not an avic {kind} folder"
+        raise OutputError(
+            f"--out {out}: {_KIND_NAMES.get(held, held)} (it holds {shown}){what}; pass "
+            "--force to write into it or choose another --out"
+        )
+    out = _out_dir(path)
+    write_json(out / FOLDER_MARKERS[kind], {"kind": kind, "version": __version__})
+    return out
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """Figure 2 and Tables 2-7 on the 1-D model, as a Markdown report with plots."""
     from avic.reproduce import available_controllers, write_report
 
-    out = _out_dir(args.out)
     names = available_controllers()
     if args.controllers:
         wanted = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -259,6 +295,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
                 f"--controllers: unknown {', '.join(unknown)}; available: {', '.join(names)}"
             )
         names = wanted
+    out = _own_out(args.out, "reproduce", force=args.force)
     path = write_report(out, names, plots=not args.no_plots)
     print(f"wrote {path}")
     return 0
@@ -275,7 +312,7 @@ def cmd_train_anfis(args: argparse.Namespace) -> int:
         write_training,
     )
 
-    out = _out_dir(args.out)
+    out = _own_out(args.out, "train-anfis", force=args.force)
     data_cfg = SigmaDataConfig(workers=args.jobs)
     if args.loop == "arm":  # the arm scenarios' gains, a 5 ms servo lag, 1 kHz loop
         data_cfg = arm_sigma_data(data_cfg)
@@ -400,6 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--out", default="results/reproduce", help="output folder")
     p.add_argument("--controllers", default="", help="comma-separated subset of the columns")
+    p.add_argument("--force", action="store_true",
+                   help="write into a folder that is not an avic reproduce folder")  # fmt: skip
     p.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     p.set_defaults(func=cmd_reproduce)
 
@@ -420,6 +459,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="hybrid-learning epochs")  # fmt: skip
     p.add_argument("-j", "--jobs", type=_bounded_int(1, 64), default=2, help="worker processes")
     p.add_argument("--install", action="store_true", help="replace the built-in model")
+    p.add_argument("--force", action="store_true",
+                   help="write into a folder that is not an avic train-anfis folder")  # fmt: skip
     p.add_argument("--loop", choices=("paper", "arm"), default="paper",
                    help="train for the paper's 1-D loop or the arm's loop (gains, servo lag, 1 kHz)")  # fmt: skip
     p.add_argument("--quick", action="store_true", help="tiny data set (smoke test)")

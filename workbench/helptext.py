@@ -52,13 +52,35 @@ class OneLineParser(argparse.ArgumentParser):
             close = difflib.get_close_matches(m.group(1), options, n=1, cutoff=0.5)
             if close:
                 message += f"; did you mean {close[0]!r}?"
+        prog = self.prog
         m = re.search(r"unrecognized arguments: (\S+)", message)
-        if m and m.group(1).startswith("--"):
-            opts = sorted(set(_options(self)))
-            close = difflib.get_close_matches(m.group(1).split("=")[0], opts, n=1, cutoff=0.6)
-            if close:
+        if m and m.group(1).startswith("-"):
+            # unknown options of a subcommand reach the top parser: judge them by the
+            # subcommand's own options
+            sub = self._subcommand()
+            prog = sub.prog if sub is not None else prog
+            opt = m.group(1).split("=")[0]
+            opts = sorted(set(_options(sub if sub is not None else self)))
+            close = difflib.get_close_matches(opt, opts, n=1, cutoff=0.6)
+            others = sorted(set(_options(self)) - set(opts))
+            if opt in others:
+                message += f"; {opt} is not an option of {prog}"
+            elif close:
                 message += f"; did you mean {close[0]}?"
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        self.exit(2, f"{prog}: error: {message} (see {prog} --help)\n")
+
+    def parse_known_args(self, args: Any = None, namespace: Any = None) -> Any:
+        self._argv = list(sys.argv[1:] if args is None else args)
+        return super().parse_known_args(args, namespace)
+
+    def _subcommand(self) -> argparse.ArgumentParser | None:
+        """The parser of the subcommand named in the arguments being parsed, if any."""
+        for a in self._actions:
+            if isinstance(a, argparse._SubParsersAction):
+                for word in getattr(self, "_argv", []):
+                    if word in a.choices:
+                        return a.choices[word]
+        return None
 
     def exit(self, status: int = 0, message: str | None = None) -> NoReturn:
         if message:

@@ -244,7 +244,8 @@ RUN_FILES = ("trace.parquet", "scenario.toml", "metrics.json")
 
 def folder_kind(path: Path) -> str:
     """What ``path`` holds: ``missing``, ``empty``, ``run`` (an avic run folder: a manifest
-    of kind run, or the files of one), ``compare`` (an avic compare folder), ``file`` or
+    of kind run, or the files of one), ``compare``, ``reproduce`` or ``train-anfis`` (the
+    folders of those commands: their marker, :data:`FOLDER_MARKERS`), ``file`` or
     ``foreign`` (anything else: not written into without --force)."""
     if not path.exists() and not path.is_symlink():
         return "missing"
@@ -259,15 +260,35 @@ def folder_kind(path: Path) -> str:
     man = read_manifest(path)
     if man is not None and man.get("kind") in ("run", "compare"):
         return str(man["kind"])
-    if COMPARE_MARKER in names:
-        return "compare"
+    for kind, marker in FOLDER_MARKERS.items():
+        if marker in names:
+            return kind
     if {"metrics.json", "trace.parquet"} <= names:  # written before manifests existed
         return "run"
+    if "report.md" in names:  # reproduce and train-anfis folders from before their markers
+        try:
+            with open(path / "report.md", encoding="utf-8", errors="replace") as fh:
+                head = fh.readline(200).strip()
+        except OSError:
+            head = ""
+        for kind, title in _REPORT_TITLES.items():
+            if head == title:
+                return kind
     return "foreign"
 
 
 COMPARE_MARKER = "avic-compare.json"
 """The file that marks a compare folder (written before its first run)."""
+FOLDER_MARKERS = {
+    "compare": COMPARE_MARKER,
+    "reproduce": "avic-reproduce.json",
+    "train-anfis": "avic-train-anfis.json",
+}
+"""The file that marks each kind of avic results folder but a run's (written first)."""
+_REPORT_TITLES = {
+    "reproduce": "# Reproduction of the seed paper on the 1-D contact model",
+    "train-anfis": "# ANFIS for the update rate σ: training report",
+}
 
 
 def run_identity(path: Path) -> dict[str, Any]:

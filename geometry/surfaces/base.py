@@ -172,6 +172,13 @@ class Surface(ABC):
     def local_hessian(self, u: ArrayLike, v: ArrayLike) -> tuple[Array, Array, Array]:
         """Second derivatives ``(f_uu, f_uv, f_vv)`` [1/m] in the local frame."""
 
+    def local_height_grid(self, u: Array, v: Array) -> Array:
+        """``f`` [m] on the grid ``u (nu,) × v (nv,)``, shape ``(nv, nu)`` (row j at
+        ``v[j]``, as ``np.meshgrid(u, v)``). A kind with a faster grid evaluation overrides
+        it (freeform: separable sums, one matrix product)."""
+        U, V = np.meshgrid(np.asarray(u, dtype=float), np.asarray(v, dtype=float))
+        return self.local_height(U, V)[0]
+
     @abstractmethod
     def local_height_at(self, u: float, v: float) -> tuple[float, float, float]:
         """Scalar :meth:`local_height`: ``(f, f_u, f_v)`` at one local point (u, v) [m],

@@ -107,6 +107,7 @@ def suggest_resolution(
     surface = config if isinstance(config, Surface) else make_surface(config)
     rule = rule or HFieldRule()
     _check_radius(tool_radius)
+    check_hfield_size(surface.config, tool_radius=tool_radius)
     m_hess, _ = surface.curvature_bounds()
     a = _contact_radius(surface, tool_radius, rule)
     c_min = _min_cell(a)
@@ -131,6 +132,26 @@ def suggest_resolution(
     while nrow > 2 and lv / (nrow - 1) < c_min:
         nrow -= 1
     return nrow, ncol
+
+
+def check_hfield_size(config: SurfaceConfig, *, tool_radius: float) -> None:
+    """Refuse, before any curvature is computed, a patch whose automatic height field
+    would exceed :data:`MAX_HFIELD_SAMPLES` at any shape: its cells are at most half the
+    tool radius, so it has at least ``(⌊2 l_u / R⌋ + 1)(⌊2 l_v / R⌋ + 1)`` samples."""
+    if tuple(getattr(config, "resolution", (0, 0))) != (0, 0):
+        return
+    _check_radius(tool_radius)
+    lu, lv = config.size
+    c = tool_radius / 2.0
+    least = (math.floor(lu / c) + 1) * (math.floor(lv / c) + 1)
+    if least > MAX_HFIELD_SAMPLES:
+        raise SurfaceError(
+            f"a {lu:g} × {lv:g} m height field needs cells of at most {c * 1e3:g} mm (half "
+            f"the tool radius): at least {least} samples, above the limit of "
+            f"{MAX_HFIELD_SAMPLES}; use a smaller size (at most about "
+            f"{c * math.sqrt(MAX_HFIELD_SAMPLES):.3g} m square)",
+            field="size",
+        )
 
 
 def _check_radius(tool_radius: float) -> None:
@@ -179,10 +200,13 @@ def check_hfield_resolution(
     if min(nrow, ncol) < 2:
         raise SurfaceError(f"needs at least 2 samples per axis, got {res}", field="resolution")
     if nrow * ncol > MAX_HFIELD_SAMPLES:
+        auto = tuple(res) != tuple(cfg.resolution)  # type: ignore[attr-defined]
         raise SurfaceError(
-            f"{nrow} x {ncol} samples exceed the limit of {MAX_HFIELD_SAMPLES}",
-            field="resolution",
-        )
+            f"{nrow} x {ncol} samples exceed the limit of {MAX_HFIELD_SAMPLES}"
+            + ("; they are the automatic resolution of this shape: use a smaller size or a "
+               "smoother shape" if auto else ""),
+            field="size" if auto else "resolution",
+        )  # fmt: skip
     plan, a = _plan(surface, nrow, ncol, tool_radius, rule)
 
     def _suggestion() -> str:
@@ -219,5 +243,4 @@ def hfield_samples(surface: Surface, nrow: int, ncol: int) -> tuple[Array, Array
     lu, lv = surface.config.size
     u = np.linspace(-lu / 2, lu / 2, ncol)
     v = np.linspace(-lv / 2, lv / 2, nrow)
-    U, V = np.meshgrid(u, v)
-    return u, v, surface.local_height(U, V)[0]
+    return u, v, surface.local_height_grid(u, v)

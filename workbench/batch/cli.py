@@ -131,7 +131,7 @@ def _check_compare_out(out: Path, identity: str, *, resume: bool, force: bool) -
     except OSError:
         entries = []
     shown = ", ".join(entries[:3]) + (", ..." if len(entries) > 3 else "")
-    what = "an avic run folder" if kind == "run" else "not an avic results folder"
+    what = "not an avic results folder" if kind == "foreign" else f"an avic {kind} folder"
     raise OutputError(
         f"--out {out}: {what} (it holds {shown}); pass --force to write into it or choose "
         "another --out"

@@ -43,6 +43,8 @@ class Suite:
             rule (``avic.envs.arm.defaults.arm_controller``, docs/arm.md); False: the
             gains as written (the ``paper-raw`` suite).
         source: where the suite came from (``"paper"`` or the file), for messages.
+        files: the scenario file of each scenario (``""`` for a built-in), for messages:
+            a job refused for a field of its file names that file.
     """
 
     name: str
@@ -53,6 +55,7 @@ class Suite:
     paper_ntd: bool = False
     source: str = ""
     arm_rule: bool = True
+    files: tuple[str, ...] = ()
 
     def override(
         self,
@@ -245,13 +248,15 @@ def suite_from_mapping(
     from avic.scenario import all_scenarios
 
     builtins = all_scenarios()
-    scns = [
-        _resolve_entry(entry, i, source, base, builtins)
-        for i, entry in enumerate(strings("scenarios"))
-    ]
+    entries = strings("scenarios")
+    scns = [_resolve_entry(entry, i, source, base, builtins) for i, entry in enumerate(entries)]
+    unique = _unique(scns, source)
+    files = {s.name: ("" if e in builtins else str(_entry_path(e, base)))
+             for s, e in zip(scns, entries, strict=True)}  # fmt: skip
     return Suite(
         name=name,
-        scenarios=_unique(scns, source),
+        scenarios=unique,
+        files=tuple(files[s.name] for s in unique),
         controllers=controllers,
         levels=levels,
         seeds=seeds,
@@ -266,8 +271,7 @@ def _resolve_entry(
 ) -> Scenario:
     if entry in builtins:
         return builtins[entry]
-    p = Path(entry)
-    p = p if p.is_absolute() else base / p
+    p = _entry_path(entry, base)
     if p.suffix != ".toml" and not p.exists():
         from avic.core.config import did_you_mean
 
@@ -283,6 +287,11 @@ def _resolve_entry(
         return load(p, check=False)  # checked as jobs, at their level (make_jobs)
     except ScenarioError as e:
         raise ScenarioError(f"{source}: scenarios[{i}]: {e}") from None
+
+
+def _entry_path(entry: str, base: Path) -> Path:
+    p = Path(entry)
+    return p if p.is_absolute() else base / p
 
 
 def _unique(scns: list[Scenario], source: str) -> tuple[Scenario, ...]:
@@ -352,15 +361,28 @@ def job_scenario(
 MAX_JOBS = 100_000
 
 
-def _ready(s: Scenario, suite: Suite, base: Scenario) -> None:
+def _job_error(e: ConfigError, s: Scenario, suite: Suite, i: int) -> ScenarioError:
+    """A refused job as one line naming what the user must edit: the suite's ``seeds``
+    for a seed it set, else the scenario file for a scenario from a file, else the suite's
+    entry (a built-in cannot be edited: the suite's controllers, levels or seeds can)."""
+    src = suite.source or suite.name
+    job = f"{s.controller.KIND}, {s.level}, seed {s.seed}"
+    file = suite.files[i] if i < len(suite.files) else ""
+    if e.field == "seed" and suite.seeds:
+        return ScenarioError(f"{src}: seeds: {e} (job {s.name}: {job})")
+    if file:
+        return ScenarioError(f"{file}: {e} (a job of suite {src}: {job})")
+    return ScenarioError(f"{src}: scenarios[{i}] {s.name!r} ({job}): {e}")
+
+
+def _ready(s: Scenario, suite: Suite, i: int) -> None:
     """Refuse the suite now if a job of it would be refused when it runs."""
     from avic.scenario import preflight
 
     try:
         preflight(s)
     except ConfigError as e:
-        where = f"{s.name} ({s.controller.KIND}, {s.level}, seed {s.seed})"
-        raise ScenarioError(f"{suite.source or suite.name}: {where}: {e}") from None
+        raise _job_error(e, s, suite, i) from None
 
 
 def make_jobs(suite: Suite) -> list[Job]:
@@ -378,7 +400,7 @@ def make_jobs(suite: Suite) -> list[Job]:
             f"{suite.source or suite.name}: {n_max} jobs (scenarios × levels × controllers × "
             f"seeds); allowed at most {MAX_JOBS}"
         )
-    for scn in suite.scenarios:
+    for i, scn in enumerate(suite.scenarios):
         for level in levels:
             for ctl in controllers:
                 for seed in seeds:
@@ -387,10 +409,8 @@ def make_jobs(suite: Suite) -> list[Job]:
                                          paper_ntd=suite.paper_ntd,
                                          arm_rule=suite.arm_rule)  # fmt: skip
                     except ConfigError as e:
-                        raise ScenarioError(
-                            f"{suite.source or suite.name}: {scn.name}: {e}"
-                        ) from None
-                    _ready(s, suite, scn)
+                        raise _job_error(e, scn, suite, i) from None
+                    _ready(s, suite, i)
                     job = Job.of(s)
                     if job.key not in seen:
                         seen.add(job.key)
