@@ -28,7 +28,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import IO, Any
 
 import numpy as np
 from avic import __version__
@@ -193,8 +193,9 @@ def write_trace(path: Path, trace: Trace) -> None:
     ))  # fmt: skip
 
 
-def read_trace_columns(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a written trace file (float columns as float64, whatever the file holds)."""
+def read_trace_columns(path: Path | IO[bytes]) -> dict[str, np.ndarray]:
+    """Columns of a written trace file, or of its bytes in a file object (float columns as
+    float64, whatever the file holds)."""
     import pyarrow.parquet as pq
 
     t = pq.read_table(path)

@@ -35,6 +35,7 @@ from avic.batch.driver import (
 )
 from avic.batch.executors import (
     WORKER_PRELOAD,
+    DrawsPlots,
     Executor,
     InProcess,
     LocalPool,
@@ -43,11 +44,14 @@ from avic.batch.executors import (
 )
 from avic.batch.jobs import (
     STATUSES,
+    JobOutput,
     failed_row,
     finished_row,
     row_from_record,
     run_dir_of,
     run_job,
+    run_job_detached,
+    store_job_output,
 )
 from avic.batch.suite import (
     BUILTIN_SUITES,
@@ -70,7 +74,10 @@ from avic.batch.suite import (
 )
 from avic.batch.summary import (
     GENERIC,
+    OverlayPlot,
+    draw_overlay,
     generic_table_markdown,
+    overlay_plots,
     paper_cells,
     summary_markdown,
     write_overlay_plots,
@@ -100,10 +107,13 @@ __all__ = [
     "TAIL_COLUMNS",
     "WORKER_PRELOAD",
     "BatchResult",
+    "DrawsPlots",
     "Executor",
     "InProcess",
     "Job",
+    "JobOutput",
     "LocalPool",
+    "OverlayPlot",
     "RayExecutor",
     "Suite",
     "add_compare_parser",
@@ -112,12 +122,14 @@ __all__ = [
     "check_level",
     "check_seeds",
     "cmd_compare",
+    "draw_overlay",
     "failed_row",
     "finished_row",
     "generic_table_markdown",
     "job_scenario",
     "load_suite",
     "make_jobs",
+    "overlay_plots",
     "paper_case_names",
     "paper_cells",
     "paper_raw_suite",
@@ -128,7 +140,9 @@ __all__ = [
     "row_from_record",
     "run_dir_of",
     "run_job",
+    "run_job_detached",
     "run_suite",
+    "store_job_output",
     "suite_from_mapping",
     "summary_markdown",
     "table_columns",

@@ -19,6 +19,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from avic.batch.executors import (
+    DrawsPlots,
     Executor,
     InProcess,
     LocalPool,
@@ -30,9 +31,11 @@ from avic.batch.jobs import STATUSES, finished_row, verify_run
 from avic.batch.suite import Job
 from avic.batch.summary import (
     REPORT_HTML,
+    OverlayPlot,
+    draw_overlay,
+    overlay_plots,
     summary_markdown,
     write_html_report,
-    write_overlay_plots,
 )
 from avic.batch.table import RESULTS_CSV, SUMMARY_MD, write_results_csv
 from avic.core.errors import BusyError, ConfigError
@@ -233,8 +236,8 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
     aborted: list[int] = []
     ex = _executor(executor, workers, out, run_plots, address, len(todo)) if todo else None
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
-    groups = len({r_scn.scenario.name for r_scn in jobs}) if plots else 0
-    bar = _progress(len(jobs) + groups, resumed, quiet)
+    plotter = _Plots(jobs, out, ex if plots else None)
+    bar = _progress(len(jobs) + (len(plotter.members) if plots else 0), resumed, quiet)
 
     last_write = [0.0]
 
@@ -255,7 +258,10 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
     try:
         with _Interrupts(stop_message) as sig:
             try:
-                while ex is not None and (todo or ex.in_flight()):
+                for i, r in enumerate(rows):  # resumed: their plots can start now
+                    if r is not None:
+                        plotter.finished(i, rows)
+                while ex is not None and (todo or ex.in_flight() or plotter.in_flight()):
                     while todo and not sig.stop and len(ex.in_flight()) < ex.capacity:
                         i = todo.popleft()
                         ex.submit(i, jobs[i])
@@ -267,6 +273,13 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                         if row["status"] == "failed" and not quiet:
                             bar.write(f"compare: failed: {jobs[i].label}: {row['error']}",
                                       file=sys.stderr)  # fmt: skip
+                        if not sig.stop:
+                            plotter.finished(i, rows)
+                    for name, err in plotter.collect():
+                        bar.update(1)
+                        if err is not None and not quiet:
+                            bar.write(f"compare: plot {name} failed on a worker ({err}); "
+                                      "drawing it here", file=sys.stderr)  # fmt: skip
                     if sig.stop and not interrupted:
                         interrupted = True
                         todo.clear()
@@ -288,7 +301,7 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
             result.rows, result.interrupted = done, interrupted
             if not interrupted and not sig.stop:
                 if plots:
-                    result.plots = _plots_with_progress(done, out, bar)
+                    result.plots = plotter.finish(done, bar)
                 result.wall = time.perf_counter() - t0
                 summary = summary_markdown(done, suite_name=suite_name, plots=result.plots,
                                            out=out, wall=result.wall)  # fmt: skip
@@ -307,18 +320,72 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
     return result
 
 
-def _plots_with_progress(rows: Sequence[dict[str, Any]], out: Path, bar: Any) -> list[Path]:
-    """The overlay plots, one scenario at a time, each a step of the progress bar."""
-    by_scn: dict[str, list[dict[str, Any]]] = {}
-    for r in rows:
-        by_scn.setdefault(r["scenario"], []).append(r)
-    with contextlib.suppress(AttributeError):
-        bar.set_description("compare: plotting")
-    paths: list[Path] = []
-    for group in by_scn.values():
-        paths += write_overlay_plots(group, out)
-        bar.update(1)
-    return paths
+class _Plots:
+    """The overlay plots of a compare: each submitted to the executor (if it draws plots,
+    :class:`DrawsPlots`) as soon as the last run of its scenario × level has finished; what
+    is left at the end (an executor that does not draw them, a plot that failed on a
+    worker) is drawn here. The plots are those :func:`overlay_plots` makes of the rows."""
+
+    def __init__(self, jobs: Sequence[Job], out: Path, ex: Executor | None) -> None:
+        self.out = out
+        self.ex = ex if isinstance(ex, DrawsPlots) else None
+        self.group_of: list[tuple[str, str]] = [(j.scenario.name, j.scenario.level)
+                                                 for j in jobs]  # fmt: skip
+        self.members: dict[tuple[str, str], list[int]] = {}
+        for i, g in enumerate(self.group_of):
+            self.members.setdefault(g, []).append(i)
+        self.levels_of: dict[str, set[str]] = {}
+        for scn, lvl in self.members:
+            self.levels_of.setdefault(scn, set()).add(lvl)
+        self._index = {g: k for k, g in enumerate(self.members)}
+        self._submitted: dict[int, OverlayPlot] = {}
+        self.drawn: dict[str, Path] = {}  # plot name -> PNG
+
+    def finished(self, i: int, rows: Sequence[dict[str, Any] | None]) -> None:
+        """Job ``i`` has its row: submit its group's plot if that was the last run."""
+        if self.ex is None:
+            return
+        g = self.group_of[i]
+        k = self._index[g]
+        if k in self._submitted or any(rows[j] is None for j in self.members[g]):
+            return
+        group = [r for j in self.members[g] if (r := rows[j]) is not None]
+        for plot in overlay_plots(group, self.levels_of):
+            self._submitted[k] = plot
+            self.ex.submit_plot(k, plot)
+
+    def in_flight(self) -> bool:
+        return self.ex is not None and bool(self.ex.plots_in_flight())
+
+    def collect(self) -> list[tuple[str, BaseException | None]]:
+        """Plots the executor has drawn since the last call: (name, its error or None)."""
+        if self.ex is None:
+            return []
+        out: list[tuple[str, BaseException | None]] = []
+        for k, res in self.ex.plots_done():
+            plot = self._submitted[k]
+            if isinstance(res, BaseException):
+                out.append((plot.name, res))
+            else:
+                self.drawn[plot.name] = res
+                out.append((plot.name, None))
+        return out
+
+    def finish(self, rows: Sequence[dict[str, Any]], bar: Any) -> list[Path]:
+        """Every plot of ``rows`` in order, drawing here what the workers did not."""
+        paths = []
+        todo = [p for p in overlay_plots(rows, self.levels_of) if p.name not in self.drawn]
+        if todo:
+            with contextlib.suppress(AttributeError):
+                bar.set_description("compare: plotting")
+        for plot in overlay_plots(rows, self.levels_of):
+            if plot.name in self.drawn:
+                paths.append(self.drawn[plot.name])
+            else:
+                paths.append(draw_overlay(plot, self.out))
+                if plot not in self._submitted.values():
+                    bar.update(1)
+        return paths
 
 
 def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: str | None,

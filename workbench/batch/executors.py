@@ -8,10 +8,11 @@ import signal
 from collections import deque
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
-from avic.batch.jobs import failed_row, run_job
+from avic.batch.jobs import failed_row, run_job, run_job_detached, store_job_output
 from avic.batch.suite import Job
+from avic.batch.summary import OverlayPlot, draw_overlay, draw_overlay_png
 from avic.core.errors import AvicError
 
 if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
@@ -46,6 +47,22 @@ class Executor(Protocol):
 
     def close(self) -> None:
         """Release the workers (after the last poll)."""
+
+
+@runtime_checkable
+class DrawsPlots(Protocol):
+    """An executor that also draws the overlay plots on its workers, while jobs run (the
+    driver submits a plot as soon as its runs are done; an executor without this protocol
+    gets them drawn in the driver at the end). ``poll`` wakes up for finished plots too."""
+
+    def submit_plot(self, index: int, plot: OverlayPlot) -> None:
+        """Start drawing ``plot`` (its runs' files are in the compare folder)."""
+
+    def plots_done(self) -> list[tuple[int, Path | BaseException]]:
+        """Plots drawn since the last call: (index, the PNG written, or the error)."""
+
+    def plots_in_flight(self) -> list[int]:
+        """Indices of submitted plots not yet returned by plots_done."""
 
 
 class InProcess:
@@ -121,6 +138,17 @@ def _pool_job(job: Job, out_root: Path, plots: bool) -> dict[str, Any]:
         _IN_JOB = False
 
 
+def _pool_plot(plot: OverlayPlot, out_root: Path) -> Path:
+    global _IN_JOB
+    _IN_JOB = True
+    try:
+        return draw_overlay(plot, out_root)
+    except _Terminated:
+        os._exit(128 + signal.SIGTERM)
+    finally:
+        _IN_JOB = False
+
+
 class LocalPool:
     """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes (forkserver:
     safe when the parent has threads; ``avic.batch`` is preloaded once)."""
@@ -137,26 +165,48 @@ class LocalPool:
                                          initializer=_worker_init)  # fmt: skip
         self._futures: dict[Any, int] = {}
         self._jobs: dict[int, Job] = {}
+        self._plot_futures: dict[Any, int] = {}
+        self._plots_done: list[tuple[int, Path | BaseException]] = []
+
+    def _submit(self, fn: Any, *args: Any) -> Any:
+        try:
+            return self._pool.submit(fn, *args)
+        except Exception as e:  # a broken pool: the task fails, the others too
+            from concurrent.futures import Future
+
+            fut: Future[Any] = Future()
+            fut.set_exception(e)
+            return fut
 
     def submit(self, index: int, job: Job) -> None:
         self._jobs[index] = job
-        try:
-            fut = self._pool.submit(_pool_job, job, self.out_root, self.plots)
-        except Exception as e:  # a broken pool: the job fails, the others too
-            from concurrent.futures import Future
+        self._futures[self._submit(_pool_job, job, self.out_root, self.plots)] = index
 
-            fut = Future()
-            fut.set_exception(e)
-        self._futures[fut] = index
+    def submit_plot(self, index: int, plot: OverlayPlot) -> None:
+        self._plot_futures[self._submit(_pool_plot, plot, self.out_root)] = index
+
+    def plots_done(self) -> list[tuple[int, Path | BaseException]]:
+        out, self._plots_done = self._plots_done, []
+        return out
+
+    def plots_in_flight(self) -> list[int]:
+        return list(self._plot_futures.values())
 
     def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
         from concurrent.futures import FIRST_COMPLETED, wait
 
-        if not self._futures:
+        if not self._futures and not self._plot_futures:
             return []
-        done, _ = wait(list(self._futures), timeout=timeout, return_when=FIRST_COMPLETED)
+        done, _ = wait([*self._futures, *self._plot_futures], timeout=timeout,
+                       return_when=FIRST_COMPLETED)  # fmt: skip
         out = []
         for fut in done:
+            if fut in self._plot_futures:
+                pi = self._plot_futures.pop(fut)
+                if not fut.cancelled():
+                    err = fut.exception()
+                    self._plots_done.append((pi, fut.result() if err is None else err))
+                continue
             index = self._futures.pop(fut)
             job = self._jobs.pop(index)
             if fut.cancelled():
@@ -174,10 +224,13 @@ class LocalPool:
         for fut in list(self._futures):
             if fut.cancel():
                 self._jobs.pop(self._futures.pop(fut))
+        for fut in list(self._plot_futures):
+            if fut.cancel():
+                self._plot_futures.pop(fut)
 
     def abort(self) -> None:
         procs = list(getattr(self._pool, "_processes", {}).values())
-        for fut in self._futures:
+        for fut in [*self._futures, *self._plot_futures]:
             fut.cancel()
         for p in procs:
             with contextlib.suppress(Exception):
@@ -187,17 +240,34 @@ class LocalPool:
                 p.join(timeout=10)
         self._pool.shutdown(wait=False, cancel_futures=True)
         self._futures.clear()
+        self._plot_futures.clear()
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _ray_plot(plot: OverlayPlot, traces: dict[str, bytes]) -> bytes:
+    return draw_overlay_png(plot, traces)
+
+
+def write_bytes(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (``avic.core.io.write_with``)."""
+    from avic.core.io import write_with
+
+    def writer(tmp: str) -> None:
+        Path(tmp).write_bytes(data)
+
+    write_with(path, writer)
 
 
 class RayExecutor:
     """One Ray task per job on a local instance (``address=None``) or a cluster.
 
     Connects with ``ray.init`` unless Ray is already initialised in this process (then it
-    uses that instance and leaves it running). On a cluster the output folder must be on a
-    file system every node sees under the same path.
+    uses that instance and leaves it running). No storage is shared: a task runs its job
+    into a temporary folder of its node and returns the files as bytes through Ray's object
+    store (:func:`~avic.batch.jobs.run_job_detached`); the overlay plots get their traces
+    the same way and return PNG bytes. Only the driver writes the output folder.
     """
 
     def __init__(self, workers: int | None, out_root: Path, plots: bool,
@@ -225,29 +295,57 @@ class RayExecutor:
         n = workers if workers else cpus
         self.capacity = 2 * max(1, n)
         self.out_root, self.plots = out_root, plots
-        self._task = ray.remote(num_cpus=1, max_retries=0)(run_job)
+        self._task: Any = ray.remote(num_cpus=1, max_retries=0)(run_job_detached)
+        self._plot_task: Any = ray.remote(num_cpus=1, max_retries=0)(_ray_plot)
         self._refs: dict[Any, int] = {}
         self._jobs: dict[int, Job] = {}
+        self._plot_refs: dict[Any, tuple[int, OverlayPlot]] = {}
+        self._plots_done: list[tuple[int, Path | BaseException]] = []
 
     def submit(self, index: int, job: Job) -> None:
         self._jobs[index] = job
-        self._refs[self._task.remote(job, self.out_root, self.plots)] = index
+        self._refs[self._task.remote(job, self.plots)] = index
+
+    def submit_plot(self, index: int, plot: OverlayPlot) -> None:
+        try:
+            traces = {ctl: (self.out_root / d / "trace.parquet").read_bytes()
+                      for ctl, d in plot.runs}  # fmt: skip
+        except OSError as e:
+            self._plots_done.append((index, e))
+            return
+        self._plot_refs[self._plot_task.remote(plot, traces)] = (index, plot)
+
+    def plots_done(self) -> list[tuple[int, Path | BaseException]]:
+        out, self._plots_done = self._plots_done, []
+        return out
+
+    def plots_in_flight(self) -> list[int]:
+        return [i for i, _ in self._plot_refs.values()]
 
     def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
-        if not self._refs:
+        pending = [*self._refs, *self._plot_refs]
+        if not pending:
             return []
-        ready, _ = self._ray.wait(list(self._refs), num_returns=len(self._refs),
-                                  timeout=timeout, fetch_local=True)  # fmt: skip
-        if not ready:
-            return []
+        ready, _ = self._ray.wait(pending, num_returns=len(pending), timeout=timeout,
+                                  fetch_local=True)  # fmt: skip
         out = []
         for ref in ready:
+            if ref in self._plot_refs:
+                pi, plot = self._plot_refs.pop(ref)
+                try:
+                    path = plot.path(self.out_root)
+                    write_bytes(path, self._ray.get(ref))
+                    self._plots_done.append((pi, path))
+                except Exception as e:
+                    self._plots_done.append((pi, e))
+                continue
             index = self._refs.pop(ref)
             job = self._jobs.pop(index)
             try:
-                out.append((index, self._ray.get(ref)))
+                row = store_job_output(job, self.out_root, self._ray.get(ref))
             except Exception as e:  # a worker crashed or the task was cancelled
-                out.append((index, failed_row(job, e)))
+                row = failed_row(job, e)
+            out.append((index, row))
         return out
 
     def in_flight(self) -> list[int]:
@@ -257,12 +355,14 @@ class RayExecutor:
         pass  # Ray cannot tell queued from running tasks: the submitted ones finish
 
     def abort(self) -> None:
-        for ref in self._refs:
+        refs = [*self._refs, *self._plot_refs]
+        for ref in refs:
             with contextlib.suppress(Exception):
                 self._ray.cancel(ref, force=False)  # KeyboardInterrupt in the task
         with contextlib.suppress(Exception):
-            self._ray.wait(list(self._refs), num_returns=len(self._refs), timeout=10)
+            self._ray.wait(refs, num_returns=len(refs), timeout=10)
         self._refs.clear()
+        self._plot_refs.clear()
 
     def close(self) -> None:
         if self._owner:

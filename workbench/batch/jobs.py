@@ -6,6 +6,7 @@ import json
 import math
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -32,16 +33,70 @@ def run_job(job: Job, out_root: Path, plots: bool = False) -> dict[str, Any]:
     Never raises for a failing run: an exception becomes a row with status ``failed`` and
     ``error`` = ``"Type: message"`` (one line). ``plots`` adds the per-run PNGs.
     """
+    return _run_and_write(job, out_root, plots)[0]
+
+
+def _run_and_write(job: Job, out_root: Path, plots: bool) -> tuple[dict[str, Any], list[Path]]:
+    """(row, the files written in their order, the manifest last; none if it failed)."""
     from avic import runner
 
     run_dir = run_dir_of(job, out_root)
     t0 = time.perf_counter()
     try:
         res = runner.run(job.scenario, check=False)  # checked when the suite was made
-        runner.write_run(res, run_dir, plots=plots)
-        return row_from_record(runner.metrics_record(res), _rel(run_dir, out_root))
+        paths = runner.write_run(res, run_dir, plots=plots)
+        return row_from_record(runner.metrics_record(res), _rel(run_dir, out_root)), paths
     except Exception as e:
-        return failed_row(job, e, time.perf_counter() - t0)
+        return failed_row(job, e, time.perf_counter() - t0), []
+
+
+@dataclass(frozen=True)
+class JobOutput:
+    """What a worker that cannot see the output folder returns for a job: its row and its
+    run folder's files (name inside the folder, bytes), in the order written, the manifest
+    last (none for a failed job). :func:`store_job_output` writes them on the driver."""
+
+    row: dict[str, Any]
+    files: tuple[tuple[str, bytes], ...]
+
+
+def run_job_detached(job: Job, plots: bool = False) -> JobOutput:
+    """:func:`run_job` into a private temporary folder of this process, returned as bytes
+    (the folder is removed): the same files, byte for byte, as ``run_job`` writes."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="avic-job-") as tmp:
+        root = Path(tmp)
+        row, paths = _run_and_write(job, root, plots)
+        run_dir = run_dir_of(job, root)
+        try:
+            files = tuple((p.relative_to(run_dir).as_posix(), p.read_bytes()) for p in paths)
+        except OSError as e:
+            return JobOutput(failed_row(job, e, row.get("wall_s", math.nan)), ())
+    return JobOutput(row, files)
+
+
+def store_job_output(job: Job, out_root: Path, output: JobOutput) -> dict[str, Any]:
+    """Write a :class:`JobOutput` into the job's run folder under ``out_root`` (staged: the
+    folder appears complete or not at all, as ``runner.write_run`` writes it) and return
+    its row; a write that fails makes the row a failed one."""
+    from avic.core.io import fs_error, staged_dir
+
+    if not output.files:
+        return output.row
+    run_dir = run_dir_of(job, out_root)
+    try:
+        try:
+            with staged_dir(run_dir) as stage:
+                for name, data in output.files:
+                    dest = stage / name
+                    dest.parent.mkdir(parents=True, exist_ok=True)
+                    dest.write_bytes(data)
+        except OSError as e:
+            raise fs_error(e, run_dir, "cannot write the run") from None
+    except Exception as e:
+        return failed_row(job, e, output.row.get("wall_s", math.nan))
+    return output.row
 
 
 def _rel(path: Path, root: Path) -> str:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -234,41 +235,93 @@ def write_html_report(
 # plots
 
 
-def _trace_from_file(path: Path) -> Any:
-    from avic import runner
-    from avic.plots import trace_from_columns
+@dataclass(frozen=True)
+class OverlayPlot:
+    """One overlay plot of a compare: ``plots/<name>.png``, the true force of the first
+    seed of every controller of a scenario on a level (``runs``: controller -> run folder
+    relative to the compare's folder, in job order). Made in the driver without matplotlib;
+    drawn where the executor puts it."""
 
-    return trace_from_columns(runner.read_trace_columns(path))
+    scenario: str
+    level: str
+    name: str  # the file's stem
+    runs: tuple[tuple[str, str], ...]
+    case: tuple[str, str] | None = None  # (paper case, "constant"/"sinusoidal")
+    first_seed: bool = False  # several seeds ran: the plot shows the first
+
+    def path(self, out: Path) -> Path:
+        """Where the PNG goes in compare folder ``out``."""
+        return out / "plots" / f"{self.name}.png"
+
+    def title(self) -> str:
+        """The figure's title (the paper's figure for a paper case)."""
+        from avic.plots import paper_figure_title
+
+        if self.case is not None:
+            title = paper_figure_title(self.case[0], self.case[1], self.level)
+        else:
+            what = "1-D model" if self.level == "1d" else "Franka arm in MuJoCo"
+            title = f"{self.scenario} ({what})"
+        return title + (" (first seed)" if self.first_seed else "")
 
 
-def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
-    """``plots/<scenario>.png`` (``<scenario>__<level>.png`` when a scenario runs on several
-    levels): true force against time, every controller, the first seed. Traces are read
-    back from the runs' files one scenario at a time."""
-    from avic.plots import paper_figure_title, plot_force_overlay
-
+def overlay_plots(rows: Sequence[Mapping[str, Any]],
+                  levels_of: Mapping[str, set[str]] | None = None) -> list[OverlayPlot]:  # fmt: skip
+    """The overlay plots of ``rows`` (in job order), one per scenario × level with a
+    finished run; ``levels_of`` (scenario -> its levels in the suite) names a plot
+    ``<scenario>__<level>`` when its scenario runs on several levels (default: the levels
+    of the finished rows)."""
     cases = paper_case_names()
     groups: dict[tuple[str, str], dict[str, Mapping[str, Any]]] = {}
     for r in rows:
         if r["status"] != "failed" and r.get("run_dir"):
             groups.setdefault((r["scenario"], r["level"]), {}).setdefault(r["controller"], r)
-    levels_of: dict[str, set[str]] = {}
-    for scn, lvl in groups:
-        levels_of.setdefault(scn, set()).add(lvl)
-    paths = []
+    if levels_of is None:
+        found: dict[str, set[str]] = {}
+        for scn, lvl in groups:
+            found.setdefault(scn, set()).add(lvl)
+        levels_of = found
+    plots = []
     for (scn, lvl), by_ctl in groups.items():
-        traces = {
-            ctl: _trace_from_file(out / r["run_dir"] / "trace.parquet") for ctl, r in by_ctl.items()
-        }
-        if scn in cases:
-            case, force_kind = cases[scn]
-            title = paper_figure_title(case.name, force_kind, lvl)
-        else:
-            title = f"{scn} ({'1-D model' if lvl == '1d' else 'Franka arm in MuJoCo'})"
-        seeds = {r["seed"] for r in by_ctl.values()}
-        if len(seeds) > 1:
-            title += " (first seed)"
-        name = _safe(scn) + (f"__{lvl}" if len(levels_of[scn]) > 1 else "")
-        paths.append(plot_force_overlay(traces, title, out / "plots" / f"{name}.png"))
-        del traces
-    return paths
+        case = (cases[scn][0].name, cases[scn][1]) if scn in cases else None
+        name = _safe(scn) + (f"__{lvl}" if len(levels_of.get(scn, ())) > 1 else "")
+        runs = tuple((ctl, str(r["run_dir"])) for ctl, r in by_ctl.items())
+        first_seed = len({r["seed"] for r in by_ctl.values()}) > 1
+        plots.append(OverlayPlot(scn, lvl, name, runs, case, first_seed))
+    return plots
+
+
+def draw_overlay(plot: OverlayPlot, out: Path) -> Path:
+    """Draw ``plot`` from the traces in compare folder ``out`` into ``plot.path(out)``."""
+    from avic import runner
+    from avic.plots import plot_force_overlay, trace_from_columns
+
+    traces = {ctl: trace_from_columns(runner.read_trace_columns(out / d / "trace.parquet"))
+              for ctl, d in plot.runs}  # fmt: skip
+    return plot_force_overlay(traces, plot.title(), plot.path(out))
+
+
+def draw_overlay_png(plot: OverlayPlot, traces: Mapping[str, bytes]) -> bytes:
+    """``plot`` as PNG bytes from the runs' ``trace.parquet`` bytes (controller -> bytes),
+    for a worker that cannot see the compare folder: the bytes :func:`draw_overlay` writes."""
+    import io
+
+    import matplotlib.pyplot as plt
+    from avic import runner
+    from avic.plots import DPI, force_figure, trace_from_columns
+
+    tr = {ctl: trace_from_columns(runner.read_trace_columns(io.BytesIO(traces[ctl])))
+          for ctl, _ in plot.runs}  # fmt: skip
+    fig = force_figure(tr, plot.title())
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
+    """``plots/<scenario>.png`` (``<scenario>__<level>.png`` when a scenario runs on several
+    levels): true force against time, every controller, the first seed. Traces are read
+    back from the runs' files one scenario at a time, in this process (the driver of a
+    compare draws them on its workers: :mod:`avic.batch.driver`)."""
+    return [draw_overlay(p, out) for p in overlay_plots(rows)]
