@@ -439,7 +439,12 @@ def _preflight_arm(scn: Scenario) -> None:
         )
     cfg = _arm_controller(scn)
     _build_controller(cfg, "arm.control_dt")
-    _arm_geometry(_geometry_key(scn), scn)
+    key = _geometry_key(scn)
+    if key not in _GEOMETRY_OK:  # lru_cache on (key, scn) would miss for every controller
+        _arm_geometry(key, scn)
+        if len(_GEOMETRY_OK) >= 64:
+            _GEOMETRY_OK.clear()
+        _GEOMETRY_OK.add(key)
 
 
 def _arm_controller(scn: Scenario) -> ControllerConfig:
@@ -498,6 +503,7 @@ def _geometry_key(scn: Scenario) -> str:
 
 
 CLEARANCE = 0.005  # [m] nearest the surface may come to any robot body but the tool at the start
+_GEOMETRY_OK: set[str] = set()  # geometry keys whose check passed (a suite's jobs share them)
 
 
 @functools.lru_cache(maxsize=64)

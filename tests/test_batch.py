@@ -7,9 +7,9 @@ the module. Interrupts are real SIGINTs to a `compare` subprocess.
 from __future__ import annotations
 
 import argparse
-import logging
 import math
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -328,27 +328,29 @@ def test_generic_table_for_other_scenarios() -> None:
 # executors
 
 
+def _run_files(out: Path) -> dict[str, bytes]:
+    """The traces, scenarios and plots of a compare (what holds no wall time)."""
+    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*"))
+            if p.suffix in (".parquet", ".toml", ".png")}  # fmt: skip
+
+
 def test_local_pool_equals_in_process(reference: Path, suite4: Path, tmp_path: Path) -> None:
-    res = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path, workers=2, plots=False)
+    """-j 2 (the overlay plots drawn on the workers while runs go on) writes what -j 1 does."""
+    res = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path, workers=2,
+                          suite_name="four")  # fmt: skip
     assert res.count("ok") == 4
     assert _table(tmp_path) == _table(reference)
+    assert [p.relative_to(tmp_path) for p in res.plots] == [
+        Path("plots/plane-constant.png"), Path("plots/force-change-sine.png")]  # fmt: skip
+    files = _run_files(tmp_path)
+    assert len(files) == 4 * 2 + 2
+    assert files == _run_files(reference)
+    strip = re.compile(r", [0-9.]+ s\.")  # the wall time in the summary's first lines
+    assert strip.sub("", (tmp_path / "summary.md").read_text()) == strip.sub(
+        "", (reference / "summary.md").read_text())  # fmt: skip
 
 
-@pytest.fixture(scope="module")
-def ray_local() -> Any:
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, logging_level=logging.ERROR, log_to_driver=False)
-    yield ray
-    ray.shutdown()
-
-
-def test_ray_equals_local(ray_local: Any, reference: Path, suite4: Path, tmp_path: Path) -> None:
-    jobs = batch.load_suite(suite4).jobs()
-    res = batch.run_suite(jobs, tmp_path, executor="ray", workers=2, plots=False)
-    assert res.count("ok") == 4
-    assert not res.interrupted
-    assert _table(tmp_path) == _table(reference)
-    assert ray_local.is_initialized()  # an instance it did not start is left running
+# the Ray executor: tests/test_ray_cluster.py (a real two-node cluster, no shared storage)
 
 
 # ----------------------------------------------------------------------------------------

@@ -42,7 +42,7 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
             "avic compare --resume         # after Ctrl-C: runs only what is missing or bad",
             "avic compare --out /tmp/c --force   # write over what /tmp/c holds",
             "avic compare --executor ray   # a local Ray instance",
-            "avic compare --address ray://head:10001 --out /shared/cmp   # a Ray cluster",
+            "avic compare --address ray://head:10001   # a Ray cluster (no shared storage needed)",
         ),
     )
     p.add_argument("--suite", default=PAPER_SUITE, metavar="paper|paper-raw|FILE",
@@ -223,12 +223,18 @@ def cmd_compare(args: argparse.Namespace) -> int:
         )
     except ConfigError as e:
         raise ScenarioError(f"--{e}") from None
-    jobs = make_jobs(suite)
     executor = args.executor or ("ray" if args.address else "local")
     if args.address and executor != "ray":
         raise AvicError("--address needs --executor ray")
     if args.jobs is not None and args.jobs < 1:
         raise AvicError(f"-j {args.jobs}: expected a positive number")
+    if executor == "local" and (args.jobs or available_cpus()) > 1:
+        # the pool's forkserver imports what the workers need while the suite is checked
+        from avic.batch.executors import start_forkserver, worker_preload
+
+        levels = set(suite.levels) or {s.level for s in suite.scenarios}
+        start_forkserver(worker_preload(levels, args.plots or args.run_plots))
+    jobs = make_jobs(suite)
     from avic.batch.driver import job_identity
 
     identity = job_identity(jobs)

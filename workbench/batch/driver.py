@@ -26,6 +26,7 @@ from avic.batch.executors import (
     RayExecutor,
     _one_blas_thread,
     available_cpus,
+    worker_preload,
 )
 from avic.batch.jobs import STATUSES, finished_row, verify_run
 from avic.batch.suite import Job
@@ -234,7 +235,9 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
 
     interrupted = False
     aborted: list[int] = []
-    ex = _executor(executor, workers, out, run_plots, address, len(todo)) if todo else None
+    levels = {jobs[i].scenario.level for i in todo}
+    ex = (_executor(executor, workers, out, run_plots, address, len(todo),
+                    worker_preload(levels, plots or run_plots)) if todo else None)  # fmt: skip
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
     plotter = _Plots(jobs, out, ex if plots else None)
     bar = _progress(len(jobs) + (len(plotter.members) if plots else 0), resumed, quiet)
@@ -389,11 +392,11 @@ class _Plots:
 
 
 def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: str | None,
-              n_jobs: int) -> Executor:  # fmt: skip
+              n_jobs: int, preload: list[str] | None = None) -> Executor:  # fmt: skip
     if kind == "ray":
         return RayExecutor(workers, out, plots, address)
     n = min(workers or available_cpus(), n_jobs)
-    return InProcess(out, plots) if n <= 1 else LocalPool(n, out, plots)
+    return InProcess(out, plots) if n <= 1 else LocalPool(n, out, plots, preload)
 
 
 class _NoBar:

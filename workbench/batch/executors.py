@@ -6,6 +6,7 @@ import contextlib
 import os
 import signal
 from collections import deque
+from collections.abc import Iterable
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -19,8 +20,30 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
     pass
 
 
-# what the forkserver imports once for every pool worker
+# what the forkserver imports once for every pool worker (the workers are forked from it:
+# they start with these imported and share their pages)
 WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "avic.envs.oned"]
+ARM_PRELOAD = ["avic.envs.arm.run", "avic.robot_assets"]  # MuJoCo, Pinocchio, the arm loop
+PLOT_PRELOAD = ["avic.plots"]  # matplotlib (Agg)
+
+
+def worker_preload(levels: Iterable[str], plots: bool) -> list[str]:
+    """The modules the pool's workers need for jobs on ``levels`` (and the overlay plots)."""
+    return WORKER_PRELOAD + (ARM_PRELOAD if "arm" in levels else []) + (
+        PLOT_PRELOAD if plots else [])  # fmt: skip
+
+
+def start_forkserver(preload: list[str]) -> None:
+    """Start the local pool's forkserver now with ``preload``: it imports them while this
+    process goes on (checking the suite); a :class:`LocalPool` made later forks its workers
+    from it. Does nothing if it runs already (its preload is then what it was started with)."""
+    import multiprocessing as mp
+    from multiprocessing import forkserver
+
+    mp.get_context("forkserver").set_forkserver_preload(preload)
+    forkserver.ensure_running()
+
+
 # ----------------------------------------------------------------------------------------
 # executors
 
@@ -153,12 +176,13 @@ class LocalPool:
     """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes (forkserver:
     safe when the parent has threads; ``avic.batch`` is preloaded once)."""
 
-    def __init__(self, workers: int, out_root: Path, plots: bool) -> None:
+    def __init__(self, workers: int, out_root: Path, plots: bool,
+                 preload: list[str] | None = None) -> None:  # fmt: skip
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
         ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(WORKER_PRELOAD)
+        ctx.set_forkserver_preload(WORKER_PRELOAD if preload is None else preload)
         self.capacity = workers + 1  # one queued: no worker waits while the parent writes
         self.out_root, self.plots = out_root, plots
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,

@@ -1,0 +1,346 @@
+"""Batch figures of avic-sim (issue 15.3 and 15.6): ``avic compare --level arm`` (the paper
+suite, 48 arm runs, with its plots) on 1 and 2 local workers, and its memory.
+
+Usage::
+
+    python scripts/bench_batch.py [--quick] [--rounds N] [--only compare|memory|phases]
+
+Prints every figure with its target, reached / NOT reached and the load average while it
+was measured. ``scripts/benchmark.py`` runs the same :data:`SECTIONS` (its ``TARGETS`` are
+added to the benchmark's) and prints them in its table.
+
+Figures:
+
+* ``compare_arm_j1_s``, ``compare_arm_j2_s``: wall time of the whole command (a fresh
+  interpreter: start-up, imports, the checks of the suite, the runs, their files, the
+  overlay plots, the summary) with ``-j 1`` and ``-j 2``, measured interleaved round by
+  round (the order swapped every round);
+* ``compare_arm_speedup``: the median of the per-round ratios ``-j 1`` wall over ``-j 2``
+  wall. Only meaningful when the machine is otherwise idle (load below 2 on 2 cores): the
+  load average is reported beside it;
+* ``compare_arm_rss_mb``: peak of the summed resident memory of the whole process tree of
+  ``avic compare --level arm -j 2`` (the driver, the forkserver, the workers), sampled
+  every 20 ms from ``/proc``; the note gives the peak summed PSS (shared pages counted
+  once, what the tree really occupies);
+* ``compare_phase_*`` (``--only phases``; informational): where the time of ``-j 1``
+  goes, measured in this process: the checks of the suite (``make_jobs``), the runs, writing
+  their files, the overlay plots, per phase in total.
+
+``--quick`` replaces the paper suite by two 0.5 s arm runs (a smoke run: the figures are
+then not comparable to the targets).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# figure -> (unit, comparison, target); comparison ">=", "<=" or "" (measured only)
+TARGETS: dict[str, tuple[str, str, float | None]] = {
+    "compare_arm_j1_s": ("s", "", None),
+    "compare_arm_j2_s": ("s", "<=", 5.0),
+    "compare_arm_speedup": ("×", ">=", 1.8),
+    "compare_arm_rss_mb": ("MB", "<=", 600.0),
+}
+PHASE_TARGETS: dict[str, tuple[str, str, float | None]] = {
+    f"compare_phase_{k}_s": ("s", "", None)
+    for k in ("import", "make_jobs", "runs", "write", "plots", "summary")
+}
+TARGETS.update(PHASE_TARGETS)
+
+SAMPLE_EVERY = 0.02  # [s] memory sampling period
+
+
+def load_average() -> float:
+    """The 1-minute load average."""
+    return float(os.getloadavg()[0])
+
+
+def figure(samples: list[float] | float | None, key: str, note: str = "",
+           load: list[float] | None = None) -> dict[str, Any]:  # fmt: skip
+    """A figure record (the same fields as ``scripts/benchmark.py``'s ``figure``)."""
+    unit, op, target = TARGETS[key]
+    vals = [] if samples is None else [float(v) for v in (samples if isinstance(samples, list)
+                                                          else [samples])]  # fmt: skip
+    med = statistics.median(vals) if vals else None
+    reached = None
+    if med is not None and target is not None:
+        reached = med >= target if op == ">=" else med <= target
+    loads = load if load else [load_average()]
+    return {"median": med, "min": min(vals) if vals else None,
+            "max": max(vals) if vals else None, "samples": vals, "unit": unit,
+            "target": target, "op": op, "reached": reached, "note": note,
+            "load": [min(loads), max(loads)]}  # fmt: skip
+
+
+def _figure_of(opts: Any) -> Callable[..., dict[str, Any]]:
+    return getattr(opts, "figure", figure) if opts is not None else figure
+
+
+def avic_cmd(*args: str) -> list[str]:
+    """``avic ARGS`` with this interpreter."""
+    return [sys.executable, "-c", "import sys; from avic.cli import main; sys.exit(main())",
+            *args]  # fmt: skip
+
+
+def _quick_suite(d: Path) -> Path:
+    """Two 0.5 s arm runs (the smoke workload of ``--quick``)."""
+    from avic.scenario import all_scenarios, dumps
+
+    scn = all_scenarios()["plane-constant"].replace(name="bench-plane", duration=0.5)
+    (d / "bench-plane.toml").write_text(dumps(scn), encoding="utf-8")
+    suite = d / "suite.toml"
+    suite.write_text('name = "bench"\nscenarios = ["bench-plane.toml"]\n'
+                     'controllers = ["aic", "pid_p_anfis_avic"]\nlevels = ["arm"]\n'
+                     "paper_ntd = true\n", encoding="utf-8")  # fmt: skip
+    return suite
+
+
+def compare_args(d: Path, quick: bool, jobs: int, out: Path) -> list[str]:
+    """The command line of the measured compare (the paper suite on the arm, plots on)."""
+    suite = ["--suite", str(_quick_suite(d))] if quick else ["--level", "arm"]
+    return avic_cmd("compare", *suite, "-j", str(jobs), "--quiet", "--force", "--out", str(out))
+
+
+# ----------------------------------------------------------------------------------------
+# the process tree's memory
+
+
+def _tree(pid: int) -> list[int]:
+    """``pid`` and its descendants (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for e in os.scandir("/proc"):
+        if not e.name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{e.name}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        ppid = int(stat[stat.rindex(b")") + 2 :].split()[1])
+        children.setdefault(ppid, []).append(int(e.name))
+    out, todo = [], [pid]
+    while todo:
+        p = todo.pop()
+        out.append(p)
+        todo += children.get(p, [])
+    return out
+
+
+def _rss_pss_kb(pid: int) -> tuple[int, int]:
+    """(RSS, PSS) [kB] of a process, (0, 0) when it is gone."""
+    try:
+        with open(f"/proc/{pid}/smaps_rollup") as f:
+            vals = {ln.split(":")[0]: int(ln.split()[1]) for ln in f if ln.endswith("kB\n")}
+        return vals.get("Rss", 0), vals.get("Pss", 0)
+    except (OSError, ValueError, IndexError):
+        return 0, 0
+
+
+def tree_peak_mb(args: list[str], cwd: Path) -> tuple[float, float, float]:
+    """Run ``args``; (peak summed RSS [MB], peak summed PSS [MB], wall [s]) of its process
+    tree, sampled every :data:`SAMPLE_EVERY` s."""
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    peak_rss = peak_pss = 0
+    while proc.poll() is None:
+        rss = pss = 0
+        for p in _tree(proc.pid):
+            r, s = _rss_pss_kb(p)
+            rss, pss = rss + r, pss + s
+        peak_rss, peak_pss = max(peak_rss, rss), max(peak_pss, pss)
+        time.sleep(SAMPLE_EVERY)
+    wall = time.perf_counter() - t0
+    err = proc.stderr.read().decode() if proc.stderr else ""
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(args[-8:])} failed ({proc.returncode}): {err[-800:]}")
+    return peak_rss / 1024.0, peak_pss / 1024.0, wall
+
+
+# ----------------------------------------------------------------------------------------
+# sections
+
+
+def bench_compare(opts: Any = None) -> dict[str, Any]:
+    """``avic compare --level arm`` with -j 1 and -j 2, interleaved, per-round ratios."""
+    fig = _figure_of(opts)
+    quick = bool(getattr(opts, "quick", False))
+    rounds = 1 if quick else int(getattr(opts, "compare_rounds", 3))
+    walls: dict[int, list[float]] = {1: [], 2: []}
+    ratios, loads = [], []
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        for r in range(rounds):
+            order = (1, 2) if r % 2 == 0 else (2, 1)
+            w: dict[int, float] = {}
+            for j in order:
+                loads.append(load_average())
+                args = compare_args(d, quick, j, d / f"out{j}")
+                t0 = time.perf_counter()
+                proc = subprocess.run(args, cwd=d, capture_output=True, text=True)
+                w[j] = time.perf_counter() - t0
+                if proc.returncode != 0:
+                    raise RuntimeError(f"compare -j {j} failed: {proc.stderr[-800:]}")
+                walls[j].append(w[j])
+            loads.append(load_average())
+            ratios.append(w[1] / w[2])
+    what = "2 arm runs of 0.5 s (quick)" if quick else "48 arm runs, paper suite, plots on"
+    return {
+        "compare_arm_j1_s": fig(walls[1], "compare_arm_j1_s", f"-j 1; {what}", load=loads),
+        "compare_arm_j2_s": fig(walls[2], "compare_arm_j2_s", f"-j 2; {what}", load=loads),
+        "compare_arm_speedup": fig(
+            ratios,
+            "compare_arm_speedup",
+            f"per-round -j1/-j2 wall, {rounds} rounds; meaningful at load < 2",
+            load=loads,
+        ),
+    }
+
+
+def bench_compare_memory(opts: Any = None) -> dict[str, Any]:
+    """Peak memory of the process tree of ``avic compare --level arm -j 2``."""
+    fig = _figure_of(opts)
+    quick = bool(getattr(opts, "quick", False))
+    if not Path("/proc/self/smaps_rollup").exists():
+        return {"compare_arm_rss_mb": fig(None, "compare_arm_rss_mb", "needs Linux /proc")}
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        l0 = load_average()
+        rss, pss, wall = tree_peak_mb(compare_args(d, quick, 2, d / "out"), d)
+        loads = [l0, load_average()]
+    return {"compare_arm_rss_mb": fig(rss, "compare_arm_rss_mb",
+                                      f"summed RSS of the tree, -j 2 ({wall:.1f} s); summed "
+                                      f"PSS {pss:.0f} MB", load=loads)}  # fmt: skip
+
+
+def bench_phases(opts: Any = None) -> dict[str, Any]:
+    """Where the time of ``avic compare --level arm -j 1`` goes, in this process."""
+    import dataclasses
+
+    fig = _figure_of(opts)
+    quick = bool(getattr(opts, "quick", False))
+    l0 = load_average()
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, "-c", "import avic.cli, avic.runner, avic.plots, "
+                           "avic.envs.arm.run"], capture_output=True)  # fmt: skip
+    t_import = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(proc.stderr.decode()[-800:])
+    from avic import runner
+    from avic.batch import load_suite, make_jobs, overlay_plots, paper_suite, run_dir_of
+    from avic.batch.jobs import row_from_record
+    from avic.batch.summary import draw_overlay, summary_markdown
+
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        t0 = time.perf_counter()
+        suite = (load_suite(_quick_suite(d)) if quick
+                 else dataclasses.replace(paper_suite(), levels=("arm",)))  # fmt: skip
+        jobs = make_jobs(suite)
+        t_jobs = time.perf_counter() - t0
+        t_run = t_write = 0.0
+        rows = []
+        for job in jobs:
+            t0 = time.perf_counter()
+            res = runner.run(job.scenario, check=False)
+            t1 = time.perf_counter()
+            run_dir = run_dir_of(job, d)
+            runner.write_run(res, run_dir, plots=False)
+            rows.append(row_from_record(runner.metrics_record(res),
+                                        run_dir.relative_to(d).as_posix()))  # fmt: skip
+            t_run, t_write = t_run + t1 - t0, t_write + time.perf_counter() - t1
+        (d / "plots").mkdir()
+        t0 = time.perf_counter()
+        paths = [draw_overlay(p, d) for p in overlay_plots(rows)]
+        t_plots = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        summary_markdown(rows, plots=paths, out=d)
+        t_summary = time.perf_counter() - t0
+    loads = [l0, load_average()]
+    n = f"{len(jobs)} runs, {len(paths)} plots"
+    return {
+        "compare_phase_import_s": fig(
+            t_import,
+            "compare_phase_import_s",
+            "a fresh interpreter importing the CLI, runner, plots, arm loop",
+            load=loads,
+        ),
+        "compare_phase_make_jobs_s": fig(
+            t_jobs,
+            "compare_phase_make_jobs_s",
+            f"the suite and its checks (preflight); {n}",
+            load=loads,
+        ),
+        "compare_phase_runs_s": fig(t_run, "compare_phase_runs_s", f"runner.run; {n}", load=loads),
+        "compare_phase_write_s": fig(
+            t_write,
+            "compare_phase_write_s",
+            "runner.write_run (trace, scenario, metrics, manifest)",
+            load=loads,
+        ),
+        "compare_phase_plots_s": fig(t_plots, "compare_phase_plots_s", "overlay plots", load=loads),
+        "compare_phase_summary_s": fig(
+            t_summary, "compare_phase_summary_s", "summary.md text", load=loads
+        ),
+    }
+
+
+SECTIONS: list[tuple[str, Callable[[Any], dict[str, Any]]]] = [
+    ("compare", bench_compare),
+    ("compare_memory", bench_compare_memory),
+]
+"""The sections ``scripts/benchmark.py`` runs after its own: (name, function(opts) ->
+{figure key: record})."""
+
+
+# ----------------------------------------------------------------------------------------
+# output
+
+
+def line(key: str, f: dict[str, Any]) -> str:
+    """One figure: value, spread, target, reached, load, note."""
+
+    def fmt(v: float | None) -> str:
+        return "-" if v is None else f"{v:.3g}" if abs(v) < 100 else f"{v:.0f}"
+
+    unit = f" {f['unit']}" if f["unit"] else ""
+    tgt = f"target {f['op']} {fmt(f['target'])}{unit}" if f["target"] is not None else "no target"
+    reached = {True: "reached", False: "NOT REACHED", None: "-"}[f["reached"]]
+    spread = f" ({fmt(f['min'])}–{fmt(f['max'])})" if len(f["samples"]) > 1 else ""
+    lo, hi = f["load"]
+    return (f"{key}: {fmt(f['median'])}{unit}{spread}; {tgt}: {reached}; load "
+            f"{lo:.2f}–{hi:.2f}; {f['note']}")  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="smoke run (not comparable)")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
+    parser.add_argument("--only", action="append", choices=("compare", "memory", "phases"),
+                        help="run only these sections (repeatable)")  # fmt: skip
+    args = parser.parse_args(argv)
+    opts = argparse.Namespace(quick=args.quick, compare_rounds=max(1, args.rounds))
+    sections = {"compare": bench_compare, "memory": bench_compare_memory, "phases": bench_phases}
+    print(f"avic-sim batch benchmark: {os.cpu_count()} CPUs, load {load_average():.2f}")
+    for name, fn in sections.items():
+        if args.only and name not in args.only:
+            continue
+        if not args.only and name == "phases":
+            continue
+        for key, f in fn(opts).items():
+            print(line(key, f), flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
