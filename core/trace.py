@@ -44,6 +44,8 @@ class Trace:
             tool exerts on the surface, normal and tangential (friction drag) parts, from
             MuJoCo's contacts (same sign convention as ``f_sensor``; ``f_true`` is its
             component along −n).
+        arm_clearance: the smallest distance between the arm's links and the surface its
+            collision guard saw over the run [m], capped at the guard's margin (arm only).
         breakpoints: switching times of the force or stiffness profile [s].
         stop_reason: "" when the run completed, else why it stopped early.
     """
@@ -70,6 +72,7 @@ class Trace:
     f_contact: np.ndarray | None = None
     breakpoints: tuple[float, ...] = ()
     stop_reason: str = ""
+    arm_clearance: float | None = None
 
     def __len__(self) -> int:
         return int(self.t.shape[0])

@@ -75,7 +75,7 @@ ARM_RATES: tuple[tuple[str, float], ...] = (("200hz", 0.005), ("1khz", 0.001))
 
 FIGURE_KEYS = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -89,6 +89,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "bare_rtf": ("×", "", None),
     "bare_ratio_200hz": ("", ">=", 0.6),
     "bare_ratio_1khz": ("", ">=", 0.27),
+    "bare_ratio_full_200hz": ("", ">=", 0.6),
+    "bare_ratio_full_1khz": ("", ">=", 0.27),
     "rerun_ratio": ("", ">=", 0.5),
     "oned_suite_s": ("s", "<=", 5.0),
     "anfis_eval_us": ("µs", "<=", 10.0),
@@ -247,27 +249,38 @@ class ArmWorkload:
         if not start:
             raise RuntimeError("the loop made no mujoco.mj_step call the recorder could see")
         end = self._state(scene)
+        # the collision filter the run had (the loop sets it per run and restores it after)
+        case["links_off"] = bool(getattr(tr, "arm_clearance", None) is not None
+                                 and getattr(scene, "link_geoms", ()))  # fmt: skip
         case.update(start=start[0], ctrls=ctrls, nsteps=nsteps, steps=sum(nsteps))
         self.replay_of(case)
-        diff = float(np.max(np.abs(self._state(scene) - end)))
-        case["replay_diff"] = diff
+        case["replay_diff"] = float(np.max(np.abs(self._state(scene) - end)))
+        case["replay_full_diff"] = None
+        if case["links_off"]:
+            self.replay_of(case, full=True)
+            case["replay_full_diff"] = float(np.max(np.abs(self._state(scene) - end)))
         case["ticks"] = len(ctrls)
 
-    def replay_of(self, case: dict[str, Any]) -> None:
-        """Bare MuJoCo: the recorded run again, controls and ``mj_step`` only."""
+    def replay_of(self, case: dict[str, Any], full: bool = False) -> None:
+        """Bare MuJoCo: the recorded run again, controls and ``mj_step`` only, on the model
+        as the run had it (the arm's links out of collisions) or, ``full``, as compiled."""
         import mujoco
 
         scene = case["scene"]
         m, d = scene.model, scene.data
+        if case.get("links_off"):
+            scene.set_link_collision(full)
         mujoco.mj_setState(m, d, case["start"], self.spec)
         ctrl = d.ctrl
         step = mujoco.mj_step
         for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
             ctrl[:] = c
             step(m, d, k)
+        if case.get("links_off"):
+            scene.set_link_collision(True)
 
-    def replay(self, label: str) -> None:
-        self.replay_of(self.cases[label])
+    def replay(self, label: str, full: bool = False) -> None:
+        self.replay_of(self.cases[label], full)
 
     def run(self, label: str) -> None:
         from avic.envs.arm.run import simulate_arm
@@ -283,7 +296,8 @@ class ArmWorkload:
             m = case["scene"].model
             out["cases"][label] = {
                 "ticks": case["ticks"], "physics_steps": case["steps"],
-                "replay_diff": case["replay_diff"],
+                "replay_diff": case["replay_diff"], "links_off": case["links_off"],
+                "replay_full_diff": case["replay_full_diff"],
                 "model": {"id": id(m), "nq": int(m.nq), "nv": int(m.nv), "ngeom": int(m.ngeom),
                           "nbody": int(m.nbody)},
             }  # fmt: skip
@@ -301,6 +315,10 @@ class ArmWorkload:
                 run = timed2(lambda label=label: self.run(label))
             out[label] = {"run_wall": run[0], "run_cpu": run[1], "bare_wall": bare[0],
                           "bare_cpu": bare[1], "load": load_average()}  # fmt: skip
+            # bare on the compiled model (every collision on): what the issue compared with
+            full = (timed2(lambda label=label: self.replay(label, full=True))
+                    if self.cases[label]["links_off"] else bare)  # fmt: skip
+            out[label].update(full_wall=full[0], full_cpu=full[1])
         return out
 
     def stations(self, runs: int) -> dict[str, Any]:
@@ -431,6 +449,8 @@ def _summary(rounds: list[dict[str, Any]], label: str, duration: float) -> dict[
         "rtf_wall": [duration / r["run_wall"] for r in rs],
         "bare_rtf_cpu": [duration / r["bare_cpu"] for r in rs],
         "bare_rtf_wall": [duration / r["bare_wall"] for r in rs],
+        "ratio_full_cpu": [r.get("full_cpu", r["bare_cpu"]) / r["run_cpu"] for r in rs],
+        "bare_full_rtf_cpu": [duration / r.get("full_cpu", r["bare_cpu"]) for r in rs],
         "run_cpu_s": [r["run_cpu"] for r in rs],
         "load": [r["load"] for r in rs],
     }
@@ -480,6 +500,14 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
             s["ratio_cpu"], f"bare_ratio_{label}",
             f"bare/run thread-CPU per round ({rounds} rounds, {same}); wall "
             f"{_med(s['ratio_wall']):.3f} ({min(s['ratio_wall']):.3f}–{max(s['ratio_wall']):.3f})",
+            s["load"],
+        )  # fmt: skip
+        full = ("the same model" if not cases[label]["links_off"] else
+                "replay identical" if cases[label]["replay_full_diff"] == 0.0 else
+                f"replay differs by {cases[label]['replay_full_diff']:.2g}")  # fmt: skip
+        figs[f"bare_ratio_full_{label}"] = figure(
+            s["ratio_full_cpu"], f"bare_ratio_full_{label}",
+            f"bare on the compiled model (arm links colliding; {full}) / run, thread-CPU",
             s["load"],
         )  # fmt: skip
     b = cur["200hz"]

@@ -66,3 +66,76 @@ def test_start_posture_is_remembered_exactly() -> None:
     )  # another key
     assert len(arm_run._START_POSTURES) == 2
     assert not np.array_equal(q1, q3)
+
+
+@pytest.mark.parametrize(("name", "control_dt"), [("arm-plane", 0.005), ("arm-freeform", 0.001)])
+def test_tool_only_collision_is_the_full_collision_run(name: str, control_dt: float) -> None:
+    """With the links far from the surface (the guard's default), filtering them out of
+    collisions changes nothing: MuJoCo finds no link contact either way, and the remaining
+    contacts are the same, in the same order."""
+    scn = ARM[name].replace(duration=1.2)
+    scn = scn.replace(arm=scn.arm.replace(control_dt=control_dt))
+    scene = build_scene(scn)
+    tool = simulate_arm(scn, scene=scene)
+    full = simulate_arm(scn, scene=scene, collision="full")
+    assert full.equals(tool)
+    assert tool.arm_clearance is not None
+    assert 0.0 < tool.arm_clearance <= arm_run.GUARD_MARGIN
+    # the run leaves the compiled model's collisions behind
+    assert [int(scene.model.geom_contype[g]) for g in scene.link_geoms] == list(scene.link_contype)
+    assert len(scene.link_geoms) == 8  # panda_link0..7; not the tool sphere, stem or housing
+
+
+def test_guard_turns_the_links_collisions_on_when_near(monkeypatch) -> None:
+    """A link nearer than the margin (here: a margin wider than the arm's distance to the
+    surface) turns the links' collisions on for the rest of the run: then the run is the
+    full-collision one, and the clearance is what MuJoCo measures."""
+    import mujoco
+
+    scn = ARM["arm-plane"].replace(duration=0.3)
+    scene = build_scene(scn)
+    seen: list[list[int]] = []
+
+    class Watch:
+        def start(self, info) -> None:
+            pass
+
+        def update(self, trace, i0, i1) -> None:
+            seen.append([int(scene.model.geom_contype[g]) for g in scene.link_geoms])
+
+        def finish(self, trace) -> None:
+            pass
+
+    monkeypatch.setattr(arm_run, "GUARD_MARGIN", 0.5)
+    env = arm_run.ArmEnv(scene=scene)
+    env.reset(scn)
+    assert all(scene.model.geom_contype[g] == 0 for g in scene.link_geoms)  # tool only
+    m, d = scene.model, scene.data  # the state the first probe sees (before any step)
+    nearest = min(mujoco.mj_geomDistance(m, d, g, s, 0.5, None)
+                  for g in scene.link_geoms for s in scene.guard_geoms)  # fmt: skip
+    env.step(env.e0)
+    assert env.guard_time == 0.0  # the first probe, before the first physics step
+    assert env.clearance == nearest < 0.5
+    tr = simulate_arm(scn, scene=scene, observer=Watch())
+    assert seen
+    assert all(row == list(scene.link_contype) for row in seen)
+    assert tr.equals(simulate_arm(scn, scene=scene, collision="full"))
+
+
+def test_health_flags_an_arm_link_near_the_surface() -> None:
+    import dataclasses
+
+    from avic.health import assess
+
+    tr = simulate_arm(ARM["arm-plane"].replace(duration=0.6))
+    ok = {f.check: f for f in assess(tr, "arm").findings}["arm_clearance"]
+    assert not ok.suspect
+    assert ok.value == tr.arm_clearance
+    near = dataclasses.replace(tr, arm_clearance=0.002)
+    h = assess(near, "arm")
+    assert "arm_clearance" in h.suspect_checks
+    assert any("2.0 mm" in r for r in h.reasons)
+    unknown = {
+        f.check: f for f in assess(dataclasses.replace(tr, arm_clearance=None), "arm").findings
+    }
+    assert not unknown["arm_clearance"].suspect  # not measured: nothing to flag

@@ -18,7 +18,7 @@ SCRIPT = ROOT / "scripts" / "benchmark.py"
 
 EXPECTED_FIGURES = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -70,6 +70,8 @@ def test_bare_rate_replays_the_run_on_its_scene(quick: dict) -> None:
     for label in ("200hz", "1khz"):
         case = quick["details"]["arm_cases"][label]
         assert case["replay_diff"] == 0.0
+        assert case["links_off"]  # the run had the arm's links out of collisions ...
+        assert case["replay_full_diff"] == 0.0  # ... and no link came near: the same run
         assert case["model"]["nq"] == 8  # seven arm joints and the surface's slide
         assert case["physics_steps"] == case["ticks"] * (5 if label == "200hz" else 1)
         f = quick["figures"][f"bare_ratio_{label}"]

@@ -15,6 +15,9 @@ threshold, else ``suspect`` with one reason per figure beyond it. Checks:
 * ``saturation`` — largest tangential distance between the tool and its target (the IK
   clamped the step to the joint speed or position limits, or the servo could not follow)
   (arm only);
+* ``arm_clearance`` — the smallest distance between the arm's links and the surface its
+  collision guard measured (``trace.arm_clearance``; a link touching the surface loads it
+  beside the tool) (arm only);
 * ``peak`` — peak true force after first contact over the largest desired force;
 * ``chatter`` — RMS of the true force minus its moving average (window
   ``chatter_window``: the energy above about 1/window), over the contact phase without
@@ -44,6 +47,7 @@ CHECKS: tuple[str, ...] = (
     "spikes",
     "sensor_blind",
     "saturation",
+    "arm_clearance",
     "peak",
     "chatter",
 )
@@ -96,6 +100,11 @@ class HealthConfig(Config):
     impact: float = param(
         0.02, lo=0.0, unit="s",
         doc="left out of the contact-loss and spike checks after first contact (the touch-down)",
+    )  # fmt: skip
+    clearance_min: float = param(
+        0.005, lo=0.0, unit="m",
+        doc="smallest distance allowed between an arm link and the surface (the collision "
+        "guard's; the start is refused nearer, avic.scenario.CLEARANCE)",
     )  # fmt: skip
 
 
@@ -248,6 +257,14 @@ def _saturation(tr: Trace, cfg: HealthConfig, dt: float) -> Finding:
                    f"along the surface (> {1e3 * cfg.tracking_max:g} mm)")  # fmt: skip
 
 
+def _arm_clearance(tr: Trace, cfg: HealthConfig) -> Finding:
+    c = math.nan if tr.arm_clearance is None else float(tr.arm_clearance)
+    return Finding("arm_clearance", c, cfg.clearance_min, "m", c < cfg.clearance_min,
+                   f"an arm link came within {1e3 * c:.1f} mm of the surface "
+                   f"(< {1e3 * cfg.clearance_min:g} mm; the tool's force is not all the "
+                   "surface carried)")  # fmt: skip
+
+
 def _peak(tr: Trace, cfg: HealthConfig, i0: int) -> Finding:
     f = np.asarray(tr.f_true, dtype=float)[i0:]
     fd = float(np.max(np.abs(tr.fd_raw))) if len(tr) else math.nan
@@ -309,6 +326,8 @@ def assess(trace: Trace, level: str, cfg: HealthConfig | None = None) -> Health:
             out.append(_sensor_blind(trace, cfg, dt))
         elif name == "saturation":
             out.append(_saturation(trace, cfg, dt))
+        elif name == "arm_clearance":
+            out.append(_arm_clearance(trace, cfg))
         elif name == "peak":
             out.append(_peak(trace, cfg, i0))
         elif name == "chatter":

@@ -27,7 +27,7 @@ import math
 import operator
 import time
 from dataclasses import dataclass, field
-from typing import ClassVar, cast
+from typing import ClassVar, Literal, cast
 
 import mujoco
 import numpy as np
@@ -78,9 +78,23 @@ def loop_mass(cfg: ImpedanceConfig, k_e: float, dt: float, bandwidth: float = ma
     return hi
 
 
+GUARD_PERIOD = 0.01
+"""Time between two probes of the collision guard [s] (:class:`ArmEnv`)."""
+GUARD_MARGIN = 0.05
+"""Distance [m] from the surface below which an arm link's collisions are turned on: a
+link would have to close it at more than GUARD_MARGIN / GUARD_PERIOD = 5 m/s to touch the
+surface between two probes (the Panda's links move at under 2 m/s at its joint speed
+limits)."""
+
+
 @dataclass
 class ArmScene:
-    """A compiled scene for a scenario, with the handles the loop needs."""
+    """A compiled scene for a scenario, with the handles the loop needs.
+
+    ``link_geoms`` are the arm's link collision geoms (not the F/T sensor housing or the
+    tool): :class:`ArmEnv` turns their collisions off while its guard sees them farther
+    than ``GUARD_MARGIN`` from every geom of the surface bodies (``guard_geoms``, drawn
+    ones included). The model is compiled with every collision on."""
 
     model: mujoco.MjModel
     data: mujoco.MjData
@@ -94,6 +108,16 @@ class ArmScene:
     surface_geoms: tuple[int, ...] = field(default_factory=tuple)
     proxy: ContactProxy | None = None  # height fields: the tangent-plane contact proxy
     cache: dict = field(default_factory=dict)  # per-scene objects of ArmEnv.reset (IK)
+    link_geoms: tuple[int, ...] = ()
+    link_contype: tuple[int, ...] = ()  # their compiled contype
+    guard_geoms: tuple[int, ...] = ()
+
+    def set_link_collision(self, on: bool) -> None:
+        """Turn the collisions of the arm's links on (as compiled) or off (``contype`` 0;
+        their ``conaffinity`` is 0 already: they then take no part in collision detection)."""
+        ct = self.model.geom_contype
+        for g, c in zip(self.link_geoms, self.link_contype, strict=True):
+            ct[g] = c if on else 0
 
     def step(self, nstep: int = 1) -> None:
         """``nstep`` physics steps (the contact proxy, if any, moved under the tool before
@@ -128,6 +152,15 @@ def build_scene(scn) -> ArmScene:  # scn: avic.scenario.Scenario
     handle = sm.bind(model)
     sid = model.sensor(ra.SENSOR_FORCE).id
     tid = model.sensor(ra.SENSOR_TORQUE).id
+    # the surface's bodies (the mount and its children), the tool side (F/T sensor, tool)
+    surf_bodies = {b for b in range(model.nbody)
+                   if b == handle.body_id or int(model.body_parentid[b]) == handle.body_id}  # fmt: skip
+    tool_side = {model.body(ra.BODY_SENSOR).id, model.body(ra.BODY_TOOL).id}
+    links = tuple(
+        g for g in range(model.ngeom)
+        if (model.geom_contype[g] or model.geom_conaffinity[g])
+        and int(model.geom_bodyid[g]) not in surf_bodies | tool_side | {0}
+    )  # fmt: skip
     return ArmScene(
         model=model,
         data=data,
@@ -140,6 +173,11 @@ def build_scene(scn) -> ArmScene:  # scn: avic.scenario.Scenario
         adr_torque=int(model.sensor_adr[tid]),
         surface_geoms=tuple(handle.geom_ids),
         proxy=sm.bind_proxy(model, model.geom(ra.GEOM_TOOL).id),
+        link_geoms=links,
+        link_contype=tuple(int(model.geom_contype[g]) for g in links),
+        guard_geoms=tuple(
+            g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in surf_bodies
+        ),
     )
 
 
@@ -264,19 +302,39 @@ class ArmEnv:
     ``arm.force_limit``, and stops when the action is not finite or MuJoCo diverges
     (``obs.done``, ``obs.stop_reason``). After ``done``, ``step`` raises.
 
+    Collisions: only the tool side (tool sphere, stem, F/T housing) collides with the
+    surface while the arm's links are far from it; a guard measures the distance of every
+    link to every surface geom (``mj_geomDistance``) every ``GUARD_PERIOD`` and turns the
+    links' collisions on for the rest of the run once one is nearer than ``GUARD_MARGIN``
+    (the physics is then the compiled model's). Far links have no contacts, so the run is
+    the same as with full collision (``tests/test_arm_tick.py``); ``mj_step`` is about
+    2 µs cheaper (docs/performance.md). The smallest distance seen (capped at the margin)
+    is the trace's ``arm_clearance``, a health check (``avic.health``). The links'
+    collisions are on again when a run ends.
+
     Attributes after ``reset``: ``scene`` (the compiled :class:`ArmScene`), ``model``,
     ``data``, ``dt`` (= ``arm.control_dt``), ``n`` (ticks of the run), ``e0`` (ê at the
-    start, to reset a controller with), ``tick`` (the index of the current observation).
+    start, to reset a controller with), ``tick`` (the index of the current observation),
+    ``clearance`` (the guard's smallest link-surface distance so far [m]),
+    ``guard_time`` (when the guard turned the links' collisions on [s]; None: never).
 
     Args:
         scene: a compiled scene to reuse for every reset (default: built per reset).
         profile: if given, the stations of the tick are timed into it (the rest of a
             loop's stations, ``controller`` and ``record``, are the caller's).
+        collision: ``"tool"`` (the guarded tool-only collision above) or ``"full"`` (every
+            collision on all the time; the guard still measures).
     """
 
-    def __init__(self, scene: ArmScene | None = None, profile: LoopProfile | None = None) -> None:
+    def __init__(self, scene: ArmScene | None = None, profile: LoopProfile | None = None,
+                 collision: Literal["tool", "full"] = "tool") -> None:  # fmt: skip
+        if collision not in ("tool", "full"):
+            raise ConfigError(f"must be 'tool' or 'full', got {collision!r}", field="collision")
+        self.collision = collision
         self._scene_arg = scene
         self.profile = profile
+        self.clearance = math.inf
+        self.guard_time: float | None = None
         self.scene: ArmScene | None = None
         self.dt = 0.0
         self.e0 = 0.0
@@ -358,8 +416,15 @@ class ArmEnv:
         data.qpos[:7] = q_start
         data.qvel[:] = 0.0
         data.ctrl[:7] = q_start
+        # collisions: the tool side only while the guard sees the links far (class docstring)
+        self._links_on = self.collision == "full" or not scene.link_geoms
+        scene.set_link_collision(self._links_on)
         mujoco.mj_forward(model, data)
         ik.reset(q_start)
+        self.clearance = math.inf
+        self.guard_time = None
+        self._guard_every = max(1, round(GUARD_PERIOD / dt))
+        self._guard_next = 0
         self.e0 = float((p_start - p_est0) @ (-n_est0))  # ê: along −n̂ from the estimated surface
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
@@ -469,6 +534,8 @@ class ArmEnv:
         self.tick = i
         done = i >= self.n
         self._done = done
+        if done:
+            self._end()
         self._obs = obs = make_obs(
             t, f_d, k_e, f_meas, f_true, z_tool0 - ptz, z_tool0 - h - shift_now, z_tool0 - zest,
             (pex - ptx) * nex + (pey - pty) * ney + (zest - ptz) * nez,
@@ -483,6 +550,7 @@ class ArmEnv:
     def _stop(self, reason: str) -> Obs:
         """The last observation again, now done with ``reason`` (the run stopped)."""
         self._done = True
+        self._end()
         return dataclasses.replace(self._obs, done=True, stop_reason=reason)
 
     def step(self, action: Action) -> Obs:
@@ -530,6 +598,8 @@ class ArmEnv:
                 f"since t = {t_fresh:.3f} s; arm.sensor_timeout = {sensor_timeout:g} s) "
                 f"at t = {t:.3f} s"
             )
+        if i >= self._guard_next:  # the collision guard (class docstring)
+            self._guard(t)
         # 5. physics
         phys(model, data, nstep=n_sub)
         bad = not math.isfinite(qpos[0]) or any(warn.tolist())
@@ -537,6 +607,33 @@ class ArmEnv:
         if bad:
             return self._stop(_diverged(data, t))
         return self._sense(i + 1)
+
+    def _guard(self, t: float) -> None:
+        """Measure the arm links' distance to the surface; turn their collisions on when one
+        is nearer than GUARD_MARGIN. Positions as of the last step (one physics step old)."""
+        scene = self.scene
+        assert scene is not None
+        model, data = self.model, self.data
+        dist = mujoco.mj_geomDistance
+        near = GUARD_MARGIN
+        for g in scene.link_geoms:
+            for s in scene.guard_geoms:
+                d = dist(model, data, g, s, GUARD_MARGIN, None)
+                if d < near:
+                    near = d
+        if near < self.clearance:
+            self.clearance = near
+        if near < GUARD_MARGIN and not self._links_on:
+            scene.set_link_collision(True)
+            self._links_on = True
+            self.guard_time = t
+        self._guard_next = self.tick + self._guard_every
+
+    def _end(self) -> None:
+        """The run is over: the compiled model's collisions again (for the scene's next user)."""
+        if self.scene is not None and not self._links_on:
+            self.scene.set_link_collision(True)
+            self._links_on = True
 
     def _retract(self, px: float, py: float, pz: float, nx: float, ny: float, nz: float) -> None:
         """Move the tool 2 cm off the target along the estimated normal (a clean stop)."""
@@ -549,7 +646,7 @@ class ArmEnv:
 
 def simulate_arm(
     scn, controller=None, observer=None, *, scene: ArmScene | None = None,
-    profile: LoopProfile | None = None,
+    profile: LoopProfile | None = None, collision: Literal["tool", "full"] = "tool",
 ) -> Trace:  # fmt: skip
     """Run scenario ``scn`` (an ``avic.scenario.Scenario``) on the arm; return the trace.
 
@@ -566,6 +663,8 @@ def simulate_arm(
         profile: if given, the loop marks its stations with ``perf_counter`` and adds the
             time per station to it; the trace is the same as without it
             (``tests/test_fastpaths.py``).
+        collision: :class:`ArmEnv`'s collision mode (the guarded tool-only default, or
+            ``"full"``).
     """
     arm = scn.arm
     dt = arm.control_dt
@@ -573,7 +672,7 @@ def simulate_arm(
         controller = build(arm_controller_config(scn))
     else:
         check_period(controller, dt, where="arm's control_dt")
-    env = ArmEnv(scene=scene, profile=profile)
+    env = ArmEnv(scene=scene, profile=profile, collision=collision)
     clock = time.perf_counter if profile is not None else _no_clock
     obs = env.reset(scn)
     controller.reset(e0=env.e0)
@@ -644,6 +743,7 @@ def simulate_arm(
     j = rec.flush()
     if stop:
         trace = _truncate(trace, j, stop)
+    trace = dataclasses.replace(trace, arm_clearance=env.clearance)
     if observer is not None:
         if last_obs < j:
             observer.update(trace, last_obs, j)
