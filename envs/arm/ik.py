@@ -249,6 +249,9 @@ class LeanDLS:
         )
         self._rhs = np.zeros(3 * m)
         self._x = np.zeros(3 * m)
+        # views made once (a view costs a call): rhs and x by block
+        self._rhs_e, self._rhs_post = self._rhs[m : 2 * m], self._rhs[2 * m :]
+        self._x_e, self._x_post = self._x[m : 2 * m], self._x[2 * m :]
         self._u = np.zeros(m)
         self._dq = np.zeros(n)
         self.damped = 0
@@ -269,8 +272,8 @@ class LeanDLS:
         G = self._G
         mujoco.mju_mulMatMatT(G, A_hat, A_hat)  # G = Â Âᵀ
         rhs = self._rhs
-        rhs[m : 2 * m] = e_hat
-        mujoco.mju_mulMatVec(rhs[2 * m :], A_hat, dq_post)
+        self._rhs_e[:] = e_hat
+        mujoco.mju_mulMatVec(self._rhs_post, A_hat, dq_post)
         np.add(G, self._shift, out=self._blocks)  # diag(G - t² W⁻², G + damping² W⁻², G)
         x = self._x
         if mujoco.mju_cholFactor(self._M, _MINDIAG) == 3 * m:
@@ -293,7 +296,7 @@ class LeanDLS:
                 return self._svd(A, e_hat, dq_post)
             mujoco.mju_cholSolve(x[m:], self._M2, rhs[m:])
         u = self._u
-        np.subtract(x[m : 2 * m], x[2 * m :], out=u)  # (G + λ²W⁻²)⁻¹ ê - G⁻¹ Â dq_post
+        np.subtract(self._x_e, self._x_post, out=u)  # (G + λ²W⁻²)⁻¹ ê - G⁻¹ Â dq_post
         dq = self._dq
         mujoco.mju_mulMatTVec(dq, A_hat, u)
         dq += dq_post
