@@ -465,12 +465,16 @@ class ArmEnv:
         self.t_phys = self.t_sens = self.t_surf = self.t_cont = self.t_ik = 0.0
         self.tick = 0
         self._done = False
-        return self._sense(0)
+        self._sense(0)
+        return self._obs_now()
 
     # -- the tick --------------------------------------------------------------------------
-    def _sense(self, i: int) -> Obs:
+    def _sense(self, i: int) -> None:
         """Steps 1-2 of tick ``i``: stiffness and surface faults at t_i, the sensor, the
-        surface under the tool, the true contact force; the observation."""
+        surface under the tool, the true contact force. Keeps the observation's values as
+        floats: ``_rec`` (what the trace records, in :class:`_Rows`' order, without ê and
+        the controller's fields) and ``_head`` (the rest; :meth:`_obs_now` makes the
+        :class:`Obs` of them when a caller asks)."""
         (model, data, _ik, update, sensor_faults, truth_hn, a_f, a_t, sd, xmat_ft, xpos_tool,
          qpos7, qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
          force_limit, sensor) = self._c  # fmt: skip
@@ -536,27 +540,49 @@ class ArmEnv:
         self._done = done
         if done:
             self._end()
-        self._obs = obs = make_obs(
-            t, f_d, k_e, f_meas, f_true, z_tool0 - ptz, z_tool0 - h - shift_now, z_tool0 - zest,
-            (pex - ptx) * nex + (pey - pty) * ney + (zest - ptz) * nez,
-            in_contact, valid, f_true > force_limit, t - self._t_fresh, done, "",
-            (ptx, pty, ptz), (nex, ney, nez), (pex, pey, zest), (fwx, fwy, fwz),
-            (R[0] * w3 + R[1] * w4 + R[2] * w5, R[3] * w3 + R[4] * w4 + R[5] * w5,
-             R[6] * w3 + R[7] * w4 + R[8] * w5), (fcx, fcy, fcz),
-            tuple(qpos7.tolist()), tuple(qvel7.tolist()),
+        self._f_true = f_true
+        self._rec = (
+            f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, in_contact,
+            *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez, fwx, fwy, fwz,
+            R[0] * w3 + R[1] * w4 + R[2] * w5, R[3] * w3 + R[4] * w4 + R[5] * w5,
+            R[6] * w3 + R[7] * w4 + R[8] * w5, t - self._t_fresh, fcx, fcy, fcz,
         )  # fmt: skip
-        return obs
+        self._head = (
+            t, f_d, k_e, z_tool0 - ptz, (pex - ptx) * nex + (pey - pty) * ney + (zest - ptz) * nez,
+            valid, f_true > force_limit, done, pex, pey, zest, tuple(qvel7.tolist()),
+        )  # fmt: skip
+
+    def _obs_now(self, done: bool | None = None, stop_reason: str = "") -> Obs:
+        """The :class:`Obs` of the current tick (:meth:`_sense`'s values; ``done``,
+        ``stop_reason`` to override)."""
+        (f_meas, f_true, x_e, x_ref, in_contact, q0, q1, q2, q3, q4, q5, q6, ptx, pty, ptz,
+         nex, ney, nez, fwx, fwy, fwz, twx, twy, twz, age, fcx, fcy, fcz) = self._rec  # fmt: skip
+        t, f_d, k_e, x, e, valid, saturated, done_now, pex, pey, zest, qd = self._head
+        return make_obs(
+            t, f_d, k_e, f_meas, f_true, x, x_e, x_ref, e, in_contact, valid, saturated, age,
+            done_now if done is None else done, stop_reason, (ptx, pty, ptz), (nex, ney, nez),
+            (pex, pey, zest), (fwx, fwy, fwz), (twx, twy, twz), (fcx, fcy, fcz),
+            (q0, q1, q2, q3, q4, q5, q6), qd,
+        )  # fmt: skip
 
     def _stop(self, reason: str) -> Obs:
         """The last observation again, now done with ``reason`` (the run stopped)."""
+        self._stop_reason = reason
         self._done = True
         self._end()
-        return dataclasses.replace(self._obs, done=True, stop_reason=reason)
+        return self._obs_now(done=True, stop_reason=reason)
 
     def step(self, action: Action) -> Obs:
         """Hold ``action`` (ê, :class:`NormalOffset` or :class:`ToolTarget`) for one tick."""
         if self._done:
             raise SimulationError("the run is over; reset the environment", reason="done")
+        obs = self._tick(action)
+        return self._obs_now() if obs is None else obs
+
+    def _tick(self, action: Action) -> Obs | None:
+        """:meth:`step` without the new :class:`Obs`: ``None`` after steps 4-5 and 1-2 of
+        the next tick (its values in ``_rec``/``_head``), or the stop's observation.
+        (:func:`simulate_arm` calls this and reads the floats.)"""
         (ik, ik_step, qpos7, ctrl7, ff, force_limit, sensor_timeout, model, data, n_sub, qpos,
          warn, dt, clock, phys) = self._s  # fmt: skip
         i = self.tick
@@ -584,7 +610,7 @@ class ArmEnv:
         c5 = clock()
         self.t_ik += c5 - c4
         # safety: bounded true force and a seeing sensor, or retract and stop
-        f_true = self._obs.f_true
+        f_true = self._f_true
         if f_true > force_limit:
             self._retract(ptgx, ptgy, ptgz, nsx, nsy, nsz)
             return self._stop(
@@ -606,7 +632,8 @@ class ArmEnv:
         self.t_phys += clock() - c5
         if bad:
             return self._stop(_diverged(data, t))
-        return self._sense(i + 1)
+        self._sense(i + 1)
+        return None
 
     def _guard(self, t: float) -> None:
         """Measure the arm links' distance to the surface; turn their collisions on when one
@@ -674,7 +701,7 @@ def simulate_arm(
         check_period(controller, dt, where="arm's control_dt")
     env = ArmEnv(scene=scene, profile=profile, collision=collision)
     clock = time.perf_counter if profile is not None else _no_clock
-    obs = env.reset(scn)
+    env.reset(scn)
     controller.reset(e0=env.e0)
     n = env.n
 
@@ -707,7 +734,7 @@ def simulate_arm(
     get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))
     obs_every = max(1, round(0.1 / (dt * every)))
     ctl_step = controller.step
-    env_step = env.step
+    env_tick = env._tick  # env.step without building the Obs: the loop reads the floats
     isfinite = math.isfinite
     t_ctl = t_rec = 0.0
     f_last_good = 0.0
@@ -715,19 +742,19 @@ def simulate_arm(
     j = 0  # rows recorded
     env.t_phys = env.t_sens = env.t_surf = env.t_cont = env.t_ik = 0.0  # the loop's stations
     t_start = clock()
+    stopped: Obs | None = None
     for i in range(n):
         # 3. controller (a NaN reading is never passed on: the last finite one is held)
-        f_meas = obs.f_meas
+        row = env._rec  # the observation's recorded values (f_meas first), f_d in _head
+        f_meas = row[0]
         if isfinite(f_meas):
             f_last_good = f_meas
         c3 = clock()
-        e_hat = ctl_step(obs.f_d, f_last_good)
+        e_hat = ctl_step(env._head[1], f_last_good)
         c4 = clock()
         t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            rows.append((f_meas, obs.f_true, obs.x_e, obs.x_ref, e_hat, obs.in_contact, *obs.q,  # type: ignore[misc]
-                         *obs.p_tool, *obs.n_est, *obs.f_sensor, *obs.tau_sensor,
-                         obs.sensor_age, *obs.f_contact, *get_ctl(controller)))  # fmt: skip
+            rows.append((*row, e_hat, *get_ctl(controller)))
             j += 1
             if len(rows) >= _CHUNK:
                 rec.flush()
@@ -736,10 +763,10 @@ def simulate_arm(
                 observer.update(trace, last_obs, j)
                 last_obs = j
             t_rec += clock() - c4
-        obs = env_step(e_hat)  # 4-5, then 1-2 of the next tick
-        if obs.done:
+        stopped = env_tick(e_hat)  # 4-5, then 1-2 of the next tick
+        if stopped is not None or env._done:
             break
-    stop = obs.stop_reason
+    stop = "" if stopped is None else stopped.stop_reason
     j = rec.flush()
     if stop:
         trace = _truncate(trace, j, stop)
@@ -780,8 +807,9 @@ _CHUNK = 256  # recorded rows buffered as tuples before they are written to the 
 class _Rows:
     """Recorded rows, buffered as tuples and written to the preallocated trace in chunks.
 
-    A row is ``(f_meas, f_true, x_e, x_ref, e_hat, contact, q0..q6, p_tool (3), n_est (3),
-    f_sensor (3), tau_sensor (3), sensor_age, f_contact (3), controller fields...)``; the
+    A row is ``(f_meas, f_true, x_e, x_ref, contact, q0..q6, p_tool (3), n_est (3),
+    f_sensor (3), tau_sensor (3), sensor_age, f_contact (3), e_hat, controller fields...)``
+    (:attr:`ArmEnv._rec` with ê and the controller's fields appended); the
     columns known before the run (t, f_d, k_e) and those that follow from others (x from
     p_tool, p_ref from the path targets and ê, fd_smooth from the controller field) are
     filled vectorised at each flush, with the same arithmetic as the loop.
@@ -807,26 +835,26 @@ class _Rows:
         j0 = self.j
         j1 = j0 + R.shape[0]
         tick = self.every * np.arange(j0, j1)
-        e_hat = R[:, 4]
+        e_hat = R[:, 28]
         tr.f_meas[j0:j1] = R[:, 0]
         tr.f_true[j0:j1] = R[:, 1]
         tr.x_e[j0:j1] = R[:, 2]
         tr.x_ref[j0:j1] = R[:, 3]
         tr.e_hat[j0:j1] = e_hat
-        tr.contact[j0:j1] = R[:, 5] != 0.0
-        _arm(tr.q)[j0:j1] = R[:, 6:13]
-        _arm(tr.p_tool)[j0:j1] = R[:, 13:16]
-        _arm(tr.n_est)[j0:j1] = R[:, 16:19]
-        _arm(tr.f_sensor)[j0:j1] = R[:, 19:22]
-        _arm(tr.tau_sensor)[j0:j1] = R[:, 22:25]
-        _arm(tr.sensor_age)[j0:j1] = R[:, 25]
-        _arm(tr.f_contact)[j0:j1] = R[:, 26:29]
+        tr.contact[j0:j1] = R[:, 4] != 0.0
+        _arm(tr.q)[j0:j1] = R[:, 5:12]
+        _arm(tr.p_tool)[j0:j1] = R[:, 12:15]
+        _arm(tr.n_est)[j0:j1] = R[:, 15:18]
+        _arm(tr.f_sensor)[j0:j1] = R[:, 18:21]
+        _arm(tr.tau_sensor)[j0:j1] = R[:, 21:24]
+        _arm(tr.sensor_age)[j0:j1] = R[:, 24]
+        _arm(tr.f_contact)[j0:j1] = R[:, 25:28]
         for k, name in enumerate(self.fields):
             tr.controller[name][j0:j1] = R[:, 29 + k]
         tr.t[j0:j1] = self.t_ctl[tick]
         tr.fd_raw[j0:j1] = self.fd_all[tick]
         tr.k_e[j0:j1] = self.ke_all[tick]
-        tr.x[j0:j1] = self.z_tool0 - R[:, 15]
+        tr.x[j0:j1] = self.z_tool0 - R[:, 14]
         _arm(tr.p_ref)[j0:j1] = self.p_s_all[tick + 1] - e_hat[:, None] * self.n_s_all[tick + 1]
         if self.fd_mode == "field":
             tr.fd_smooth[j0:j1] = tr.controller["fd_smooth"][j0:j1]
