@@ -139,3 +139,25 @@ def test_health_flags_an_arm_link_near_the_surface() -> None:
         f.check: f for f in assess(dataclasses.replace(tr, arm_clearance=None), "arm").findings
     }
     assert not unknown["arm_clearance"].suspect  # not measured: nothing to flag
+
+
+@pytest.mark.parametrize("noise", [0.0, 0.3])
+def test_sensor_short_path_equals_the_general_one(noise: float) -> None:
+    """No filter, no delay: the short path gives the general loop's readings, noise row for
+    noise row, with several samples per call now and then (skipped rows) and repeats."""
+    from avic.envs.arm.sensor import FTSensor, FTSensorConfig
+
+    cfg = FTSensorConfig(tool_mass=1.2, tool_com=(0.01, -0.02, 0.05), noise_force_std=noise,
+                         noise_torque_std=noise / 30, bias_force=(0.5, 0.0, -1.0), seed=4)  # fmt: skip
+    short, general = FTSensor(cfg), FTSensor(cfg)
+    assert short._direct
+    general._direct = False
+    rng = np.random.default_rng(1)
+    R = np.linalg.qr(rng.normal(size=(3, 3)))[0].ravel().tolist()
+    t = 0.0
+    for _ in range(3000):  # past the 1024-row noise blocks
+        t += float(rng.choice([0.0, 0.0004, 0.001, 0.005, 0.0123]))
+        f, tau = rng.normal(size=3).tolist(), rng.normal(size=3).tolist()
+        assert short.update_values(t, f, tau, R) == general.update_values(t, f, tau, R)
+        assert short.last_sample_time == general.last_sample_time
+        assert short.n_samples == general.n_samples

@@ -132,6 +132,8 @@ class FTSensor:
         # samples after which the filter has forgotten its state to 1e-12
         self._memory = 0 if a >= 1.0 else min(100000, math.ceil(math.log(1e-12) / math.log1p(-a)))
         self._keep = config.delay_samples + self._memory + 1
+        # no filter and no delay: the output is the newest sample (update_values' short path)
+        self._direct = self._keep == 1
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -271,6 +273,21 @@ class FTSensor:
             tau[1] + cz * wx - cx * wz + b4,
             tau[2] + cx * wy - cy * wx + b5,
         ]
+        if self._direct:  # keep = 1: what the loop below does, without the ring and filter
+            if n_new > 1:
+                self._skip_noise(n_new - 1)
+            if self._noisy:
+                i = self._noise_i
+                if i >= len(self._noise):
+                    e = self._next_noise()
+                else:
+                    e = self._noise[i]
+                    self._noise_i = i + 1
+                x = [x[0] + e[0], x[1] + e[1], x[2] + e[2], x[3] + e[3], x[4] + e[4], x[5] + e[5]]
+            self._y = self._out = self._line[0] = x
+            self._k = k_now
+            self._last_time = self._t0 + k_now * self._period
+            return x
         first = self._k < 0
         # samples older than the delay line plus the filter memory cannot show: skip them
         keep = self._keep
