@@ -15,6 +15,8 @@ computed once.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import scipy.linalg
 
@@ -38,6 +40,15 @@ def zoh_matrices(m: float, b: float, k: float, dt: float) -> tuple[np.ndarray, n
     return E[:2, :2].copy(), E[:2, 2].copy()
 
 
+@functools.lru_cache(maxsize=256)
+def _zoh_floats(m: float, b: float, k: float, dt: float) -> tuple[float, ...]:
+    """``(a11, a12, a21, a22, b1, b2)`` of :func:`zoh_matrices`, once per (m, b, k, dt):
+    ``expm`` costs about a millisecond, and every run builds its filter again."""
+    Ad, Bd = zoh_matrices(m, b, k, dt)
+    return (float(Ad[0, 0]), float(Ad[0, 1]), float(Ad[1, 0]), float(Ad[1, 1]), float(Bd[0]),
+            float(Bd[1]))  # fmt: skip
+
+
 class ImpedanceFilter:
     """State (ê, ê̇) of the impedance filter, advanced with precomputed ZOH matrices.
 
@@ -48,10 +59,9 @@ class ImpedanceFilter:
     __slots__ = ("a11", "a12", "a21", "a22", "b1", "b2", "e", "e_dot")
 
     def __init__(self, m: float, b: float, k: float, dt: float) -> None:
-        Ad, Bd = zoh_matrices(m, b, k, dt)
-        self.a11, self.a12 = float(Ad[0, 0]), float(Ad[0, 1])
-        self.a21, self.a22 = float(Ad[1, 0]), float(Ad[1, 1])
-        self.b1, self.b2 = float(Bd[0]), float(Bd[1])
+        (self.a11, self.a12, self.a21, self.a22, self.b1, self.b2) = _zoh_floats(
+            float(m), float(b), float(k), float(dt)
+        )
         self.e = 0.0
         self.e_dot = 0.0
 
