@@ -161,3 +161,20 @@ def test_sensor_short_path_equals_the_general_one(noise: float) -> None:
         assert short.update_values(t, f, tau, R) == general.update_values(t, f, tau, R)
         assert short.last_sample_time == general.last_sample_time
         assert short.n_samples == general.n_samples
+
+
+def test_simulate_arm_reuses_a_scene_of_the_same_key() -> None:
+    """Without a scene, runs of the same scene key share one compiled scene (a run holds it
+    alone), and each gives the fresh scene's trace; another key gets its own."""
+    scn = ARM["arm-sinusoid"].replace(duration=0.8)
+    arm_run._SCENES.clear()
+    a = simulate_arm(scn.replace(seed=5))
+    (held,) = arm_run._SCENES[arm_run.scene_key(scn)]
+    b = simulate_arm(scn)  # the same scene, reset
+    assert arm_run._SCENES[arm_run.scene_key(scn)] == [held]
+    assert b.equals(simulate_arm(scn, scene=build_scene(scn)))
+    assert not a.equals(b)  # another seed: another noise stream
+    other = scn.replace(stiffness=scn.stiffness.replace(values=(12000.0,)))
+    assert arm_run.scene_key(other) != arm_run.scene_key(scn)
+    simulate_arm(other)
+    assert len(arm_run._SCENES) == 2

@@ -22,6 +22,7 @@ the trace as it fills.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import operator
@@ -179,6 +180,38 @@ def build_scene(scn) -> ArmScene:  # scn: avic.scenario.Scenario
             g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in surf_bodies
         ),
     )
+
+
+_SCENES: dict[tuple, list[ArmScene]] = {}
+_SCENES_MAX = 8  # scene keys kept by simulate_arm (oldest dropped first), two scenes each
+
+
+def scene_key(scn) -> tuple:  # scn: avic.scenario.Scenario
+    """What :func:`build_scene` compiles from ``scn`` (frozen configs, compared exactly):
+    two scenarios with the same key get the same model. The rest of a scenario (path,
+    profiles, controller, sensor, faults, seed) is set per run by :meth:`ArmEnv.reset`."""
+    arm = scn.arm
+    return (scn.surface, arm.surface_height, arm.surface_center,
+            float(scn.stiffness.values[0]), arm.robot, arm.physics_dt, arm.mount)  # fmt: skip
+
+
+def _checkout_scene(scn) -> tuple[tuple, ArmScene]:
+    """A compiled scene for ``scn`` no other run holds: a free one of its key, or new."""
+    key = scene_key(scn)
+    free = _SCENES.get(key)
+    if free:
+        with contextlib.suppress(IndexError):  # another thread took the last one
+            return key, free.pop()
+    return key, build_scene(scn)
+
+
+def _checkin_scene(key: tuple, scene: ArmScene) -> None:
+    """Give a scene back after its run (ArmEnv.reset makes the next run as on a new one)."""
+    free = _SCENES.setdefault(key, [])
+    if len(free) < 2:
+        free.append(scene)
+    while len(_SCENES) > _SCENES_MAX:
+        _SCENES.pop(next(iter(_SCENES)), None)
 
 
 class SurfaceEstimate:
@@ -686,7 +719,9 @@ def simulate_arm(
             ``scn.arm.control_dt`` (a :class:`ConfigError` otherwise); default: built from
             ``scn.controller`` (:func:`arm_controller_config`).
         observer: optional ``RunObserver`` (``start``/``update``/``finish``).
-        scene: a compiled scene to reuse (it is reset); default: built from the scenario.
+        scene: a compiled scene to reuse (it is reset); default: one of the scenes this
+            process compiled for the same :func:`scene_key` that no run holds, or a new one
+            (kept for the next run of that key after this one ends).
         profile: if given, the loop marks its stations with ``perf_counter`` and adds the
             time per station to it; the trace is the same as without it
             (``tests/test_fastpaths.py``).
@@ -699,6 +734,19 @@ def simulate_arm(
         controller = build(arm_controller_config(scn))
     else:
         check_period(controller, dt, where="arm's control_dt")
+    if scene is None:
+        key, own = _checkout_scene(scn)
+        trace = _simulate(scn, controller, observer, own, profile, collision)
+        _checkin_scene(key, own)
+        return trace
+    return _simulate(scn, controller, observer, scene, profile, collision)
+
+
+def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile | None,
+              collision: Literal["tool", "full"]) -> Trace:  # fmt: skip
+    """:func:`simulate_arm` on ``scene`` (the controller built or checked)."""
+    arm = scn.arm
+    dt = arm.control_dt
     env = ArmEnv(scene=scene, profile=profile, collision=collision)
     clock = time.perf_counter if profile is not None else _no_clock
     env.reset(scn)
