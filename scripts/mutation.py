@@ -53,6 +53,11 @@ PACKAGE_DIR = {
 # mutant runs the ones that reach the mutated function)
 MODULES: dict[str, list[str]] = {
     "controllers/__init__.py": ["tests/test_controllers_1d.py"],
+    # the impedance law's arithmetic, shared by one controller and a batch (lockstep)
+    "controllers/arith.py": ["tests/test_controller_batch.py", "tests/test_controllers_unit.py"],
+    "controllers/base.py": ["tests/test_controllers_unit.py", "tests/test_controller_batch.py"],
+    "controllers/batch.py": ["tests/test_controller_batch.py"],
+    "controllers/registry.py": ["tests/test_controller_names.py", "tests/test_controllers_unit.py"],
     "controllers/anfis_rate.py": ["tests/test_sigma_anfis.py", "tests/test_controllers_unit.py"],
     "controllers/filter.py": [
         "tests/test_filter_and_stability.py",
@@ -86,6 +91,7 @@ MODULES: dict[str, list[str]] = {
     "workbench/reproduce.py": [
         "tests/test_reproduce_parts.py",
         "tests/test_reproduce_checks.py",
+        "tests/test_reproduce_layout.py",
         "tests/test_reproduce.py::test_fig2_impedance_only_is_the_closed_form_second_order_overshoot",
         "tests/test_reproduce.py::test_fixed_impedance_steady_state_is_the_closed_form",
     ],
