@@ -79,6 +79,8 @@ def test_held_out_rows_pair_the_same_cell_of_both_controllers() -> None:
         _cell("pid_p_anfis_avic", 9.0, 0.9, case="plane", row="other"),  # no fixed partner
         _cell("aic", 5.0, 0.5),
     ]
+    cells.insert(0, _cell("aic", 5.0, 0.5, case="sine_surface"))  # others come first too
+    cells.insert(1, _cell("pid_p_avic", 7.5, 0.7, case="complex"))  # no partner, first
     rows = R.held_out_rows(cells)
     assert rows == [
         HeldOutRow("Table 2", "Plane", "constant", 1.0, 0.9, 0.2, 0.1, 1.0, 0.8),
@@ -124,6 +126,9 @@ def test_held_out_markdown_counts_and_marks() -> None:
         "better)."
     )
     assert md[-1] == ""
+    assert R.held_out_markdown(rows)[0] == (
+        "## Held out: PID-P-ANFIS-AVIC against PID-P-AVIC with fixed σ = 0.01 (Tables 2–7)"
+    )  # no suffix by default
     assert R.held_out_markdown([]) == []
     five = R.held_out_markdown([_row(1.0, 0.9, 0.2, 0.1)] * 5)
     assert "better on 5 (target: all no worse, ≥ 4 better)" in five[-2]  # ceil(3.75) = 4
@@ -164,6 +169,17 @@ def test_fig12_trends_with_their_tolerances() -> None:
     assert R.fig12_trends(_fig12([0.3, 0.2, 0.1], [0.5, 0.4, 0.3], [0.1, 0.096, 0.3]))[
         "k_d overshoot rises"
     ]
+    # at the tolerance exactly: still holds (the same sums as the code's a + tol)
+    a = 0.3
+    edge = R.fig12_trends(_fig12([a, a + 0.005, 0.1], [0.5, 0.5 + 0.01, 0.3],
+                                 [0.2, 0.2 - 0.005, 0.3]))  # fmt: skip
+    assert edge == {"k_p overshoot falls": True, "k_p settling falls": True,
+                    "k_d overshoot rises": True}  # fmt: skip
+    text = " ".join(R.fig12_trend_text(_fig12([0.3, 0.2, 0.1], [0.5, 0.4, 0.3], [0.1, 0.2, 0.3])))
+    assert (
+        "k_p → less overshoot holds, k_p → sooner settling holds, k_d → more overshoot holds."
+        in text
+    )
     text = " ".join(R.fig12_trend_text(_fig12([0.3, 0.2, 0.1], [0.5, 0.6, 0.3], [0.3, 0.2, 0.1])))
     assert "k_p → less overshoot holds, k_p → sooner settling does **not** hold" in text
     assert "k_d → more overshoot does **not** hold." in text
@@ -180,6 +196,10 @@ def test_why_texts_are_joined_once_when_the_cells_agree() -> None:
     other = "f_d steps up 10 N at 1.0 s"
     assert R._join_whys({"constant": a, "sinusoidal": other}) == (
         f"constant: {a}; sinusoidal: {other}"
+    )
+    c = "impact peak at 0.20 s of 1.0 N"
+    assert R._join_whys({"constant": a, "sinusoidal": b, "ramp": c}) == (
+        a + " (the sinusoidal, ramp run alike)"
     )
     # one cell without a text: each named
     assert R._join_whys({"constant": a, "sinusoidal": ""}) == f"constant: {a}"

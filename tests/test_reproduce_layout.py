@@ -120,6 +120,8 @@ def _check_markdown(md: str) -> None:
             # the controllers' names are acronyms (PID-P-ANFIS-AVIC): the rest is prose
             prose = re.sub(r"\b(PID|P|ANFIS|AVIC|AIC|NTD|MINE)\b", "", line)
             letters = [c for c in prose if c.isalpha()]
+            shouted = [w for w in re.findall(r"[^\W\d_]{3,}", prose) if w.isupper()]
+            assert not shouted, f"shouting {shouted}: {line!r}"
             assert sum(c.isupper() for c in letters) <= 0.5 * len(letters), f"shouting: {line!r}"
             for unit in re.findall(r"\[([^\]0-9,]*)\]", line):
                 assert unit in UNITS, f"unit [{unit}] in {line!r}"
@@ -216,6 +218,17 @@ def test_table_logic_marks_suspects_na_and_sine_only_rows() -> None:
     assert (
         "## Held out: PID-P-ANFIS-AVIC against PID-P-AVIC with fixed σ = 0.01 (Tables 2–7) (arm)"
         in suffixed
+    )
+
+
+def test_both_suspect_cells_of_a_row_are_named() -> None:
+    cells = [
+        _cell("aic", 1.0, 1.0, suspect="contact lost for 30 ms"),
+        _cell("aic", 1.0, 1.0, kind="sinusoidal", suspect="force spike"),
+    ]
+    row = R.paper_tables_markdown(cells)[4]
+    assert row.endswith(
+        f"| {SUSPECT_MARK} suspect — constant: contact lost for 30 ms; sinusoidal: force spike |"
     )
 
 

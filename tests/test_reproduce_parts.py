@@ -154,6 +154,9 @@ def test_report_markdown_has_every_part() -> None:
     assert md.index("| plane | AIC |") < md.index("| plane | PID-P-AVIC |")
     assert "Not yet available (no column): avic, pid_p_anfis_avic." in md
     assert md.endswith("\n")
+    # the paper's order at the smallest gap, whichever row has the smallest AIC overshoot
+    md = R.report_markdown(fig2, cells, 1.0, None, [(0.01, 1.0, 6.0), (0.0, 2.0, 3.0)])
+    assert "the paper's order comes back (ratio 1.50)" in md
     bare = R.report_markdown(fig2, cells, 1.0)
     assert "## Figure 12" not in bare
     assert "other order" not in bare
