@@ -79,7 +79,12 @@ MODULES: dict[str, list[str]] = {
     "envs/oned.py": ["tests/test_oned.py"],
     "workbench/metrics.py": ["tests/test_metrics_cases.py", "tests/test_metrics.py"],
     # the Mackey-Glass tests take 12 s: the other Jang checks reach the same code
-    "anfis/train.py": ["tests/test_anfis.py", "-k", "not mackey_glass"],
+    "anfis/train.py": [
+        "tests/test_anfis.py",
+        "tests/test_anfis_train.py",
+        "-k",
+        "not mackey_glass",
+    ],
     "envs/arm/faults.py": [
         "tests/test_faults_unit.py",
         "tests/test_faults.py::test_sensor_faults_pure",
