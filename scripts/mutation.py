@@ -82,6 +82,7 @@ MODULES: dict[str, list[str]] = {
     "anfis/train.py": [
         "tests/test_anfis.py",
         "tests/test_anfis_train.py",
+        "tests/test_anfis_grid.py",
         "-k",
         "not mackey_glass",
     ],
