@@ -30,3 +30,18 @@ def test_rule_boxes_narrow_triangles_to_their_support() -> None:
         np.testing.assert_allclose(boxes[j], want, atol=1e-15)  # the vertices as built
     four = rule_boxes(Anfis.grid([(0.0, 3.0)], 4, "triangular"))
     np.testing.assert_allclose(four[:, :, 0], [[0, 1], [0, 2], [1, 3], [2, 3]], atol=1e-15)
+
+
+def test_bounded_consequents_with_loose_bounds_are_the_plain_least_squares() -> None:
+    """Bounds that never bind: the QP's minimum is the unconstrained one (no ridge by
+    default), θ = (AᵀA)⁻¹ Aᵀy."""
+    from avic.anfis.train import bounded_consequents, design_matrix
+
+    model = Anfis.grid([(0.0, 1.0)], 3, "gaussian")  # full rank (Ruspini triangles are not)
+    rng = np.random.default_rng(1)
+    X = rng.uniform(0, 1, (80, 1))
+    y = 0.3 + 0.2 * np.sin(4.0 * X[:, 0])
+    A = design_matrix(model.firing_strengths(X), X)
+    theta = bounded_consequents(A, y, rule_boxes(model), (-100.0, 100.0))
+    want = np.linalg.solve(A.T @ A, A.T @ y)
+    np.testing.assert_allclose(theta, want, rtol=1e-5, atol=1e-7)  # SLSQP's tolerance
