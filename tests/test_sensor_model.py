@@ -146,7 +146,7 @@ def test_without_filter_each_sample_passes_unchanged() -> None:
         np.testing.assert_array_equal(out, x)  # the same numbers: nothing computed on them
 
 
-@pytest.mark.parametrize("every", [1, 3, 700])  # samples per call; 700: over the blocks
+@pytest.mark.parametrize("every", [1, 2, 3, 700])  # samples per call; 700: over the blocks
 def test_sample_k_gets_row_k_of_the_seeded_noise_stream(every: int) -> None:
     """Noise of sample k = row k of default_rng(seed).standard_normal((n, 6)) · std, however
     often the sensor is called (the documented reproducibility: _skip_noise)."""
