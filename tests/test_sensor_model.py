@@ -135,15 +135,17 @@ def test_filter_and_delay_line_start_full_of_the_first_sample() -> None:
             np.testing.assert_allclose(out, x, rtol=1e-12)  # y + α(x − y) with y = x: 1 ulp
 
 
-def test_without_filter_each_sample_passes_unchanged() -> None:
-    """α = 1 (the default) is no filter: the output is the input sample itself, whatever
-    the previous sample was (no y + (x − y) rounding)."""
+@pytest.mark.parametrize("delay", [0, 3])
+def test_without_filter_each_sample_passes_unchanged(delay: int) -> None:
+    """α = 1 (the default) is no filter: the output is the input sample itself (delay_samples
+    back), whatever the previous sample was (no y + (x − y) rounding)."""
     rng = np.random.default_rng(24)
-    s = FTSensor(FTSensorConfig())
-    for k in range(200):
-        x = rng.normal(size=6) * 10.0 ** rng.integers(-3, 4, size=6)
+    s = FTSensor(FTSensorConfig(delay_samples=delay))
+    xs = [rng.normal(size=6) * 10.0 ** rng.integers(-3, 4, size=6) for _ in range(200)]
+    for k, x in enumerate(xs):
         out = s.update(k * 1e-3, x[:3], x[3:], np.eye(3))
-        np.testing.assert_array_equal(out, x)  # the same numbers: nothing computed on them
+        # the same numbers: nothing computed on them (the first sample fills the line)
+        np.testing.assert_array_equal(out, xs[max(k - delay, 0)])
 
 
 @pytest.mark.parametrize("every", [1, 2, 3, 700])  # samples per call; 700: over the blocks
