@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 from avic.core.trace import Trace
 from avic.envs.arm.faults import FaultConfig
-from avic.health import CHECKS, LEVEL_CHECKS, HealthConfig, assess, moving_median
+from avic.health import (
+    CHECKS,
+    LEVEL_CHECKS,
+    HealthConfig,
+    assess,
+    moving_median,
+    segment_median,
+)
 from avic.runner import run, write_run
 from avic.scenario import arm_scenarios, resolve
 
@@ -84,6 +91,33 @@ def test_spikes_departure_from_the_moving_median() -> None:
     sine = tr.f_true + 5.0 * np.sin(2 * np.pi * 2.0 * tr.t) * tr.contact
     for g, fd in ((step, np.where(tr.t >= 1.0, 30.0, 20.0)), (sine, tr.fd_raw)):
         assert "spikes" not in assess(_f(tr, f_true=g, fd_raw=fd), "arm").suspect_checks
+
+
+def test_a_scheduled_step_that_decays_is_no_spike_but_a_drop_after_it_is() -> None:
+    """A stiffness switch at 1.0 s: the force steps +8 N and the controller takes it back
+    within ~10 ms (a monotone decay). Across the switch a centred 20 ms median lags that
+    (departure ~6 N); within the new segment (avic.health.segment_median) a monotone curve
+    is its own median. A one-sample drop 5 ms after the switch still is a spike."""
+    tr = _trace()
+    t = tr.t
+    after = t > 1.0 + 1e-9
+    f = np.where(after, 20.0 + 8.0 * np.exp(-(t - 1.0) / 0.005), tr.f_true)
+    assert "spikes" in assess(_f(tr, f_true=f), "arm").suspect_checks  # no switch known
+    stepped = _f(tr, f_true=f, breakpoints=(1.0,))
+    assert "spikes" not in assess(stepped, "arm").suspect_checks
+    g = f.copy()
+    g[1005] = 0.0
+    h = assess(_f(stepped, f_true=g), "arm")
+    assert "spikes" in h.suspect_checks
+    assert {x.check: x.value for x in h.findings}["spikes"] == 1.0
+
+
+def test_segment_median_by_hand() -> None:
+    f = np.array([0.0, 0.0, 9.0, 5.0, 5.0, 5.0, 0.0])
+    t = np.arange(7) * 1.0
+    # segments [0, 1, 2] and [3..6] (the sample at the switch time 2.0 is the old one's)
+    np.testing.assert_array_equal(segment_median(f, t, (2.0,), 3), [0, 0, 9, 5, 5, 5, 0])
+    np.testing.assert_array_equal(segment_median(f, t, (), 3), moving_median(f, 3))
 
 
 def test_moving_median_by_hand() -> None:

@@ -115,9 +115,10 @@ def test_static_stiffness_within_5_percent(name: str, k_e: float) -> None:
 def test_residual_contact_compliance_elliptic_cone(k_e: float) -> None:
     """With an elliptic cone the contact compliance is the largest; it matches the
     closed form of ``contact_compliance`` and keeps k within 5 % even at 50 000 N/m."""
-    # frictionless: the closed form is for a constant impedance (a frictional surface's
-    # soft first touch adds 3.3e-7 m/N, docs/surfaces-and-sensor.md)
-    model, data, _, handle, tool = press_scene(PlaneSurface(friction=0.0), k_e)
+    # the closed form is for a constant impedance: touch_impedance = contact_impedance turns
+    # the default soft first touch off (it adds about 3.3e-7 m/N, docs/surfaces-and-sensor.md)
+    hard = MountConfig(touch_impedance=MountConfig().contact_impedance)
+    model, data, _, handle, tool = press_scene(PlaneSurface(friction=0.0), k_e, mount=hard)
     model.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
     k_tool, k_spring = measure_stiffness(model, data, handle)
     assert k_tool == pytest.approx(k_e, rel=0.05)
@@ -198,5 +199,6 @@ def test_contact_timeconst_below_two_steps_is_refused() -> None:
     spec = mujoco.MjSpec()
     spec.option.timestep = 0.002
     with pytest.raises(ConfigError) as e:
-        add_to_spec(spec, PlaneSurface(), center_xy=(0, 0), k_e=1e4, tool_radius=0.02)
+        add_to_spec(spec, PlaneSurface(), center_xy=(0, 0), k_e=1e4, tool_radius=0.02,
+                    mount=MountConfig(contact_timeconst=0.003))  # fmt: skip
     assert e.value.field == "mount.contact_timeconst"

@@ -31,7 +31,7 @@ whether what it measured can be trusted.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -198,6 +198,24 @@ def moving_average(f: NDArray[np.float64], n: int) -> NDArray[np.float64]:
     return (c[n:] - c[:-n]) / n
 
 
+def segment_median(
+    f: NDArray[np.float64], t: NDArray[np.float64], breaks: Sequence[float], n: int
+) -> NDArray[np.float64]:
+    """:func:`moving_median` of ``f`` (k,) taken within each segment between the switching
+    times ``breaks`` [s] (a segment starts at the first sample after its switch, edges padded
+    inside it): the window never straddles a scheduled step of f_d or k_e, so a step that
+    the force then follows monotonically is no departure, while a single-sample drop or a
+    ringing inside a segment still is."""
+    if f.size < 2:
+        return f.copy()
+    half = 0.5 * float(t[1] - t[0])  # the sample at the switch time itself is the old segment's
+    cuts = sorted({int(np.searchsorted(t, b + half)) for b in breaks} - {0, f.size})
+    out = np.empty_like(f)
+    for a, b in zip([0, *cuts], [*cuts, f.size], strict=True):
+        out[a:b] = moving_median(f[a:b], n)
+    return out
+
+
 def _first_contact(contact: NDArray[np.bool_]) -> int:
     return int(np.argmax(contact)) if contact.any() else contact.size
 
@@ -224,7 +242,8 @@ def _contact_loss(tr: Trace, cfg: HealthConfig, i0: int, dt: float) -> Finding:
 def _spikes(tr: Trace, cfg: HealthConfig, i0: int, dt: float) -> Finding:
     f = np.asarray(tr.f_true, dtype=float)
     j = _impact_end(tr, cfg, i0, dt)
-    dev = np.abs(f - moving_median(f, _odd_window(cfg.spike_window, dt)))[j:]
+    med = segment_median(f, np.asarray(tr.t), tr.breakpoints, _odd_window(cfg.spike_window, dt))
+    dev = np.abs(f - med)[j:]
     thr = np.maximum(cfg.spike_abs, cfg.spike_rel * np.abs(np.asarray(tr.fd_raw)[j:]))
     n = int(np.count_nonzero(dev > thr))
     worst = float(dev.max()) if dev.size else 0.0

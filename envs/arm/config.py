@@ -47,6 +47,14 @@ class ArmSettings(Config):
         unit="rad/s",
         doc="fastest contact pole the arm's position servo follows (mass rule, docs/arm.md)",
     )
+    tilt_rate: float = param(
+        1.0,
+        lo=0.01,
+        hi=50.0,
+        unit="rad/s",
+        doc="largest tilt rate of the planned tool axis: the surface normal along the path, "
+        "smoothed in time just enough (docs/arm.md, Tool axis); inf-like 50 = follow exactly",
+    )
     surface_center: tuple[float, float] = param(
         (0.5, 0.0), lo=-2.0, hi=2.0, unit="m", doc="world xy of the surface centre"
     )

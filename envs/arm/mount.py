@@ -19,17 +19,28 @@ the contact's own compliance, in series with the spring, is much smaller than 1/
   moves with the body), adding ``2ζ/ω_n · dF/dt`` to the contact force.
 * Gravity on the surface body is cancelled with ``gravcomp = 1``, so its rest position is
   the nominal surface.
-* Contact: ``solref = (0.003 s, 1)``, ``solimp = (0.995, 0.995, 0.001)`` on the surface
-  geoms with ``priority = 1``, so these values win over the tool's own contact parameters.
-  Its static compliance is ``(1 - d) d τ² w`` (:func:`contact_compliance`, w = the two
-  bodies' ``invweight0``): measured 0.7e-7 .. 1.9e-7 m/N with a 2 kg test tool, i.e.
-  0.1-0.4 % of 1/k_e at 18 000 N/m and under 1 % at 50 000 N/m.
-* **Friction** (``surface.friction`` = μ, Coulomb): μ = 0 gives ``condim = 1``, exactly
-  the frictionless contact above. μ > 0 gives ``condim = 3`` in MuJoCo's elliptic cone, and
-  the surface geom's impedance *ramps* from ``touch_impedance`` (0.1) at first touch to
-  ``contact_impedance`` at ``touch_width`` (50 µm) of penetration. Why: the friction rows of
+* Contact: ``solref = (0.008 s, 1)``, ``solimp = (0.1, 0.998, 5e-5)`` (the soft first
+  touch below) on the surface geoms with ``priority = 1``, so these values win over the
+  tool's own contact parameters. Measured static compliance 2.1e-7 m/N with a 2 kg test
+  tool (0.2 % of 1/k_e at 10 000 N/m, 0.6 % at 30 000); with a constant impedance it is
+  ``(1 - d) d τ² w`` (:func:`contact_compliance`, w = the two bodies' ``invweight0``).
+  Why τ = 8 physics steps (it was 3): a step of the normal load while sliding with
+  friction (a stiffness switch of Eq. 34 at 15 cm/s) made the force ring with a period of
+  3 steps at τ = 3 ms (5 N departures from the 20 ms median; 15 N at τ = 2 ms); at 8 ms
+  the step response is the smooth one of an explicitly applied Coulomb force.
+  d = 0.999 with a constant impedance oscillates at 50 000 N/m (0.998 does not).
+* **Soft first touch on every surface** (boxes and the height-field proxy, with or
+  without friction): the impedance *ramps* from ``touch_impedance`` (0.1) at first touch
+  to ``contact_impedance`` at ``touch_width`` (50 µm) of penetration. Without it a
+  frictionless box lost contact for one step 5 ms after each stiffness switch: a hard
+  contact carries 20 N on 1.4 µm of penetration, the tool retracting after the force step
+  opened that within a step, the unloaded surface body (0.25 kg under 28 N of spring)
+  jumped 82 µm and hit the tool at 30 N.
+* **Friction** (``surface.friction`` = μ, Coulomb): μ = 0 gives ``condim = 1``
+  (frictionless). μ > 0 gives ``condim = 3`` in MuJoCo's elliptic cone. Why the soft
+  first touch matters most here: the friction rows of
   a soft contact are a velocity damper, and in the sliding zone they push the tool *up*
-  by about ``μ b v / k_ref = 2 d τ μ v`` (0.18 mm at μ = 0.3, 10 cm/s) while a hard contact
+  by about ``μ b v / k_ref = 2 d τ μ v`` (0.48 mm at μ = 0.3, 10 cm/s, τ = 8 ms) while a hard contact
   penetrates only ``R f / k_ref`` (about 1.3 µm at 20 N): the equilibrium lies above the
   surface and a dragged tool chatters (measured 10-47 % of steps out of contact). The soft
   first touch makes R large over the first tens of µm, so the sliding equilibrium exists
@@ -69,10 +80,15 @@ class MountConfig(Config):
         1.0, lo=0.0, hi=10.0, doc="damping of the surface spring relative to critical"
     )
     contact_timeconst: float = param(
-        0.003, lo=1e-4, hi=0.1, unit="s", doc="solref[0] of the tool-surface contact"
+        0.008,
+        lo=1e-4,
+        hi=0.1,
+        unit="s",
+        doc="solref[0] of the tool-surface contact (8 physics steps: a load step with friction "
+        "rang at 3 ms; docs/surfaces-and-sensor.md)",
     )
     contact_impedance: float = param(
-        0.995, lo=0.5, hi=0.9999, doc="solimp dmin = dmax of the tool-surface contact"
+        0.998, lo=0.5, hi=0.9999, doc="solimp dmin = dmax of the tool-surface contact"
     )
     hfield_contact_impedance: float = param(
         0.9,

@@ -42,6 +42,7 @@ from avic.envs.arm.kinematics import ArmKinematics
 from avic.envs.arm.mount import MountHandle, set_stiffness
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig
 from avic.envs.arm.surface_mount import ContactProxy, add_to_spec
+from avic.envs.arm.tool_axis import plan_tool_axis, tip_targets
 from avic.envs.env import Action, Obs, ToolTarget, make_obs, normal_offset
 from avic.envs.observer import RunInfo
 from avic.geometry.surfaces import (
@@ -439,13 +440,22 @@ class ArmEnv:
         self.truth, self.est = truth, est
         self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
 
+        # the targets along the whole path on the estimated surface, evaluated once, with the
+        # planned tool axis and the tip target that puts the sphere's centre where the
+        # contact wants it whatever the axis (envs/arm/tool_axis.py)
+        p_s_all, n_s_all = est.points_normals(xy_all[:, 0], xy_all[:, 1])
+        z_all, self.tilt_sigma = plan_tool_axis(-n_s_all, dt, arm.tilt_rate)
+        tip_all = tip_targets(p_s_all, n_s_all, z_all, robot.tool_radius)
+        self.p_s_all, self.n_s_all, self.z_all, self.tip_all = p_s_all, n_s_all, z_all, tip_all
+
         # start: the tool `gap` above the true surface at the path start, along its normal
         x0, y0 = xy_all[0]
         z_true0 = float(truth.height(x0, y0))
         n_true0 = np.asarray(truth.normal(x0, y0), dtype=float).reshape(3)
-        p_start = np.array([x0, y0, z_true0]) + arm.gap * n_true0
-        p_est0, n_est0 = est.point_normal(x0, y0)
-        q_start = _start_posture(kin, ik, np.asarray(robot.home), p_start, -n_est0)
+        p_start = tip_targets(np.array([x0, y0, z_true0]) + arm.gap * n_true0, n_true0, z_all[0],
+                              robot.tool_radius)  # fmt: skip
+        n_est0 = n_s_all[0]
+        q_start = _start_posture(kin, ik, np.asarray(robot.home), p_start, z_all[0])
         data.qpos[:7] = q_start
         data.qvel[:] = 0.0
         data.ctrl[:7] = q_start
@@ -458,15 +468,15 @@ class ArmEnv:
         self.guard_time = None
         self._guard_every = max(1, round(GUARD_PERIOD / dt))
         self._guard_next = 0
-        self.e0 = float((p_start - p_est0) @ (-n_est0))  # ê: along −n̂ from the estimated surface
+        self.e0 = float((tip_all[0] - p_start) @ n_est0)  # ê: along −n̂ from the estimated surface
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
 
-        # the targets along the whole path on the estimated surface, evaluated once: row i
-        # of `inputs` is what tick i needs (f_d, k_e, the estimated point and normal at i + 1)
-        p_s_all, n_s_all = est.points_normals(xy_all[:, 0], xy_all[:, 1])
-        self.p_s_all, self.n_s_all = p_s_all, n_s_all
-        self._inputs = np.column_stack([fd_all[:n], ke_all[:n], p_s_all[1:], n_s_all[1:]])  # (n, 8)
+        # row i of `inputs` is what tick i needs (f_d, k_e, the tip target at ê = 0, the
+        # estimated normal and the planned tool axis at i + 1)
+        self._inputs = np.column_stack(
+            [fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], z_all[1:]]
+        )  # (n, 11)
         self._blk: list = []
         self._blk0 = self._blk_end = 0
 
@@ -483,6 +493,7 @@ class ArmEnv:
         self._sensor_timeout = arm.sensor_timeout
         self._ext_rows = tuple(data.cfrc_ext[b] for b in
                                sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms}))  # fmt: skip
+        self._proxy = scene.proxy
         self._mount = scene.mount
         self._t_fresh = 0.0  # time of the last fresh, finite sensor sample [s]
         ff = np.asarray(robot.kv, dtype=float) / np.asarray(robot.kp, dtype=float)
@@ -511,6 +522,7 @@ class ArmEnv:
         (model, data, _ik, update, sensor_faults, truth_hn, a_f, a_t, sd, xmat_ft, xpos_tool,
          qpos7, qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
          force_limit, sensor) = self._c  # fmt: skip
+        proxy = self._proxy
         clock = self._clock
         t = i * self.dt
         if i < self.n:
@@ -547,6 +559,8 @@ class ArmEnv:
         c1 = clock()
         ptx, pty, ptz = xpos_tool.tolist()
         h, nx, ny, nz = truth_hn(ptx, pty)
+        if proxy is not None and proxy.normal_world is not None:  # the normal at the contact
+            nx, ny, nz = proxy.normal_world
         if plane_est:
             nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
             pex, pey = ptx, pty
@@ -620,7 +634,7 @@ class ArmEnv:
          warn, dt, clock, phys) = self._s  # fmt: skip
         i = self.tick
         t = i * dt
-        _f_d, _k_e, tx, ty, tz, nsx, nsy, nsz = self._row
+        _f_d, _k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = self._row
         c4 = clock()
         e_hat = action if type(action) is float else normal_offset(action)
         if e_hat is not None:
@@ -628,13 +642,11 @@ class ArmEnv:
                 return self._stop(f"the controller returned {e_hat!r} at t = {t:.3f} s")
             # 4. target for the next period: path point on the estimated surface, ê along −n̂
             ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
-            zx, zy, zz = -nsx, -nsy, -nsz
+            zx, zy, zz = pzx, pzy, pzz  # the planned tool axis
         else:  # a ToolTarget (normal_offset refuses anything else)
             target = cast(ToolTarget, action)
             ptgx, ptgy, ptgz = (float(v) for v in target.position)  # type: ignore[union-attr]
-            zx, zy, zz = (
-                (-nsx, -nsy, -nsz) if target.axis is None else (float(v) for v in target.axis)
-            )
+            zx, zy, zz = (pzx, pzy, pzz) if target.axis is None else (float(v) for v in target.axis)
             if not all(map(math.isfinite, (ptgx, ptgy, ptgz, zx, zy, zz))):
                 return self._stop(f"the tool target is not finite at t = {t:.3f} s")
         ik_step(qpos7, ptgx, ptgy, ptgz, zx, zy, zz, dt)
@@ -776,7 +788,7 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
         observer.start(RunInfo(name=scn.name, level="arm", model=env.model, scenario=to_dict(scn),
                                dt_record=dt * every))  # fmt: skip
     fd_mode = "field" if "fd_smooth" in fields else "attr" if hasattr(controller, "fd_smooth") else "raw"  # fmt: skip
-    rec = _Rows(trace, fields, fd_mode, every, env.t_ctl, env.fd_all, env.ke_all, env.p_s_all,
+    rec = _Rows(trace, fields, fd_mode, every, env.t_ctl, env.fd_all, env.ke_all, env.tip_all,
                 env.n_s_all, env.z_tool0)  # fmt: skip
     rows = rec.rows
     get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))

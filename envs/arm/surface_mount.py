@@ -41,6 +41,10 @@ from avic.geometry.surfaces import (
     make_surface,
 )
 
+HFIELD_TIMECONST = 0.003
+"""solref time constant [s] of a height field touched directly (``hfield_contact = "hfield"``):
+the setting its ``hfield_contact_impedance`` was measured with."""
+
 
 @dataclass(frozen=True)
 class SurfaceMount:
@@ -96,6 +100,10 @@ class ContactProxy:
         far: sphere-centre distance [m] beyond which the foot is not refined (no contact
             possible; the iteration need not converge that far out, where d κ may exceed 1).
         foot_local: the last foot point (u, v, f) [m] in the body frame.
+        normal_world: the proxy plane's outward normal in world axes, the normal of the
+            contacts of the last step (``None`` before the first update): the direction of
+            the true normal force at the contact point (the tool tip's own xy is R sin α
+            away from it when the tool is tilted by α).
     """
 
     surface: Surface
@@ -107,6 +115,7 @@ class ContactProxy:
     tol: float = 1e-7
     max_iter: int = 30
     foot_local: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    normal_world: tuple[float, float, float] | None = None
     _last: tuple[float, float, float] | None = field(default=None, repr=False)
     _last_time: float = field(default=-1.0, repr=False)
     _foot_prev: tuple[float, float] = field(default=(0.0, 0.0), repr=False)
@@ -118,6 +127,7 @@ class ContactProxy:
         self._last_time = -1.0
         self.foot_local = [0.0, 0.0, 0.0]
         self._foot_prev = (0.0, 0.0)
+        self.normal_world = None
 
     def update(self, model: mujoco.MjModel, data: mujoco.MjData) -> None:
         """Place the proxy's top face on the tangent plane under the tool's sphere centre."""
@@ -165,6 +175,11 @@ class ContactProxy:
         qn = 1.0 / math.sqrt(2.0 * (1.0 + nw))
         model.body_quat[b] = ((1.0 + nw) * qn, -nv * qn, nu * qn, 0.0)
         self.foot_local = [u, v, f]
+        self.normal_world = (
+            r[0] * nu + r[1] * nv + r[2] * nw,
+            r[3] * nu + r[4] * nv + r[5] * nw,
+            r[6] * nu + r[7] * nv + r[8] * nw,
+        )
 
     def step(self, model: mujoco.MjModel, data: mujoco.MjData, nstep: int = 1) -> None:
         """``nstep`` physics steps, the proxy updated before each."""
@@ -266,11 +281,14 @@ def add_to_spec(
             name=proxy, type=mujoco.mjtGeom.mjGEOM_BOX, size=[half, half, proxy_t], group=3
         )
     hard = plan is None or mount.hfield_contact == "proxy"
+    direct = mount.replace(
+        contact_impedance=mount.hfield_contact_impedance, contact_timeconst=HFIELD_TIMECONST
+    )
     style_surface_geom(
         contact_geom,
-        mount if hard else mount.replace(contact_impedance=mount.hfield_contact_impedance),
+        mount if hard else direct,
         friction=surface.friction,
-        soft_touch=contact_geom is not geom,
+        soft_touch=hard,
     )
     if contact_geom is not geom:
         geom.rgba = list(contact_geom.rgba)
