@@ -31,8 +31,7 @@ def _base():
     arm = scn.arm
     return scn.replace(
         # frictionless, speed stepping at wipe_start (the runs these expectations were
-        # measured on): the hard contact's first touch is a one-tick force step (a
-        # frictional surface's soft first touch ramps it over a few ticks)
+        # measured on)
         surface=scn.surface.replace(friction=0.0),
         path=scn.path.replace(time_law="constant"),
         arm=arm.replace(sensor=arm.sensor.replace(noise_force_std=0.0, noise_torque_std=0.0)),
@@ -135,11 +134,14 @@ def _best_lag(tr, lags) -> int:
 
 @pytest.mark.parametrize("d", [0, 3, 17])
 def test_extra_sensor_delay_shifts_the_measured_force_by_exactly_d_samples(clean, d) -> None:
-    """The contact's step in the true force (0 to ~3 N in one tick) shows in the measured
-    force exactly d samples later, and f_true shifted by d explains f_meas best."""
+    """The contact's step in the true force (0 to ~3 N in one tick with a hard contact;
+    the default soft first touch ramps it over a few ticks) shows in the measured force
+    exactly d samples later, and f_true shifted by d explains f_meas best."""
     scn = _base()
-    scn = scn.replace(arm=scn.arm.replace(sensor=scn.arm.sensor.replace(delay_samples=d)))
-    tr = clean if d == 0 else run(scn).trace
+    arm = scn.arm
+    scn = scn.replace(arm=arm.replace(sensor=arm.sensor.replace(delay_samples=d),
+                                      mount=arm.mount.replace(touch_impedance=arm.mount.contact_impedance)))  # fmt: skip
+    tr = run(scn).trace
     k_true = int(np.argmax(tr.f_true > 1.0))
     assert k_true == int(np.argmax(tr.contact))
     assert int(np.argmax(tr.f_meas > 1.0)) == k_true + d
@@ -166,8 +168,9 @@ def test_surface_shift_moves_the_surface_by_the_configured_amount(clean, dz) -> 
     np.testing.assert_allclose(tr.x_e[outside], clean.x_e[outside], atol=1e-9)
     # the physics saw it: in contact the true force is k_e (x - x_e) with the moved x_e
     # (3 N: the mount's damping, 100 N s/m, times the surface's speed of up to the 20 mm/s
-    # approach cap; a surface that did not move would be off by k_e |dz| = 20-40 N)
-    settled = inside & (tr.t >= t0 + 0.01)
+    # approach cap; a surface that did not move would be off by k_e |dz| = 20-40 N), once
+    # the contact has settled (three of its 8 ms time constants)
+    settled = inside & (tr.t >= t0 + 0.025)
     k0 = _idx(tr, t0)
     if dz > 0:
         c = settled & tr.contact
@@ -199,12 +202,17 @@ def test_stiffness_change_changes_the_realised_stiffness_from_its_time() -> None
     tr = run(scn).trace
     b = _before(tr, tk)
     np.testing.assert_allclose(tr.f_true[b], ref.f_true[b], rtol=0, atol=SAME)
-    after = (tr.t >= tk + 0.002) & tr.contact
-    k_real = tr.f_true[after] / (tr.x[after] - tr.x_e[after])
-    assert float(np.median(k_real)) == pytest.approx(k1, rel=0.03)
+    # x - x_e is the spring's deflection plus the contact's own penetration (the soft first
+    # touch: ~40 µm at 20 N, 4 % of the deflection at 25 000 N/m), measured on the
+    # reference run at the same force and removed
     c = ref.contact & (ref.t > 0.6)
-    k_ref = ref.f_true[c] / (ref.x - ref.x_e)[c]
-    assert float(np.median(k_ref)) == pytest.approx(10000.0, rel=0.03)
+    pen = float(np.median((ref.x - ref.x_e)[c] - ref.f_true[c] / 10000.0))
+    assert 0.0 <= pen < 1e-4
+    k_ref = ref.f_true[c] / ((ref.x - ref.x_e)[c] - pen)
+    assert float(np.median(k_ref)) == pytest.approx(10000.0, rel=0.01)
+    after = (tr.t >= tk + 0.002) & tr.contact
+    k_real = tr.f_true[after] / (tr.x[after] - tr.x_e[after] - pen)
+    assert float(np.median(k_real)) == pytest.approx(k1, rel=0.03)
 
 
 def test_desired_force_beyond_the_limit_is_capped_only_there(clean) -> None:
