@@ -102,17 +102,17 @@ class MountConfig(Config):
         0.1,
         lo=0.01,
         hi=0.9999,
-        doc="frictional contacts only: solimp d at first touch, rising to contact_impedance over "
-        "touch_width (a soft first touch keeps a dragged frictional tool in contact; "
-        "docs/surfaces-and-sensor.md, Friction)",
+        doc="solimp d at first touch, rising to contact_impedance over touch_width (a soft first "
+        "touch keeps a dragged frictional tool in contact and a retracting tool on a "
+        "frictionless one; docs/surfaces-and-sensor.md, Friction); = contact_impedance: a hard "
+        "contact",
     )
     touch_width: float = param(
         5e-5,
         lo=1e-6,
         hi=0.01,
         unit="m",
-        doc="frictional contacts only: penetration over which the impedance rises from "
-        "touch_impedance to contact_impedance",
+        doc="penetration over which the impedance rises from touch_impedance to contact_impedance",
     )
     thickness: float = param(
         0.02, lo=0.001, hi=1.0, unit="m", doc="box thickness / height-field base depth"
