@@ -18,10 +18,14 @@ Figures:
 * ``compare_arm_speedup``: the median of the per-round ratios ``-j 1`` wall over ``-j 2``
   wall. Only meaningful when the machine is otherwise idle (load below 2 on 2 cores): the
   load average is reported beside it;
-* ``compare_arm_rss_mb``: peak of the summed resident memory of the whole process tree of
-  ``avic compare --level arm -j 2`` (the driver, the forkserver, the workers), sampled
-  every 20 ms from ``/proc``; the note gives the peak summed PSS (shared pages counted
-  once, what the tree really occupies);
+* ``compare_arm_mem_mb``: peak memory of the whole process tree of ``avic compare --level
+  arm -j 2`` (the driver, the fork server, the workers, the resource tracker): the peak of
+  the summed PSS (proportional set size: each page shared by k processes counted 1/k in
+  each, so the sum is what the tree occupies), sampled every 20 ms from
+  ``/proc/PID/smaps_rollup``;
+* ``compare_arm_rss_sum_mb``: the same tree's peak summed RSS, which counts every shared
+  page (the libraries, the modules the workers inherit from the fork server) once per
+  process: an upper bound, reported beside it;
 * ``compare_phase_*`` (``--only phases``; informational): where the time of ``-j 1``
   goes, measured in this process: the checks of the suite (``make_jobs``), the runs, writing
   their files, the overlay plots, per phase in total.
@@ -50,7 +54,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "compare_arm_j1_s": ("s", "", None),
     "compare_arm_j2_s": ("s", "<=", 5.0),
     "compare_arm_speedup": ("×", ">=", 1.8),
-    "compare_arm_rss_mb": ("MB", "<=", 600.0),
+    "compare_arm_mem_mb": ("MB", "<=", 600.0),
+    "compare_arm_rss_sum_mb": ("MB", "<=", 600.0),
 }
 PHASE_TARGETS: dict[str, tuple[str, str, float | None]] = {
     f"compare_phase_{k}_s": ("s", "", None)
@@ -211,16 +216,24 @@ def bench_compare_memory(opts: Any = None) -> dict[str, Any]:
     """Peak memory of the process tree of ``avic compare --level arm -j 2``."""
     fig = _figure_of(opts)
     quick = bool(getattr(opts, "quick", False))
+    keys = ("compare_arm_mem_mb", "compare_arm_rss_sum_mb")
     if not Path("/proc/self/smaps_rollup").exists():
-        return {"compare_arm_rss_mb": fig(None, "compare_arm_rss_mb", "needs Linux /proc")}
+        return {k: fig(None, k, "needs Linux /proc") for k in keys}
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         l0 = load_average()
         rss, pss, wall = tree_peak_mb(compare_args(d, quick, 2, d / "out"), d)
         loads = [l0, load_average()]
-    return {"compare_arm_rss_mb": fig(rss, "compare_arm_rss_mb",
-                                      f"summed RSS of the tree, -j 2 ({wall:.1f} s); summed "
-                                      f"PSS {pss:.0f} MB", load=loads)}  # fmt: skip
+    note = f"-j 2, {wall:.1f} s"
+    return {
+        keys[0]: fig(pss, keys[0], f"peak summed PSS of the tree; {note}", load=loads),
+        keys[1]: fig(
+            rss,
+            keys[1],
+            f"peak summed RSS of the tree (shared pages counted in each process); {note}",
+            load=loads,
+        ),
+    }
 
 
 def bench_phases(opts: Any = None) -> dict[str, Any]:

@@ -9,7 +9,7 @@ from typing import TYPE_CHECKING, Any
 
 from avic.batch.driver import run_suite
 from avic.batch.executors import available_cpus
-from avic.batch.suite import PAPER_SUITE, make_jobs, resolve_suite
+from avic.batch.suite import PAPER_RAW_SUITE, PAPER_SUITE, make_jobs, resolve_suite
 from avic.batch.summary import REPORT_HTML
 from avic.batch.table import RESULTS_CSV, SUMMARY_MD
 from avic.core.errors import AvicError, ConfigError, EnvironmentFault, OutputError, ScenarioError
@@ -208,6 +208,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     where the suite has them), OUT/plots/<scenario>.png and OUT/report.html (tables and
     figures in one file). Ctrl-C stops cleanly; --resume
     continues. Exit status 0, 1 if a run failed, 130 after Ctrl-C."""
+    if (args.executor or ("ray" if args.address else "local")) == "local" and (
+        args.jobs or available_cpus()) > 1:  # fmt: skip
+        # the pool's fork server imports what the workers need while this process imports
+        # and checks the suite (the levels: --level, a built-in suite's, else both)
+        from avic.batch.executors import start_forkserver, worker_preload
+
+        builtin = {PAPER_SUITE: {"1d"}, PAPER_RAW_SUITE: {"arm"}}
+        levels = {args.level} if args.level else builtin.get(args.suite, {"1d", "arm"})
+        start_forkserver(worker_preload(levels, args.plots or args.run_plots))
     try:
         suite = resolve_suite(args.suite)
         seeds = None
@@ -228,12 +237,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
         raise AvicError("--address needs --executor ray")
     if args.jobs is not None and args.jobs < 1:
         raise AvicError(f"-j {args.jobs}: expected a positive number")
-    if executor == "local" and (args.jobs or available_cpus()) > 1:
-        # the pool's forkserver imports what the workers need while the suite is checked
-        from avic.batch.executors import start_forkserver, worker_preload
-
-        levels = set(suite.levels) or {s.level for s in suite.scenarios}
-        start_forkserver(worker_preload(levels, args.plots or args.run_plots))
     jobs = make_jobs(suite)
     from avic.batch.driver import job_identity
 
