@@ -17,7 +17,12 @@ Figures:
   round (the order swapped every round);
 * ``compare_arm_speedup``: the median of the per-round ratios ``-j 1`` wall over ``-j 2``
   wall. Only meaningful when the machine is otherwise idle (load below 2 on 2 cores): the
-  load average is reported beside it;
+  load average is reported beside it. Linux's autogroup scheduling (on here) shares the CPU
+  fairly between *sessions*, not processes: under load from other sessions the two workers
+  together get the share one process would, and the ratio tends to 1 whatever the code;
+* ``compare_arm_cpu_j1_s``, ``compare_arm_cpu_j2_s``: CPU time (user + system) of the
+  whole command's process tree (sampled from ``/proc`` every 20 ms): what the work costs, which the load disturbs
+  far less than the wall time; their difference is what the pool adds;
 * ``compare_arm_mem_mb``: peak memory of the whole process tree of ``avic compare --level
   arm -j 2`` (the driver, the fork server, the workers, the resource tracker): the peak of
   the summed PSS (proportional set size: each page shared by k processes counted 1/k in
@@ -54,6 +59,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "compare_arm_j1_s": ("s", "", None),
     "compare_arm_j2_s": ("s", "<=", 5.0),
     "compare_arm_speedup": ("×", ">=", 1.8),
+    "compare_arm_cpu_j1_s": ("s", "", None),
+    "compare_arm_cpu_j2_s": ("s", "", None),
     "compare_arm_mem_mb": ("MB", "<=", 600.0),
     "compare_arm_rss_sum_mb": ("MB", "<=", 600.0),
 }
@@ -63,7 +70,7 @@ PHASE_TARGETS: dict[str, tuple[str, str, float | None]] = {
 }
 TARGETS.update(PHASE_TARGETS)
 
-SAMPLE_EVERY = 0.02  # [s] memory sampling period
+SAMPLE_EVERY = 0.02  # [s] sampling period of the process tree
 
 
 def load_average() -> float:
@@ -122,24 +129,29 @@ def compare_args(d: Path, quick: bool, jobs: int, out: Path) -> list[str]:
 
 
 def _tree(pid: int) -> list[int]:
-    """``pid`` and its descendants (from /proc)."""
-    children: dict[int, list[int]] = {}
-    for e in os.scandir("/proc"):
-        if not e.name.isdigit():
-            continue
-        try:
-            with open(f"/proc/{e.name}/stat", "rb") as f:
-                stat = f.read()
-        except OSError:
-            continue
-        ppid = int(stat[stat.rindex(b")") + 2 :].split()[1])
-        children.setdefault(ppid, []).append(int(e.name))
+    """``pid`` and its descendants (``/proc/PID/task/TID/children``)."""
     out, todo = [], [pid]
     while todo:
         p = todo.pop()
         out.append(p)
-        todo += children.get(p, [])
+        try:
+            for t in os.scandir(f"/proc/{p}/task"):
+                with open(f"/proc/{p}/task/{t.name}/children") as f:
+                    todo += [int(c) for c in f.read().split()]
+        except OSError:
+            continue
     return out
+
+
+def _cpu_s(pid: int) -> float:
+    """User + system CPU [s] of a process so far (0 when it is gone)."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return 0.0
+    fields = stat[stat.rindex(b")") + 2 :].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def _rss_pss_kb(pid: int) -> tuple[int, int]:
@@ -152,24 +164,31 @@ def _rss_pss_kb(pid: int) -> tuple[int, int]:
         return 0, 0
 
 
-def tree_peak_mb(args: list[str], cwd: Path) -> tuple[float, float, float]:
-    """Run ``args``; (peak summed RSS [MB], peak summed PSS [MB], wall [s]) of its process
-    tree, sampled every :data:`SAMPLE_EVERY` s."""
+def run_tree(args: list[str], cwd: Path, memory: bool = False) -> dict[str, Any]:
+    """Run ``args`` and follow its process tree every :data:`SAMPLE_EVERY` s: its wall time
+    [s], CPU (user + system of every process of the tree, the last reading of each) [s],
+    and with ``memory`` the peaks of its summed RSS and PSS [MB]."""
     t0 = time.perf_counter()
-    proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    peak_rss = peak_pss = 0
-    while proc.poll() is None:
-        rss = pss = 0
-        for p in _tree(proc.pid):
-            r, s = _rss_pss_kb(p)
-            rss, pss = rss + r, pss + s
-        peak_rss, peak_pss = max(peak_rss, rss), max(peak_pss, pss)
-        time.sleep(SAMPLE_EVERY)
-    wall = time.perf_counter() - t0
-    err = proc.stderr.read().decode() if proc.stderr else ""
+    with tempfile.TemporaryFile() as err:
+        proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err)
+        cpu: dict[int, float] = {}
+        peak_rss = peak_pss = 0
+        while proc.poll() is None:
+            rss = pss = 0
+            for p in _tree(proc.pid):
+                cpu[p] = max(cpu.get(p, 0.0), _cpu_s(p))
+                if memory:
+                    r, q = _rss_pss_kb(p)
+                    rss, pss = rss + r, pss + q
+            peak_rss, peak_pss = max(peak_rss, rss), max(peak_pss, pss)
+            time.sleep(SAMPLE_EVERY)
+        wall = time.perf_counter() - t0
+        err.seek(0)
+        text = err.read().decode(errors="replace")
     if proc.returncode != 0:
-        raise RuntimeError(f"{' '.join(args[-8:])} failed ({proc.returncode}): {err[-800:]}")
-    return peak_rss / 1024.0, peak_pss / 1024.0, wall
+        raise RuntimeError(f"{' '.join(args[-8:])} failed ({proc.returncode}): {text[-800:]}")
+    return {"wall": wall, "cpu": sum(cpu.values()), "rss_mb": peak_rss / 1024.0,
+            "pss_mb": peak_pss / 1024.0}  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------------
@@ -182,6 +201,7 @@ def bench_compare(opts: Any = None) -> dict[str, Any]:
     quick = bool(getattr(opts, "quick", False))
     rounds = 1 if quick else int(getattr(opts, "compare_rounds", 3))
     walls: dict[int, list[float]] = {1: [], 2: []}
+    cpus: dict[int, list[float]] = {1: [], 2: []}
     ratios, loads = [], []
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
@@ -191,18 +211,22 @@ def bench_compare(opts: Any = None) -> dict[str, Any]:
             for j in order:
                 loads.append(load_average())
                 args = compare_args(d, quick, j, d / f"out{j}")
-                t0 = time.perf_counter()
-                proc = subprocess.run(args, cwd=d, capture_output=True, text=True)
-                w[j] = time.perf_counter() - t0
-                if proc.returncode != 0:
-                    raise RuntimeError(f"compare -j {j} failed: {proc.stderr[-800:]}")
+                res = run_tree(args, d)
+                w[j] = res["wall"]
                 walls[j].append(w[j])
+                cpus[j].append(res["cpu"])
             loads.append(load_average())
             ratios.append(w[1] / w[2])
     what = "2 arm runs of 0.5 s (quick)" if quick else "48 arm runs, paper suite, plots on"
     return {
         "compare_arm_j1_s": fig(walls[1], "compare_arm_j1_s", f"-j 1; {what}", load=loads),
         "compare_arm_j2_s": fig(walls[2], "compare_arm_j2_s", f"-j 2; {what}", load=loads),
+        "compare_arm_cpu_j1_s": fig(
+            cpus[1], "compare_arm_cpu_j1_s", "user + system CPU of the tree, -j 1", load=loads
+        ),
+        "compare_arm_cpu_j2_s": fig(
+            cpus[2], "compare_arm_cpu_j2_s", "user + system CPU of the tree, -j 2", load=loads
+        ),
         "compare_arm_speedup": fig(
             ratios,
             "compare_arm_speedup",
@@ -222,7 +246,8 @@ def bench_compare_memory(opts: Any = None) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         l0 = load_average()
-        rss, pss, wall = tree_peak_mb(compare_args(d, quick, 2, d / "out"), d)
+        res = run_tree(compare_args(d, quick, 2, d / "out"), d, memory=True)
+        rss, pss, wall = res["rss_mb"], res["pss_mb"], res["wall"]
         loads = [l0, load_average()]
     note = f"-j 2, {wall:.1f} s"
     return {
