@@ -460,6 +460,12 @@ def _med(v: list[float]) -> float:
     return statistics.median(v)
 
 
+def _best(s: dict[str, Any], bare: str) -> float:
+    """Best-of-rounds ratio: the fastest run over the fastest bare replay (the rounds the
+    other jobs on the machine disturbed least)."""
+    return max(s["rtf_cpu"]) / max(s[bare])
+
+
 def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
     """The arm's figures of record (see the module docstring) and, with ``opts.before``,
     the same measured on older revisions in the same rounds."""
@@ -498,7 +504,8 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
         )  # fmt: skip
         figs[f"bare_ratio_{label}"] = figure(
             s["ratio_cpu"], f"bare_ratio_{label}",
-            f"bare/run thread-CPU per round ({rounds} rounds, {same}); wall "
+            f"bare/run thread-CPU per round ({rounds} rounds, {same}); best-of-rounds "
+            f"{_best(s, 'bare_rtf_cpu'):.3f}; wall "
             f"{_med(s['ratio_wall']):.3f} ({min(s['ratio_wall']):.3f}–{max(s['ratio_wall']):.3f})",
             s["load"],
         )  # fmt: skip
@@ -507,7 +514,8 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
                 f"replay differs by {cases[label]['replay_full_diff']:.2g}")  # fmt: skip
         figs[f"bare_ratio_full_{label}"] = figure(
             s["ratio_full_cpu"], f"bare_ratio_full_{label}",
-            f"bare on the compiled model (arm links colliding; {full}) / run, thread-CPU",
+            f"bare on the compiled model (arm links colliding; {full}) / run, thread-CPU; "
+            f"best-of-rounds {_best(s, 'bare_full_rtf_cpu'):.3f}",
             s["load"],
         )  # fmt: skip
     b = cur["200hz"]
@@ -535,21 +543,24 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
 
 def before_after_table(extra: dict[str, Any]) -> str:
     """The arm figures of every version measured (``--before``), one row each: medians of
-    the per-round figures, and the current code's speedup over each, the same rounds."""
+    the per-round figures (best of rounds in brackets: the fastest run over the fastest
+    bare replay), the ratio to bare on the compiled model, and the current code's speedup
+    over each, the same rounds."""
     summ = extra["arm_versions"]
-    rows = [("version", "ratio 200 Hz", "ratio 1 kHz", "RTF 200 Hz", "RTF 1 kHz",
-             "bare RTF", "current faster by (200 Hz / 1 kHz)")]  # fmt: skip
+    rows = [("version", "ratio 200 Hz", "ratio 1 kHz", "full-model ratio 200 Hz / 1 kHz",
+             "RTF 200 Hz", "RTF 1 kHz", "bare RTF", "current faster by (200 Hz / 1 kHz)")]  # fmt: skip
     for name, s in summ.items():
         sp = extra["arm_speedup_vs"].get(name)
+        a, b = s["200hz"], s["1khz"]
         rows.append((
             name,
-            f"{_med(s['200hz']['ratio_cpu']):.3f} ({min(s['200hz']['ratio_cpu']):.3f}–"
-            f"{max(s['200hz']['ratio_cpu']):.3f})",
-            f"{_med(s['1khz']['ratio_cpu']):.3f} ({min(s['1khz']['ratio_cpu']):.3f}–"
-            f"{max(s['1khz']['ratio_cpu']):.3f})",
-            f"{_med(s['200hz']['rtf_cpu']):.1f}×",
-            f"{_med(s['1khz']['rtf_cpu']):.1f}×",
-            f"{_med(s['200hz']['bare_rtf_cpu']):.0f}×",
+            f"{_med(a['ratio_cpu']):.3f} [{_best(a, 'bare_rtf_cpu'):.3f}]",
+            f"{_med(b['ratio_cpu']):.3f} [{_best(b, 'bare_rtf_cpu'):.3f}]",
+            f"{_med(a['ratio_full_cpu']):.3f} [{_best(a, 'bare_full_rtf_cpu'):.3f}] / "
+            f"{_med(b['ratio_full_cpu']):.3f} [{_best(b, 'bare_full_rtf_cpu'):.3f}]",
+            f"{_med(a['rtf_cpu']):.1f}× [{max(a['rtf_cpu']):.1f}×]",
+            f"{_med(b['rtf_cpu']):.1f}× [{max(b['rtf_cpu']):.1f}×]",
+            f"{_med(a['bare_rtf_cpu']):.0f}×",
             "-" if sp is None else f"{_med(sp['200hz']):.2f}× / {_med(sp['1khz']):.2f}×",
         ))  # fmt: skip
     widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
