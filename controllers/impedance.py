@@ -50,7 +50,7 @@ from avic.controllers.ntd import NTD, NTDConfig
 from avic.controllers.rate import ConstantRate, RateSource
 from avic.controllers.registry import ControllerConfig
 from avic.controllers.stability import SigmaBounds, sigma_bounds
-from avic.core.config import param
+from avic.core.config import deferred, param
 from avic.core.errors import ConfigError, StabilityError
 from numpy.typing import NDArray
 
@@ -95,7 +95,8 @@ class ImpedanceConfig(ControllerConfig):
 
     def check(self) -> None:
         ratio = self.T / self.dt
-        if abs(ratio - round(ratio)) > 1e-6 * ratio:
+        # in a scenario, T is checked against the level's loop period (avic.scenario)
+        if abs(ratio - round(ratio)) > 1e-6 * ratio and not deferred("loop_period"):
             raise ConfigError(
                 f"T = {self.T:g} s must be a whole multiple of dt = {self.dt:g} s", field="T"
             )

@@ -19,11 +19,13 @@ controllers, which other packages extend).
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import dataclasses
 import math
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from typing import Any, ClassVar, Literal, TypeVar, get_args, get_origin
 
 from avic.core.errors import ConfigError
@@ -103,10 +105,35 @@ def did_you_mean(word: Any, options: Any) -> str:
     return f" (did you mean {close[0]!r}?)" if close else ""
 
 
+_DEFERRED: contextvars.ContextVar[frozenset[str]] = contextvars.ContextVar(
+    "avic_deferred_checks", default=frozenset()
+)
+
+
+def deferred(check: str) -> bool:
+    """Whether the cross-field check named ``check`` is left to an enclosing config that is
+    being built (a scenario checks a controller's period T against its level's loop
+    period, not against the controller's placeholder ``dt``)."""
+    return check in _DEFERRED.get()
+
+
+@contextlib.contextmanager
+def deferring(*checks: str) -> Iterator[None]:
+    """Within the block, the named checks are :func:`deferred`."""
+    token = _DEFERRED.set(_DEFERRED.get() | frozenset(checks))
+    try:
+        yield
+    finally:
+        _DEFERRED.reset(token)
+
+
 class Config:
     """Mixin: validates every field declared with :func:`param` after construction."""
 
     KIND: ClassVar[str] = ""
+    DEFERS: ClassVar[frozenset[str]] = frozenset()
+    """Checks of the configs in its fields that this config makes itself, with more
+    context (:func:`deferred`), while :func:`from_dict` builds them."""
 
     def __post_init__(self) -> None:
         validate(self)
@@ -337,9 +364,10 @@ def from_dict(cls: type[T], data: Mapping[str, Any], *, prefix: str = "") -> T:
             field=where,
         )
     kwargs = {}
-    for key, value in data.items():
-        name = f"{prefix}.{key}" if prefix else key
-        kwargs[key] = _convert(name, value, hints[key])
+    with deferring(*getattr(cls, "DEFERS", ())):
+        for key, value in data.items():
+            name = f"{prefix}.{key}" if prefix else key
+            kwargs[key] = _convert(name, value, hints[key])
     try:
         return cls(**kwargs)
     except ConfigError as e:

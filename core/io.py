@@ -24,9 +24,11 @@ import hashlib
 import json
 import os
 import shutil
+import signal
 import socket
 import stat
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
@@ -260,8 +262,38 @@ def staged_dir(dest: str | os.PathLike[str]) -> Iterator[Path]:
         raise
 
 
+@contextlib.contextmanager
+def signals_deferred() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM for the block: one that arrives is delivered, to the handler
+    that was in place, when the block ends (only the main thread can install handlers;
+    elsewhere the block runs as it is)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    pending: list[int] = []
+
+    def hold(signum: int, frame: object) -> None:
+        pending.append(signum)
+
+    old = {s: signal.signal(s, hold) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        if pending:
+            signal.raise_signal(pending[0])
+
+
 def publish_dir(stage: Path, dest: Path) -> None:
-    """Move the complete folder ``stage`` to ``dest`` (replacing a previous ``dest``)."""
+    """Move the complete folder ``stage`` to ``dest`` (replacing a previous ``dest``); an
+    interrupt between the two renames waits for the second (the earlier folder never
+    vanishes)."""
+    with signals_deferred():
+        _publish_dir(stage, dest)
+
+
+def _publish_dir(stage: Path, dest: Path) -> None:
     old: Path | None = None
     try:
         if dest.is_symlink() or dest.exists():

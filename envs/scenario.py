@@ -17,12 +17,12 @@ import math
 import os
 import re
 from dataclasses import dataclass
-from typing import Any, Literal, cast
+from typing import Any, ClassVar, Literal, cast
 
 from avic.controllers import ControllerConfig, PIDPAVICConfig, registry
 from avic.controllers.impedance import ImpedanceConfig, _AdaptiveConfig
 from avic.core import __version__
-from avic.core.config import Config, did_you_mean, param, to_dict
+from avic.core.config import Config, deferring, did_you_mean, param, to_dict
 from avic.core.errors import AvicError, ConfigError
 from avic.envs.arm.config import ArmSettings
 from avic.envs.oned import OneDConfig, ServoConfig, oned_view
@@ -62,6 +62,10 @@ class OneDSettings(Config):
 @dataclass(frozen=True, kw_only=True)
 class Scenario(Config):
     """A run on either level (docs/scenarios.md)."""
+
+    # controller.T is checked against the level's loop period (preflight), not against the
+    # controller's placeholder dt, which the level overrides
+    DEFERS: ClassVar[frozenset[str]] = frozenset({"loop_period"})
 
     name: str = param("custom", doc="name (used for output folders and tables)")
     description: str = param("", doc="one line for listings")
@@ -148,7 +152,9 @@ class Scenario(Config):
             f.name for f in dataclasses.fields(cast(Any, new_cls))
         }
         names = shared if family else shared & LOOP_FIELDS
-        return self.replace(controller=new_cls(**{n: getattr(cur, n) for n in names}))
+        with deferring("loop_period"):
+            ctl = new_cls(**{n: getattr(cur, n) for n in names})
+        return self.replace(controller=ctl)
 
     def key(self) -> str:
         """Hash of the resolved scenario and the package version (for --resume)."""

@@ -133,6 +133,9 @@ ACCEPTED_1D = [
     ["controller.max_rate=10.0"],
     ["oned.dt=1e-4"],
     ["oned.dt=0.0025", "oned.record_every=1"],
+    # T a whole multiple of the loop period, not of the controller's placeholder dt (5e-5)
+    ["oned.dt=3e-5", "controller.T=9e-5"],
+    ["oned.dt=1e-5", "controller.T=1e-5"],
 ]
 
 
@@ -414,6 +417,18 @@ def test_suite_job_error_names_the_file_to_edit(capsys, tmp_path, suite, scenari
                    "--out", str(tmp_path / "c"))  # fmt: skip
     assert needle.format(d=tmp_path) in line, line
     assert not (tmp_path / "c").exists()
+
+
+@pytest.mark.parametrize(("text", "needle"), [
+    ('[surface]\nkind = "sinusiod"\n', "got 'sinusiod' (did you mean 'sinusoid'?)"),
+    ('[surface]\nkind = "Freeform"\n', "got 'Freeform' (did you mean 'freeform'?)"),
+])  # fmt: skip
+def test_surface_kind_did_you_mean_in_a_file(capsys, tmp_path, text, needle):
+    f = tmp_path / "s.toml"
+    f.write_text(text)
+    line = refused(capsys, "validate", str(f))
+    assert line.startswith(f"avic validate: error: {f}: surface"), line
+    assert needle in line, line
 
 
 def test_no_numpy_warning_reaches_stderr(tmp_path):
@@ -737,6 +752,68 @@ def test_signal_during_a_real_write_keeps_the_old_folder(a_run, sig):
     assert p.returncode == 130, err
     assert err.strip().splitlines() == ["avic run: interrupted"]
     assert {q.name: q.read_bytes() for q in a_run.iterdir()} == old
+    assert sorted(q.name for q in a_run.parent.iterdir()) == ["r"]
+
+
+SLOW_CLEANUP = SLOW_WRITE.replace(
+    "from avic.cli import main",
+    textwrap.dedent("""
+    import shutil
+    real_rm = shutil.rmtree
+    def slow_rm(*a, **k):
+        print("cleaning", flush=True)
+        time.sleep(1.0)
+        real_rm(*a, **k)
+    shutil.rmtree = slow_rm
+    from avic.cli import main"""),
+).replace("main(sys.argv[1:])", "main()")
+
+
+def test_more_interrupts_during_the_clean_up_are_ignored(a_run):
+    """Ctrl-C during a write over an earlier run, then Ctrl-C and TERM again while the
+    staging folder is being removed: still one line, exit 130, the earlier folder as it
+    was, no staging folder left (the clean-up was cut short before)."""
+    old = {p.name: p.read_bytes() for p in a_run.iterdir()}
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
+    p = subprocess.Popen([sys.executable, "-c", SLOW_CLEANUP, "run", "plane-constant", "--out",
+                          str(a_run), "--force", "--no-plots", "--set", "duration=0.1"],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
+    assert p.stdout is not None
+    assert p.stdout.readline().strip() == "writing"
+    p.send_signal(signal.SIGINT)
+    assert p.stdout.readline().strip() == "cleaning"
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGINT):
+        time.sleep(0.1)
+        p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130, err
+    assert err.strip().splitlines() == ["avic run: interrupted"]
+    assert {q.name: q.read_bytes() for q in a_run.iterdir()} == old
+    assert sorted(q.name for q in a_run.parent.iterdir()) == ["r"]
+
+
+def test_interrupt_between_the_two_renames_waits_for_the_second(capsys, a_run, monkeypatch):
+    """Ctrl-C just after the earlier folder was renamed aside: delivered once the new
+    folder is in place (it left no folder at --out, the earlier one hidden, before)."""
+    import avic.core.io as io
+
+    real = os.rename
+    calls = []
+
+    def rename(src: Any, dst: Any) -> None:
+        real(src, dst)
+        calls.append(dst)
+        if len(calls) == 1:
+            signal.raise_signal(signal.SIGINT)
+
+    monkeypatch.setattr(io.os, "rename", rename)
+    code, _, err = cli(capsys, "run", "plane-constant", "--controller", "aic", "--force",
+                       "--out", str(a_run), "--no-plots", "--set", "duration=0.05")  # fmt: skip
+    monkeypatch.undo()
+    assert code == 130, err
+    assert len(calls) == 2  # both renames made
+    assert verify_manifest(a_run) == ""  # the new run, complete
+    assert json.loads((a_run / MANIFEST).read_text())["controller"] == "aic"
     assert sorted(q.name for q in a_run.parent.iterdir()) == ["r"]
 
 

@@ -493,8 +493,13 @@ def _bounded_int(lo: int, hi: int) -> Callable[[str], int]:
     return parse
 
 
-def _on_sigterm(signum: int, frame: FrameType | None) -> None:
-    raise KeyboardInterrupt  # the same clean stop as Ctrl-C (temporaries removed)
+def _on_interrupt(signum: int, frame: FrameType | None) -> None:
+    """Ctrl-C or SIGTERM: a clean stop (temporaries removed, one line); any further ones
+    are ignored until the process has exited, so that the clean-up is not cut short
+    (``avic compare`` installs its own handler while its runs go: docs/batch.md)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -511,9 +516,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     name = f"avic {args.command}"
-    old = None
+    old: dict[int, object] = {}
     with contextlib.suppress(ValueError):  # not the main thread
-        old = signal.signal(signal.SIGTERM, _on_sigterm)
+        for s in (signal.SIGINT, signal.SIGTERM):
+            old[s] = signal.signal(s, _on_interrupt)
+    interrupted = False
     try:
         return func(args)
     except AvicError as e:
@@ -534,11 +541,22 @@ def main(argv: Sequence[str] | None = None) -> int:
               file=sys.stderr)  # fmt: skip
         return EnvironmentFault.exit_code
     except KeyboardInterrupt:
+        interrupted = True
+        _on_interrupt_ignore()
         print(f"{name}: interrupted", file=sys.stderr)
         return 130
     finally:
-        if old is not None:
-            signal.signal(signal.SIGTERM, old)
+        # the console script keeps ignoring signals after an interrupt, to the end of the
+        # interpreter's shutdown; called from Python, the caller's handlers come back
+        if not (interrupted and argv is None):
+            for s, h in old.items():
+                signal.signal(s, h)  # type: ignore[arg-type]
+
+
+def _on_interrupt_ignore() -> None:
+    with contextlib.suppress(ValueError):  # not the main thread
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -90,6 +90,7 @@ class _Interrupts:
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         if self.stop:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # the abort is not cut short
             raise KeyboardInterrupt
         self.stop = True
         os.write(2, f"\n{self._message()}\n".encode())
