@@ -516,10 +516,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     name = f"avic {args.command}"
-    old: dict[int, object] = {}
+    old: dict[signal.Signals, object] = {}
     with contextlib.suppress(ValueError):  # not the main thread
-        for s in (signal.SIGINT, signal.SIGTERM):
-            old[s] = signal.signal(s, _on_interrupt)
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, _on_interrupt)
     interrupted = False
     try:
         return func(args)
@@ -549,8 +549,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # the console script keeps ignoring signals after an interrupt, to the end of the
         # interpreter's shutdown; called from Python, the caller's handlers come back
         if not (interrupted and argv is None):
-            for s, h in old.items():
-                signal.signal(s, h)  # type: ignore[arg-type]
+            for sig, handler in old.items():
+                signal.signal(sig, handler)  # type: ignore[arg-type]
 
 
 def _on_interrupt_ignore() -> None:
