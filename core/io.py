@@ -146,7 +146,7 @@ def fs_error(
         reason += " (choose a writable --out)"
     elif err.errno in (errno.ENOSPC, errno.EDQUOT):
         reason += " (free some space or choose another --out)"
-    text = f"{where}: {doing + ': ' if doing else ''}{reason}"
+    text = ": ".join(x for x in (where, doing, reason) if x)
     if err.errno in USER_ERRNOS:
         return OutputError(text)
     return OutputFault(text)
@@ -215,13 +215,26 @@ def ensure_writable_dir(path: str | os.PathLike[str], *, what: str = "--out") ->
     p = Path(path)
     if p.exists() and not p.is_dir():
         raise OutputError(f"{what} {p}: exists and is not a folder")
+    created: list[Path] = []  # the folders made here, deepest first: removed on failure
+    q = p
+    while not q.exists() and not q.is_symlink() and q != q.parent:
+        created.append(q)
+        q = q.parent
+
+    def undo() -> None:
+        for d in created:
+            with contextlib.suppress(OSError):
+                d.rmdir()
+
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        undo()
         raise fs_error(e, p, f"{what}: cannot create the folder") from None
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".probe{_tag(TMP_TAG)}", dir=p)
     except OSError as e:
+        undo()
         raise fs_error(e, p, f"{what}: cannot write into the folder") from None
     try:
         try:
@@ -230,10 +243,12 @@ def ensure_writable_dir(path: str | os.PathLike[str], *, what: str = "--out") ->
         finally:
             os.close(fd)
     except OSError as e:
-        raise fs_error(e, p, f"{what}: cannot write into the folder") from None
-    finally:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
+        undo()
+        raise fs_error(e, p, f"{what}: cannot write into the folder") from None
+    with contextlib.suppress(OSError):
+        os.unlink(tmp)
     return p
 
 

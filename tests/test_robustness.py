@@ -22,6 +22,7 @@ from avic.cli import main
 from avic.core.errors import ConfigError, EnvironmentFault, ModelFileError
 from avic.core.io import (
     MANIFEST,
+    fs_error,
     read_input_text,
     staged_dir,
     sweep_stale,
@@ -65,7 +66,7 @@ def proc(*argv: str, cwd: Path | None = None, env: dict[str, str] | None = None,
 
 
 # ========================================================================================
-# class 1: validate accepts exactly what run accepts (cross-field rules, 1-D), 45 cases
+# class 1: validate accepts exactly what run accepts (cross-field rules, 1-D), 47 cases
 
 PARITY_1D = [
     # (--set items, the user's field the message must name)
@@ -356,7 +357,7 @@ def test_freeform_checks_do_not_apply_on_the_1d_level(capsys):
 
 
 # ========================================================================================
-# class 5: messages and the command line, 33 cases
+# class 5: messages and the command line, 35 cases
 
 ARGV_CASES = [
     (["bogus"], "invalid choice: 'bogus'"),
@@ -450,7 +451,7 @@ def test_top_level_help_has_examples_for_every_command():
 
 
 # ========================================================================================
-# class 6: file-system errors, 17 cases
+# class 6: file-system errors, 19 cases
 
 
 def _fs_cases(tmp: Path) -> dict[str, tuple[list[str], str]]:
@@ -503,6 +504,42 @@ def test_write_error_after_the_run_is_one_line(capsys, tmp_path, monkeypatch, er
     assert os.strerror(err) in line
     assert not out.exists()
     assert not list(tmp_path.iterdir())
+
+
+def test_full_disk_at_the_probe_leaves_no_folder(capsys, tmp_path, monkeypatch):
+    """A disk already full: refused before the run (exit 1) and the folders the probe
+    created are removed again (an empty --out was left before)."""
+    import avic.core.io as io
+
+    def full(*a: Any, **k: Any) -> Any:
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(io.tempfile, "mkstemp", full)
+    out = tmp_path / "a" / "b"
+    line = refused(capsys, "run", "plane-constant", "--out", str(out), want=1)
+    assert f"{out}: --out: cannot write into the folder: No space left on device" in line, line
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_full_disk_stops_a_compare_with_one_line(capsys, tmp_path, monkeypatch):
+    """The disk fills during a compare: one line, exit 1, at the first run that cannot be
+    written (it was a failed row for every run, and a summary)."""
+    import avic.runner as runner
+
+    calls = []
+
+    def full(res: Any, out: Path, *a: Any, **k: Any) -> None:
+        calls.append(out)
+        e = OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        raise fs_error(e, out / "trace.parquet", "cannot write the run")  # as write_run does
+
+    monkeypatch.setattr(runner, "write_run", full)
+    out = tmp_path / "c"
+    line = refused(capsys, "compare", "--out", str(out), "--controllers", "aic", "-j", "1",
+                   "--no-plots", "--quiet", want=1)  # fmt: skip
+    assert "trace.parquet: cannot write the run: No space left on device" in line, line
+    assert len(calls) == 1
+    assert not (out / "summary.md").exists()
 
 
 # ========================================================================================
@@ -690,7 +727,7 @@ def test_reproduce_and_train_anfis_reuse_their_own_folders(tmp_path, stub_report
 
 
 # ========================================================================================
-# class 8: a folder appears complete or not at all (staging, interrupts), 8 cases
+# class 8: a folder appears complete or not at all (staging, interrupts), 10 cases
 
 
 @pytest.mark.parametrize("where", ["write_trace", "plot_run", "write_manifest", "write_json"])

@@ -39,7 +39,7 @@ from avic.batch.summary import (
     write_html_report,
 )
 from avic.batch.table import RESULTS_CSV, SUMMARY_MD, write_results_csv
-from avic.core.errors import BusyError, ConfigError
+from avic.core.errors import BusyError, ConfigError, OutputFault
 from avic.core.io import fs_error, sweep_stale, write_json, write_text
 from avic.helptext import plural
 
@@ -106,6 +106,8 @@ class _Interrupts:
 
 
 LOCK_FILE = ".avic-compare.lock"
+_FAULTS = ("OutputFault:", "EnvironmentFault:")
+"""Failed rows whose error is the environment's: they stop the compare."""
 
 
 def compare_lock(out: Path) -> Any:
@@ -259,6 +261,7 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
 
     result = BatchResult([], len(jobs), resumed, 0.0, False, out, recomputed=recomputed,
                          swept=swept)  # fmt: skip
+    fault = ""
     try:
         with _Interrupts(stop_message) as sig:
             try:
@@ -270,6 +273,13 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                         i = todo.popleft()
                         ex.submit(i, jobs[i])
                     for i, row in ex.poll(0.2):
+                        if row["status"] == "failed" and row["error"].startswith(_FAULTS):
+                            # the environment's (a full disk, EIO): every run would fail
+                            # the same way; stop, and say it once (exit 1)
+                            fault = fault or row["error"].split(": ", 1)[1]
+                            todo.clear()
+                            ex.cancel_pending()
+                            continue
                         rows[i] = row
                         if table_due():
                             write_results_csv(table, [r for r in rows if r is not None])
@@ -302,6 +312,8 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                     rows[i] = finished_row(jobs[i], out)
             done = [r for r in rows if r is not None]
             write_results_csv(table, done)
+            if fault:
+                raise OutputFault(fault)
             result.rows, result.interrupted = done, interrupted
             if not interrupted and not sig.stop:
                 if plots:
