@@ -324,15 +324,20 @@ def preflight(scn: Scenario) -> None:
         )
 
 
-def _period_rule(T: float, dt: float, dt_name: str) -> None:
+def _period_rule(T: float, dt: float, dt_name: str, *, dt_is_default: bool = False) -> None:
+    """``T`` a whole multiple of the level's loop period; the message names the field the
+    user changed (``controller.T`` when the loop period is the level's default)."""
     ratio = T / dt
     if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6 * ratio:
         k = max(1, round(ratio))
         raise ConfigError(
-            f"controller.T = {T:g} s must be a whole multiple of {dt_name} = {dt:g} s "
+            f"{T:g} s must be a whole multiple of {dt_name} = {dt:g} s (T / dt = "
+            f"{ratio:.6g}); use controller.T = {k * dt:.6g} or {dt_name} = {T / k:.6g}"
+            if dt_is_default
+            else f"controller.T = {T:g} s must be a whole multiple of {dt_name} = {dt:g} s "
             f"(T / dt = {ratio:.6g}); use {dt_name} = {T / k:.6g} or controller.T = "
             f"{k * dt:.6g}",
-            field=dt_name,
+            field="controller.T" if dt_is_default else dt_name,
         )
 
 
@@ -390,7 +395,7 @@ def _preflight_1d(scn: Scenario) -> None:
 
     o = scn.oned
     T = _controller_T(scn, o.dt)
-    _period_rule(T, o.dt, "oned.dt")
+    _period_rule(T, o.dt, "oned.dt", dt_is_default=o.dt == OneDSettings().dt)
     _length_rules(scn, T, o.dt, "oned.dt", o.record_every, "oned.record_every")
     try:
         cfg = scn.controller.replace(dt=o.dt)
@@ -410,7 +415,8 @@ def _preflight_1d(scn: Scenario) -> None:
 def _preflight_arm(scn: Scenario) -> None:
     arm = scn.arm
     dt = arm.control_dt
-    _period_rule(_controller_T(scn, dt), dt, "arm.control_dt")
+    _period_rule(_controller_T(scn, dt), dt, "arm.control_dt",
+                 dt_is_default=dt == ArmSettings().control_dt)  # fmt: skip
     _length_rules(scn, dt, dt, "arm.control_dt", arm.record_every, "arm.record_every")
     if scn.seed + arm.sensor.seed > SEED_MAX:
         raise ConfigError(

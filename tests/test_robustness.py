@@ -72,7 +72,7 @@ PARITY_1D = [
     # (--set items, the user's field the message must name)
     (["oned.dt=0.003"], "oned.dt: controller.T = 0.005 s must be a whole multiple of oned.dt"),
     (["oned.dt=0.0003"], "oned.dt: controller.T"),
-    (["controller.T=0.00507"], "controller.T: T = 0.00507 s must be a whole multiple"),
+    (["controller.T=0.00507"], "controller.T: 0.00507 s must be a whole multiple of oned.dt = 5e-05 s"),
     (["controller.T=0.02", "oned.dt=0.0003"], "must be a whole multiple"),
     (["oned.dt=0.01"], "oned.dt"),  # T = 5 ms < dt: no whole multiple
     (["duration=1000"], "duration: 1000 s needs about"),
@@ -157,7 +157,7 @@ PARITY_ARM = [
     (["stiffness.values=[10000.0, 1e6]", "stiffness.times=[1.0]"], "stiffness.values[1]"),
     (["arm.physics_dt=0.01"], "arm.control_dt"),
     (["arm.physics_dt=0.002", "arm.control_dt=0.002", "controller.T=0.004", "arm.mount.contact_timeconst=0.003"], "arm.mount.contact_timeconst"),
-    (["controller.T=0.0015"], "arm.control_dt: controller.T = 0.0015 s"),
+    (["controller.T=0.0015"], "controller.T: 0.0015 s must be a whole multiple of arm.control_dt = 0.001 s"),
     (["arm.surface_center=[2.0, 0.0]"], "path.start"),
     (["surface.size=[1.5, 1.5]"], "surface.size: the surface"),
     (["seed=9223372036854775807", "arm.sensor.seed=1"], "seed: seed + arm.sensor.seed"),

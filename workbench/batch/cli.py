@@ -151,6 +151,20 @@ print(int(ray.cluster_resources().get("CPU", 0)))
 """
 
 
+def _since_start() -> float:
+    """Seconds since this process started (Linux: /proc/self/stat; elsewhere 0)."""
+    import os
+
+    try:
+        with open("/proc/self/stat") as f:
+            start = int(f.read().rsplit(")", 1)[1].split()[19])  # field 22: start time
+        with open("/proc/uptime") as f:
+            up = float(f.read().split()[0])
+        return max(0.0, up - start / os.sysconf("SC_CLK_TCK"))
+    except (OSError, ValueError, IndexError):
+        return 0.0
+
+
 def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT,
                       probe_timeout: float | None = RAY_PROBE_TIMEOUT) -> None:  # fmt: skip
     """Refuse a Ray address that does not answer, in one line and in less than 30 s
@@ -185,6 +199,8 @@ def check_ray_address(address: str, timeout: float = RAY_CONNECT_TIMEOUT,
         return
     import subprocess
 
+    # the whole command within 30 s: what the start-up and the suite took comes off the probe
+    probe_timeout = max(5.0, min(probe_timeout, 27.0 - _since_start()))
     try:
         p = subprocess.run([sys.executable, "-c", _PROBE, address], capture_output=True,
                            text=True, timeout=probe_timeout)  # fmt: skip
