@@ -1053,7 +1053,7 @@ def test_model_reader_refuses_non_finite_models(tmp_path, case):
     from avic.anfis import Anfis
 
     edit, needle = MODEL_CASES[case]
-    with pytest.raises(ModelFileError, match="") as e:
+    with pytest.raises(ModelFileError) as e:
         Anfis.load(_model(tmp_path, edit))
     assert needle in str(e.value), e.value
 
