@@ -23,6 +23,10 @@ Figures:
 * ``compare_arm_cpu_j1_s``, ``compare_arm_cpu_j2_s``: CPU time (user + system) of the
   whole command's process tree (sampled from ``/proc`` every 20 ms): what the work costs, which the load disturbs
   far less than the wall time; their difference is what the pool adds;
+* ``compare_arm_speedup_est`` (informational): ``-j 1``'s CPU time over the ``-j 2`` run's
+  critical path counted in CPU time (the driver's CPU, all of it taken as serial, plus the
+  busiest worker's): what the ratio would be on an idle machine, an estimate for when the
+  load makes the wall ratio meaningless;
 * ``compare_arm_mem_mb``: peak memory of the whole process tree of ``avic compare --level
   arm -j 2`` (the driver, the fork server, the workers, the resource tracker): the peak of
   the summed PSS (proportional set size: each page shared by k processes counted 1/k in
@@ -61,6 +65,7 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "compare_arm_speedup": ("×", ">=", 1.8),
     "compare_arm_cpu_j1_s": ("s", "", None),
     "compare_arm_cpu_j2_s": ("s", "", None),
+    "compare_arm_speedup_est": ("×", "", None),
     "compare_arm_mem_mb": ("MB", "<=", 600.0),
     "compare_arm_rss_sum_mb": ("MB", "<=", 600.0),
 }
@@ -128,16 +133,17 @@ def compare_args(d: Path, quick: bool, jobs: int, out: Path) -> list[str]:
 # the process tree's memory
 
 
-def _tree(pid: int) -> list[int]:
-    """``pid`` and its descendants (``/proc/PID/task/TID/children``)."""
-    out, todo = [], [pid]
+def _tree(pid: int) -> list[tuple[int, int]]:
+    """``pid`` and its descendants with their depth below it (0 for ``pid``; from
+    ``/proc/PID/task/TID/children``)."""
+    out, todo = [], [(pid, 0)]
     while todo:
-        p = todo.pop()
-        out.append(p)
+        p, depth = todo.pop()
+        out.append((p, depth))
         try:
             for t in os.scandir(f"/proc/{p}/task"):
                 with open(f"/proc/{p}/task/{t.name}/children") as f:
-                    todo += [int(c) for c in f.read().split()]
+                    todo += [(int(c), depth + 1) for c in f.read().split()]
         except OSError:
             continue
     return out
@@ -172,11 +178,13 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False) -> dict[str, Any]
     with tempfile.TemporaryFile() as err:
         proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err)
         cpu: dict[int, float] = {}
+        depth_of: dict[int, int] = {}
         peak_rss = peak_pss = 0
         while proc.poll() is None:
             rss = pss = 0
-            for p in _tree(proc.pid):
+            for p, depth in _tree(proc.pid):
                 cpu[p] = max(cpu.get(p, 0.0), _cpu_s(p))
+                depth_of[p] = depth
                 if memory:
                     r, q = _rss_pss_kb(p)
                     rss, pss = rss + r, pss + q
@@ -187,8 +195,10 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False) -> dict[str, Any]
         text = err.read().decode(errors="replace")
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(args[-8:])} failed ({proc.returncode}): {text[-800:]}")
+    workers = [c for p, c in cpu.items() if depth_of[p] == 2]  # the fork server's children
     return {"wall": wall, "cpu": sum(cpu.values()), "rss_mb": peak_rss / 1024.0,
-            "pss_mb": peak_pss / 1024.0}  # fmt: skip
+            "pss_mb": peak_pss / 1024.0, "cpu_driver": cpu.get(proc.pid, 0.0),
+            "cpu_worker_max": max(workers, default=0.0)}  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------------
@@ -202,7 +212,7 @@ def bench_compare(opts: Any = None) -> dict[str, Any]:
     rounds = 1 if quick else int(getattr(opts, "compare_rounds", 3))
     walls: dict[int, list[float]] = {1: [], 2: []}
     cpus: dict[int, list[float]] = {1: [], 2: []}
-    ratios, loads = [], []
+    ratios, loads, critical = [], [], []
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         for r in range(rounds):
@@ -215,6 +225,8 @@ def bench_compare(opts: Any = None) -> dict[str, Any]:
                 w[j] = res["wall"]
                 walls[j].append(w[j])
                 cpus[j].append(res["cpu"])
+                if j == 2:
+                    critical.append(res["cpu_driver"] + res["cpu_worker_max"])
             loads.append(load_average())
             ratios.append(w[1] / w[2])
     what = "2 arm runs of 0.5 s (quick)" if quick else "48 arm runs, paper suite, plots on"
@@ -226,6 +238,13 @@ def bench_compare(opts: Any = None) -> dict[str, Any]:
         ),
         "compare_arm_cpu_j2_s": fig(
             cpus[2], "compare_arm_cpu_j2_s", "user + system CPU of the tree, -j 2", load=loads
+        ),
+        "compare_arm_speedup_est": fig(
+            [c1 / max(1e-9, c2) for c1, c2 in zip(cpus[1], critical, strict=True)],
+            "compare_arm_speedup_est",
+            "-j 1 CPU over (-j 2 driver CPU + busiest worker's CPU): the ratio on an idle "
+            "machine if CPU time were wall time (an estimate, not a measurement)",
+            load=loads,
         ),
         "compare_arm_speedup": fig(
             ratios,
