@@ -89,3 +89,22 @@ def test_the_four_mapped_controllers_are_distinct_and_healthy_on_the_plane() -> 
         for b in kinds[i + 1 :]:
             # 0.05 N RMS: far above rounding, far below what the controllers differ by
             assert np.sqrt(np.mean((traces[a] - traces[b]) ** 2)) > 0.05, (a, b)
+
+
+def test_a_mapped_paper_case_starts_its_path_where_contact_is_made() -> None:
+    """Rule part 5: the capped approach needs (10 mm gap + 20 N / 10 000 N/m) / 20 mm/s =
+    0.6 s (by hand) before it presses f_d; the path waits for it and starts from rest. With
+    the path from t = 0 the first 7 cm were wiped in the air (0.69 of the path in
+    tolerance); the raw suite keeps the paper's path."""
+    base = resolve("plane-constant")
+    scn = arm_scenario(base)
+    assert scn.path.wipe_start == pytest.approx(0.6)
+    assert scn.path.time_law == "smooth"
+    assert arm_scenario(base, rule=False).path == base.path
+    res = run(scn)
+    tr = res.trace
+    assert tr.t[int(np.argmax(tr.contact))] < scn.path.wipe_start
+    cleaning = res.cleaning
+    assert cleaning is not None
+    assert cleaning.path_fraction >= 0.97
+    assert res.health.verdict == "healthy", res.health.reasons

@@ -40,7 +40,7 @@ class Suite:
         paper_ntd: run the baselines without the NTD as the paper's tables do
             (``avic.paper.TABLE_NTD``), so the numbers equal ``avic reproduce``'s.
         arm_rule: a 1-D scenario run on the arm gets its controller mapped by the arm's
-            rule (``avic.envs.arm.defaults.arm_controller``, docs/arm.md); False: the
+            rule (``avic.envs.arm.defaults.apply_arm_rule``, docs/arm.md); False: the
             gains as written (the ``paper-raw`` suite).
         source: where the suite came from (``"paper"`` or the file), for messages.
         files: the scenario file of each scenario (``""`` for a built-in), for messages:
@@ -327,8 +327,9 @@ def job_scenario(
 ) -> Scenario:  # fmt: skip
     """A scenario with a level, controller and seed applied (None: keep the scenario's).
 
-    A 1-D scenario moved to the arm gets its controller mapped by the arm's rule
-    (``avic.envs.arm.defaults.arm_controller``) unless ``arm_rule`` is False.
+    A 1-D scenario moved to the arm gets the arm's rule (its controller mapped and its path
+    started where contact is made: ``avic.envs.arm.defaults.apply_arm_rule``) unless
+    ``arm_rule`` is False.
 
     A controller of the scenario's own kind keeps the scenario's config (its gains); another
     kind gets that kind's defaults with the scenario's T, dt and NTD (``with_controller``).
@@ -336,7 +337,7 @@ def job_scenario(
     """
     from avic import paper
     from avic.controllers import ImpedanceConfig
-    from avic.envs.arm.defaults import arm_controller
+    from avic.envs.arm.defaults import apply_arm_rule
 
     to_arm = level == "arm" and scn.level == "1d"
     if level is not None:
@@ -351,8 +352,7 @@ def job_scenario(
         )
     if to_arm and arm_rule and isinstance(scn.controller, ImpedanceConfig):
         # the rule needs the impedance family's gains; a plug-in kind runs as configured
-        k_e = float(max(scn.stiffness.values))
-        scn = scn.replace(controller=arm_controller(scn.controller, k_e, scn.arm.servo_bandwidth))
+        scn = apply_arm_rule(scn)
     if seed is not None:
         scn = scn.replace(seed=seed)
     return scn
