@@ -9,7 +9,12 @@ import math
 import numpy as np
 import pytest
 from avic.envs.arm.run import simulate_arm
-from avic.envs.arm.tool_axis import plan_tool_axis, tilt_rates, tip_targets
+from avic.envs.arm.tool_axis import (
+    gaussian_smoother,
+    plan_tool_axis,
+    tilt_rates,
+    tip_targets,
+)
 from avic.health import segment_median
 from avic.scenario import resolve
 
@@ -47,6 +52,21 @@ def test_plan_keeps_an_axis_below_the_rate_and_smooths_one_above_it() -> None:
     expected = 0.12 * math.exp(-((6 * math.pi * sigma) ** 2) / 2)
     assert (tilt.max() - tilt.min()) / 2 == pytest.approx(expected, rel=0.05)
     assert tilt.mean() == pytest.approx(0.05, abs=0.005)
+
+
+def test_fft_smoother_is_scipys_gaussian_filter() -> None:
+    """The FFT Gaussian against scipy.ndimage.gaussian_filter1d (mode "nearest"), on a
+    sequence with a rest phase and a ripple: equal to 2e-5 (scipy truncates its kernel at
+    4 sigma; the FFT's Gaussian is exact)."""
+    from scipy.ndimage import gaussian_filter1d
+
+    t = np.arange(3001) * DT
+    z = _axes(0.05 + 0.12 * np.sin(2 * np.pi * 2.0 * t))
+    z[:500] = z[500]
+    smooth = gaussian_smoother(z, 1800)
+    for sigma in (2.5, 40.0, 113.0, 450.0):
+        ref = gaussian_filter1d(z, sigma, axis=0, mode="nearest", truncate=4.0)
+        np.testing.assert_allclose(smooth(sigma), ref, rtol=0, atol=2e-5)
 
 
 def test_tip_target_puts_the_sphere_centre_on_the_normal_whatever_the_tilt() -> None:

@@ -28,7 +28,6 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import gaussian_filter1d
 
 Arr = NDArray[np.float64]
 
@@ -44,6 +43,27 @@ def tilt_rates(z: Arr, dt: float) -> Arr:
     return np.arctan2(s, c) / dt
 
 
+def gaussian_smoother(z: Arr, pad: int):
+    """A function ``sigma_samples -> (k, 3)``: ``z`` (k, 3) convolved with a Gaussian of
+    that width [samples], edges continued with their end values (``scipy.ndimage``'s
+    ``mode="nearest"``), through one FFT of the padded sequence (each width then costs one
+    inverse FFT: ~0.3 ms for a 3 s run, where a direct convolution at 0.1 s costs ~5 ms).
+    ``pad`` [samples] must cover the widest kernel's support (4 sigma)."""
+    k = z.shape[0]
+    zp = np.pad(z, ((pad, pad), (0, 0)), mode="edge")
+    n = zp.shape[0]
+    nfft = 1 << (n - 1).bit_length()
+    zp = np.pad(zp, ((0, nfft - n), (0, 0)), mode="edge")  # the tail continues the end value
+    spec = np.fft.rfft(zp, axis=0)
+    w = 2.0 * math.pi * np.fft.rfftfreq(nfft)  # [rad/sample]
+
+    def smooth(sigma: float) -> Arr:
+        out = np.fft.irfft(spec * np.exp(-0.5 * (w * sigma) ** 2)[:, None], n=nfft, axis=0)
+        return out[pad : pad + k]
+
+    return smooth
+
+
 def plan_tool_axis(z_raw: Arr, dt: float, rate_max: float) -> tuple[Arr, float]:
     """The planned tool axis along a path, and the smoothing width used.
 
@@ -54,20 +74,33 @@ def plan_tool_axis(z_raw: Arr, dt: float, rate_max: float) -> tuple[Arr, float]:
 
     Returns:
         ``(z, sigma)``: unit axes (k, 3) and the Gaussian width [s] (0 when ``z_raw``
-        already stays below ``rate_max``; the widest of :data:`SIGMA_LADDER` if none does,
-        which still lowers the rate).
+        already stays below ``rate_max``; the narrowest of :data:`SIGMA_LADDER` that keeps
+        the rate below it, found by bisection; the widest if none does, which still lowers
+        the rate).
     """
     z_raw = np.asarray(z_raw, dtype=float)
     if z_raw.shape[0] < 2 or not math.isfinite(rate_max) or tilt_rates(z_raw, dt).max() <= rate_max:
         return z_raw, 0.0
-    z = z_raw
-    sigma = 0.0
-    for sigma in SIGMA_LADDER:
-        z = gaussian_filter1d(z_raw, sigma / dt, axis=0, mode="nearest", truncate=4.0)
+    smooth = gaussian_smoother(z_raw, math.ceil(4.0 * SIGMA_LADDER[-1] / dt))
+
+    def planned(i: int) -> tuple[Arr, bool]:
+        z = smooth(SIGMA_LADDER[i] / dt)
         z /= np.linalg.norm(z, axis=1)[:, None]
-        if tilt_rates(z, dt).max() <= rate_max:
-            break
-    return z, sigma
+        return z, bool(tilt_rates(z, dt).max() <= rate_max)
+
+    # the rate falls with the width (a Gaussian's gain exp(-(ω σ)²/2) at every frequency)
+    lo, hi = 0, len(SIGMA_LADDER) - 1
+    z_hi, ok = planned(hi)
+    if not ok:
+        return z_hi, SIGMA_LADDER[hi]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        z_mid, ok = planned(mid)
+        if ok:
+            hi, z_hi = mid, z_mid
+        else:
+            lo = mid + 1
+    return z_hi, SIGMA_LADDER[hi]
 
 
 def tip_targets(p_s: Arr, n: Arr, z: Arr, radius: float) -> Arr:
