@@ -1,0 +1,643 @@
+"""The lockstep engine: N arm runs of one scene stepped together on ``mujoco.batch``.
+
+Each run is the single-run loop of :mod:`avic.envs.arm.run` (:func:`simulate_arm`); here
+the N runs share one compiled scene and advance tick by tick together:
+
+* **physics**: one ``mujoco.batch.Batch`` (MuJoCo's own C loop over the simulations, the
+  GIL released; per-run model fields, the spring stiffness k_e and damping and the
+  height-field contact proxy's pose, are expanded rows); its derived fields (sensor data,
+  site poses, ``cfrc_ext``) are those a single ``mj_step`` leaves, so each run's physics is
+  bit-identical to its single run as long as its inputs are;
+* **sensor, surface, controller, IK**: the arithmetic of the single-run tick on (N,) arrays,
+  in the same operation order (the sensor's compensation, the world rotation, the normal
+  projections, the target on the estimated surface, the IK's task error, speed and joint
+  limits); the controllers are stepped as batches (:func:`avic.controllers.batch.stack`:
+  the law's own code on rows; plug-ins without batch support one by one);
+* **Pinocchio per run**: the kinematics pass (joint Jacobians and the tool placement) is
+  one call per run; the damped least squares of the IK (:class:`~avic.envs.arm.ik.LeanDLS`)
+  is solved for all runs at once (``numpy.linalg.solve`` on (N, 5, 5)); a run near a
+  singularity (the Cholesky test of ``LeanDLS`` fails) is solved by its own ``LeanDLS``.
+
+The true contact force is the surface bodies' ``cfrc_ext`` (the contacts' force on them,
+world axes), what the single run sums contact by contact (equal to rounding, and bit-equal
+on the plane).
+
+What is not vectorised is refused by :func:`refusal` (the caller runs those runs alone):
+not an arm run, sensor and surface faults. A sensor with noise, a filter or a delay runs
+each run's own :class:`~avic.envs.arm.sensor.FTSensor` (correct, slower).
+
+docs/lockstep.md has the design, the tolerance and the measured throughput.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import mujoco
+import mujoco.batch
+import numpy as np
+import pinocchio as pin
+from avic.controllers import build, check_period
+from avic.controllers.batch import PerRun, stack
+from avic.core.errors import ConfigError
+from avic.core.trace import Trace
+from avic.envs.arm.mount import set_stiffness
+from avic.envs.arm.run import ArmEnv, ArmScene, _truncate, arm_controller_config, build_scene
+from numpy.typing import NDArray
+
+Arr = NDArray[np.float64]
+
+_LOCAL = pin.ReferenceFrame.LOCAL
+_MINDIAG = 1e-300
+
+
+def refusal(scn: Any) -> str:
+    """Why scenario ``scn`` cannot run in lockstep ("" if it can)."""
+    if scn.level != "arm":
+        return "not an arm run"
+    if scn.arm.faults.active:
+        return "faults are not vectorised"
+    return ""
+
+
+def scene_key(scn: Any) -> str:
+    """Runs with equal keys share one compiled scene and one batch: the robot, the surface
+    and its mount and placement, the physics and control periods. The stiffness k_e is per
+    run (expanded), as is everything the controller, the path and the sensor see."""
+    arm = scn.arm
+    return repr((arm.robot, arm.physics_dt, arm.control_dt, scn.surface, arm.surface_height,
+                 arm.surface_center, arm.mount))  # fmt: skip
+
+
+def _sensor_simple(cfg: Any) -> bool:
+    """A sensor whose output is the compensated reading at each sample: no noise, no
+    filter, no delay (what :class:`_Lockstep` computes on rows)."""
+    return (
+        cfg.noise_force_std == 0.0
+        and cfg.noise_torque_std == 0.0
+        and cfg.filter_coefficient >= 1.0
+        and cfg.delay_samples == 0
+    )
+
+
+def layout_key(scn: Any, scene: ArmScene) -> str:
+    """Runs with equal keys can share one batch: their scenes' models give MjData one layout
+    (``Batch.set_models``) and the loop one set of indices (sensor, sites, mount, surface
+    bodies), on one robot and one control and physics period. Scenes of one surface kind
+    that differ in its parameters (a plane and a slope; two height fields) share a key."""
+    m = scene.model
+    sizes = tuple(int(getattr(m, f)) for f in (
+        "nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "nsensor", "nsensordata",
+        "nmocap", "nuserdata", "neq", "ntendon", "nplugin", "nhistory",
+    ) if hasattr(m, f))  # fmt: skip
+    bodies = tuple(sorted({int(m.geom_bodyid[g]) for g in scene.surface_geoms}))
+    arm = scn.arm
+    return repr((sizes, bodies, scene.site_ft, scene.site_tool, scene.adr_force,
+                 scene.adr_torque, scene.tool_geom, scene.mount.joint_id, scene.mount.dof_adr,
+                 scene.proxy is not None, arm.robot, arm.physics_dt, arm.control_dt))  # fmt: skip
+
+
+def simulate_lockstep(
+    scns: Sequence[Any], controllers: Sequence[Any] | None = None, *, nthread: int = 1,
+    scenes: dict[str, ArmScene] | None = None,
+) -> list[Trace]:  # fmt: skip
+    """Run the arm scenarios ``scns`` in lockstep; return their traces, in order, each equal
+    to :func:`simulate_arm`'s within rounding.
+
+    The runs are grouped into batches by :func:`layout_key` (one scene is compiled per
+    :func:`scene_key`; each run steps on its own copy of its scene's model).
+
+    Args:
+        controllers: one controller per scenario (reset here; period ``arm.control_dt``);
+            default: built from each ``scn.controller`` (:func:`arm_controller_config`).
+        nthread: threads of each physics batch (1: this thread only).
+        scenes: compiled scenes by :func:`scene_key` to use (missing ones are built, and
+            added to it).
+
+    Raises:
+        ConfigError: a scenario the engine refuses (:func:`refusal`).
+    """
+    for s in scns:
+        why = refusal(s)
+        if why:
+            raise ConfigError(f"{s.name}: cannot run in lockstep ({why})", field="lockstep")
+    if controllers is None:
+        controllers = _build_controllers(scns)
+    scenes = {} if scenes is None else scenes
+    batches: dict[str, list[int]] = {}
+    for k, s in enumerate(scns):
+        key = scene_key(s)
+        if key not in scenes:
+            scenes[key] = build_scene(s)
+        batches.setdefault(layout_key(s, scenes[key]), []).append(k)
+    out: list[Trace | None] = [None] * len(scns)
+    for idx in batches.values():
+        runs = [scns[k] for k in idx]
+        trs = _Lockstep(runs, [controllers[k] for k in idx],
+                        [scenes[scene_key(s)] for s in runs], nthread).run()  # fmt: skip
+        for k, tr in zip(idx, trs, strict=True):
+            out[k] = tr
+    return [tr for tr in out if tr is not None]
+
+
+def _build_controllers(scns: Sequence[Any]) -> list[Any]:
+    """Each scenario's controller (:func:`arm_controller_config`), the config derived once
+    per distinct (controller, arm, stiffness) of the batch."""
+    cfgs: dict[str, Any] = {}
+    out = []
+    for s in scns:
+        key = repr((s.controller, s.arm, s.stiffness))
+        if key not in cfgs:
+            cfgs[key] = arm_controller_config(s)
+        out.append(build(cfgs[key]))
+    return out
+
+
+class _Lockstep:
+    def __init__(self, scns: Sequence[Any], controllers: Sequence[Any],
+                 scenes: Sequence[ArmScene], nthread: int) -> None:  # fmt: skip
+        self.scns = list(scns)
+        N = self.N = len(scns)
+        arm0 = scns[0].arm
+        self.dt = dt = arm0.control_dt
+        self.n_sub = round(dt / arm0.physics_dt)
+        for c in controllers:
+            check_period(c, dt, where="arm's control_dt")
+        self.controllers = list(controllers)
+        self.scenes = list(scenes)
+        scene = self.scene = scenes[0]
+        # per-run setup: the single run's own reset (start posture, sensor calibration, the
+        # inputs along the path) on its scene, then a copy of that scene's model for the run
+        # (its stiffness, its contact proxy's pose: what the single run changes in its model)
+        model0 = scene.model
+        nstate = mujoco.mj_stateSize(model0, mujoco.mjtState.mjSTATE_INTEGRATION)
+        state = np.empty((N, nstate))
+        self.envs: list[ArmEnv] = []
+        self.models: list[mujoco.MjModel] = []
+        for k, (s, sc) in enumerate(zip(scns, scenes, strict=True)):
+            env = ArmEnv(scene=sc)
+            env.reset(s)
+            mujoco.mj_getState(sc.model, sc.data, state[k], mujoco.mjtState.mjSTATE_INTEGRATION)
+            self.models.append(copy.copy(sc.model))
+            self.envs.append(env)
+        batch = mujoco.batch.Batch(model0, N, nthread=nthread)
+        self.batch = batch
+        batch.set_models(self.models)
+        batch.state[:] = state
+        self.proxies: list[Any] | None = None
+        if scene.proxy is not None:  # fresh per run, as a single run's freshly built scene
+            self.proxies = [copy.copy(sc.proxy) for sc in scenes]
+            for p in self.proxies:
+                p.reset()
+        # bound views (live): the state and the derived fields after each call (bound before
+        # the first call: a field bound later reads zero until the next one)
+        self.views = tuple(batch.bind(f) for f in ("qpos", "ctrl", "sensordata", "site_xmat",
+                                                   "site_xpos", "cfrc_ext", "ncon"))  # fmt: skip
+        self.prox_views = _proxy_views(batch) if self.proxies is not None else []
+        batch.forward()  # the derived fields of each run's start (its reset's mj_forward)
+
+    # ------------------------------------------------------------------------------------
+    def run(self) -> list[Trace]:
+        N, dt, n_sub = self.N, self.dt, self.n_sub
+        envs, scns, scene, batch = self.envs, self.scns, self.scene, self.batch
+        model = scene.model
+        n_each = np.array([e.n for e in envs])
+        n_max = int(n_each.max())
+        every = np.array([s.arm.record_every for s in scns])
+        qpos, ctrl, sd, site_xmat, site_xpos, cfrc, ncon = self.views
+        warn = batch.warning
+        prox_views = self.prox_views
+        a_f, a_t = scene.adr_force, scene.adr_torque
+        s_ft, s_tool = scene.site_ft, scene.site_tool
+        surf_bodies = sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms})
+        truth_hn = [sc.surface.height_normal_at for sc in self.scenes]
+
+        # per-run constants as rows
+        sens = [e.sensor for e in envs]
+        simple = all(_sensor_simple(s.config) for s in sens) and len(
+            {s.config.rate_hz for s in sens}
+        ) == 1  # fmt: skip
+        mass = np.array([s._mass for s in sens])
+        gx, gy, gz = (np.array([s._gravity[i] for s in sens]) for i in range(3))
+        cx, cy, cz = (np.array([s._com[i] for s in sens]) for i in range(3))
+        bias = np.array([s._bias for s in sens]).T  # (6, N)
+        period = sens[0]._period
+        plane_est = np.array([e.est.kind == "plane" for e in envs])
+        any_plane = bool(plane_est.any())
+        offset = np.array([e.est.offset for e in envs])
+        zest_plane = np.array([e.est.z_plane - e.est.offset * 1.0 for e in envs])
+        z_tool0 = np.array([e.z_tool0 for e in envs])
+        force_limit = np.array([s.arm.force_limit for s in scns])
+        timeout = np.array([s.arm.sensor_timeout for s in scns])
+        ke_prev = np.array([float(e.ke_all[0]) for e in envs])
+        mounts = [sc.mount for sc in self.scenes]
+        models = self.models
+        # the inputs of every tick: (n_max, N, 8) = f_d, k_e, estimated point and normal at i + 1
+        inputs = np.zeros((n_max, N, 8))
+        for k, e in enumerate(envs):
+            inputs[: e.n, k] = e._inputs
+            inputs[e.n :, k] = e._inputs[-1]
+
+        # IK: one Pinocchio model (one robot per scene), the rows of every run's DiffIK
+        ik0 = envs[0].ik
+        kin = ik0.kin
+        pm, pdata, fid = kin.model, kin.data, kin.fid_tool
+        cfg = ik0.cfg
+        if cfg.heading != "free" or cfg.use_measured:
+            raise ConfigError("lockstep IK: heading = free, use_measured = false only", field="ik")
+        q_cmd = np.array([e.ik.q_cmd for e in envs])  # (N, 7)
+        dq_max = ik0._qdot_max * dt
+        min_dq = float(np.min(dq_max))
+        c_post = cfg.posture_gain * dt
+        c_qhome = c_post * kin.q_home
+        lo, hi = ik0._lo, ik0._hi
+        dls = ik0._dls
+        winv2 = np.diag(dls._winv2)  # (5,)
+        t2, d2 = dls.threshold**2, dls.damping**2
+        sh_test = -t2 * np.diag(winv2)
+        sh_damp = d2 * np.diag(winv2)
+        lim_p, lim_w, gain = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
+        ff = np.asarray(envs[0].robot.kv, dtype=float) / np.asarray(envs[0].robot.kp, dtype=float)
+        J5 = np.empty((N, 5, 7))
+        Hs = np.empty((N, 4, 4))
+        ik_rows = [e.ik for e in envs]
+
+        # controllers: batches over their rows; the recorded columns are the union of the
+        # groups' fields (and a plug-in's fd_smooth attribute, as the single loop records it)
+        groups = stack(self.controllers)
+        e0 = np.array([e.e0 for e in envs])
+        for g in groups:
+            g.reset(e0[g.rows])
+        whole = len(groups) == 1 and np.array_equal(groups[0].rows, np.arange(N))
+        names_all: list[str] = []
+        getters = []
+        for g in groups:
+            names = tuple(g.RECORD_FIELDS)
+            if (
+                isinstance(g, PerRun)
+                and "fd_smooth" not in names
+                and hasattr(g.controllers[0], "fd_smooth")
+            ):
+                names += ("fd_smooth",)
+            names_all += [n for n in names if n not in names_all]
+            getters.append((names, _getter(g, names)))
+        self.col_of = {n: 29 + j for j, n in enumerate(names_all)}
+        nf = len(names_all)
+        cols_g = [
+            np.array([self.col_of[n] - 29 for n in names], dtype=np.intp) for names, _ in getters
+        ]
+
+        # the record: (m, 29 + nf, N); row layout of avic.envs.arm.run._Rows
+        m_rec = np.array(
+            [len(range(0, int(n), int(ev))) for n, ev in zip(n_each, every, strict=True)]
+        )
+        rec = np.zeros((int(m_rec.max()), 29 + nf, N))
+        j_rec = np.zeros(N, dtype=np.intp)
+        stop = [""] * N
+        active = np.ones(N, dtype=bool)
+        ids: NDArray[np.intp] | None = None  # None: every run is stepping
+        t_fresh = np.zeros(N)
+        f_good = np.zeros(N)
+        w_held = np.zeros((6, N))
+        k_last = -1
+        last_sample = math.nan
+        ctl_rec = np.zeros((N, nf))
+
+        for i in range(n_max):
+            t = i * dt
+            # -- 1-2. sense tick i -------------------------------------------------------
+            row = inputs[i]
+            f_d, k_e = row[:, 0], row[:, 1]
+            changed = k_e != ke_prev
+            if changed.any():
+                for k in np.flatnonzero(changed & active).tolist():
+                    set_stiffness(models[k], mounts[k], float(k_e[k]))
+                ke_prev = np.where(active, k_e, ke_prev)
+            R = site_xmat[:, s_ft]  # (N, 9)
+            R0, R1, R2, R3, R4, R5, R6, R7, R8 = R.T
+            if simple:
+                k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
+                if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
+                    f = sd[:, a_f : a_f + 3].T
+                    tau = sd[:, a_t : a_t + 3].T
+                    wx = mass * (R0 * gx + R3 * gy + R6 * gz)
+                    wy = mass * (R1 * gx + R4 * gy + R7 * gz)
+                    wz = mass * (R2 * gx + R5 * gy + R8 * gz)
+                    w_held = np.array([
+                        f[0] + wx + bias[0], f[1] + wy + bias[1], f[2] + wz + bias[2],
+                        tau[0] + cy * wz - cz * wy + bias[3], tau[1] + cz * wx - cx * wz + bias[4],
+                        tau[2] + cx * wy - cy * wx + bias[5],
+                    ])  # fmt: skip
+                    k_last = k_now
+                    last_sample = k_now * period
+                w0, w1, w2, w3, w4, w5 = w_held
+                sample_t = np.full(N, last_sample)
+            else:
+                sdl, Rl = sd.tolist(), R.tolist()
+                ws = [s.update_values(t, a[a_f : a_f + 3], a[a_t : a_t + 3], r)
+                      for s, a, r in zip(sens, sdl, Rl, strict=True)]  # fmt: skip
+                w0, w1, w2, w3, w4, w5 = np.array(ws).T
+                sample_t = np.array([s.last_sample_time for s in sens])
+            fwx = R0 * w0 + R1 * w1 + R2 * w2
+            fwy = R3 * w0 + R4 * w1 + R5 * w2
+            fwz = R6 * w0 + R7 * w1 + R8 * w2
+            ptool = site_xpos[:, s_tool]
+            ptx, pty, ptz = ptool.T
+            hn = np.array(
+                [f(x, y) for f, x, y in zip(truth_hn, ptx.tolist(), pty.tolist(), strict=True)]
+            )
+            h, nx, ny, nz = hn.T
+            nex, ney, nez = nx, ny, nz
+            zest = h - offset * nz
+            pex, pey = ptx - offset * nx, pty - offset * ny
+            if any_plane:
+                nex = np.where(plane_est, 0.0, nx)
+                ney = np.where(plane_est, 0.0, ny)
+                nez = np.where(plane_est, 1.0, nz)
+                zest = np.where(plane_est, zest_plane, zest)
+                pex = np.where(plane_est, ptx, pex)
+                pey = np.where(plane_est, pty, pey)
+            f_meas = -(fwx * nex + fwy * ney + fwz * nez) / np.sqrt(
+                nex * nex + ney * ney + nez * nez
+            )
+            valid = np.isfinite(f_meas)
+            t_fresh = np.where(valid & active, sample_t, t_fresh)
+            fc = (
+                cfrc[:, surf_bodies, 3:].sum(axis=1)
+                if len(surf_bodies) > 1
+                else cfrc[:, surf_bodies[0], 3:]
+            )
+            fcx, fcy, fcz = fc.T
+            f_true = -(fcx * nx + fcy * ny + fcz * nz) / np.sqrt(nx * nx + ny * ny + nz * nz)
+            ended = active & (n_each <= i)  # runs shorter than the longest: done
+            if ended.any():
+                active &= ~ended
+                ids = np.flatnonzero(active)
+            # -- 3. controllers (a NaN reading is never passed on) ------------------------
+            f_good = np.where(valid, f_meas, f_good)
+            if whole:
+                e_hat = groups[0].step(f_d, f_good)
+                if nf:
+                    ctl_rec = getters[0][1]()
+            else:
+                e_hat = np.empty(N)
+                for g, (_, get), cg in zip(groups, getters, cols_g, strict=True):
+                    e_hat[g.rows] = g.step(f_d[g.rows], f_good[g.rows])
+                    if len(cg):
+                        ctl_rec[np.ix_(g.rows, cg)] = get()
+            # -- record (rows of tick i; a non-finite ê stops the run unrecorded) ---------
+            fin = np.isfinite(e_hat)
+            due = active & (i % every == 0) & fin
+            if due.any():
+                cols = [f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat,
+                        ((ncon > 0) & (f_true > 0.0)).astype(float), *qpos[:, :7].T, ptx, pty, ptz,
+                        nex, ney, nez, fwx, fwy, fwz, R0 * w3 + R1 * w4 + R2 * w5,
+                        R3 * w3 + R4 * w4 + R5 * w5, R6 * w3 + R7 * w4 + R8 * w5, t - t_fresh,
+                        fcx, fcy, fcz, *np.asarray(ctl_rec).T]  # fmt: skip
+                block = np.array(cols)  # (29 + nf, N)
+                if due.all() and bool(np.all(j_rec == j_rec[0])):
+                    rec[j_rec[0]] = block
+                    j_rec += 1
+                else:
+                    for k in np.flatnonzero(due).tolist():
+                        rec[j_rec[k], :, k] = block[:, k]
+                        j_rec[k] += 1
+            # -- stops (the single run's order: ê, force limit, blind sensor, physics) -----
+            bad = active & ~fin
+            over = active & fin & (f_true > force_limit)
+            blind = active & fin & ~over & (t - t_fresh > timeout)
+            if bad.any() or over.any() or blind.any():
+                for k in np.flatnonzero(bad).tolist():
+                    stop[k] = f"the controller returned {float(e_hat[k])!r} at t = {t:.3f} s"
+                for k in np.flatnonzero(over).tolist():
+                    stop[k] = (f"true contact force {float(f_true[k]):.1f} N exceeded the limit "
+                               f"{float(force_limit[k]):g} N at t = {t:.3f} s")  # fmt: skip
+                for k in np.flatnonzero(blind).tolist():
+                    tf = float(t_fresh[k])
+                    stop[k] = (f"sensor blind for {1e3 * (t - tf):.0f} ms (no fresh finite reading "
+                               f"since t = {tf:.3f} s; arm.sensor_timeout = {float(timeout[k]):g} s) "
+                               f"at t = {t:.3f} s")  # fmt: skip
+                active &= ~(bad | over | blind)
+                ids = np.flatnonzero(active)
+            if not active.any():
+                break
+            if ids is not None:  # stopped runs hold still (a finite target for the row IK)
+                e_hat = np.where(active, e_hat, 0.0)
+            # -- 4. targets on the estimated surface, IK ----------------------------------
+            tx, ty, tz, nsx, nsy, nsz = (
+                row[:, 2],
+                row[:, 3],
+                row[:, 4],
+                row[:, 5],
+                row[:, 6],
+                row[:, 7],
+            )
+            px, py, pz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
+            zx, zy, zz = -nsx, -nsy, -nsz
+            nzn = np.sqrt(zx * zx + zy * zy + zz * zz)
+            zx, zy, zz = zx / nzn, zy / nzn, zz / nzn
+            for k in range(N):  # Pinocchio per run: one kinematics pass
+                pin.computeJointJacobians(pm, pdata, q_cmd[k])
+                J5[k] = pin.getFrameJacobian(pm, pdata, fid, _LOCAL)[:5]
+                Hs[k] = pin.updateFramePlacement(pm, pdata, fid).homogeneous
+            q_new = _ik_rows(
+                q_cmd, J5, Hs, px, py, pz, zx, zy, zz, lim_p, lim_w, gain, c_qhome, c_post,
+                sh_test, sh_damp, ik_rows, dq_max, min_dq, lo, hi,
+            )  # fmt: skip
+            qd = (q_new - q_cmd) / dt
+            if ids is None:
+                q_cmd = q_new
+                ctrl[:, :7] = ff * qd + q_new
+            else:
+                q_cmd[ids] = q_new[ids]
+                ctrl[ids, :7] = ff * qd[ids] + q_new[ids]
+            # -- 5. physics ---------------------------------------------------------------
+            try:
+                if self.proxies is None:
+                    batch.step(ids, nstep=n_sub)
+                else:
+                    for _ in range(n_sub):
+                        for k in range(N) if ids is None else ids.tolist():
+                            self.proxies[k].update(models[k], prox_views[k])
+                        batch.step(ids, nstep=1)
+            except mujoco.batch.SimulationError as err:
+                for k in err.ids.tolist():
+                    kk = k if ids is None else int(ids[k])
+                    stop[kk] = f"simulation diverged at t = {t:.3f} s ({batch.error(kk)})"
+                    active[kk] = False
+                ids = np.flatnonzero(active)
+            diverged = active & (~np.isfinite(qpos[:, 0]) | (warn[:, :, 1] != 0).any(axis=1))
+            if diverged.any():
+                for k in np.flatnonzero(diverged).tolist():
+                    names = [mujoco.mjtWarning(w).name for w in np.flatnonzero(warn[k, :, 1])]
+                    stop[k] = (
+                        f"simulation diverged at t = {t:.3f} s ({', '.join(names) or 'NaN state'})"
+                    )
+                active &= ~diverged
+                ids = np.flatnonzero(active)
+            if not active.any():
+                break
+        return [self._trace(k, rec[: j_rec[k], :, k], stop[k]) for k in range(N)]
+
+    # ------------------------------------------------------------------------------------
+    def _trace(self, k: int, R: Arr, stop: str) -> Trace:
+        """Run k's trace from its recorded rows (the columns of ``_Rows.flush``)."""
+        env, scn, ctl = self.envs[k], self.scns[k], self.controllers[k]
+        every = scn.arm.record_every
+        m = R.shape[0]
+        fields = tuple(getattr(ctl, "RECORD_FIELDS", ()))
+        tick = every * np.arange(m)
+        e_hat = R[:, 4].copy()
+        breaks = tuple(sorted(set(scn.force.breakpoints) | set(scn.stiffness.breakpoints)))
+        col = self.col_of
+        ctl_cols = {name: R[:, col[name]].copy() for name in fields}
+        fd_raw = env.fd_all[tick].copy()
+        if "fd_smooth" in fields or hasattr(ctl, "fd_smooth"):  # the single loop's fd_mode
+            fd_smooth = R[:, col["fd_smooth"]].copy()
+        else:
+            fd_smooth = fd_raw.copy()
+        tr = Trace(
+            t=env.t_ctl[tick].copy(), fd_raw=fd_raw, fd_smooth=fd_smooth, f_meas=R[:, 0].copy(),
+            f_true=R[:, 1].copy(), x=env.z_tool0 - R[:, 15], x_e=R[:, 2].copy(),
+            x_ref=R[:, 3].copy(), e_hat=e_hat, k_e=env.ke_all[tick].copy(),
+            contact=R[:, 5] != 0.0, controller=ctl_cols, q=R[:, 6:13].copy(),
+            p_tool=R[:, 13:16].copy(),
+            p_ref=env.p_s_all[tick + 1] - e_hat[:, None] * env.n_s_all[tick + 1],
+            n_est=R[:, 16:19].copy(), f_sensor=R[:, 19:22].copy(), tau_sensor=R[:, 22:25].copy(),
+            sensor_age=R[:, 25].copy(), f_contact=R[:, 26:29].copy(), breakpoints=breaks,
+        )  # fmt: skip
+        return _truncate(tr, m, stop) if stop else tr
+
+
+def _ik_rows(
+    q0: Arr, A: Arr, H: Arr, px: Arr, py: Arr, pz: Arr, zx: Arr, zy: Arr, zz: Arr,
+    lim_p: float, lim_w: float, g: float, c_qhome: Arr, c_post: float, sh_test: Arr,
+    sh_damp: Arr, ik_rows: list[Any], dq_max: Arr, min_dq: float, lo: Arr, hi: Arr,
+) -> Arr:  # fmt: skip
+    """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands (N, 7)
+    from the commands ``q0`` (N, 7), the tool-frame Jacobians ``A`` (N, 5, 7) and
+    placements ``H`` (N, 4, 4), the targets and unit tool axes (N,)."""
+    r00, r01, r02, p0 = H[:, 0, 0], H[:, 0, 1], H[:, 0, 2], H[:, 0, 3]
+    r10, r11, r12, p1 = H[:, 1, 0], H[:, 1, 1], H[:, 1, 2], H[:, 1, 3]
+    r20, r21, r22, p2 = H[:, 2, 0], H[:, 2, 1], H[:, 2, 2], H[:, 2, 3]
+    ex, ey, ez = px - p0, py - p1, pz - p2
+    n_p = np.sqrt(ex * ex + ey * ey + ez * ez)
+    far = n_p > lim_p
+    if far.any():
+        kp = np.where(far, lim_p / np.where(far, n_p, 1.0), 1.0)
+        ex, ey, ez = (
+            np.where(far, ex * kp, ex),
+            np.where(far, ey * kp, ey),
+            np.where(far, ez * kp, ez),
+        )
+    ax = r12 * zz - r22 * zy
+    ay = r22 * zx - r02 * zz
+    az = r02 * zy - r12 * zx
+    s = np.sqrt(ax * ax + ay * ay + az * az)
+    c = r02 * zx + r12 * zy + r22 * zz
+    small = s < 1e-12
+    kw = np.arctan2(s, c) / np.where(small, 1.0, s)
+    wx, wy, wz = ax * kw, ay * kw, az * kw
+    if small.any():
+        flip = small & ~(c > 0.0)
+        wx = np.where(small, np.where(flip, math.pi * r00, 0.0), wx)
+        wy = np.where(small, np.where(flip, math.pi * r10, 0.0), wy)
+        wz = np.where(small, np.where(flip, math.pi * r20, 0.0), wz)
+    n_w = np.sqrt(wx * wx + wy * wy + wz * wz)
+    fast = n_w > lim_w
+    if fast.any():
+        kr = np.where(fast, lim_w / np.where(fast, n_w, 1.0), 1.0)
+        wx, wy, wz = (
+            np.where(fast, wx * kr, wx),
+            np.where(fast, wy * kr, wy),
+            np.where(fast, wz * kr, wz),
+        )
+    e = np.stack(
+        [
+            g * (r00 * ex + r10 * ey + r20 * ez),
+            g * (r01 * ex + r11 * ey + r21 * ez),
+            g * (r02 * ex + r12 * ey + r22 * ez),
+            g * (r00 * wx + r10 * wy + r20 * wz),
+            g * (r01 * wx + r11 * wy + r21 * wz),
+        ],
+        axis=1,
+    )  # fmt: skip  (N, 5)
+    dq_post = c_qhome + q0 * (-c_post)  # (N, 7)
+    # LeanDLS.solve on rows: A^T ((G + d² W⁻²)⁻¹ e − G⁻¹ A dq_post) + dq_post, G = A Aᵀ,
+    # where G − t² W⁻² is positive definite (the smallest singular value above t)
+    G = A @ A.transpose(0, 2, 1)
+    Adq = np.einsum("nij,nj->ni", A, dq_post)
+    ok = _pos_def(G + sh_test)
+    rhs = np.stack([e, Adq], axis=1)[..., None]  # (N, 2, 5, 1)
+    mats = np.stack([G + sh_damp, G], axis=1)  # (N, 2, 5, 5)
+    if ok.all():
+        x = np.linalg.solve(mats, rhs)[..., 0]
+    else:
+        x = np.zeros((len(q0), 2, 5))
+        if ok.any():
+            x[ok] = np.linalg.solve(mats[ok], rhs[ok])[..., 0]
+    u = x[:, 0] - x[:, 1]
+    dq = np.einsum("nij,ni->nj", A, u) + dq_post
+    for k in np.flatnonzero(~ok).tolist():  # near a singularity: the run's own solver
+        dq[k] = ik_rows[k]._dls.solve(np.ascontiguousarray(A[k]), e[k].tolist(), dq_post[k].copy())
+    # joint speed limits (uniform scaling), then the joint limits
+    big = np.max(np.abs(dq), axis=1) > min_dq
+    if big.any():
+        ratio = np.max(np.abs(dq) / dq_max, axis=1)
+        scale = big & ~(ratio <= 1.0)
+        if scale.any():
+            dq = np.where(scale[:, None], dq / np.where(scale, ratio, 1.0)[:, None], dq)
+    return np.clip(q0 + dq, lo, hi)
+
+
+def _pos_def(M: Arr) -> NDArray[np.bool_]:
+    """Rows of (N, m, m) symmetric matrices that are positive definite (a Cholesky
+    factorisation succeeds, as ``mju_cholFactor`` in :class:`LeanDLS`)."""
+    try:
+        np.linalg.cholesky(M)
+        return np.ones(M.shape[0], dtype=bool)
+    except np.linalg.LinAlgError:
+        out = np.zeros(M.shape[0], dtype=bool)
+        for k in range(M.shape[0]):
+            try:
+                np.linalg.cholesky(M[k])
+                out[k] = True
+            except np.linalg.LinAlgError:
+                pass
+        return out
+
+
+def _getter(g: Any, names: tuple[str, ...]) -> Any:
+    """``() -> (len(rows), len(names))``: a group's recorded fields after its step."""
+    if not isinstance(g, PerRun) or tuple(names) == tuple(g.RECORD_FIELDS):
+        return g.record
+    ctls = g.controllers
+
+    def get() -> Arr:
+        return np.array([[float(getattr(c, n)) for n in names] for c in ctls]).reshape(
+            len(ctls), len(names)
+        )
+
+    return get
+
+
+def _proxy_views(batch: Any) -> list[_TimeRow]:
+    """Per-run MjData stand-ins for :meth:`ContactProxy.update`: the bound poses and the
+    time it reads (it writes the proxy's pose into the run's own model)."""
+    gx, xp, xm = batch.bind("geom_xpos"), batch.bind("xpos"), batch.bind("xmat")
+    tm = batch.bind("time")
+    return [_TimeRow(gx[k], xp[k], xm[k], tm, k) for k in range(batch.nsim)]
+
+
+class _TimeRow:
+    """A simulation's poses and its (live) time."""
+
+    def __init__(self, geom_xpos: Arr, xpos: Arr, xmat: Arr, time: Arr, k: int) -> None:
+        self.geom_xpos, self.xpos, self.xmat, self._time, self._k = geom_xpos, xpos, xmat, time, k
+
+    @property
+    def time(self) -> float:
+        return float(self._time[self._k])

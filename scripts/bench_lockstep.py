@@ -1,0 +1,167 @@
+"""Throughput of the lockstep engine (avic.envs.arm.lockstep) against the single-run loop.
+
+Usage::
+
+    python scripts/bench_lockstep.py [--quick] [--rounds N] [--duration S]
+
+Workload: the arm paper suite (48 runs, 4 scenes; ``avic compare --level arm``), each run
+``--duration`` s (default: the suite's 2 s). Per round, in one process and on one thread
+(``time.thread_time``: the CPU time of this thread, which the other jobs on the shared
+machine disturb far less than wall time), interleaved and the order swapped every round:
+
+* single: 2 runs of each scene through ``simulate_arm`` (what ``avic compare`` runs per
+  job: scene build, reset, loop); the suite's single-run CPU time is estimated as the
+  scene's per-run mean times its number of runs;
+* lockstep: every scene's runs through ``simulate_lockstep`` (one scene build, N resets,
+  the batched loop), ``nthread = 1``.
+
+Figures (median and min–max over the rounds): ``lockstep_ratio`` = the aggregate
+throughput per core (simulated run-seconds per CPU-second) of lockstep over single
+(target >= 1.8); the two throughputs as real-time factors per core; ``lockstep_n1_cost``
+= CPU time of a batch of one over the single run of the same scenario (the cost of the
+shared code at N = 1); ``lockstep_dev_f_meas_N``: the largest |Δf_meas| of a lockstep run
+against its single run over the round's runs. The load average is printed beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+from collections import defaultdict
+from typing import Any
+
+import numpy as np
+
+TARGET_RATIO = 1.8
+
+
+def _groups(duration: float | None) -> list[list[Any]]:
+    from avic.batch import make_jobs, paper_suite
+    from avic.envs.arm.lockstep import scene_key
+
+    groups: dict[str, list[Any]] = defaultdict(list)
+    for job in make_jobs(paper_suite().override(level="arm")):
+        s = job.scenario if duration is None else job.scenario.replace(duration=duration)
+        groups[scene_key(s)].append(s)
+    return list(groups.values())
+
+
+def _cpu(fn: Any) -> tuple[float, Any]:
+    t0 = time.thread_time()
+    out = fn()
+    return time.thread_time() - t0, out
+
+
+def bench_lockstep(quick: bool = False, rounds: int | None = None,
+                   duration: float | None = None) -> dict[str, Any]:  # fmt: skip
+    """The figures of the module docstring: ``{name: {"median", "min", "max", "samples",
+    "target", "reached", "unit"}}`` plus ``"load"`` (the 1/5/15-min load averages)."""
+    from avic.envs.arm.lockstep import simulate_lockstep
+    from avic.envs.arm.run import simulate_arm
+
+    if quick:
+        rounds, duration = rounds or 1, duration or 0.2
+    rounds = rounds or 3
+    groups = _groups(duration)
+    n_total = sum(len(g) for g in groups)
+    ratio, rtf_l, rtf_s, n1, dev = [], [], [], [], []
+    simulate_lockstep(groups[0][:2])  # warm-up: imports, first compile
+    simulate_arm(groups[0][0])
+    for r in range(rounds):
+        sim_s = sum(s.duration for g in groups for s in g)
+        cpu_single = 0.0
+        cpu_lock = 0.0
+        worst = 0.0
+
+        def single() -> float:
+            nonlocal worst
+            total = 0.0
+            for g in groups:
+                per = []
+                for s in g[:2]:
+                    c, tr = _cpu(lambda s=s: simulate_arm(s))
+                    per.append(c / s.duration)
+                    singles[s.name, s.controller.KIND] = tr
+                total += statistics.fmean(per) * sum(s.duration for s in g)
+            return total
+
+        def lock() -> float:
+            total = 0.0
+            for g in groups:
+                c, trs = _cpu(lambda g=g: simulate_lockstep(g))
+                total += c
+                for s, tr in zip(g, trs, strict=True):
+                    locks[s.name, s.controller.KIND] = tr
+            return total
+
+        singles: dict[tuple[str, str], Any] = {}
+        locks: dict[tuple[str, str], Any] = {}
+        if r % 2 == 0:
+            cpu_single, cpu_lock = single(), lock()
+        else:
+            cpu_lock, cpu_single = lock(), single()
+        for k, a in singles.items():
+            b = locks[k]
+            if len(a.f_meas) == len(b.f_meas):
+                worst = max(worst, float(np.max(np.abs(a.f_meas - b.f_meas))))
+            else:
+                worst = float("inf")
+        ratio.append(cpu_single / cpu_lock)
+        rtf_l.append(sim_s / cpu_lock)
+        rtf_s.append(sim_s / cpu_single)
+        dev.append(worst)
+        # the batch of one against the single run (the same scenario), interleaved
+        s0 = groups[0][0]
+        c1, _ = _cpu(lambda s0=s0: simulate_lockstep([s0]))
+        c0, _ = _cpu(lambda s0=s0: simulate_arm(s0))
+        n1.append(c1 / c0)
+
+    def fig(
+        samples: list[float], target: float | None, unit: str, higher: bool = True
+    ) -> dict[str, Any]:
+        med = statistics.median(samples)
+        reached = None if target is None else (med >= target if higher else med <= target)
+        return {"median": med, "min": min(samples), "max": max(samples), "samples": samples,
+                "target": target, "reached": reached, "unit": unit}  # fmt: skip
+
+    return {
+        "lockstep_ratio": fig(ratio, TARGET_RATIO, "x"),
+        "lockstep_rtf_per_core": fig(rtf_l, None, "x real time"),
+        "single_rtf_per_core": fig(rtf_s, None, "x real time"),
+        "lockstep_n1_cost": fig(n1, None, "x single"),
+        f"lockstep_dev_f_meas_{n_total}": fig(dev, 1e-6, "N", higher=False),
+        "load": os.getloadavg(),
+        "runs": n_total,
+        "scenes": [len(g) for g in groups],
+    }
+
+
+def print_figures(figs: dict[str, Any]) -> None:
+    """One line per figure: median, min–max, target, reached / not reached."""
+    print(f"lockstep: {figs['runs']} arm runs in {len(figs['scenes'])} scenes {figs['scenes']}, "
+          f"load average {' '.join(f'{v:.2f}' for v in figs['load'])}")  # fmt: skip
+    for name, f in figs.items():
+        if not isinstance(f, dict):
+            continue
+        tgt = "" if f["target"] is None else f"target {f['target']:g}"
+        verdict = "" if f["reached"] is None else ("reached" if f["reached"] else "NOT reached")
+        print(f"  {name:<26} {f['median']:10.4g} {f['unit']:<12} (min {f['min']:.4g}, max "
+              f"{f['max']:.4g}) {tgt} {verdict}")  # fmt: skip
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--quick", action="store_true", help="a smoke run (0.2 s runs, 1 round)")
+    ap.add_argument("--rounds", type=int, default=None, help="rounds (default 3)")
+    ap.add_argument("--duration", type=float, default=None, help="seconds per run (default 2)")
+    a = ap.parse_args()
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):  # one core: no BLAS pool in the batched solves
+        print_figures(bench_lockstep(a.quick, a.rounds, a.duration))
+
+
+if __name__ == "__main__":
+    main()
