@@ -22,7 +22,8 @@ import scipy.linalg
 
 
 def zoh_matrices(m: float, b: float, k: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """Exact ZOH discretisation of m ê̈ + b ê̇ + k ê = u.
+    """Exact ZOH discretisation of m ê̈ + b ê̇ + k ê = u (cached: a batch builds many
+    controllers of a few configurations, and scipy's expm costs milliseconds here).
 
     Args:
         m: mass [kg] (> 0); b: damping [N s/m] (>= 0); k: stiffness [N/m] (>= 0);
@@ -31,13 +32,21 @@ def zoh_matrices(m: float, b: float, k: float, dt: float) -> tuple[np.ndarray, n
     Returns:
         (Ad, Bd): Ad (2, 2) and Bd (2,) with x[n+1] = Ad x[n] + Bd u[n], x = (ê, ê̇).
     """
+    Ad, Bd = _zoh(float(m), float(b), float(k), float(dt))
+    return np.array(Ad), np.array(Bd)
+
+
+@functools.lru_cache(maxsize=256)
+def _zoh(
+    m: float, b: float, k: float, dt: float
+) -> tuple[tuple[tuple[float, ...], ...], tuple[float, ...]]:
     A = np.array([[0.0, 1.0], [-k / m, -b / m]])  # (2, 2)
     B = np.array([0.0, 1.0 / m])  # (2,)
     M = np.zeros((3, 3))
     M[:2, :2] = A
     M[:2, 2] = B
     E = scipy.linalg.expm(M * dt)  # (3, 3)
-    return E[:2, :2].copy(), E[:2, 2].copy()
+    return tuple(map(tuple, E[:2, :2].tolist())), tuple(E[:2, 2].tolist())
 
 
 @functools.lru_cache(maxsize=256)

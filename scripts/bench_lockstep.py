@@ -12,8 +12,8 @@ machine disturb far less than wall time), interleaved and the order swapped ever
 * single: 2 runs of each scene through ``simulate_arm`` (what ``avic compare`` runs per
   job: scene build, reset, loop); the suite's single-run CPU time is estimated as the
   scene's per-run mean times its number of runs;
-* lockstep: every scene's runs through ``simulate_lockstep`` (one scene build, N resets,
-  the batched loop), ``nthread = 1``.
+* lockstep: all 48 runs through one ``simulate_lockstep`` (one scene build per scene, 48
+  resets, the batched loop: one physics batch per scene), ``nthread = 1``.
 
 Figures (median and min–max over the rounds): ``lockstep_ratio`` = the aggregate
 throughput per core (simulated run-seconds per CPU-second) of lockstep over single
@@ -74,9 +74,11 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
         cpu_single = 0.0
         cpu_lock = 0.0
         worst = 0.0
+        singles_d: dict[tuple[str, str], Any] = {}
+        locks: dict[tuple[str, str], Any] = {}
+        singles = singles_d
 
-        def single() -> float:
-            nonlocal worst
+        def single(singles: dict = singles_d) -> float:
             total = 0.0
             for g in groups:
                 per = []
@@ -87,17 +89,13 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
                 total += statistics.fmean(per) * sum(s.duration for s in g)
             return total
 
-        def lock() -> float:
-            total = 0.0
-            for g in groups:
-                c, trs = _cpu(lambda g=g: simulate_lockstep(g))
-                total += c
-                for s, tr in zip(g, trs, strict=True):
-                    locks[s.name, s.controller.KIND] = tr
-            return total
+        def lock(locks: dict = locks) -> float:
+            every = [s for g in groups for s in g]
+            c, trs = _cpu(lambda: simulate_lockstep(every))
+            for s, tr in zip(every, trs, strict=True):
+                locks[s.name, s.controller.KIND] = tr
+            return c
 
-        singles: dict[tuple[str, str], Any] = {}
-        locks: dict[tuple[str, str], Any] = {}
         if r % 2 == 0:
             cpu_single, cpu_lock = single(), lock()
         else:

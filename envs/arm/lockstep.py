@@ -83,23 +83,6 @@ def _sensor_simple(cfg: Any) -> bool:
     )
 
 
-def layout_key(scn: Any, scene: ArmScene) -> str:
-    """Runs with equal keys can share one batch: their scenes' models give MjData one layout
-    (``Batch.set_models``) and the loop one set of indices (sensor, sites, mount, surface
-    bodies), on one robot and one control and physics period. Scenes of one surface kind
-    that differ in its parameters (a plane and a slope; two height fields) share a key."""
-    m = scene.model
-    sizes = tuple(int(getattr(m, f)) for f in (
-        "nq", "nv", "nu", "na", "nbody", "njnt", "ngeom", "nsite", "nsensor", "nsensordata",
-        "nmocap", "nuserdata", "neq", "ntendon", "nplugin", "nhistory",
-    ) if hasattr(m, f))  # fmt: skip
-    bodies = tuple(sorted({int(m.geom_bodyid[g]) for g in scene.surface_geoms}))
-    arm = scn.arm
-    return repr((sizes, bodies, scene.site_ft, scene.site_tool, scene.adr_force,
-                 scene.adr_torque, scene.tool_geom, scene.mount.joint_id, scene.mount.dof_adr,
-                 scene.proxy is not None, arm.robot, arm.physics_dt, arm.control_dt))  # fmt: skip
-
-
 def simulate_lockstep(
     scns: Sequence[Any], controllers: Sequence[Any] | None = None, *, nthread: int = 1,
     scenes: dict[str, ArmScene] | None = None,
@@ -107,8 +90,8 @@ def simulate_lockstep(
     """Run the arm scenarios ``scns`` in lockstep; return their traces, in order, each equal
     to :func:`simulate_arm`'s within rounding.
 
-    The runs are grouped into batches by :func:`layout_key` (one scene is compiled per
-    :func:`scene_key`; each run steps on its own copy of its scene's model).
+    One scene is compiled per :func:`scene_key`; its runs step on one ``mujoco.batch.Batch``
+    (the per-run model fields expanded); the arithmetic of the tick runs over all runs.
 
     Args:
         controllers: one controller per scenario (reset here; period ``arm.control_dt``);
@@ -127,20 +110,11 @@ def simulate_lockstep(
     if controllers is None:
         controllers = _build_controllers(scns)
     scenes = {} if scenes is None else scenes
-    batches: dict[str, list[int]] = {}
-    for k, s in enumerate(scns):
+    for s in scns:
         key = scene_key(s)
         if key not in scenes:
             scenes[key] = build_scene(s)
-        batches.setdefault(layout_key(s, scenes[key]), []).append(k)
-    out: list[Trace | None] = [None] * len(scns)
-    for idx in batches.values():
-        runs = [scns[k] for k in idx]
-        trs = _Lockstep(runs, [controllers[k] for k in idx],
-                        [scenes[scene_key(s)] for s in runs], nthread).run()  # fmt: skip
-        for k, tr in zip(idx, trs, strict=True):
-            out[k] = tr
-    return [tr for tr in out if tr is not None]
+    return _Lockstep(scns, controllers, [scenes[scene_key(s)] for s in scns], nthread).run()
 
 
 def _build_controllers(scns: Sequence[Any]) -> list[Any]:
@@ -160,7 +134,7 @@ class _Lockstep:
     def __init__(self, scns: Sequence[Any], controllers: Sequence[Any],
                  scenes: Sequence[ArmScene], nthread: int) -> None:  # fmt: skip
         self.scns = list(scns)
-        N = self.N = len(scns)
+        self.N = len(scns)
         arm0 = scns[0].arm
         self.dt = dt = arm0.control_dt
         self.n_sub = round(dt / arm0.physics_dt)
@@ -168,51 +142,51 @@ class _Lockstep:
             check_period(c, dt, where="arm's control_dt")
         self.controllers = list(controllers)
         self.scenes = list(scenes)
-        scene = self.scene = scenes[0]
         # per-run setup: the single run's own reset (start posture, sensor calibration, the
-        # inputs along the path) on its scene, then a copy of that scene's model for the run
-        # (its stiffness, its contact proxy's pose: what the single run changes in its model)
-        model0 = scene.model
-        nstate = mujoco.mj_stateSize(model0, mujoco.mjtState.mjSTATE_INTEGRATION)
-        state = np.empty((N, nstate))
+        # inputs along the path) on its scene; its state and the stiffness it set
+        state: list[NDArray[np.float64]] = []
+        spring: list[tuple[float, float]] = []
         self.envs: list[ArmEnv] = []
-        self.models: list[mujoco.MjModel] = []
-        for k, (s, sc) in enumerate(zip(scns, scenes, strict=True)):
+        for s, sc in zip(scns, scenes, strict=True):
             env = ArmEnv(scene=sc)
             env.reset(s)
-            mujoco.mj_getState(sc.model, sc.data, state[k], mujoco.mjtState.mjSTATE_INTEGRATION)
-            self.models.append(copy.copy(sc.model))
+            row = np.empty(mujoco.mj_stateSize(sc.model, mujoco.mjtState.mjSTATE_INTEGRATION))
+            mujoco.mj_getState(sc.model, sc.data, row, mujoco.mjtState.mjSTATE_INTEGRATION)
+            state.append(row)
+            spring.append((float(sc.model.jnt_stiffness[sc.mount.joint_id]),
+                           float(sc.model.dof_damping[sc.mount.dof_adr])))  # fmt: skip
             self.envs.append(env)
-        batch = mujoco.batch.Batch(model0, N, nthread=nthread)
-        self.batch = batch
-        batch.set_models(self.models)
-        batch.state[:] = state
-        self.proxies: list[Any] | None = None
-        if scene.proxy is not None:  # fresh per run, as a single run's freshly built scene
-            self.proxies = [copy.copy(sc.proxy) for sc in scenes]
-            for p in self.proxies:
-                p.reset()
-        # bound views (live): the state and the derived fields after each call (bound before
-        # the first call: a field bound later reads zero until the next one)
-        self.views = tuple(batch.bind(f) for f in ("qpos", "ctrl", "sensordata", "site_xmat",
-                                                   "site_xpos", "cfrc_ext", "ncon"))  # fmt: skip
-        self.prox_views = _proxy_views(batch) if self.proxies is not None else []
-        batch.forward()  # the derived fields of each run's start (its reset's mj_forward)
+        # the physics: one batch per scene, the arithmetic over all rows
+        seg_rows: dict[int, list[int]] = {}
+        for k, sc in enumerate(scenes):
+            seg_rows.setdefault(id(sc), []).append(k)
+        self.segments = [_Segment(rows, scenes[rows[0]], [state[k] for k in rows],
+                                  [spring[k] for k in rows], nthread)
+                         for rows in seg_rows.values()]  # fmt: skip
+        # each run's model as the tick edits it (stiffness, contact proxy): its batch's rows
+        self.models = [None] * self.N
+        for sg in self.segments:
+            for j, k in enumerate(sg.rows.tolist()):
+                self.models[k] = sg.model_rows[j]
 
     # ------------------------------------------------------------------------------------
     def run(self) -> list[Trace]:
         N, dt, n_sub = self.N, self.dt, self.n_sub
-        envs, scns, scene, batch = self.envs, self.scns, self.scene, self.batch
-        model = scene.model
+        envs, scns, segs = self.envs, self.scns, self.segments
         n_each = np.array([e.n for e in envs])
         n_max = int(n_each.max())
         every = np.array([s.arm.record_every for s in scns])
-        qpos, ctrl, sd, site_xmat, site_xpos, cfrc, ncon = self.views
-        warn = batch.warning
-        prox_views = self.prox_views
-        a_f, a_t = scene.adr_force, scene.adr_torque
-        s_ft, s_tool = scene.site_ft, scene.site_tool
-        surf_bodies = sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms})
+        # what the tick reads from the physics, (N, ...): live views of a single batch, or
+        # gathered from the segments after every step
+        one = len(segs) == 1 and len(segs[0].bodies) == 1
+        if one:
+            F, TAU, R, PT, FC, NC, Q7 = segs[0].views()
+        else:
+            F, TAU, PT, FC, Q7 = (np.zeros((N, w)) for w in (3, 3, 3, 3, 7))
+            R = np.zeros((N, 9))
+            NC = np.zeros(N, dtype=np.int64)
+            for sg in segs:
+                sg.gather(F, TAU, R, PT, FC, NC, Q7)
         truth_hn = [sc.surface.height_normal_at for sc in self.scenes]
 
         # per-run constants as rows
@@ -314,15 +288,14 @@ class _Lockstep:
             changed = k_e != ke_prev
             if changed.any():
                 for k in np.flatnonzero(changed & active).tolist():
-                    set_stiffness(models[k], mounts[k], float(k_e[k]))
+                    set_stiffness(models[k], mounts[k], float(k_e[k]))  # type: ignore[arg-type]
                 ke_prev = np.where(active, k_e, ke_prev)
-            R = site_xmat[:, s_ft]  # (N, 9)
             R0, R1, R2, R3, R4, R5, R6, R7, R8 = R.T
             if simple:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
-                    f = sd[:, a_f : a_f + 3].T
-                    tau = sd[:, a_t : a_t + 3].T
+                    f = F.T
+                    tau = TAU.T
                     wx = mass * (R0 * gx + R3 * gy + R6 * gz)
                     wy = mass * (R1 * gx + R4 * gy + R7 * gz)
                     wz = mass * (R2 * gx + R5 * gy + R8 * gz)
@@ -336,16 +309,14 @@ class _Lockstep:
                 w0, w1, w2, w3, w4, w5 = w_held
                 sample_t = np.full(N, last_sample)
             else:
-                sdl, Rl = sd.tolist(), R.tolist()
-                ws = [s.update_values(t, a[a_f : a_f + 3], a[a_t : a_t + 3], r)
-                      for s, a, r in zip(sens, sdl, Rl, strict=True)]  # fmt: skip
+                ws = [s.update_values(t, a, b, r) for s, a, b, r in
+                      zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)]  # fmt: skip
                 w0, w1, w2, w3, w4, w5 = np.array(ws).T
                 sample_t = np.array([s.last_sample_time for s in sens])
             fwx = R0 * w0 + R1 * w1 + R2 * w2
             fwy = R3 * w0 + R4 * w1 + R5 * w2
             fwz = R6 * w0 + R7 * w1 + R8 * w2
-            ptool = site_xpos[:, s_tool]
-            ptx, pty, ptz = ptool.T
+            ptx, pty, ptz = PT.T
             hn = np.array(
                 [f(x, y) for f, x, y in zip(truth_hn, ptx.tolist(), pty.tolist(), strict=True)]
             )
@@ -365,12 +336,7 @@ class _Lockstep:
             )
             valid = np.isfinite(f_meas)
             t_fresh = np.where(valid & active, sample_t, t_fresh)
-            fc = (
-                cfrc[:, surf_bodies, 3:].sum(axis=1)
-                if len(surf_bodies) > 1
-                else cfrc[:, surf_bodies[0], 3:]
-            )
-            fcx, fcy, fcz = fc.T
+            fcx, fcy, fcz = FC.T
             f_true = -(fcx * nx + fcy * ny + fcz * nz) / np.sqrt(nx * nx + ny * ny + nz * nz)
             ended = active & (n_each <= i)  # runs shorter than the longest: done
             if ended.any():
@@ -393,7 +359,7 @@ class _Lockstep:
             due = active & (i % every == 0) & fin
             if due.any():
                 cols = [f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat,
-                        ((ncon > 0) & (f_true > 0.0)).astype(float), *qpos[:, :7].T, ptx, pty, ptz,
+                        ((NC > 0) & (f_true > 0.0)).astype(float), *Q7.T, ptx, pty, ptz,
                         nex, ney, nez, fwx, fwy, fwz, R0 * w3 + R1 * w4 + R2 * w5,
                         R3 * w3 + R4 * w4 + R5 * w5, R6 * w3 + R7 * w4 + R8 * w5, t - t_fresh,
                         fcx, fcy, fcz, *np.asarray(ctl_rec).T]  # fmt: skip
@@ -448,35 +414,19 @@ class _Lockstep:
                 sh_test, sh_damp, ik_rows, dq_max, min_dq, lo, hi,
             )  # fmt: skip
             qd = (q_new - q_cmd) / dt
+            u = ff * qd + q_new  # servo_ctrl: q + (kv/kp) qdot
             if ids is None:
                 q_cmd = q_new
-                ctrl[:, :7] = ff * qd + q_new
             else:
                 q_cmd[ids] = q_new[ids]
-                ctrl[ids, :7] = ff * qd[ids] + q_new[ids]
-            # -- 5. physics ---------------------------------------------------------------
-            try:
-                if self.proxies is None:
-                    batch.step(ids, nstep=n_sub)
-                else:
-                    for _ in range(n_sub):
-                        for k in range(N) if ids is None else ids.tolist():
-                            self.proxies[k].update(models[k], prox_views[k])
-                        batch.step(ids, nstep=1)
-            except mujoco.batch.SimulationError as err:
-                for k in err.ids.tolist():
-                    kk = k if ids is None else int(ids[k])
-                    stop[kk] = f"simulation diverged at t = {t:.3f} s ({batch.error(kk)})"
-                    active[kk] = False
-                ids = np.flatnonzero(active)
-            diverged = active & (~np.isfinite(qpos[:, 0]) | (warn[:, :, 1] != 0).any(axis=1))
-            if diverged.any():
-                for k in np.flatnonzero(diverged).tolist():
-                    names = [mujoco.mjtWarning(w).name for w in np.flatnonzero(warn[k, :, 1])]
-                    stop[k] = (
-                        f"simulation diverged at t = {t:.3f} s ({', '.join(names) or 'NaN state'})"
-                    )
-                active &= ~diverged
+            # -- 5. physics (each segment's active runs) ------------------------------------
+            for sg in segs:
+                for k, why in sg.step(u, active, n_sub, t):
+                    stop[k] = why
+                    active[k] = False
+                if not one:
+                    sg.gather(F, TAU, R, PT, FC, NC, Q7)
+            if not active.all():
                 ids = np.flatnonzero(active)
             if not active.any():
                 break
@@ -622,6 +572,120 @@ def _getter(g: Any, names: tuple[str, ...]) -> Any:
         )
 
     return get
+
+
+class _Segment:
+    """The runs of one scene on one ``mujoco.batch.Batch`` (per-run fields expanded).
+
+    ``rows`` are the runs' indices in the lockstep; :meth:`views` / :meth:`gather` give what
+    the tick reads (sensor force and torque, the sensor's rotation, the tool tip, the true
+    contact force on the surface bodies, the contact count, the arm's joints), :meth:`step`
+    advances the active runs with the servo commands and reports the runs that diverged.
+    """
+
+    def __init__(self, rows: Sequence[int], scene: ArmScene, states: list[Arr],
+                 springs: list[tuple[float, float]], nthread: int) -> None:  # fmt: skip
+        self.rows = np.asarray(rows, dtype=np.intp)
+        n = len(rows)
+        sc = scene
+        batch = self.batch = mujoco.batch.Batch(sc.model, n, nthread=nthread)
+        batch.state[:] = np.array(states)
+        # per-run model fields (expanded): the spring, and the contact proxy's pose
+        stiff, damp = batch.expand("jnt_stiffness"), batch.expand("dof_damping")
+        jid, dof = sc.mount.joint_id, sc.mount.dof_adr
+        stiff[:, jid] = [a for a, _ in springs]
+        damp[:, dof] = [b for _, b in springs]
+        self.proxies: list[Any] | None = None
+        extra: dict[str, Any] = {}
+        if sc.proxy is not None:  # fresh per run, as a single run's freshly built scene
+            self.proxies = [copy.copy(sc.proxy) for _ in range(n)]
+            for p in self.proxies:
+                p.reset()
+            extra = {"body_pos": batch.expand("body_pos"), "body_quat": batch.expand("body_quat")}
+        # stand-ins of each run's MjModel for set_stiffness and ContactProxy.update: the rows
+        # of the expanded fields
+        self.model_rows = [
+            _Row(jnt_stiffness=stiff[j], dof_damping=damp[j], opt=sc.model.opt,
+                 **{name: a[j] for name, a in extra.items()})
+            for j in range(n)
+        ]  # fmt: skip
+        # bound before the first call (a field bound later reads zero until the next one)
+        self.qpos, self.ctrl, sd, xmat, xpos, cfrc, self.ncon = (batch.bind(f) for f in (
+            "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "cfrc_ext", "ncon"))  # fmt: skip
+        self.prox_views = _proxy_views(batch) if self.proxies is not None else []
+        self.F = sd[:, sc.adr_force : sc.adr_force + 3]
+        self.TAU = sd[:, sc.adr_torque : sc.adr_torque + 3]
+        self.R = xmat[:, sc.site_ft]
+        self.PT = xpos[:, sc.site_tool]
+        bodies = sorted({int(sc.model.geom_bodyid[g]) for g in sc.surface_geoms})
+        self.cfrc, self.bodies = cfrc, bodies
+        self.Q7 = self.qpos[:, :7]
+        self.warn = batch.warning
+        batch.forward()  # the derived fields of each run's start (its reset's mj_forward)
+
+    def _fc(self) -> Arr:
+        if len(self.bodies) == 1:
+            return self.cfrc[:, self.bodies[0], 3:]
+        return self.cfrc[:, self.bodies, 3:].sum(axis=1)
+
+    def views(self) -> tuple[Arr, ...]:
+        """The live (n, ...) views (a single segment: no copy per tick; cfrc_ext of several
+        surface bodies is summed, a copy)."""
+        return self.F, self.TAU, self.R, self.PT, self._fc(), self.ncon, self.Q7
+
+    def gather(self, F: Arr, TAU: Arr, R: Arr, PT: Arr, FC: Arr, NC: Arr, Q7: Arr) -> None:
+        """Copy this segment's rows into the lockstep's (N, ...) arrays."""
+        r = self.rows
+        F[r], TAU[r], R[r], PT[r], FC[r], NC[r], Q7[r] = (
+            self.F, self.TAU, self.R, self.PT, self._fc(), self.ncon, self.Q7)  # fmt: skip
+
+    def step(
+        self, u: Arr, active: NDArray[np.bool_], n_sub: int, t: float
+    ) -> list[tuple[int, str]]:
+        """Servo commands ``u`` (N, 7) to the active runs, ``n_sub`` physics steps (the contact
+        proxy moved under the tool before each); the runs that diverged, with the reason."""
+        act = active[self.rows]
+        if not act.any():
+            return []
+        ids = None if act.all() else np.flatnonzero(act)
+        if ids is None:
+            self.ctrl[:, :7] = u[self.rows]
+        else:
+            self.ctrl[ids, :7] = u[self.rows[ids]]
+        batch = self.batch
+        out: list[tuple[int, str]] = []
+        try:
+            if self.proxies is None:
+                batch.step(ids, nstep=n_sub)
+            else:
+                views, models, proxies = self.prox_views, self.model_rows, self.proxies
+                for _ in range(n_sub):
+                    for k in range(len(self.rows)) if ids is None else ids.tolist():
+                        proxies[k].update(models[k], views[k])
+                    batch.step(ids, nstep=1)
+        except mujoco.batch.SimulationError as err:
+            for k in err.ids.tolist():  # simulations of this batch
+                out.append((int(self.rows[k]), f"simulation diverged at t = {t:.3f} s "
+                            f"({batch.error(k) or 'MuJoCo error'})"))  # fmt: skip
+        warn = self.warn[:, :, 1]
+        bad = ~np.isfinite(self.qpos[:, 0])
+        if warn.any() or bad.any():
+            bad |= (warn != 0).any(axis=1)
+            done = {k for k, _ in out}
+            for k in np.flatnonzero(bad & act).tolist():
+                if int(self.rows[k]) in done:
+                    continue
+                names = [mujoco.mjtWarning(w).name for w in np.flatnonzero(warn[k])]
+                out.append((int(self.rows[k]), f"simulation diverged at t = {t:.3f} s "
+                            f"({', '.join(names) or 'NaN state'})"))  # fmt: skip
+        return out
+
+
+class _Row:
+    """One simulation's rows of expanded model fields, as an MjModel-like object."""
+
+    def __init__(self, **fields: Any) -> None:
+        self.__dict__.update(fields)
 
 
 def _proxy_views(batch: Any) -> list[_TimeRow]:
