@@ -164,7 +164,7 @@ class _Lockstep:
                                   [spring[k] for k in rows], nthread)
                          for rows in seg_rows.values()]  # fmt: skip
         # each run's model as the tick edits it (stiffness, contact proxy): its batch's rows
-        self.models = [None] * self.N
+        self.models: list[Any] = [None] * self.N
         for sg in self.segments:
             for j, k in enumerate(sg.rows.tolist()):
                 self.models[k] = sg.model_rows[j]
@@ -288,7 +288,7 @@ class _Lockstep:
             changed = k_e != ke_prev
             if changed.any():
                 for k in np.flatnonzero(changed & active).tolist():
-                    set_stiffness(models[k], mounts[k], float(k_e[k]))  # type: ignore[arg-type]
+                    set_stiffness(models[k], mounts[k], float(k_e[k]))
                 ke_prev = np.where(active, k_e, ke_prev)
             R0, R1, R2, R3, R4, R5, R6, R7, R8 = R.T
             if simple:
