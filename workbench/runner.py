@@ -143,6 +143,13 @@ def run(
     )
 
 
+def result_of(scn: Scenario, trace: Trace, wall: float) -> RunResult:
+    """The result of a run of ``scn`` whose trace was made elsewhere (the lockstep executor,
+    :mod:`avic.batch.lockstep`): the same metrics as :func:`run`'s."""
+    return RunResult(scenario=scn, trace=trace, metrics_meas=_metrics(trace, trace.f_meas),
+                     metrics_true=_metrics(trace, trace.f_true), wall=wall)  # fmt: skip
+
+
 def _metrics(trace: Trace, f: np.ndarray) -> M.Metrics:
     if len(trace) < 2:
         nan = math.nan

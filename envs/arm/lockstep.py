@@ -147,9 +147,11 @@ class _Lockstep:
         state: list[NDArray[np.float64]] = []
         spring: list[tuple[float, float]] = []
         self.envs: list[ArmEnv] = []
+        q_start: list[Arr] = []
         for s, sc in zip(scns, scenes, strict=True):
             env = ArmEnv(scene=sc)
             env.reset(s)
+            q_start.append(env.ik.q_cmd.copy())  # the IK may be the scene's, shared: copy now
             row = np.empty(mujoco.mj_stateSize(sc.model, mujoco.mjtState.mjSTATE_INTEGRATION))
             mujoco.mj_getState(sc.model, sc.data, row, mujoco.mjtState.mjSTATE_INTEGRATION)
             state.append(row)
@@ -164,6 +166,7 @@ class _Lockstep:
                                   [spring[k] for k in rows], nthread)
                          for rows in seg_rows.values()]  # fmt: skip
         # each run's model as the tick edits it (stiffness, contact proxy): its batch's rows
+        self.q_start = np.array(q_start)  # (N, 7)
         self.models: list[Any] = [None] * self.N
         for sg in self.segments:
             for j, k in enumerate(sg.rows.tolist()):
@@ -222,7 +225,7 @@ class _Lockstep:
         cfg = ik0.cfg
         if cfg.heading != "free" or cfg.use_measured:
             raise ConfigError("lockstep IK: heading = free, use_measured = false only", field="ik")
-        q_cmd = np.array([e.ik.q_cmd for e in envs])  # (N, 7)
+        q_cmd = self.q_start.copy()  # (N, 7)
         dq_max = ik0._qdot_max * dt
         min_dq = float(np.min(dq_max))
         c_post = cfg.posture_gain * dt

@@ -57,8 +57,9 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("-j", "--jobs", type=int, default=None, metavar="N",
                    help=f"worker processes (default: every CPU, {available_cpus()} here); "
                         "1 runs in this process")  # fmt: skip
-    p.add_argument("--executor", default=None, choices=("local", "ray"),
-                   help="local process pool (default) or Ray")  # fmt: skip
+    p.add_argument("--executor", default=None, choices=("local", "ray", "lockstep"),
+                   help="local process pool (default), Ray, or lockstep (the arm runs of a "
+                   "scene stepped together in this process; docs/lockstep.md)")  # fmt: skip
     p.add_argument("--address", default=None, metavar="ADDR",
                    help="Ray cluster address (implies --executor ray)")  # fmt: skip
     p.add_argument("--resume", action="store_true",

@@ -146,8 +146,9 @@ def run_suite(
         workers: processes of the local pool (1: every job in this process); for Ray the
             CPUs to use (twice as many tasks are kept in flight). None: every CPU of the
             machine (local) or of the cluster (Ray).
-        executor: ``"local"`` or ``"ray"``; address: Ray cluster address (None: a local
-            instance, or ``RAY_ADDRESS``).
+        executor: ``"local"``, ``"ray"`` or ``"lockstep"`` (the arm runs stepped together
+            in this process, ``workers`` physics threads; :mod:`avic.batch.lockstep`);
+            address: Ray cluster address (None: a local instance, or ``RAY_ADDRESS``).
         resume: reuse the jobs whose run folder verifies (:func:`verify_run`: manifest,
             sizes and hashes, identity, status, a readable trace); every other one is
             recomputed and listed in ``recomputed`` with the reason.
@@ -159,8 +160,8 @@ def run_suite(
     from avic import runner
     from filelock import Timeout
 
-    if executor not in ("local", "ray"):
-        raise ConfigError(f"got {executor!r}; allowed local, ray", field="executor")
+    if executor not in ("local", "ray", "lockstep"):
+        raise ConfigError(f"got {executor!r}; allowed local, ray, lockstep", field="executor")
     if workers is not None and workers < 1:
         raise ConfigError(f"expected a positive number, got {workers}", field="workers")
     out = runner.check_out_dir(Path(out))
@@ -408,6 +409,10 @@ def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: s
               n_jobs: int, preload: list[str] | None = None) -> Executor:  # fmt: skip
     if kind == "ray":
         return RayExecutor(workers, out, plots, address)
+    if kind == "lockstep":  # the arm runs stepped together (avic.batch.lockstep)
+        from avic.batch.lockstep import LockstepExecutor
+
+        return LockstepExecutor(out, plots, n_jobs, workers or 1)
     n = min(workers or available_cpus(), n_jobs)
     return InProcess(out, plots) if n <= 1 else LocalPool(n, out, plots, preload)
 
