@@ -28,7 +28,7 @@ RTOL_CTL = 1e-4  # Δb = bΓ_b/(ê̇ + λ), Δk = kΓ_k/(ê + λ) divide by smal
 def _paper(name: str, kind: str, duration: float):
     for job in make_jobs(paper_suite().override(level="arm")):
         s = job.scenario
-        if s.name == name and s.controller.KIND == kind:
+        if s.name == name and kind == s.controller.KIND:
             return s.replace(duration=duration)
     raise LookupError(name)
 
@@ -74,7 +74,7 @@ def test_every_run_equals_its_single_run(runs) -> None:
 
 def test_the_runs_did_what_they_were_chosen_for(runs) -> None:
     """The comparison covers contact, a stiffness change and a stopped run."""
-    scns, lock, _ = runs
+    _scns, lock, _ = runs
     assert all(tr.f_true.max() > 10.0 for tr in lock[:5])  # in contact, pressing
     assert set(np.unique(lock[4].k_e)) == {10000.0, 14000.0}
     assert "exceeded the limit 5 N" in lock[5].stop_reason
