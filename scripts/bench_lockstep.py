@@ -19,8 +19,9 @@ Figures (median and min–max over the rounds): ``lockstep_ratio`` = the aggrega
 throughput per core (simulated run-seconds per CPU-second) of lockstep over single
 (target >= 1.8); the two throughputs as real-time factors per core; ``lockstep_n1_cost``
 = CPU time of a batch of one over the single run of the same scenario (the cost of the
-shared code at N = 1); ``lockstep_dev_f_meas_N``: the largest |Δf_meas| of a lockstep run
-against its single run over the round's runs. The load average is printed beside them.
+shared code at N = 1); ``lockstep_dev_f_meas``: the largest |Δf_meas| [N] of a lockstep run
+against its single run over the round's runs (target <= 1e-3 N, tests/test_lockstep.py's
+reason). The load average is printed beside them.
 """
 
 from __future__ import annotations
@@ -129,11 +130,39 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
         "lockstep_rtf_per_core": fig(rtf_l, None, "x real time"),
         "single_rtf_per_core": fig(rtf_s, None, "x real time"),
         "lockstep_n1_cost": fig(n1, None, "x single"),
-        f"lockstep_dev_f_meas_{n_total}": fig(dev, 1e-6, "N", higher=False),
+        "lockstep_dev_f_meas": fig(dev, 1e-3, "N", higher=False),
         "load": os.getloadavg(),
         "runs": n_total,
         "scenes": [len(g) for g in groups],
     }
+
+
+TARGETS: dict[str, tuple[str, str, float | None]] = {
+    "lockstep_ratio": ("×", ">=", TARGET_RATIO),
+    "lockstep_rtf_per_core": ("×", "", None),
+    "single_rtf_per_core": ("×", "", None),
+    "lockstep_n1_cost": ("×", "", None),
+    "lockstep_dev_f_meas": ("N", "<=", 1e-3),
+}
+"""The figures of record in scripts/benchmark.py's table (unit, comparison, target)."""
+
+
+def _section(opts: Any) -> dict[str, Any]:
+    """scripts/benchmark.py's ``lockstep`` section (its hook: ``SECTIONS``)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        figs = bench_lockstep(opts.quick, 1 if opts.quick else 3)
+    note = f"{figs['runs']} arm paper runs, scenes {figs['scenes']}, thread CPU, interleaved"
+    out = {}
+    for key in TARGETS:
+        src = next(f for k, f in figs.items() if k.startswith(key) and isinstance(f, dict))
+        out[key] = opts.figure(src["samples"], key, note)
+    return out
+
+
+SECTIONS = [("lockstep", _section)]
+"""(name, function(opts) -> {figure: record}) for scripts/benchmark.py."""
 
 
 def print_figures(figs: dict[str, Any]) -> None:

@@ -811,19 +811,22 @@ SECTIONS: list[Section] = [
 
 
 def extra_sections() -> list[Section]:
-    """The sections of ``scripts/bench_batch.py`` (its ``SECTIONS``; its ``TARGETS`` are
-    added to :data:`TARGETS`), or none when the file does not exist."""
-    path = ROOT / "scripts" / "bench_batch.py"
-    if not path.exists():
-        return []
-    spec = importlib.util.spec_from_file_location("bench_batch", path)
-    assert spec is not None
-    assert spec.loader is not None
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    TARGETS.update(getattr(mod, "TARGETS", {}))
-    return list(getattr(mod, "SECTIONS", []))
+    """The sections of ``scripts/bench_batch.py`` and ``scripts/bench_lockstep.py`` (their
+    ``SECTIONS``; their ``TARGETS`` are added to :data:`TARGETS`), of those that exist."""
+    out: list[Section] = []
+    for name in ("bench_batch", "bench_lockstep"):
+        path = ROOT / "scripts" / f"{name}.py"
+        if not path.exists():
+            continue
+        spec = importlib.util.spec_from_file_location(name, path)
+        assert spec is not None
+        assert spec.loader is not None
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[spec.name] = mod
+        spec.loader.exec_module(mod)
+        TARGETS.update(getattr(mod, "TARGETS", {}))
+        out += list(getattr(mod, "SECTIONS", []))
+    return out
 
 
 def run_benchmark(
