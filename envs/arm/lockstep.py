@@ -396,25 +396,16 @@ class _Lockstep:
             if ids is not None:  # stopped runs hold still (a finite target for the row IK)
                 e_hat = np.where(active, e_hat, 0.0)
             # -- 4. targets on the estimated surface, IK ----------------------------------
-            tx, ty, tz, nsx, nsy, nsz = (
-                row[:, 2],
-                row[:, 3],
-                row[:, 4],
-                row[:, 5],
-                row[:, 6],
-                row[:, 7],
-            )
-            px, py, pz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
-            zx, zy, zz = -nsx, -nsy, -nsz
-            nzn = np.sqrt(zx * zx + zy * zy + zz * zz)
-            zx, zy, zz = zx / nzn, zy / nzn, zz / nzn
+            NS = row[:, 5:8]
+            P = row[:, 2:5] - e_hat[:, None] * NS  # the path point moved ê along −n̂
+            Z = NS / -np.sqrt(np.einsum("ni,ni->n", NS, NS))[:, None]  # unit −n̂
             for k in range(N):  # Pinocchio per run: one kinematics pass
                 pin.computeJointJacobians(pm, pdata, q_cmd[k])
                 J5[k] = pin.getFrameJacobian(pm, pdata, fid, _LOCAL)[:5]
                 Hs[k] = pin.updateFramePlacement(pm, pdata, fid).homogeneous
             q_new = _ik_rows(
-                q_cmd, J5, Hs, px, py, pz, zx, zy, zz, lim_p, lim_w, gain, c_qhome, c_post,
-                sh_test, sh_damp, ik_rows, dq_max, min_dq, lo, hi,
+                q_cmd, J5, Hs, P, Z, lim_p, lim_w, gain, c_qhome, c_post, sh_test, sh_damp,
+                ik_rows, dq_max, min_dq, lo, hi,
             )  # fmt: skip
             qd = (q_new - q_cmd) / dt
             u = ff * qd + q_new  # servo_ctrl: q + (kv/kp) qdot
@@ -466,58 +457,43 @@ class _Lockstep:
 
 
 def _ik_rows(
-    q0: Arr, A: Arr, H: Arr, px: Arr, py: Arr, pz: Arr, zx: Arr, zy: Arr, zz: Arr,
-    lim_p: float, lim_w: float, g: float, c_qhome: Arr, c_post: float, sh_test: Arr,
-    sh_damp: Arr, ik_rows: list[Any], dq_max: Arr, min_dq: float, lo: Arr, hi: Arr,
+    q0: Arr, A: Arr, H: Arr, P: Arr, Z: Arr, lim_p: float, lim_w: float, g: float,
+    c_qhome: Arr, c_post: float, sh_test: Arr, sh_damp: Arr, ik_rows: list[Any],
+    dq_max: Arr, min_dq: float, lo: Arr, hi: Arr,
 ) -> Arr:  # fmt: skip
     """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands (N, 7)
-    from the commands ``q0`` (N, 7), the tool-frame Jacobians ``A`` (N, 5, 7) and
-    placements ``H`` (N, 4, 4), the targets and unit tool axes (N,)."""
-    r00, r01, r02, p0 = H[:, 0, 0], H[:, 0, 1], H[:, 0, 2], H[:, 0, 3]
-    r10, r11, r12, p1 = H[:, 1, 0], H[:, 1, 1], H[:, 1, 2], H[:, 1, 3]
-    r20, r21, r22, p2 = H[:, 2, 0], H[:, 2, 1], H[:, 2, 2], H[:, 2, 3]
-    ex, ey, ez = px - p0, py - p1, pz - p2
-    n_p = np.sqrt(ex * ex + ey * ey + ez * ez)
-    far = n_p > lim_p
-    if far.any():
-        kp = np.where(far, lim_p / np.where(far, n_p, 1.0), 1.0)
-        ex, ey, ez = (
-            np.where(far, ex * kp, ex),
-            np.where(far, ey * kp, ey),
-            np.where(far, ez * kp, ez),
-        )
-    ax = r12 * zz - r22 * zy
-    ay = r22 * zx - r02 * zz
-    az = r02 * zy - r12 * zx
-    s = np.sqrt(ax * ax + ay * ay + az * az)
-    c = r02 * zx + r12 * zy + r22 * zz
+    from the commands ``q0`` (N, 7), the tool-frame Jacobians ``A`` (N, 5, 7), the tool
+    placements ``H`` (N, 4, 4), the targets ``P`` (N, 3) [m] and unit tool axes ``Z`` (N, 3)."""
+    R = H[:, :3, :3]
+    e_p = P - H[:, :3, 3]  # position error, limited to max_speed dt: e_p min(1, lim / |e_p|)
+    n_p = np.sqrt(np.einsum("ni,ni->n", e_p, e_p))
+    with np.errstate(divide="ignore"):
+        e_p = e_p * np.minimum(1.0, lim_p / n_p)[:, None]
+    # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
+    zt = R[:, :, 2]
+    ax = np.empty_like(zt)
+    ax[:, 0] = zt[:, 1] * Z[:, 2] - zt[:, 2] * Z[:, 1]
+    ax[:, 1] = zt[:, 2] * Z[:, 0] - zt[:, 0] * Z[:, 2]
+    ax[:, 2] = zt[:, 0] * Z[:, 1] - zt[:, 1] * Z[:, 0]
+    s = np.sqrt(np.einsum("ni,ni->n", ax, ax))
+    c = np.einsum("ni,ni->n", zt, Z)
     small = s < 1e-12
-    kw = np.arctan2(s, c) / np.where(small, 1.0, s)
-    wx, wy, wz = ax * kw, ay * kw, az * kw
-    if small.any():
+    if small.any():  # aligned (no tilt) or antiparallel (pi about the tool x axis)
+        kw = np.arctan2(s, c) / np.where(small, 1.0, s)
+        w = ax * kw[:, None]
         flip = small & ~(c > 0.0)
-        wx = np.where(small, np.where(flip, math.pi * r00, 0.0), wx)
-        wy = np.where(small, np.where(flip, math.pi * r10, 0.0), wy)
-        wz = np.where(small, np.where(flip, math.pi * r20, 0.0), wz)
-    n_w = np.sqrt(wx * wx + wy * wy + wz * wz)
-    fast = n_w > lim_w
-    if fast.any():
-        kr = np.where(fast, lim_w / np.where(fast, n_w, 1.0), 1.0)
-        wx, wy, wz = (
-            np.where(fast, wx * kr, wx),
-            np.where(fast, wy * kr, wy),
-            np.where(fast, wz * kr, wz),
-        )
-    e = np.stack(
-        [
-            g * (r00 * ex + r10 * ey + r20 * ez),
-            g * (r01 * ex + r11 * ey + r21 * ez),
-            g * (r02 * ex + r12 * ey + r22 * ez),
-            g * (r00 * wx + r10 * wy + r20 * wz),
-            g * (r01 * wx + r11 * wy + r21 * wz),
-        ],
-        axis=1,
-    )  # fmt: skip  (N, 5)
+        w[small] = 0.0
+        w[flip] = math.pi * R[flip, :, 0]
+    else:
+        w = ax * (np.arctan2(s, c) / s)[:, None]
+    n_w = np.sqrt(np.einsum("ni,ni->n", w, w))
+    with np.errstate(divide="ignore"):
+        w = w * np.minimum(1.0, lim_w / n_w)[:, None]
+    # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the solve)
+    e = np.empty((len(q0), 5))
+    e[:, :3] = np.einsum("nji,nj->ni", R, e_p)
+    e[:, 3:] = np.einsum("nji,nj->ni", R[:, :, :2], w)
+    e *= g
     dq_post = c_qhome + q0 * (-c_post)  # (N, 7)
     # LeanDLS.solve on rows: A^T ((G + d² W⁻²)⁻¹ e − G⁻¹ A dq_post) + dq_post, G = A Aᵀ,
     # where G − t² W⁻² is positive definite (the smallest singular value above t)
