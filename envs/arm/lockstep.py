@@ -198,9 +198,11 @@ class _Lockstep:
             {s.config.rate_hz for s in sens}
         ) == 1  # fmt: skip
         mass = np.array([s._mass for s in sens])
-        gx, gy, gz = (np.array([s._gravity[i] for s in sens]) for i in range(3))
-        cx, cy, cz = (np.array([s._com[i] for s in sens]) for i in range(3))
-        bias = np.array([s._bias for s in sens]).T  # (6, N)
+        grav = np.array([s._gravity for s in sens])  # (N, 3)
+        com = np.array([s._com for s in sens])  # (N, 3)
+        bias_f = np.array([s._bias[:3] for s in sens])
+        bias_t = np.array([s._bias[3:] for s in sens])
+        up = np.array([0.0, 0.0, 1.0])
         period = sens[0]._period
         plane_est = np.array([e.est.kind == "plane" for e in envs])
         any_plane = bool(plane_est.any())
@@ -278,7 +280,8 @@ class _Lockstep:
         ids: NDArray[np.intp] | None = None  # None: every run is stepping
         t_fresh = np.zeros(N)
         f_good = np.zeros(N)
-        w_held = np.zeros((6, N))
+        w_f = np.zeros((N, 3))  # the held compensated force and torque, sensor axes
+        w_t = np.zeros((N, 3))
         k_last = -1
         last_sample = math.nan
         ctl_rec = np.zeros((N, nf))
@@ -293,54 +296,40 @@ class _Lockstep:
                 for k in np.flatnonzero(changed & active).tolist():
                     set_stiffness(models[k], mounts[k], float(k_e[k]))
                 ke_prev = np.where(active, k_e, ke_prev)
-            R0, R1, R2, R3, R4, R5, R6, R7, R8 = R.T
+            Rm = R.reshape(N, 3, 3)  # R_world_sensor per run
             if simple:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
-                    f = F.T
-                    tau = TAU.T
-                    wx = mass * (R0 * gx + R3 * gy + R6 * gz)
-                    wy = mass * (R1 * gx + R4 * gy + R7 * gz)
-                    wz = mass * (R2 * gx + R5 * gy + R8 * gz)
-                    w_held = np.array([
-                        f[0] + wx + bias[0], f[1] + wy + bias[1], f[2] + wz + bias[2],
-                        tau[0] + cy * wz - cz * wy + bias[3], tau[1] + cz * wx - cx * wz + bias[4],
-                        tau[2] + cx * wy - cy * wx + bias[5],
-                    ])  # fmt: skip
+                    W = mass[:, None] * np.einsum("nji,nj->ni", Rm, grav)  # m Rᵀg, sensor axes
+                    w_f = F + W + bias_f
+                    w_t = np.empty((N, 3))  # τ + c × W
+                    w_t[:, 0] = com[:, 1] * W[:, 2] - com[:, 2] * W[:, 1]
+                    w_t[:, 1] = com[:, 2] * W[:, 0] - com[:, 0] * W[:, 2]
+                    w_t[:, 2] = com[:, 0] * W[:, 1] - com[:, 1] * W[:, 0]
+                    w_t += TAU
+                    w_t += bias_t
                     k_last = k_now
                     last_sample = k_now * period
-                w0, w1, w2, w3, w4, w5 = w_held
                 sample_t = np.full(N, last_sample)
             else:
-                ws = [s.update_values(t, a, b, r) for s, a, b, r in
-                      zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)]  # fmt: skip
-                w0, w1, w2, w3, w4, w5 = np.array(ws).T
+                ws = np.array([s.update_values(t, a, b, r) for s, a, b, r in
+                               zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)])  # fmt: skip
+                w_f, w_t = ws[:, :3], ws[:, 3:]
                 sample_t = np.array([s.last_sample_time for s in sens])
-            fwx = R0 * w0 + R1 * w1 + R2 * w2
-            fwy = R3 * w0 + R4 * w1 + R5 * w2
-            fwz = R6 * w0 + R7 * w1 + R8 * w2
-            ptx, pty, ptz = PT.T
+            FW = np.einsum("nij,nj->ni", Rm, w_f)  # the sensor's force in world axes
             hn = np.array(
-                [f(x, y) for f, x, y in zip(truth_hn, ptx.tolist(), pty.tolist(), strict=True)]
-            )
-            h, nx, ny, nz = hn.T
-            nex, ney, nez = nx, ny, nz
-            zest = h - offset * nz
-            pex, pey = ptx - offset * nx, pty - offset * ny
+                [f(x, y) for f, x, y in zip(truth_hn, PT[:, 0].tolist(), PT[:, 1].tolist(), strict=True)]
+            )  # fmt: skip
+            h, NT = hn[:, 0], hn[:, 1:]  # the true height and normal under the tool
+            NE = NT  # the estimate's normal and height
+            zest = h - offset * NT[:, 2]
             if any_plane:
-                nex = np.where(plane_est, 0.0, nx)
-                ney = np.where(plane_est, 0.0, ny)
-                nez = np.where(plane_est, 1.0, nz)
+                NE = np.where(plane_est[:, None], up, NT)
                 zest = np.where(plane_est, zest_plane, zest)
-                pex = np.where(plane_est, ptx, pex)
-                pey = np.where(plane_est, pty, pey)
-            f_meas = -(fwx * nex + fwy * ney + fwz * nez) / np.sqrt(
-                nex * nex + ney * ney + nez * nez
-            )
+            f_meas = -np.einsum("ni,ni->n", FW, NE) / np.sqrt(np.einsum("ni,ni->n", NE, NE))
             valid = np.isfinite(f_meas)
             t_fresh = np.where(valid & active, sample_t, t_fresh)
-            fcx, fcy, fcz = FC.T
-            f_true = -(fcx * nx + fcy * ny + fcz * nz) / np.sqrt(nx * nx + ny * ny + nz * nz)
+            f_true = -np.einsum("ni,ni->n", FC, NT) / np.sqrt(np.einsum("ni,ni->n", NT, NT))
             ended = active & (n_each <= i)  # runs shorter than the longest: done
             if ended.any():
                 active &= ~ended
@@ -361,12 +350,19 @@ class _Lockstep:
             fin = np.isfinite(e_hat)
             due = active & (i % every == 0) & fin
             if due.any():
-                cols = [f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat,
-                        ((NC > 0) & (f_true > 0.0)).astype(float), *Q7.T, ptx, pty, ptz,
-                        nex, ney, nez, fwx, fwy, fwz, R0 * w3 + R1 * w4 + R2 * w5,
-                        R3 * w3 + R4 * w4 + R5 * w5, R6 * w3 + R7 * w4 + R8 * w5, t - t_fresh,
-                        fcx, fcy, fcz, *np.asarray(ctl_rec).T]  # fmt: skip
-                block = np.array(cols)  # (29 + nf, N)
+                block = np.empty((29 + nf, N))  # the columns of avic.envs.arm.run._Rows
+                block[0], block[1], block[2], block[3], block[4] = (
+                    f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat)  # fmt: skip
+                block[5] = (NC > 0) & (f_true > 0.0)
+                block[6:13] = Q7.T
+                block[13:16] = PT.T
+                block[16:19] = NE.T
+                block[19:22] = FW.T
+                block[22:25] = np.einsum("nij,nj->in", Rm, w_t)  # the torque in world axes
+                block[25] = t - t_fresh
+                block[26:29] = FC.T
+                if nf:
+                    block[29:] = np.asarray(ctl_rec).T
                 if due.all() and bool(np.all(j_rec == j_rec[0])):
                     rec[j_rec[0]] = block
                     j_rec += 1
