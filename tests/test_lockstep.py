@@ -66,6 +66,9 @@ def test_every_run_equals_its_single_run(runs) -> None:
         assert np.mean(a.contact != b.contact) < 0.01, (
             where
         )  # touch-down instants may differ by a tick
+        assert a.arm_clearance == pytest.approx(
+            b.arm_clearance, abs=ATOL_POS
+        )  # the collision guard
         assert set(a.controller) == set(b.controller)
         for k in b.controller:
             np.testing.assert_allclose(a.controller[k], b.controller[k], rtol=RTOL_CTL,

@@ -32,6 +32,7 @@ docs/lockstep.md has the design, the tolerance and the measured throughput.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -45,7 +46,15 @@ from avic.controllers.batch import PerRun, stack
 from avic.core.errors import ConfigError
 from avic.core.trace import Trace
 from avic.envs.arm.mount import set_stiffness
-from avic.envs.arm.run import ArmEnv, ArmScene, _truncate, arm_controller_config, build_scene
+from avic.envs.arm.run import (
+    GUARD_MARGIN,
+    GUARD_PERIOD,
+    ArmEnv,
+    ArmScene,
+    _truncate,
+    arm_controller_config,
+    build_scene,
+)
 from numpy.typing import NDArray
 
 Arr = NDArray[np.float64]
@@ -276,6 +285,7 @@ class _Lockstep:
         rec = np.zeros((int(m_rec.max()), 29 + nf, N))
         j_rec = np.zeros(N, dtype=np.intp)
         stop = [""] * N
+        guard_every = max(1, round(GUARD_PERIOD / dt))
         active = np.ones(N, dtype=bool)
         ids: NDArray[np.intp] | None = None  # None: every run is stepping
         t_fresh = np.zeros(N)
@@ -409,6 +419,9 @@ class _Lockstep:
                 q_cmd = q_new
             else:
                 q_cmd[ids] = q_new[ids]
+            if i % guard_every == 0:  # the collision guard of ArmEnv (tool-only collision)
+                for sg in segs:
+                    sg.guard(active, t)
             # -- 5. physics (each segment's active runs) ------------------------------------
             for sg in segs:
                 for k, why in sg.step(u, active, n_sub, t):
@@ -420,6 +433,10 @@ class _Lockstep:
                 ids = np.flatnonzero(active)
             if not active.any():
                 break
+        clearance = np.full(N, math.inf)
+        for sg in segs:
+            clearance[sg.rows] = sg.clearance
+        self.clearance = clearance
         return [self._trace(k, rec[: j_rec[k], :, k], stop[k]) for k in range(N)]
 
     # ------------------------------------------------------------------------------------
@@ -449,7 +466,9 @@ class _Lockstep:
             n_est=R[:, 16:19].copy(), f_sensor=R[:, 19:22].copy(), tau_sensor=R[:, 22:25].copy(),
             sensor_age=R[:, 25].copy(), f_contact=R[:, 26:29].copy(), breakpoints=breaks,
         )  # fmt: skip
-        return _truncate(tr, m, stop) if stop else tr
+        if stop:
+            tr = _truncate(tr, m, stop)
+        return dataclasses.replace(tr, arm_clearance=float(self.clearance[k]))
 
 
 def _ik_rows(
@@ -584,10 +603,19 @@ class _Segment:
                  **{name: a[j] for name, a in extra.items()})
             for j in range(n)
         ]  # fmt: skip
+        # the collision guard of ArmEnv: the links' collisions (off after the reset) per run
+        self.link_geoms, self.guard_geoms = list(sc.link_geoms), list(sc.guard_geoms)
+        self.link_contype = np.array(sc.link_contype, dtype=np.int32)
+        self.links_on = np.full(n, not sc.link_geoms)
+        self.clearance = np.full(n, math.inf)
+        self.contype = batch.expand("geom_contype") if sc.link_geoms else None
+        self._gd = mujoco.MjData(sc.model)  # the poses of one run, for mj_geomDistance
+        self._gmodel = sc.model
         # bound before the first call (a field bound later reads zero until the next one)
         self.qpos, self.ctrl, sd, xmat, xpos, cfrc, self.ncon = (batch.bind(f) for f in (
             "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "cfrc_ext", "ncon"))  # fmt: skip
         self.prox_views = _proxy_views(batch) if self.proxies is not None else []
+        self.gxpos, self.gxmat = batch.bind("geom_xpos"), batch.bind("geom_xmat")
         self.F = sd[:, sc.adr_force : sc.adr_force + 3]
         self.TAU = sd[:, sc.adr_torque : sc.adr_torque + 3]
         self.R = xmat[:, sc.site_ft]
@@ -613,6 +641,31 @@ class _Segment:
         r = self.rows
         F[r], TAU[r], R[r], PT[r], FC[r], NC[r], Q7[r] = (
             self.F, self.TAU, self.R, self.PT, self._fc(), self.ncon, self.Q7)  # fmt: skip
+
+    def guard(self, active: NDArray[np.bool_], t: float) -> None:
+        """:meth:`ArmEnv._guard` for the active runs: the links' smallest distance to the
+        surface geoms (``mj_geomDistance`` on the run's poses, one physics step old); a
+        run's links collide from the first time one is nearer than ``GUARD_MARGIN``."""
+        if not self.link_geoms:
+            return
+        gd, model = self._gd, self._gmodel
+        dist = mujoco.mj_geomDistance
+        both = self.link_geoms + self.guard_geoms
+        for k in np.flatnonzero(active[self.rows]).tolist():
+            gd.geom_xpos[both] = self.gxpos[k, both]
+            gd.geom_xmat[both] = self.gxmat[k, both]
+            near = GUARD_MARGIN
+            for g in self.link_geoms:
+                for s in self.guard_geoms:
+                    d = dist(model, gd, g, s, GUARD_MARGIN, None)
+                    if d < near:
+                        near = d
+            if near < self.clearance[k]:
+                self.clearance[k] = near
+            if near < GUARD_MARGIN and not self.links_on[k]:
+                assert self.contype is not None
+                self.contype[k, self.link_geoms] = self.link_contype
+                self.links_on[k] = True
 
     def step(
         self, u: Arr, active: NDArray[np.bool_], n_sub: int, t: float
