@@ -191,6 +191,8 @@ class _Lockstep:
         # what the tick reads from the physics, (N, ...): live views of a single batch, or
         # gathered from the segments after every step
         one = len(segs) == 1 and len(segs[0].bodies) == 1
+        prox_of = [(int(k), px) for sg in segs if sg.proxies is not None
+                   for k, px in zip(sg.rows.tolist(), sg.proxies, strict=True)]  # fmt: skip
         if one:
             F, TAU, R, PT, FC, NC, Q7 = segs[0].views()
         else:
@@ -224,7 +226,7 @@ class _Lockstep:
         mounts = [sc.mount for sc in self.scenes]
         models = self.models
         # the inputs of every tick: (n_max, N, 8) = f_d, k_e, estimated point and normal at i + 1
-        inputs = np.zeros((n_max, N, 8))
+        inputs = np.zeros((n_max, N, envs[0]._inputs.shape[1]))
         for k, e in enumerate(envs):
             inputs[: e.n, k] = e._inputs
             inputs[e.n :, k] = e._inputs[-1]
@@ -331,6 +333,9 @@ class _Lockstep:
                 [f(x, y) for f, x, y in zip(truth_hn, PT[:, 0].tolist(), PT[:, 1].tolist(), strict=True)]
             )  # fmt: skip
             h, NT = hn[:, 0], hn[:, 1:]  # the true height and normal under the tool
+            for k, px in prox_of:  # height fields: the normal at the contact (the proxy's)
+                if px.normal_world is not None:
+                    NT[k] = px.normal_world
             NE = NT  # the estimate's normal and height
             zest = h - offset * NT[:, 2]
             if any_plane:
@@ -402,9 +407,10 @@ class _Lockstep:
             if ids is not None:  # stopped runs hold still (a finite target for the row IK)
                 e_hat = np.where(active, e_hat, 0.0)
             # -- 4. targets on the estimated surface, IK ----------------------------------
-            NS = row[:, 5:8]
-            P = row[:, 2:5] - e_hat[:, None] * NS  # the path point moved ê along −n̂
-            Z = NS / -np.sqrt(np.einsum("ni,ni->n", NS, NS))[:, None]  # unit −n̂
+            # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
+            P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
+            ZP = row[:, 8:11]
+            Z = ZP / np.sqrt(np.einsum("ni,ni->n", ZP, ZP))[:, None]
             for k in range(N):  # Pinocchio per run: one kinematics pass
                 pin.computeJointJacobians(pm, pdata, q_cmd[k])
                 J5[k] = pin.getFrameJacobian(pm, pdata, fid, _LOCAL)[:5]
@@ -462,7 +468,7 @@ class _Lockstep:
             x_ref=R[:, 3].copy(), e_hat=e_hat, k_e=env.ke_all[tick].copy(),
             contact=R[:, 5] != 0.0, controller=ctl_cols, q=R[:, 6:13].copy(),
             p_tool=R[:, 13:16].copy(),
-            p_ref=env.p_s_all[tick + 1] - e_hat[:, None] * env.n_s_all[tick + 1],
+            p_ref=env.tip_all[tick + 1] - e_hat[:, None] * env.n_s_all[tick + 1],
             n_est=R[:, 16:19].copy(), f_sensor=R[:, 19:22].copy(), tau_sensor=R[:, 22:25].copy(),
             sensor_age=R[:, 25].copy(), f_contact=R[:, 26:29].copy(), breakpoints=breaks,
         )  # fmt: skip
