@@ -358,7 +358,9 @@ def write_docs(sources: list[str]) -> None:
         "    bash scripts/mutation.sh --all --fresh --children 2   # every module, from scratch",
         "    bash scripts/mutation.sh --write-docs                 # this block, from the cache",
         "",
-        f"({total:.0f} min in all for these runs on the shared 2-core machine, niced, load "
+        "(A run that is not `--fresh` re-checks only what mutmut forgot since the module's "
+        "previous run, so its minutes are not the module's whole cost. "
+        f"{total:.0f} min for these last runs on the shared 2-core machine, niced, load "
         f"{min((r['load'][0] for r in runs), default=0):g}–"
         f"{max((max(r['load']) for r in runs), default=0):g}.)",
         "",
