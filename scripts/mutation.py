@@ -76,7 +76,14 @@ MODULES: dict[str, list[str]] = {
         "tests/test_controllers_unit.py",
     ],
     # the 1-D model's own tests only: the controller suites run whole scenarios
-    "envs/oned.py": ["tests/test_oned.py"],
+    "envs/oned.py": [
+        "tests/test_oned.py",
+        # OneDEnv (the environment API) against the hand-written loop, gymnasium's checker
+        "tests/test_env.py::test_make_obs_is_the_dataclass",
+        "tests/test_env.py::test_1d_env_loop_is_the_hand_written_loop",
+        "tests/test_env.py::test_1d_env_tool_target_and_done",
+        "tests/test_env.py::test_gym_wrapper_passes_gymnasiums_checker",
+    ],
     "workbench/metrics.py": ["tests/test_metrics_cases.py", "tests/test_metrics.py"],
     # the Mackey-Glass tests take 12 s: the other Jang checks reach the same code
     "anfis/train.py": [
