@@ -263,6 +263,10 @@ def run(source: str, children: int, fresh: bool = False, survivors_only: bool = 
         time.time(),
     )
     res = _mutmut(where, "run", "--max-children", str(children), *names)
+    if res.returncode != 0 and "could not find any test case for any mutant" in res.stdout:
+        # e.g. controllers/__init__.py: only module-level code, which mutmut does not mutate
+        print(f"    no mutant of {source} is reached by its tests: nothing to run")
+        return
     if res.returncode != 0:
         print(res.stdout, res.stderr)
         raise SystemExit(f"mutmut failed on {source} (exit {res.returncode})")
