@@ -134,6 +134,18 @@ def test_reproduce_writes_report_with_every_cell(report_dir):
         assert (tmp_path / name).stat().st_size > 1000
 
 
+def test_reproduce_html_is_the_report_with_its_figures_inlined(report_dir):
+    html = (report_dir / "report.html").read_text(encoding="utf-8")
+    for table in ("Table 2", "Table 3", "Table 4", "Table 5", "Table 6", "Table 7"):
+        assert f"{table}:" in html
+    assert "Held out: PID-P-ANFIS-AVIC against PID-P-AVIC" in html
+    n_png = len(list(report_dir.glob("*.png")))
+    assert n_png >= 10
+    assert html.count("data:image/png;base64,") == n_png  # self-contained: each figure inlined
+    assert 'src="http' not in html
+    assert "src='http" not in html
+
+
 def test_cli_error_is_one_line_and_exit_2(tmp_path):
     target = tmp_path / "a_file"
     target.write_text("x")

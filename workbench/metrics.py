@@ -67,6 +67,26 @@ class Metrics:
         return d
 
 
+# The run metrics a person reads first, in the order ``avic run`` prints them and the
+# Rerun recording's text view lists them: (label with unit, Metrics attribute).
+METRIC_ROWS: tuple[tuple[str, str], ...] = (
+    ("overshoot [N]", "overshoot"),
+    ("settling time [s]", "settling_time"),
+    ("steady-state error [N]", "ss_error"),
+    ("RMSE [N]", "rmse"),
+    ("IAE [N s]", "iae"),
+    ("peak force [N]", "peak_force"),
+    ("first contact [s]", "t_first_contact"),
+    ("out of contact [s]", "t_out_of_contact"),
+)
+
+
+def metric_rows(true: Metrics, measured: Metrics) -> list[tuple[str, float, float]]:
+    """(label, value on the true force, value on the measured force) per row of
+    :data:`METRIC_ROWS`: the one list both the CLI summary and the recording show."""
+    return [(label, getattr(true, k), getattr(measured, k)) for label, k in METRIC_ROWS]
+
+
 def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
     """Time from t[0] after which |err| <= band until the end; NaN if the last sample is out.
 

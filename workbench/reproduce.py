@@ -1,7 +1,7 @@
 """Reproduce the paper's Figure 2 and Tables 2-7 on the 1-D model; write a Markdown report.
 
-``avic reproduce --out DIR`` writes ``DIR/report.md`` and PNG plots in the style of
-Figures 2 and 6-11. It runs in seconds.
+``avic reproduce --out DIR`` writes ``DIR/report.md``, ``DIR/report.html`` (the same text,
+figures inlined) and PNG plots in the style of Figures 2 and 6-11. It runs in seconds.
 """
 
 from __future__ import annotations
@@ -594,7 +594,8 @@ def plot_sigma_surface(path: Path) -> Path:
 
 
 def write_report(out_dir: Path, controllers: list[str] | None = None, plots: bool = True) -> Path:
-    """Run everything and write ``report.md`` (and PNGs) into ``out_dir``; return its path."""
+    """Run everything and write ``report.md``, PNGs and ``report.html`` (the same text with
+    the figures inlined) into ``out_dir``; return the Markdown file's path."""
     t0 = time.perf_counter()
     fig2, fig2_traces = run_fig2()
     cells, traces = run_tables(controllers)
@@ -619,4 +620,11 @@ def write_report(out_dir: Path, controllers: list[str] | None = None, plots: boo
                 P.plot_force_overlay(group, f"Figure 12({'a' if gain == 'k_p' else 'b'}): "
                                      f"PID-P-ANFIS-AVIC, varying {gain}",
                                      out_dir / f"fig12_{gain}.png")  # fmt: skip
+    # the same report as one self-contained page, every figure inlined (as ``avic compare``)
+    from avic.report import html_report, strip_links
+
+    text = path.read_text(encoding="utf-8")
+    figures = sorted(out_dir.glob("*.png")) if plots else []
+    write_text(out_dir / "report.html",
+               html_report(strip_links(text), figures, title="Reproduction of the paper"))  # fmt: skip
     return path

@@ -372,15 +372,7 @@ def _write_files(res: RunResult, folder: Path, plots: bool, progress: Any) -> li
 def summary(res: RunResult) -> str:
     """A short plain-text table of the main metrics."""
     mt, mm = res.metrics_true, res.metrics_meas
-    rows = [
-        ("overshoot [N]", mt.overshoot, mm.overshoot),
-        ("settling time [s]", mt.settling_time, mm.settling_time),
-        ("steady-state error [N]", mt.ss_error, mm.ss_error),
-        ("RMSE [N]", mt.rmse, mm.rmse),
-        ("peak force [N]", mt.peak_force, mm.peak_force),
-        ("first contact [s]", mt.t_first_contact, mm.t_first_contact),
-        ("out of contact [s]", mt.t_out_of_contact, mm.t_out_of_contact),
-    ]
+    rows = M.metric_rows(mt, mm)
     s = res.scenario
     ntd = getattr(s.controller, "ntd", None)  # a plug-in controller may have none
     ntd_text = (

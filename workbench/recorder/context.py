@@ -104,16 +104,7 @@ def metrics_lines(trace: Trace, health: str | None = None) -> list[str]:
     if n >= 2:
         mt = M.compute(trace.t, trace.fd_raw, trace.f_true, trace.contact, trace.breakpoints)
         mm = M.compute(trace.t, trace.fd_raw, trace.f_meas, trace.contact, trace.breakpoints)
-        rows = (
-            ("overshoot [N]", mt.overshoot, mm.overshoot),
-            ("settling time [s]", mt.settling_time, mm.settling_time),
-            ("steady-state error [N]", mt.ss_error, mm.ss_error),
-            ("RMSE [N]", mt.rmse, mm.rmse),
-            ("IAE [N s]", mt.iae, mm.iae),
-            ("peak force [N]", mt.peak_force, mm.peak_force),
-            ("first contact [s]", mt.t_first_contact, mm.t_first_contact),
-            ("out of contact [s]", mt.t_out_of_contact, mm.t_out_of_contact),
-        )
+        rows = M.metric_rows(mt, mm)
         lines.insert(2, f"**true force: RMSE {_num(mt.rmse)} N, overshoot {_num(mt.overshoot)} N, "
                         f"settling {_num(mt.settling_time)} s, steady-state error "
                         f"{_num(mt.ss_error)} N**")  # fmt: skip
