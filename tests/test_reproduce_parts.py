@@ -248,7 +248,9 @@ def test_write_report_runs_what_the_controllers_need(short_cases, tmp_path, monk
     assert "## Figure 12" not in md  # no ANFIS column: no sensitivity study
     assert "other order" not in md  # no baselines: no order study
     assert "Not yet available (no column): aic, avic, pid_p_anfis_avic." in md
-    assert list((tmp_path / "a").iterdir()) == [path]  # no plots asked for
+    # no plots asked for: the report and its HTML page only, with no figure inlined
+    assert sorted(p.name for p in (tmp_path / "a").iterdir()) == ["report.html", "report.md"]
+    assert "data:image/png" not in (tmp_path / "a" / "report.html").read_text(encoding="utf-8")
     from avic import plots
 
     calls: list[tuple[str, object]] = []

@@ -309,17 +309,19 @@ def cmd_train_anfis(args: argparse.Namespace) -> int:
         SigmaDataConfig,
         SigmaModelConfig,
         arm_sigma_data,
+        arm_sigma_model,
         write_training,
     )
 
     out = _own_out(args.out, "train-anfis", force=args.force)
     data_cfg = SigmaDataConfig(workers=args.jobs)
+    model_cfg = SigmaModelConfig(epochs=args.epochs, n_mfs=args.mfs)
     if args.loop == "arm":  # the arm scenarios' gains, a 5 ms servo lag, 1 kHz loop
         data_cfg = arm_sigma_data(data_cfg)
+        model_cfg = arm_sigma_model(model_cfg)
     if args.quick:  # a smoke run: two short runs, one sweep, three σ values
         data_cfg = data_cfg.replace(n_runs=2, sweeps=1, duration=0.6,
                                     sigma_grid=(0.0, 0.01, 0.05))  # fmt: skip
-    model_cfg = SigmaModelConfig(epochs=args.epochs, n_mfs=args.mfs)
     counts = () if args.no_study else (3, 5, 7, 9)
     rep = write_training(out, data_cfg, model_cfg, counts, plots=not args.no_plots,
                          install=args.install, builtin="builtin-arm" if args.loop == "arm" else "builtin")  # fmt: skip

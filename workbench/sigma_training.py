@@ -65,7 +65,7 @@ class SigmaDataConfig(Config):
     Table 1, and the sensor noise model on the measured force.
     """
 
-    n_runs: int = param(8, lo=1, hi=1000, doc="random training runs")
+    n_runs: int = param(12, lo=1, hi=1000, doc="random training runs")
     family_seed: int = param(1, lo=0, doc="seed of the random scenario families")
     duration: float = param(1.2, lo=0.1, hi=60.0, unit="s", doc="length of each run")
     dt: float = param(
@@ -99,6 +99,23 @@ class SigmaDataConfig(Config):
     )
     sigma_start: float = param(0.01, lo=0.0, hi=1.0, doc="σ of every cell before the search")
     sweeps: int = param(1, lo=1, hi=20, doc="coordinate-descent sweeps over the cells")
+    guard: bool = param(
+        True,
+        doc="accept a cell change only if no run's overshoot or ss error gets worse than "
+        "with the fixed rate σ_start (by more than guard_tol)",
+    )
+    guard_tol: float = param(
+        0.005, lo=0.0, hi=1.0, unit="N", doc="slack of the guard on overshoot and ss error"
+    )
+    ss_window: float = param(
+        0.6, lo=0.05, hi=60.0, unit="s",
+        doc="window at the end of each run over which the search scores the steady-state "
+        "error (longer than the metrics' 0.2 s, so a sinusoidal force is scored over about "
+        "a period, not at one phase)",
+    )  # fmt: skip
+    max_jumps: int = param(
+        2, lo=1, hi=3, doc="stiffness jumps in a run that has jumps (1 to max_jumps)"
+    )
     overshoot_weight: float = param(2.0, lo=0.0, doc="w_o")
     ss_weight: float = param(10.0, lo=0.0, doc="w_ss")
     df_range: tuple[float, float] = param((-2.0, 2.0), unit="N", doc="Δf input range")
@@ -264,9 +281,12 @@ def training_runs(cfg: SigmaDataConfig) -> list[TrainingRun]:
         f_kind, force = _force(rng, cfg)
         k_e = float(rng.uniform(*cfg.k_e_range))
         if rng.uniform() < cfg.jump_share:
-            jump = float(rng.uniform(*cfg.jump_factor))
-            stiff = StiffnessSchedule(values=(k_e, k_e * jump),
-                                      times=(float(rng.uniform(0.4, cfg.duration - 0.3)),))  # fmt: skip
+            n_j = int(rng.integers(1, cfg.max_jumps + 1))
+            values = [k_e]
+            for _ in range(n_j):
+                values.append(values[-1] * float(rng.uniform(*cfg.jump_factor)))
+            times = sorted(float(t) for t in rng.uniform(0.4, cfg.duration - 0.3, n_j))
+            stiff = StiffnessSchedule(values=tuple(values), times=tuple(times))
         else:
             stiff = StiffnessSchedule(values=(k_e,))
         k_p = float(rng.uniform(*cfg.k_p_range))
@@ -295,27 +315,31 @@ class NoisySensorController(ImpedanceController):
 
     def __init__(self, config: PIDPAVICConfig, rate: object, std: float, tau: float,
                  seed: int) -> None:  # fmt: skip
-        self._a = math.exp(-config.dt / tau)
-        self._s = std * math.sqrt(1.0 - self._a * self._a)
-        self._std = std
-        self._seed = seed
+        self._noise_a = math.exp(-config.dt / tau)
+        self._noise_s = std * math.sqrt(1.0 - self._noise_a * self._noise_a)
+        self._noise_std = std
+        self._noise_seed = seed
         self._noise = 0.0
         super().__init__(config, rate)  # type: ignore[arg-type]  # (calls reset)
 
     def reset(self, e0: float = 0.0) -> None:
         super().reset(e0)
-        self._rng = np.random.default_rng(self._seed)
-        self._buf = self._rng.standard_normal(4096)
-        self._k = 0
-        self._noise = self._std * float(self._rng.standard_normal()) if self._std else 0.0
+        self._noise_rng = np.random.default_rng(self._noise_seed)
+        self._noise_buf = self._noise_rng.standard_normal(4096)
+        self._noise_i = 0
+        self._noise = (
+            self._noise_std * float(self._noise_rng.standard_normal()) if self._noise_std else 0.0
+        )
 
     def step(self, f_d: float, f_e: float) -> float:
-        if self._std:
-            if self._k == 4096:
-                self._buf = self._rng.standard_normal(4096)
-                self._k = 0
-            self._noise = self._a * self._noise + self._s * float(self._buf[self._k])
-            self._k += 1
+        if self._noise_std:
+            if self._noise_i == 4096:
+                self._noise_buf = self._noise_rng.standard_normal(4096)
+                self._noise_i = 0
+            self._noise = self._noise_a * self._noise + self._noise_s * float(
+                self._noise_buf[self._noise_i]
+            )
+            self._noise_i += 1
             f_e = f_e + self._noise
         return super().step(f_d, f_e)
 
@@ -326,7 +350,17 @@ def run_controller_config(cfg: SigmaDataConfig, run: TrainingRun) -> PIDPAVICCon
                                   k_e_design=max(run.one.stiffness.values))  # fmt: skip
 
 
-def _cost_one(args: tuple[SigmaDataConfig, TrainingRun, np.ndarray, bool]) -> tuple[float, list]:
+@dataclass(frozen=True)
+class RunCost:
+    """One training run's score under a σ table (true force)."""
+
+    j: float  # IAE / duration + w_o overshoot + w_ss ss_error [N]
+    overshoot: float  # [N]
+    ss_error: float  # mean |f − f_d| over the last ``ss_window`` [N]
+    samples: list  # (Δf, Δr, i, j) at every adaptation instant when recording
+
+
+def _cost_one(args: tuple[SigmaDataConfig, TrainingRun, np.ndarray, bool]) -> RunCost:
     cfg, run, table, record = args
     one = run.one
     df_c, dr_c = cfg.centres()
@@ -335,10 +369,12 @@ def _cost_one(args: tuple[SigmaDataConfig, TrainingRun, np.ndarray, bool]) -> tu
                                 cfg.sensor_tau, run.noise_seed)  # fmt: skip
     tr = simulate(one, ctl)
     if tr.stop_reason:
-        return float("inf"), rate.samples
+        return RunCost(math.inf, math.inf, math.inf, rate.samples)
     m = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
-    j = m.iae / one.duration + cfg.overshoot_weight * m.overshoot + cfg.ss_weight * m.ss_error
-    return j, rate.samples
+    tail = tr.t >= tr.t[-1] - cfg.ss_window
+    ss = float(np.mean(np.abs(tr.f_true[tail] - tr.fd_raw[tail])))
+    j = m.iae / one.duration + cfg.overshoot_weight * m.overshoot + cfg.ss_weight * ss
+    return RunCost(j, m.overshoot, ss, rate.samples)
 
 
 class _Evaluator:
@@ -350,13 +386,14 @@ class _Evaluator:
         self.pool = concurrent.futures.ProcessPoolExecutor(cfg.workers) if cfg.workers > 1 else None
         self.evaluations = 0
 
-    def __call__(self, table: np.ndarray, record: bool = False) -> tuple[float, list]:
+    def per_run(self, table: np.ndarray, record: bool = False) -> list[RunCost]:
         jobs = [(self.cfg, one, table, record) for one in self.runs]
-        results = (
-            list(self.pool.map(_cost_one, jobs)) if self.pool else [_cost_one(j) for j in jobs]
-        )
         self.evaluations += 1
-        return sum(r[0] for r in results), [s for r in results for s in r[1]]
+        return list(self.pool.map(_cost_one, jobs)) if self.pool else [_cost_one(j) for j in jobs]
+
+    def __call__(self, table: np.ndarray, record: bool = False) -> tuple[float, list]:
+        results = self.per_run(table, record)
+        return sum(r.j for r in results), [s for r in results for s in r.samples]
 
     def close(self) -> None:
         if self.pool is not None:
@@ -384,7 +421,9 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
     ev = _Evaluator(cfg)
     try:
         table = np.full(cfg.n_cells, cfg.sigma_start)
-        cost0, samples = ev(table, record=True)
+        base = ev.per_run(table, record=True)  # the fixed rate σ_start: the guard's reference
+        cost0 = sum(r.j for r in base)
+        samples = [s for r in base for s in r.samples]
         best = cost0
         for _ in range(cfg.sweeps):
             visits = _visits(samples, cfg.n_cells)
@@ -394,8 +433,9 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
                         continue
                     trial = table.copy()
                     trial[i, j] = s
-                    c, _ = ev(trial)
-                    if c < best - 1e-12:
+                    res = ev.per_run(trial)
+                    c = sum(r.j for r in res)
+                    if c < best - 1e-12 and (not cfg.guard or _guarded(res, base, cfg.guard_tol)):
                         best, table = c, trial
             best, samples = ev(table, record=True)
         visits = _visits(samples, cfg.n_cells)
@@ -417,11 +457,31 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
                      time.perf_counter() - t0)  # fmt: skip
 
 
+def _guarded(res: list[RunCost], base: list[RunCost], tol: float) -> bool:
+    """True when no run's overshoot or ss error is worse than the fixed rate's by more
+    than ``tol`` [N]: the search may only trade within what fixed σ already achieves, so
+    the learned rate is no worse than fixed σ on any training run (the held-out target of
+    docs/anfis-training.md, imposed on the training runs)."""
+    return all(r.overshoot <= b.overshoot + tol and r.ss_error <= b.ss_error + tol
+               for r, b in zip(res, base, strict=True))  # fmt: skip
+
+
 def _visits(samples: list, shape: tuple[int, int]) -> np.ndarray:
     v = np.zeros(shape, dtype=int)
     for _, _, i, j in samples:
         v[i, j] += 1
     return v
+
+
+ARM_SIGMA_MAX = 0.05
+"""σ_max of the arm's model: the arm loop's gains (m = 20 kg, k_d ≈ 0.2) have a much lower
+Routh bound than Table 1's (0.114 at k_e = 5000 N/m with the nominal gains, 0.069 at the
+worst corner of the training gains), so the paper loop's 0.25 would not be inside it."""
+
+
+def arm_sigma_model(cfg: SigmaModelConfig) -> SigmaModelConfig:
+    """The model config for the arm's loop: σ_max = :data:`ARM_SIGMA_MAX`."""
+    return cfg.replace(sigma_max=ARM_SIGMA_MAX)
 
 
 def arm_sigma_data(cfg: SigmaDataConfig) -> SigmaDataConfig:
@@ -433,8 +493,9 @@ def arm_sigma_data(cfg: SigmaDataConfig) -> SigmaDataConfig:
         controller=ARM_PID_P_AVIC,
         servo=ServoConfig(kind="lag", tau=0.005),
         dt=1e-3,
-        sigma_grid=(0.0, 0.005, 0.01, 0.02, 0.05, 0.1),
+        sigma_grid=(0.0, 0.005, 0.01, 0.02, 0.03, ARM_SIGMA_MAX),  # none above σ_max
         k_d_range=(0.1, 0.3),  # around the arm's k_d = 0.2
+        k_e_range=(5000.0, 20000.0),  # the arm suites' surfaces (up to Table 6's 18 000 N/m)
         sensor_noise=0.2,  # the arm scenarios' F/T noise (docs/arm.md) ...
         sensor_tau=0.005,  # ... after the sensor's low-pass
     )
@@ -620,9 +681,9 @@ def sigma_box_extremes(model: Anfis, n: int = 201) -> tuple[float, float]:
 
 def routh_min(data_cfg: SigmaDataConfig) -> float:
     """The smallest Routh upper bound of σ over the training gains and stiffnesses (corners
-    of the k_p, k_d, k_e ranges, k_e up to the largest jump)."""
+    of the k_p, k_d, k_e ranges, k_e up to the largest jumps)."""
     c = data_cfg.controller
-    k_e_hi = data_cfg.k_e_range[1] * max(1.0, data_cfg.jump_factor[1])
+    k_e_hi = data_cfg.k_e_range[1] * max(1.0, data_cfg.jump_factor[1]) ** data_cfg.max_jumps
     his = [
         c.replace(k_p=kp, k_d=kd).bounds(ke).hi
         for kp in data_cfg.k_p_range for kd in data_cfg.k_d_range
