@@ -174,28 +174,31 @@ def test_sensor_noise_reaches_the_controller_with_its_std():
 def test_shipped_anfis_beats_constant_predictors_and_fixed_sigma_on_unseen_runs():
     """Issue 10: the ANFIS against constant predictors and fixed σ on whole runs.
 
-    On scenarios that are neither paper cases nor training runs (another family seed), the
-    shipped model's summed run cost J = IAE/T + 2·overshoot + 10·ss error must be at least
-    1.5 % below that of every constant σ in {0.005, 0.01 (the paper's fixed rate), 0.03, 0.1}
-    (measured: 2.1 % below the best constant, 0.005, and 4.7 % below σ = 0.01; a small but
-    stated margin). A copy whose ANFIS returns a constant is one of those (or near one)
-    and fails.
+    On 16 scenarios that are neither paper cases nor training runs (two other family seeds,
+    8 runs each), the shipped model's summed run cost J = IAE/T + 2·overshoot + 10·ss error
+    must be at least 1.5 % below that of every constant σ in {0.002, 0.003, 0.005, 0.007,
+    0.01 (the paper's fixed rate), 0.03, 0.1} (measured: 3.0 % below the best constant,
+    0.003, and 14.9 % below σ = 0.01; on 4 runs of one seed alone the best constant came
+    within 0.2 %, which is why the set is 16 runs). A copy whose ANFIS returns a constant is
+    one of those (or near one) and fails.
     """
     from avic.controllers import PIDPAVICConfig
 
-    cfg = SigmaDataConfig(family_seed=12345, n_runs=4, duration=1.2)
     shared = ("m", "b", "k", "k_p", "k_i", "k_d", "T", "dt", "ntd", "k_e_design")
     totals: dict[str, float] = {}
-    for run in training_runs(cfg):
-        base = run_controller_config(cfg, run)
-        kw = {f: getattr(base, f) for f in shared}
-        configs = {"anfis": PIDPANFISAVICConfig(**kw)}
-        configs |= {f"{s:g}": PIDPAVICConfig(**kw, sigma=s) for s in (0.005, 0.01, 0.03, 0.1)}
-        for name, ctl_cfg in configs.items():
-            tr = simulate(run.one, build(ctl_cfg))
-            m = metrics.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
-            j = m.iae / run.one.duration + 2.0 * m.overshoot + 10.0 * m.ss_error
-            totals[name] = totals.get(name, 0.0) + j
+    for family_seed in (12345, 777):
+        cfg = SigmaDataConfig(family_seed=family_seed, n_runs=8, duration=1.2)
+        for run in training_runs(cfg):
+            base = run_controller_config(cfg, run)
+            kw = {f: getattr(base, f) for f in shared}
+            configs = {"anfis": PIDPANFISAVICConfig(**kw)}
+            configs |= {f"{s:g}": PIDPAVICConfig(**kw, sigma=s)
+                        for s in (0.002, 0.003, 0.005, 0.007, 0.01, 0.03, 0.1)}  # fmt: skip
+            for name, ctl_cfg in configs.items():
+                tr = simulate(run.one, build(ctl_cfg))
+                m = metrics.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+                j = m.iae / run.one.duration + 2.0 * m.overshoot + 10.0 * m.ss_error
+                totals[name] = totals.get(name, 0.0) + j
     for name, j in totals.items():
         if name != "anfis":
             assert totals["anfis"] < 0.985 * j, (name, totals)
