@@ -58,18 +58,24 @@ MODULES: dict[str, list[str]] = {
     # the impedance law's arithmetic, shared by one controller and a batch (lockstep)
     "controllers/arith.py": ["tests/test_controller_batch.py", "tests/test_controllers_unit.py"],
     "controllers/base.py": ["tests/test_controllers_unit.py", "tests/test_controller_batch.py"],
-    "controllers/batch.py": ["tests/test_controller_batch.py"],
+    "controllers/batch.py": ["tests/test_controller_batch.py", "tests/test_controllers_unit.py"],
     "controllers/registry.py": ["tests/test_controller_names.py", "tests/test_controllers_unit.py"],
     "controllers/anfis_rate.py": ["tests/test_sigma_anfis.py", "tests/test_controllers_unit.py"],
     "controllers/filter.py": [
         "tests/test_filter_and_stability.py",
         "tests/test_controllers_unit.py",
     ],
-    "controllers/impedance.py": [
+    "controllers/impedance.py": [  # the law, its fused 1-D loop and ImpedanceBatch (rows)
         "tests/test_controllers_unit.py",
         "tests/test_controllers_1d.py",
+        "tests/test_controller_batch.py",
+        "tests/test_fastpaths.py",
     ],
-    "controllers/ntd.py": ["tests/test_ntd.py", "tests/test_controllers_unit.py"],
+    "controllers/ntd.py": [  # the NTD also on rows (the lockstep's batch)
+        "tests/test_ntd.py",
+        "tests/test_controllers_unit.py",
+        "tests/test_controller_batch.py",
+    ],
     "controllers/rate.py": ["tests/test_controllers_unit.py"],
     "controllers/stability.py": [
         "tests/test_filter_and_stability.py",

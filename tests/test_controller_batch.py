@@ -138,3 +138,44 @@ def test_the_scalar_step_is_the_shared_law(kind: str) -> None:
     c = build(CONFIG_KINDS[kind](dt=0.001, T=0.005))
     assert type(c).step is impedance_step
     assert c.batch_key() == 5
+
+
+def test_scalar_and_row_sign_agree_with_numpy_at_zero_and_both_sides():
+    # fhan's sign must be 0 at 0 (a sign of 1 or -1 there moves a resting NTD state)
+    from avic.controllers.arith import ROWS, SCALAR
+
+    xs = [-2.5, -1e-300, -0.0, 0.0, 1e-300, 3.0]
+    expected = np.sign(np.array(xs))  # numpy's sign: the independent reference
+    assert [SCALAR.sign(x) for x in xs] == list(expected)
+    np.testing.assert_array_equal(ROWS.sign(np.array(xs)), expected)
+
+
+def test_per_run_fallback_steps_resets_and_records_each_row_by_hand() -> None:
+    a, b = _Plugin(), _Plugin()
+    b.gain = 3e-5
+    (group,) = stack([a, b])
+    assert isinstance(group, PerRun)
+    assert group.rows.tolist() == [0, 1]
+    assert group.RECORD_FIELDS == ("gain",)
+    group.reset(np.array([0.5, -0.25]))
+    assert (a.e, b.e) == (0.5, -0.25)  # each row's own start value
+    out = group.step(np.array([20.0, 10.0]), np.array([18.0, 14.0]))
+    # by hand: ê = e0 + gain · (f_d − f_e)
+    np.testing.assert_allclose(out, [0.5 + 1e-5 * 2.0, -0.25 + 3e-5 * -4.0], rtol=0, atol=1e-15)
+    assert out.shape == (2,)
+    rec = group.record()
+    assert rec.shape == (2, 1)
+    np.testing.assert_array_equal(rec, [[1e-5], [3e-5]])
+
+
+def test_per_run_rows_of_two_record_layouts_are_two_groups() -> None:
+    class _Other(_Plugin):
+        RECORD_FIELDS = ("gain", "e")
+
+    ctls = [_Plugin(), _Other(), _Plugin()]
+    groups = stack(ctls)
+    by_rows = {tuple(g.rows.tolist()): g for g in groups}
+    assert set(by_rows) == {(0, 2), (1,)}
+    other = by_rows[(1,)]
+    other.reset(np.array([2.0]))
+    assert other.record().tolist() == [[1e-5, 2.0]]
