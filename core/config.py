@@ -302,10 +302,12 @@ def _by_kind(name: str, value: Any, kinds: Mapping[str, type]) -> Any:
         raise ConfigError(f"expected a table, got {value!r}", field=name)
     kind = value.get("kind")
     if not isinstance(kind, str) or kind not in kinds:
+        allowed = ", ".join(repr(k) for k in kinds)
         raise ConfigError(
-            f"'kind' must be one of {', '.join(repr(k) for k in kinds)}, got {kind!r}"
-            f"{did_you_mean(kind, kinds)}",
-            field=name,
+            f"must be one of {allowed}, got {kind!r}{did_you_mean(kind, kinds)}"
+            if "kind" in value
+            else f"missing; must be one of {allowed}",
+            field=f"{name}.kind" if name else "kind",
         )
     body = {k: v for k, v in value.items() if k != "kind"}
     return from_dict(kinds[kind], body, prefix=name)

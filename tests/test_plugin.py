@@ -95,7 +95,7 @@ def test_a_registered_kind_loads_from_a_scenario_table_and_runs(ramp_kind) -> No
 
 def test_unknown_kind_names_every_kind(ramp_kind) -> None:
     with pytest.raises(
-        ScenarioError, match=r"controller: 'kind' must be one of .*'pid_p_avic'.*'test_ramp'"
+        ScenarioError, match=r"controller.kind: must be one of .*'pid_p_avic'.*'test_ramp'"
     ):
         from_mapping({"controller": {"kind": "mine"}})
 
@@ -226,7 +226,7 @@ def test_the_example_plugin_installs_and_runs_through_the_cli(tmp_path: Path) ->
     bad = _cli(["run", str(src / "integral-force.toml"), "--out", "x"],
                {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}, tmp_path)  # fmt: skip
     assert bad.returncode == 2
-    assert "'kind' must be one of" in bad.stderr
+    assert "controller.kind: must be one of" in bad.stderr
     assert len(bad.stderr.strip().splitlines()) == 1
 
 

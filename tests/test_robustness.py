@@ -357,7 +357,7 @@ def test_freeform_checks_do_not_apply_on_the_1d_level(capsys):
 
 
 # ========================================================================================
-# class 5: messages and the command line, 35 cases
+# class 5: messages and the command line, 38 cases
 
 ARGV_CASES = [
     (["bogus"], "invalid choice: 'bogus'"),
@@ -389,6 +389,10 @@ ARGV_CASES = [
     (["compare", "--set", "duration=1"], "avic compare: error: unrecognized arguments: --set duration=1; --set is not an option of avic compare (see avic compare --help)"),
     (["run", "plane-constant", "-j", "2"], "avic run: error: unrecognized arguments: -j 2; -j is not an option of avic run (see avic run --help)"),
     (["reproduce", "--contrllers", "aic"], "avic reproduce: error: unrecognized arguments: --contrllers aic; did you mean --controllers?"),
+    # a prefix of an option is a typo, not that option (argparse would take --resum as --resume)
+    (["compare", "--resum"], "avic compare: error: unrecognized arguments: --resum; did you mean --resume?"),
+    (["run", "plane-constant", "--no-plot"], "did you mean --no-plots?"),
+    (["train-anfis", "--qui"], "unrecognized arguments: --qui"),
 ]  # fmt: skip
 
 

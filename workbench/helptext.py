@@ -42,7 +42,15 @@ class HelpFormatter(argparse.RawDescriptionHelpFormatter):
 
 class OneLineParser(argparse.ArgumentParser):
     """An ArgumentParser whose errors are one line (with "did you mean" for a misspelt
-    choice or option) and exit status 2."""
+    choice or option) and exit status 2.
+
+    Abbreviated options are refused (``allow_abbrev=False``): ``--resum`` is a typo to
+    report, not ``--resume``; a prefix that means one option today would silently mean
+    another when an option is added."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("allow_abbrev", False)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         message = " ".join(message.split())
