@@ -59,7 +59,11 @@ MODULES: dict[str, list[str]] = {
     "controllers/arith.py": ["tests/test_controller_batch.py", "tests/test_controllers_unit.py"],
     "controllers/base.py": ["tests/test_controllers_unit.py", "tests/test_controller_batch.py"],
     "controllers/batch.py": ["tests/test_controller_batch.py", "tests/test_controllers_unit.py"],
-    "controllers/registry.py": ["tests/test_controller_names.py", "tests/test_controllers_unit.py"],
+    "controllers/registry.py": [  # its own unit tests (fake plug-ins), then the kinds in use
+        "tests/test_registry.py",
+        "tests/test_controller_names.py",
+        "tests/test_controllers_unit.py",
+    ],
     "controllers/anfis_rate.py": ["tests/test_sigma_anfis.py", "tests/test_controllers_unit.py"],
     "controllers/filter.py": [
         "tests/test_filter_and_stability.py",
