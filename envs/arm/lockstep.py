@@ -34,8 +34,9 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, ClassVar
 
 import mujoco
 import mujoco.batch
@@ -45,6 +46,7 @@ from avic.controllers import build, check_period
 from avic.controllers.batch import PerRun, stack
 from avic.core.errors import ConfigError
 from avic.core.trace import Trace
+from avic.envs.arm.ik import LeanDLS
 from avic.envs.arm.mount import set_stiffness
 from avic.envs.arm.run import (
     GUARD_MARGIN,
@@ -55,6 +57,8 @@ from avic.envs.arm.run import (
     arm_controller_config,
     build_scene,
 )
+from avic.geometry.surfaces import Surface
+from avic.geometry.surfaces.base import LinearSurface, WaveSurface
 from numpy.typing import NDArray
 
 Arr = NDArray[np.float64]
@@ -94,7 +98,7 @@ def _sensor_simple(cfg: Any) -> bool:
 
 def simulate_lockstep(
     scns: Sequence[Any], controllers: Sequence[Any] | None = None, *, nthread: int = 1,
-    scenes: dict[str, ArmScene] | None = None,
+    scenes: dict[str, ArmScene] | None = None, profile: LockstepProfile | None = None,
 ) -> list[Trace]:  # fmt: skip
     """Run the arm scenarios ``scns`` in lockstep; return their traces, in order, each equal
     to :func:`simulate_arm`'s within rounding.
@@ -108,6 +112,8 @@ def simulate_lockstep(
         nthread: threads of each physics batch (1: this thread only).
         scenes: compiled scenes by :func:`scene_key` to use (missing ones are built, and
             added to it).
+        profile: if given, the thread CPU time of each station of the tick is added to it
+            (the traces are the same).
 
     Raises:
         ConfigError: a scenario the engine refuses (:func:`refusal`).
@@ -123,7 +129,18 @@ def simulate_lockstep(
         key = scene_key(s)
         if key not in scenes:
             scenes[key] = build_scene(s)
-    return _Lockstep(scns, controllers, [scenes[scene_key(s)] for s in scns], nthread).run()
+    # the engine's rows: the runs of a scene consecutive (in the order of the first run of
+    # each scene); the traces go back in the caller's order
+    keys = [scene_key(s) for s in scns]
+    first = {k: j for j, k in reversed(list(enumerate(keys)))}
+    order = sorted(range(len(scns)), key=lambda j: (first[keys[j]], j))
+    eng = _Lockstep([scns[j] for j in order], [controllers[j] for j in order],
+                    [scenes[keys[j]] for j in order], nthread)  # fmt: skip
+    traces = eng.run(profile)
+    out: list[Trace] = [traces[0]] * len(scns)
+    for r, j in enumerate(order):
+        out[j] = traces[r]
+    return out
 
 
 def _build_controllers(scns: Sequence[Any]) -> list[Any]:
@@ -139,14 +156,51 @@ def _build_controllers(scns: Sequence[Any]) -> list[Any]:
     return out
 
 
+@dataclasses.dataclass
+class LockstepProfile:
+    """Thread CPU time [s] per station of the lockstep tick, summed over a run of the
+    engine (:func:`simulate_lockstep` ``profile=``); ``ticks`` control ticks of ``runs`` runs.
+
+    Stations: ``sensor`` (compensation, world axes), ``surface`` (the true surface under the
+    tools, the measured and true normal forces), ``controller``, ``record``, ``stops``,
+    ``pinocchio`` (the per-run kinematics calls), ``ik`` (targets, the rows' DLS, servo
+    commands), ``guard`` (the collision guard), ``proxy`` (the height-field contact
+    proxies), ``physics`` (``mujoco.batch`` steps and their checks), ``gather`` (the
+    physics outputs into the (N, ...) rows); ``setup`` is everything before the first tick
+    (resets, batches), ``finish`` the traces.
+    """
+
+    STATIONS: ClassVar[tuple[str, ...]] = (
+        "sensor", "surface", "controller", "record", "stops", "pinocchio", "ik", "guard",
+        "proxy", "physics", "gather",
+    )  # fmt: skip
+    seconds: dict[str, float] = dataclasses.field(default_factory=dict)
+    setup: float = 0.0
+    finish: float = 0.0
+    ticks: int = 0
+    runs: int = 0
+
+    def per_run_tick_us(self) -> dict[str, float]:
+        """Mean time per run and tick of each station [µs], and ``tick`` (their sum)."""
+        k = max(1, self.ticks * self.runs)
+        out = {s: self.seconds.get(s, 0.0) / k * 1e6 for s in self.STATIONS}
+        out["tick"] = sum(out.values())
+        return out
+
+
 class _Lockstep:
     def __init__(self, scns: Sequence[Any], controllers: Sequence[Any],
                  scenes: Sequence[ArmScene], nthread: int) -> None:  # fmt: skip
+        """The runs, in segment order (the rows of a scene consecutive)."""
         self.scns = list(scns)
         self.N = len(scns)
         arm0 = scns[0].arm
         self.dt = dt = arm0.control_dt
         self.n_sub = round(dt / arm0.physics_dt)
+        for s in scns:
+            if s.arm.control_dt != dt or s.arm.physics_dt != arm0.physics_dt:
+                raise ConfigError("lockstep: the runs of one call share control_dt and "
+                                  "physics_dt", field="arm.control_dt")  # fmt: skip
         for c in controllers:
             check_period(c, dt, where="arm's control_dt")
         self.controllers = list(controllers)
@@ -167,54 +221,71 @@ class _Lockstep:
             spring.append((float(sc.model.jnt_stiffness[sc.mount.joint_id]),
                            float(sc.model.dof_damping[sc.mount.dof_adr])))  # fmt: skip
             self.envs.append(env)
-        # the physics: one batch per scene, the arithmetic over all rows
+        # the physics: one batch per scene (its rows consecutive), the arithmetic over all
         seg_rows: dict[int, list[int]] = {}
         for k, sc in enumerate(scenes):
             seg_rows.setdefault(id(sc), []).append(k)
-        self.segments = [_Segment(rows, scenes[rows[0]], [state[k] for k in rows],
-                                  [spring[k] for k in rows], nthread)
-                         for rows in seg_rows.values()]  # fmt: skip
-        # each run's model as the tick edits it (stiffness, contact proxy): its batch's rows
+        self.segments = []
+        a = 0
+        for rows in seg_rows.values():
+            if rows != list(range(a, a + len(rows))):
+                raise ValueError("lockstep: the rows of a scene must be consecutive")
+            a += len(rows)
+            self.segments.append(_Segment(rows, scenes[rows[0]], [state[k] for k in rows],
+                                          [spring[k] for k in rows], nthread))  # fmt: skip
         self.q_start = np.array(q_start)  # (N, 7)
-        self.models: list[Any] = [None] * self.N
-        for sg in self.segments:
-            for j, k in enumerate(sg.rows.tolist()):
-                self.models[k] = sg.model_rows[j]
+        # each run's model as the tick edits it (the stiffness): its batch's rows
+        self.models: list[Any] = [row for sg in self.segments for row in sg.model_rows]
 
     # ------------------------------------------------------------------------------------
-    def run(self) -> list[Trace]:
+    def run(self, profile: LockstepProfile | None = None) -> list[Trace]:
+        clock = time.thread_time if profile is not None else _no_clock
+        sec = dict.fromkeys(LockstepProfile.STATIONS, 0.0)
+        c_last = clock()
         N, dt, n_sub = self.N, self.dt, self.n_sub
         envs, scns, segs = self.envs, self.scns, self.segments
         n_each = np.array([e.n for e in envs])
         n_max = int(n_each.max())
         every = np.array([s.arm.record_every for s in scns])
         # what the tick reads from the physics, (N, ...): live views of a single batch, or
-        # gathered from the segments after every step
+        # gathered from the segments after every step (concatenated: their rows in order)
         one = len(segs) == 1 and len(segs[0].bodies) == 1
-        prox_of = [(int(k), px) for sg in segs if sg.proxies is not None
-                   for k, px in zip(sg.rows.tolist(), sg.proxies, strict=True)]  # fmt: skip
         if one:
             F, TAU, R, PT, FC, NC, Q7 = segs[0].views()
         else:
             F, TAU, PT, FC, Q7 = (np.zeros((N, w)) for w in (3, 3, 3, 3, 7))
             R = np.zeros((N, 9))
             NC = np.zeros(N, dtype=np.int64)
-            for sg in segs:
-                sg.gather(F, TAU, R, PT, FC, NC, Q7)
-        truth_hn = [sc.surface.height_normal_at for sc in self.scenes]
+            outs = (F, TAU, R, PT, FC, NC, Q7)
 
-        # per-run constants as rows
+            def gather() -> None:
+                parts = [sg.views() for sg in segs]
+                for j, out in enumerate(outs):
+                    np.concatenate([p[j] for p in parts], out=out)
+
+            gather()
+        surfaces = _Surfaces([sc.surface for sc in self.scenes])
+        prox_segs = [sg for sg in segs if sg.proxy_list]
+        prox: _ProxyRows | None = None
+        per_run_proxy = False
+        if prox_segs:
+            if all(_wave_terms(p.surface) is not None for sg in prox_segs for p in sg.proxy_list):
+                prox = _ProxyRows(prox_segs)
+            else:  # another surface kind: each run's own ContactProxy (correct, slower)
+                per_run_proxy = True
+        prox_rows = np.concatenate([sg.rows for sg in prox_segs]) if prox_segs else None
+
+        # per-run constants as rows (the sensors' configs: FTSensor's compensation)
         sens = [e.sensor for e in envs]
-        simple = all(_sensor_simple(s.config) for s in sens) and len(
-            {s.config.rate_hz for s in sens}
-        ) == 1  # fmt: skip
-        mass = np.array([s._mass for s in sens])
-        grav = np.array([s._gravity for s in sens])  # (N, 3)
-        com = np.array([s._com for s in sens])  # (N, 3)
-        bias_f = np.array([s._bias[:3] for s in sens])
-        bias_t = np.array([s._bias[3:] for s in sens])
+        cfgs = [s.config for s in sens]
+        simple = all(_sensor_simple(c) for c in cfgs) and len({c.rate_hz for c in cfgs}) == 1
+        mass = np.array([float(c.tool_mass or 0.0) for c in cfgs])
+        grav = np.array([tuple(float(v) for v in c.gravity) for c in cfgs])  # (N, 3)
+        com = np.array([tuple(float(v) for v in (c.tool_com or (0.0, 0.0, 0.0))) for c in cfgs])
+        bias_f = np.array([tuple(float(v) for v in c.bias_force) for c in cfgs])
+        bias_t = np.array([tuple(float(v) for v in c.bias_torque) for c in cfgs])
         up = np.array([0.0, 0.0, 1.0])
-        period = sens[0]._period
+        period = 1.0 / cfgs[0].rate_hz
         plane_est = np.array([e.est.kind == "plane" for e in envs])
         any_plane = bool(plane_est.any())
         offset = np.array([e.est.offset for e in envs])
@@ -225,13 +296,21 @@ class _Lockstep:
         ke_prev = np.array([float(e.ke_all[0]) for e in envs])
         mounts = [sc.mount for sc in self.scenes]
         models = self.models
-        # the inputs of every tick: (n_max, N, 8) = f_d, k_e, estimated point and normal at i + 1
-        inputs = np.zeros((n_max, N, envs[0]._inputs.shape[1]))
+        # the inputs of every tick, (n_max, N, 11): f_d, k_e, the tip target at ê = 0, the
+        # estimated normal and the planned tool axis at i + 1 (ArmEnv's, after its reset)
+        inputs = np.zeros((n_max, N, 11))
         for k, e in enumerate(envs):
-            inputs[: e.n, k] = e._inputs
-            inputs[e.n :, k] = e._inputs[-1]
+            n = e.n
+            inputs[:n, k] = np.column_stack(
+                [e.fd_all[:n], e.ke_all[:n], e.tip_all[1 : n + 1], e.n_s_all[1 : n + 1],
+                 e.z_all[1 : n + 1]]
+            )  # fmt: skip
+            inputs[n:, k] = inputs[n - 1, k]
 
-        # IK: one Pinocchio model (one robot per scene), the rows of every run's DiffIK
+        # IK: one Pinocchio model (one robot per call), the rows of every run's DiffIK
+        robots = {e.robot for e in envs}
+        if len(robots) != 1:
+            raise ConfigError("lockstep: the runs of one call share the robot", field="robot")
         ik0 = envs[0].ik
         kin = ik0.kin
         pm, pdata, fid = kin.model, kin.data, kin.fid_tool
@@ -239,21 +318,23 @@ class _Lockstep:
         if cfg.heading != "free" or cfg.use_measured:
             raise ConfigError("lockstep IK: heading = free, use_measured = false only", field="ik")
         q_cmd = self.q_start.copy()  # (N, 7)
-        dq_max = ik0._qdot_max * dt
+        # DiffIK's constants from its config (its __init__'s expressions)
+        dq_max = cfg.velocity_scale * np.asarray(pm.velocityLimit, float) * dt
         min_dq = float(np.min(dq_max))
         c_post = cfg.posture_gain * dt
         c_qhome = c_post * kin.q_home
-        lo, hi = ik0._lo, ik0._hi
-        dls = ik0._dls
-        winv2 = np.diag(dls._winv2)  # (5,)
+        lo, hi = kin.q_lower + cfg.joint_margin, kin.q_upper - cfg.joint_margin
+        w = cfg.rotation_weight
+        dls = LeanDLS(
+            5, kin.nq, cfg.damping, cfg.damping_max, cfg.singular_threshold, (1.0, 1.0, 1.0, w, w)
+        )  # fmt: skip  (a run near a singularity)
+        winv2 = 1.0 / dls.weights**2  # (5,)
         t2, d2 = dls.threshold**2, dls.damping**2
         sh_test = -t2 * np.diag(winv2)
         sh_damp = d2 * np.diag(winv2)
         lim_p, lim_w, gain = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
         ff = np.asarray(envs[0].robot.kv, dtype=float) / np.asarray(envs[0].robot.kp, dtype=float)
-        J5 = np.empty((N, 5, 7))
-        Hs = np.empty((N, 4, 4))
-        ik_rows = [e.ik for e in envs]
+        cjj, gfj, ufp = pin.computeJointJacobians, pin.getFrameJacobian, pin.updateFramePlacement
 
         # controllers: batches over their rows; the recorded columns are the union of the
         # groups' fields (and a plug-in's fd_smooth attribute, as the single loop records it)
@@ -297,9 +378,17 @@ class _Lockstep:
         k_last = -1
         last_sample = math.nan
         ctl_rec = np.zeros((N, nf))
+        block = np.empty((29 + nf, N))  # a tick's record, the columns of avic.envs.arm.run._Rows
+        every_same = bool(np.all(every == every[0]))
+        ticks = 0
+        if profile is not None:
+            c = clock()
+            profile.setup += c - c_last
+            c_last = c
 
         for i in range(n_max):
             t = i * dt
+            ticks += 1
             # -- 1-2. sense tick i -------------------------------------------------------
             row = inputs[i]
             f_d, k_e = row[:, 0], row[:, 1]
@@ -309,16 +398,20 @@ class _Lockstep:
                     set_stiffness(models[k], mounts[k], float(k_e[k]))
                 ke_prev = np.where(active, k_e, ke_prev)
             Rm = R.reshape(N, 3, 3)  # R_world_sensor per run
+            RmT = np.ascontiguousarray(Rm.transpose(0, 2, 1))  # R x as the scalar sums
             if simple:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
-                    W = mass[:, None] * np.einsum("nji,nj->ni", Rm, grav)  # m Rᵀg, sensor axes
-                    w_f = F + W + bias_f
-                    w_t = np.empty((N, 3))  # τ + c × W
-                    w_t[:, 0] = com[:, 1] * W[:, 2] - com[:, 2] * W[:, 1]
-                    w_t[:, 1] = com[:, 2] * W[:, 0] - com[:, 0] * W[:, 2]
-                    w_t[:, 2] = com[:, 0] * W[:, 1] - com[:, 1] * W[:, 0]
+                    W = np.einsum("nji,nj->ni", Rm, grav)  # m Rᵀg, sensor axes
+                    W *= mass[:, None]
+                    w_f = F + W
+                    w_f += bias_f
+                    w_t = np.empty((N, 3))  # τ + c × W + bias, the scalar's order
+                    np.multiply(com[:, 1], W[:, 2], out=w_t[:, 0])
+                    np.multiply(com[:, 2], W[:, 0], out=w_t[:, 1])
+                    np.multiply(com[:, 0], W[:, 1], out=w_t[:, 2])
                     w_t += TAU
+                    w_t -= com[:, [2, 0, 1]] * W[:, [1, 2, 0]]
                     w_t += bias_t
                     k_last = k_now
                     last_sample = k_now * period
@@ -328,27 +421,36 @@ class _Lockstep:
                                zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)])  # fmt: skip
                 w_f, w_t = ws[:, :3], ws[:, 3:]
                 sample_t = np.array([s.last_sample_time for s in sens])
-            FW = np.einsum("nij,nj->ni", Rm, w_f)  # the sensor's force in world axes
-            hn = np.array(
-                [f(x, y) for f, x, y in zip(truth_hn, PT[:, 0].tolist(), PT[:, 1].tolist(), strict=True)]
-            )  # fmt: skip
-            h, NT = hn[:, 0], hn[:, 1:]  # the true height and normal under the tool
-            for k, px in prox_of:  # height fields: the normal at the contact (the proxy's)
-                if px.normal_world is not None:
-                    NT[k] = px.normal_world
+            FW = np.einsum("nji,nj->ni", RmT, w_f)  # the sensor's force in world axes
+            if profile is not None:
+                c = clock()
+                sec["sensor"] += c - c_last
+                c_last = c
+            h, NT = surfaces.at(PT[:, 0], PT[:, 1])  # the true height and normal under the tool
+            if prox is not None and prox.normal is not None:  # the normal at the contact
+                NT[prox_rows] = prox.normal
+            elif per_run_proxy:
+                for sg in prox_segs:
+                    for k, px in zip(sg.rows.tolist(), sg.proxy_list, strict=True):
+                        if px.normal_world is not None:
+                            NT[k] = px.normal_world
             NE = NT  # the estimate's normal and height
             zest = h - offset * NT[:, 2]
             if any_plane:
                 NE = np.where(plane_est[:, None], up, NT)
                 zest = np.where(plane_est, zest_plane, zest)
-            f_meas = -np.einsum("ni,ni->n", FW, NE) / np.sqrt(np.einsum("ni,ni->n", NE, NE))
+            f_meas = -_dot3(FW, NE) / np.sqrt(_dot3(NE, NE))
             valid = np.isfinite(f_meas)
             t_fresh = np.where(valid & active, sample_t, t_fresh)
-            f_true = -np.einsum("ni,ni->n", FC, NT) / np.sqrt(np.einsum("ni,ni->n", NT, NT))
+            f_true = -_dot3(FC, NT) / np.sqrt(_dot3(NT, NT))
             ended = active & (n_each <= i)  # runs shorter than the longest: done
             if ended.any():
                 active &= ~ended
                 ids = np.flatnonzero(active)
+            if profile is not None:
+                c = clock()
+                sec["surface"] += c - c_last
+                c_last = c
             # -- 3. controllers (a NaN reading is never passed on) ------------------------
             f_good = np.where(valid, f_meas, f_good)
             if whole:
@@ -361,11 +463,17 @@ class _Lockstep:
                     e_hat[g.rows] = g.step(f_d[g.rows], f_good[g.rows])
                     if len(cg):
                         ctl_rec[np.ix_(g.rows, cg)] = get()
+            if profile is not None:
+                c = clock()
+                sec["controller"] += c - c_last
+                c_last = c
             # -- record (rows of tick i; a non-finite ê stops the run unrecorded) ---------
             fin = np.isfinite(e_hat)
-            due = active & (i % every == 0) & fin
-            if due.any():
-                block = np.empty((29 + nf, N))  # the columns of avic.envs.arm.run._Rows
+            if every_same:
+                due = active & fin if i % int(every[0]) == 0 else None
+            else:
+                due = active & (i % every == 0) & fin
+            if due is not None and due.any():
                 block[0], block[1], block[2], block[3], block[4] = (
                     f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat)  # fmt: skip
                 block[5] = (NC > 0) & (f_true > 0.0)
@@ -373,7 +481,7 @@ class _Lockstep:
                 block[13:16] = PT.T
                 block[16:19] = NE.T
                 block[19:22] = FW.T
-                block[22:25] = np.einsum("nij,nj->in", Rm, w_t)  # the torque in world axes
+                block[22:25] = np.einsum("nji,nj->in", RmT, w_t)  # the torque in world axes
                 block[25] = t - t_fresh
                 block[26:29] = FC.T
                 if nf:
@@ -385,6 +493,10 @@ class _Lockstep:
                     for k in np.flatnonzero(due).tolist():
                         rec[j_rec[k], :, k] = block[:, k]
                         j_rec[k] += 1
+            if profile is not None:
+                c = clock()
+                sec["record"] += c - c_last
+                c_last = c
             # -- stops (the single run's order: ê, force limit, blind sensor, physics) -----
             bad = active & ~fin
             over = active & fin & (f_true > force_limit)
@@ -406,44 +518,99 @@ class _Lockstep:
                 break
             if ids is not None:  # stopped runs hold still (a finite target for the row IK)
                 e_hat = np.where(active, e_hat, 0.0)
+            if profile is not None:
+                c = clock()
+                sec["stops"] += c - c_last
+                c_last = c
             # -- 4. targets on the estimated surface, IK ----------------------------------
+            # Pinocchio per run: one kinematics pass (joint Jacobians, the tool placement)
+            Js = []
+            Hl = []
+            add_j, add_h = Js.append, Hl.append
+            for qk in q_cmd:
+                cjj(pm, pdata, qk)
+                add_j(gfj(pm, pdata, fid, _LOCAL))
+                add_h(ufp(pm, pdata, fid).homogeneous)
+            if profile is not None:
+                c = clock()
+                sec["pinocchio"] += c - c_last
+                c_last = c
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
             P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
             ZP = row[:, 8:11]
             Z = ZP / np.sqrt(np.einsum("ni,ni->n", ZP, ZP))[:, None]
-            for k in range(N):  # Pinocchio per run: one kinematics pass
-                pin.computeJointJacobians(pm, pdata, q_cmd[k])
-                J5[k] = pin.getFrameJacobian(pm, pdata, fid, _LOCAL)[:5]
-                Hs[k] = pin.updateFramePlacement(pm, pdata, fid).homogeneous
             q_new = _ik_rows(
-                q_cmd, J5, Hs, P, Z, lim_p, lim_w, gain, c_qhome, c_post, sh_test, sh_damp,
-                ik_rows, dq_max, min_dq, lo, hi,
+                q_cmd, np.array(Js)[:, :5], np.array(Hl), P, Z, lim_p, lim_w, gain, c_qhome,
+                c_post, sh_test, sh_damp, dls, dq_max, min_dq, lo, hi,
             )  # fmt: skip
-            qd = (q_new - q_cmd) / dt
-            u = ff * qd + q_new  # servo_ctrl: q + (kv/kp) qdot
+            qd = q_new - q_cmd
+            qd /= dt
+            u = ff * qd
+            u += q_new  # servo_ctrl: q + (kv/kp) qdot
             if ids is None:
                 q_cmd = q_new
             else:
                 q_cmd[ids] = q_new[ids]
+            if profile is not None:
+                c = clock()
+                sec["ik"] += c - c_last
+                c_last = c
             if i % guard_every == 0:  # the collision guard of ArmEnv (tool-only collision)
                 for sg in segs:
                     sg.guard(active, t)
+                if profile is not None:
+                    c = clock()
+                    sec["guard"] += c - c_last
+                    c_last = c
             # -- 5. physics (each segment's active runs) ------------------------------------
             for sg in segs:
-                for k, why in sg.step(u, active, n_sub, t):
+                sg.command(u, active)
+            for _ in range(n_sub):
+                if prox is not None:  # the proxies under the tools, then one step
+                    prox.update(active[prox_rows])
+                elif per_run_proxy:
+                    for sg in prox_segs:
+                        sg.update_proxies(active)
+                if profile is not None and prox_segs:
+                    c = clock()
+                    sec["proxy"] += c - c_last
+                    c_last = c
+                for sg in prox_segs:
+                    sg.step(1)
+                if profile is not None:
+                    c = clock()
+                    sec["physics"] += c - c_last
+                    c_last = c
+            for sg in segs:
+                if not sg.proxy_list:
+                    sg.step(n_sub)
+                for k, why in sg.check(t):
                     stop[k] = why
                     active[k] = False
-                if not one:
-                    sg.gather(F, TAU, R, PT, FC, NC, Q7)
+            if profile is not None:
+                c = clock()
+                sec["physics"] += c - c_last
+                c_last = c
+            if not one:
+                gather()
+                if profile is not None:
+                    c = clock()
+                    sec["gather"] += c - c_last
+                    c_last = c
             if not active.all():
                 ids = np.flatnonzero(active)
             if not active.any():
                 break
-        clearance = np.full(N, math.inf)
-        for sg in segs:
-            clearance[sg.rows] = sg.clearance
+        clearance = np.concatenate([sg.clearance for sg in segs])
         self.clearance = clearance
-        return [self._trace(k, rec[: j_rec[k], :, k], stop[k]) for k in range(N)]
+        out = [self._trace(k, rec[: j_rec[k], :, k], stop[k]) for k in range(N)]
+        if profile is not None:
+            for k, v in sec.items():
+                profile.seconds[k] = profile.seconds.get(k, 0.0) + v
+            profile.ticks += ticks
+            profile.runs += N
+            profile.finish += clock() - c_last
+        return out
 
     # ------------------------------------------------------------------------------------
     def _trace(self, k: int, R: Arr, stop: str) -> Trace:
@@ -479,7 +646,7 @@ class _Lockstep:
 
 def _ik_rows(
     q0: Arr, A: Arr, H: Arr, P: Arr, Z: Arr, lim_p: float, lim_w: float, g: float,
-    c_qhome: Arr, c_post: float, sh_test: Arr, sh_damp: Arr, ik_rows: list[Any],
+    c_qhome: Arr, c_post: float, sh_test: Arr, sh_damp: Arr, dls: LeanDLS,
     dq_max: Arr, min_dq: float, lo: Arr, hi: Arr,
 ) -> Arr:  # fmt: skip
     """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands (N, 7)
@@ -532,7 +699,7 @@ def _ik_rows(
     u = x[:, 0] - x[:, 1]
     dq = np.einsum("nij,ni->nj", A, u) + dq_post
     for k in np.flatnonzero(~ok).tolist():  # near a singularity: the run's own solver
-        dq[k] = ik_rows[k]._dls.solve(np.ascontiguousarray(A[k]), e[k].tolist(), dq_post[k].copy())
+        dq[k] = dls.solve(np.ascontiguousarray(A[k]), e[k].tolist(), dq_post[k].copy())
     # joint speed limits (uniform scaling), then the joint limits
     big = np.max(np.abs(dq), axis=1) > min_dq
     if big.any():
@@ -574,18 +741,28 @@ def _getter(g: Any, names: tuple[str, ...]) -> Any:
     return get
 
 
+def _dot3(a: Arr, b: Arr) -> Arr:
+    """Row-wise dot products of (n, 3) rows, summed as the scalar code sums them."""
+    p = a * b
+    s = p[:, 0] + p[:, 1]
+    s += p[:, 2]
+    return s
+
+
 class _Segment:
     """The runs of one scene on one ``mujoco.batch.Batch`` (per-run fields expanded).
 
-    ``rows`` are the runs' indices in the lockstep; :meth:`views` / :meth:`gather` give what
+    ``rows`` are the runs' indices in the lockstep (consecutive); :meth:`views` gives what
     the tick reads (sensor force and torque, the sensor's rotation, the tool tip, the true
-    contact force on the surface bodies, the contact count, the arm's joints), :meth:`step`
-    advances the active runs with the servo commands and reports the runs that diverged.
+    contact force on the surface bodies, the contact count, the arm's joints),
+    :meth:`command` and :meth:`step` advance the active runs with the servo commands,
+    :meth:`check` reports the runs that diverged.
     """
 
     def __init__(self, rows: Sequence[int], scene: ArmScene, states: list[Arr],
                  springs: list[tuple[float, float]], nthread: int) -> None:  # fmt: skip
         self.rows = np.asarray(rows, dtype=np.intp)
+        self.a, self.b = int(self.rows[0]), int(self.rows[-1]) + 1
         n = len(rows)
         sc = scene
         batch = self.batch = mujoco.batch.Batch(sc.model, n, nthread=nthread)
@@ -595,13 +772,16 @@ class _Segment:
         jid, dof = sc.mount.joint_id, sc.mount.dof_adr
         stiff[:, jid] = [a for a, _ in springs]
         damp[:, dof] = [b for _, b in springs]
-        self.proxies: list[Any] | None = None
+        self.proxy_list: list[Any] = []
         extra: dict[str, Any] = {}
         if sc.proxy is not None:  # fresh per run, as a single run's freshly built scene
-            self.proxies = [copy.copy(sc.proxy) for _ in range(n)]
-            for p in self.proxies:
+            self.proxy_list = [copy.copy(sc.proxy) for _ in range(n)]
+            for p in self.proxy_list:
                 p.reset()
-            extra = {"body_pos": batch.expand("body_pos"), "body_quat": batch.expand("body_quat")}
+            self.body_pos, self.body_quat = batch.expand("body_pos"), batch.expand("body_quat")
+            extra = {"body_pos": self.body_pos, "body_quat": self.body_quat}
+            p0 = sc.proxy
+            self._pb, self._pp, self._pg = p0.body_id, p0.parent_id, p0.tool_geom
         # stand-ins of each run's MjModel for set_stiffness and ContactProxy.update: the rows
         # of the expanded fields
         self.model_rows = [
@@ -620,8 +800,13 @@ class _Segment:
         # bound before the first call (a field bound later reads zero until the next one)
         self.qpos, self.ctrl, sd, xmat, xpos, cfrc, self.ncon = (batch.bind(f) for f in (
             "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "cfrc_ext", "ncon"))  # fmt: skip
-        self.prox_views = _proxy_views(batch) if self.proxies is not None else []
         self.gxpos, self.gxmat = batch.bind("geom_xpos"), batch.bind("geom_xmat")
+        self.bxpos, self.bxmat = batch.bind("xpos"), batch.bind("xmat")
+        self.time = batch.bind("time")
+        self.prox_views = (
+            [_TimeRow(self.gxpos[k], self.bxpos[k], self.bxmat[k], self.time, k) for k in range(n)]
+            if self.proxy_list else []
+        )  # fmt: skip
         self.F = sd[:, sc.adr_force : sc.adr_force + 3]
         self.TAU = sd[:, sc.adr_torque : sc.adr_torque + 3]
         self.R = xmat[:, sc.site_ft]
@@ -630,6 +815,8 @@ class _Segment:
         self.cfrc, self.bodies = cfrc, bodies
         self.Q7 = self.qpos[:, :7]
         self.warn = batch.warning
+        self._ids: NDArray[np.intp] | None = None
+        self._idle = False
         batch.forward()  # the derived fields of each run's start (its reset's mj_forward)
 
     def _fc(self) -> Arr:
@@ -638,16 +825,31 @@ class _Segment:
         return self.cfrc[:, self.bodies, 3:].sum(axis=1)
 
     def views(self) -> tuple[Arr, ...]:
-        """The live (n, ...) views (a single segment: no copy per tick; cfrc_ext of several
-        surface bodies is summed, a copy)."""
+        """The live (n, ...) views (cfrc_ext of several surface bodies is summed, a copy)."""
         return self.F, self.TAU, self.R, self.PT, self._fc(), self.ncon, self.Q7
 
-    def gather(self, F: Arr, TAU: Arr, R: Arr, PT: Arr, FC: Arr, NC: Arr, Q7: Arr) -> None:
-        """Copy this segment's rows into the lockstep's (N, ...) arrays."""
-        r = self.rows
-        F[r], TAU[r], R[r], PT[r], FC[r], NC[r], Q7[r] = (
-            self.F, self.TAU, self.R, self.PT, self._fc(), self.ncon, self.Q7)  # fmt: skip
+    # -- the contact proxies' inputs and outputs (_ProxyRows), or each run's own ------------
+    def p_tool_geom(self) -> Arr:
+        return self.gxpos[:, self._pg]
 
+    def p_parent(self) -> Arr:
+        return self.bxpos[:, self._pp]
+
+    def R_parent(self) -> Arr:
+        return self.bxmat[:, self._pp]
+
+    def set_proxy(self, pos: Arr, quat: Arr) -> None:
+        self.body_pos[:, self._pb] = pos
+        self.body_quat[:, self._pb] = quat
+
+    def update_proxies(self, active: NDArray[np.bool_]) -> None:
+        """Each active run's own :meth:`ContactProxy.update` (a kind :class:`_ProxyRows`
+        does not cover)."""
+        live = active[self.a : self.b]
+        for k in np.flatnonzero(live).tolist():
+            self.proxy_list[k].update(self.model_rows[k], self.prox_views[k])
+
+    # -- the collision guard ----------------------------------------------------------------
     def guard(self, active: NDArray[np.bool_], t: float) -> None:
         """:meth:`ArmEnv._guard` for the active runs: the links' smallest distance to the
         surface geoms (``mj_geomDistance`` on the run's poses, one physics step old); a
@@ -657,7 +859,7 @@ class _Segment:
         gd, model = self._gd, self._gmodel
         dist = mujoco.mj_geomDistance
         both = self.link_geoms + self.guard_geoms
-        for k in np.flatnonzero(active[self.rows]).tolist():
+        for k in np.flatnonzero(active[self.a : self.b]).tolist():
             gd.geom_xpos[both] = self.gxpos[k, both]
             gd.geom_xmat[both] = self.gxmat[k, both]
             near = GUARD_MARGIN
@@ -673,44 +875,51 @@ class _Segment:
                 self.contype[k, self.link_geoms] = self.link_contype
                 self.links_on[k] = True
 
-    def step(
-        self, u: Arr, active: NDArray[np.bool_], n_sub: int, t: float
-    ) -> list[tuple[int, str]]:
-        """Servo commands ``u`` (N, 7) to the active runs, ``n_sub`` physics steps (the contact
-        proxy moved under the tool before each); the runs that diverged, with the reason."""
-        act = active[self.rows]
-        if not act.any():
-            return []
-        ids = None if act.all() else np.flatnonzero(act)
-        if ids is None:
-            self.ctrl[:, :7] = u[self.rows]
+    # -- physics ----------------------------------------------------------------------------
+    def command(self, u: Arr, active: NDArray[np.bool_]) -> None:
+        """The servo commands ``u`` (N, 7) to this segment's active runs (the next steps
+        advance those only)."""
+        act = active[self.a : self.b]
+        self._idle = not act.any()
+        self._act = act
+        if self._idle:
+            return
+        if act.all():
+            self._ids = None
+            self.ctrl[:, :7] = u[self.a : self.b]
         else:
-            self.ctrl[ids, :7] = u[self.rows[ids]]
-        batch = self.batch
-        out: list[tuple[int, str]] = []
+            self._ids = ids = np.flatnonzero(act)
+            self.ctrl[ids, :7] = u[self.a + ids]
+        self._errors: list[tuple[int, str]] = []
+        self._t = 0.0
+
+    def step(self, nstep: int) -> None:
+        """``nstep`` physics steps of the commanded runs (a run that fails is reported by
+        :meth:`check`)."""
+        if self._idle:
+            return
         try:
-            if self.proxies is None:
-                batch.step(ids, nstep=n_sub)
-            else:
-                views, models, proxies = self.prox_views, self.model_rows, self.proxies
-                for _ in range(n_sub):
-                    for k in range(len(self.rows)) if ids is None else ids.tolist():
-                        proxies[k].update(models[k], views[k])
-                    batch.step(ids, nstep=1)
+            self.batch.step(self._ids, nstep=nstep)
         except mujoco.batch.SimulationError as err:
             for k in err.ids.tolist():  # simulations of this batch
-                out.append((int(self.rows[k]), f"simulation diverged at t = {t:.3f} s "
-                            f"({batch.error(k) or 'MuJoCo error'})"))  # fmt: skip
+                self._errors.append((int(k), self.batch.error(k) or "MuJoCo error"))
+
+    def check(self, t: float) -> list[tuple[int, str]]:
+        """The commanded runs that diverged in this tick's steps (lockstep rows, reason)."""
+        if self._idle:
+            return []
+        out = [(self.a + k, f"simulation diverged at t = {t:.3f} s ({why})")
+               for k, why in self._errors]  # fmt: skip
         warn = self.warn[:, :, 1]
         bad = ~np.isfinite(self.qpos[:, 0])
         if warn.any() or bad.any():
             bad |= (warn != 0).any(axis=1)
             done = {k for k, _ in out}
-            for k in np.flatnonzero(bad & act).tolist():
-                if int(self.rows[k]) in done:
+            for k in np.flatnonzero(bad & self._act).tolist():
+                if self.a + k in done:
                     continue
                 names = [mujoco.mjtWarning(w).name for w in np.flatnonzero(warn[k])]
-                out.append((int(self.rows[k]), f"simulation diverged at t = {t:.3f} s "
+                out.append((self.a + k, f"simulation diverged at t = {t:.3f} s "
                             f"({', '.join(names) or 'NaN state'})"))  # fmt: skip
         return out
 
@@ -722,16 +931,9 @@ class _Row:
         self.__dict__.update(fields)
 
 
-def _proxy_views(batch: Any) -> list[_TimeRow]:
-    """Per-run MjData stand-ins for :meth:`ContactProxy.update`: the bound poses and the
-    time it reads (it writes the proxy's pose into the run's own model)."""
-    gx, xp, xm = batch.bind("geom_xpos"), batch.bind("xpos"), batch.bind("xmat")
-    tm = batch.bind("time")
-    return [_TimeRow(gx[k], xp[k], xm[k], tm, k) for k in range(batch.nsim)]
-
-
 class _TimeRow:
-    """A simulation's poses and its (live) time."""
+    """A simulation's poses and its (live) time (an MjData stand-in for
+    :meth:`ContactProxy.update`)."""
 
     def __init__(self, geom_xpos: Arr, xpos: Arr, xmat: Arr, time: Arr, k: int) -> None:
         self.geom_xpos, self.xpos, self.xmat, self._time, self._k = geom_xpos, xpos, xmat, time, k
@@ -739,3 +941,196 @@ class _TimeRow:
     @property
     def time(self) -> float:
         return float(self._time[self._k])
+
+
+def _no_clock() -> float:
+    return 0.0
+
+
+# ----------------------------------------------------------------------------------------
+# the surfaces under the tools and the height-field contact proxies, on rows
+
+
+def _wave_terms(s: Surface) -> tuple[float, tuple[tuple[float, float, float, float], ...]] | None:
+    """``(t, ((k, φ, A, A k), ...))`` of a surface whose local height is
+    ``f = t u + Σ A sin(k u + φ)`` as the base classes' scalar code evaluates it
+    (:class:`LinearSurface` and :class:`WaveSurface` kinds that keep their methods), from
+    its public description with the expressions of their ``_setup``; ``None`` for any other
+    kind (it is evaluated by its own scalar calls, per run)."""
+    cls = type(s)
+    if (cls.local_height_at is LinearSurface.local_height_at
+            and cls.height_normal_at is LinearSurface.height_normal_at):  # fmt: skip
+        return math.tan(math.radians(s.mean_slope_deg())), ()
+    if (cls.local_height_at is WaveSurface.local_height_at
+            and cls.height_normal_at is Surface.height_normal_at):  # fmt: skip
+        assert isinstance(s, WaveSurface)
+        waves = []
+        for a, lam, ph in s.waves():
+            k = 2.0 * math.pi / lam
+            waves.append((k, math.radians(ph), a, a * k))
+        return math.tan(math.radians(s.mean_slope_deg())), tuple(waves)
+    return None
+
+
+class _WaveRows:
+    """The local height ``f(u)`` and slope ``f_u(u)`` of wave-family surfaces, one per row:
+    the scalar ``local_height_at`` on (n,) rows, term by term in its order (sin and cos are
+    numpy's, equal to ``math``'s to the last bit on the platforms we measured; a row with
+    fewer waves is padded with zero terms, which add exactly 0.0)."""
+
+    def __init__(self, terms: Sequence[tuple[float, tuple[tuple[float, float, float, float], ...]]]) -> None:  # fmt: skip
+        n = len(terms)
+        self.W = W = max((len(w) for _, w in terms), default=0)
+        self.t = np.array([t for t, _ in terms])
+        self.K, self.PH, self.A, self.AK = (np.zeros((n, W)) for _ in range(4))
+        for j, (_, waves) in enumerate(terms):
+            for w, (k, ph, a, ak) in enumerate(waves):
+                self.K[j, w], self.PH[j, w], self.A[j, w], self.AK[j, w] = k, ph, a, ak
+
+    def at(self, u: Arr) -> tuple[Arr, Arr]:
+        """``(f, f_u)`` (n,) at local ``u`` (n,) [m] (``f_v`` is 0 for this family)."""
+        f = self.t * u
+        if not self.W:
+            return f, self.t
+        arg = u[:, None] * self.K
+        arg += self.PH
+        sa = self.A * np.sin(arg)
+        ca = self.AK * np.cos(arg)
+        fu = self.t + ca[:, 0]
+        f = f + sa[:, 0]
+        for w in range(1, self.W):
+            f = f + sa[:, w]
+            fu = fu + ca[:, w]
+        return f, fu
+
+
+class _Surfaces:
+    """The true surface under each run's tool, as the single run's ``height_normal_at``:
+    the wave family (plane, slope, sinusoid, complex) for all rows at once (:class:`_WaveRows`),
+    any other kind by its own scalar call per run."""
+
+    def __init__(self, surfaces: Sequence[Surface]) -> None:
+        terms = [_wave_terms(s) for s in surfaces]
+        self.rows: _WaveRows | None = None
+        self.calls = [s.height_normal_at for s in surfaces]
+        if all(tm is not None for tm in terms):
+            self.rows = _WaveRows([tm for tm in terms if tm is not None])
+            self.cx = np.array([s.center_xy[0] for s in surfaces])
+            self.cy = np.array([s.center_xy[1] for s in surfaces])
+            self.c = np.array([math.cos(s.yaw) for s in surfaces])
+            self.s = np.array([math.sin(s.yaw) for s in surfaces])
+            self.z0 = np.array([float(s.config.z0) for s in surfaces])
+
+    def at(self, x: Arr, y: Arr) -> tuple[Arr, Arr]:
+        """Height (n,) [m] and unit outward normal (n, 3) under world (x, y) (n,) [m]."""
+        wr = self.rows
+        if wr is None:
+            hn = np.array([f(a, b) for f, a, b in zip(self.calls, x.tolist(), y.tolist(),
+                                                      strict=True)])  # fmt: skip
+            return hn[:, 0], hn[:, 1:]
+        c, s = self.c, self.s
+        u = c * (x - self.cx)
+        u += s * (y - self.cy)
+        f, fu = wr.at(u)
+        gx, gy = c * fu, s * fu  # c f_u - s f_v, s f_u + c f_v with f_v = 0
+        inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+        n = np.empty((len(x), 3))
+        np.multiply(gx, inv, out=n[:, 0])
+        np.multiply(gy, inv, out=n[:, 1])
+        np.negative(n[:, :2], out=n[:, :2])
+        n[:, 2] = inv
+        return self.z0 + f, n
+
+
+class _ProxyRows:
+    """:meth:`ContactProxy.update` for the runs on height fields, all at once: each run's
+    proxy box moved to the tangent plane under its tool's sphere centre before every
+    physics step (the same fixed-point iteration, row by row in its order; a row stops
+    iterating where the single run's would, so its foot is the single run's).
+
+    ``segs`` are the segments with a proxy (their rows consecutive, in order); the proxies'
+    surfaces must be of the wave family (:func:`_wave_terms`)."""
+
+    def __init__(self, segs: Sequence[_Segment]) -> None:
+        self.segs = list(segs)
+        px = [p for sg in segs for p in sg.proxy_list]
+        terms = [_wave_terms(p.surface) for p in px]
+        self.surf = _WaveRows([tm for tm in terms if tm is not None])
+        self.n = n = len(px)
+        self.hu = np.array([0.5 * p.surface.config.size[0] for p in px])
+        self.hv = np.array([0.5 * p.surface.config.size[1] for p in px])
+        self.thick = np.array([p.half_thickness for p in px])
+        self.far = np.array([p.far for p in px])
+        self.tol = np.array([p.tol for p in px])
+        iters = {p.max_iter for p in px}
+        if len(iters) != 1:
+            raise ConfigError("lockstep: the contact proxies differ in max_iter", field="proxy")
+        self.max_iter = iters.pop()
+        self.one = len(segs) == 1
+        # the state of ContactProxy.reset: no last position, foot at the origin
+        self.has_last = np.zeros(n, dtype=bool)
+        self.last = np.zeros((n, 3))
+        self.last_time = np.full(n, -1.0)
+        self.foot = np.zeros((n, 3))
+        self.foot_prev = np.zeros((n, 2))
+        self.normal: Arr | None = None  # (n, 3) world, after the first update
+
+    def _inputs(self) -> tuple[Arr, Arr, Arr, Arr]:
+        if self.one:
+            sg = self.segs[0]
+            return sg.p_tool_geom(), sg.p_parent(), sg.R_parent(), sg.time
+        parts = [(sg.p_tool_geom(), sg.p_parent(), sg.R_parent(), sg.time) for sg in self.segs]
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(4))  # type: ignore[return-value]
+
+    def update(self, live: NDArray[np.bool_]) -> None:
+        """Move the proxies of the rows ``live`` (n,) (the others are not stepped)."""
+        C, B, Rb, time = self._inputs()  # tool sphere centres, surface bodies' poses, times
+        Rt = Rb.reshape(self.n, 3, 3)
+        # R^T (c - p_body): the sphere centre in the body frame (the scalar code's sums)
+        c = np.einsum("nji,nj->ni", Rt, C - B)
+        last, self.last = self.last, c
+        ext = self.has_last & (time > self.last_time)  # extrapolate one step
+        if ext.any():
+            c = np.where(ext[:, None], 2.0 * c - last, c)
+        self.last_time = time.copy()
+        cu, cv, cw = c[:, 0], c[:, 1], c[:, 2]
+        fl = self.foot
+        hl = self.has_last
+        u = np.where(hl, 2.0 * fl[:, 0] - self.foot_prev[:, 0], cu)  # warm start
+        v = np.where(hl, 2.0 * fl[:, 1] - self.foot_prev[:, 1], cv)
+        self.foot_prev = fl[:, :2].copy()
+        self.has_last = hl | live
+        hu, hv, far, tol = self.hu, self.hv, self.far, self.tol
+        done = ~live
+        for _ in range(self.max_iter):
+            u = np.clip(u, -hu, hu)
+            v = np.clip(v, -hv, hv)
+            f, fu = self.surf.at(u)  # f_v = 0
+            inv = 1.0 / np.sqrt(1.0 + fu * fu)  # 1 + f_u² + f_v²
+            nu = -fu * inv
+            nw = inv
+            # d = (c - foot)·n and the next foot c_uv - d n_uv; n_v = -f_v inv = -0: its
+            # terms add zeros (the scalar sums to the last bit), and the next v is c_v
+            d = (cu - u) * nu + (cw - f) * nw
+            un = cu - d * nu
+            done = done | (np.abs(un - u) + np.abs(cv - v) < tol) | (d > far)
+            if done.all():
+                break
+            u = np.where(done, u, un)
+            v = np.where(done, v, cv)
+        else:  # the scalar loop ran out: the last (u, v), unclipped
+            u = np.where(done, u, un)
+            v = np.where(done, v, cv)
+        nv = np.zeros(self.n)
+        t = self.thick
+        q = 1.0 / np.sqrt(2.0 * (1.0 + nw))
+        pos = np.stack([u - t * nu, v - t * nv, f - t * nw], axis=1)
+        quat = np.stack([(1.0 + nw) * q, -nv * q, nu * q, nv * 0.0], axis=1)
+        self.foot = np.stack([u, v, f], axis=1)
+        nl = np.stack([nu, nv, nw], axis=1)
+        self.normal = np.einsum("nji,nj->ni", np.ascontiguousarray(Rt.transpose(0, 2, 1)), nl)
+        a = 0
+        for sg in self.segs:
+            b = a + len(sg.rows)
+            sg.set_proxy(pos[a:b], quat[a:b])
+            a = b
