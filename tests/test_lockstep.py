@@ -3,17 +3,28 @@
 The expected traces are the single-run loop's (simulate_arm), the reference the engine
 reimplements on rows; the runs mix scenes (plane, slope, a height field with its contact
 proxy), controllers (all four arm kinds, NTD on and off, ANFIS σ), a stiffness change and
-a run that stops at the force limit.
+a run that stops at the force limit; a freeform height field goes the per-run proxy path.
+The row kernels (the surfaces under the tools, the contact proxies) are checked against the
+scalar code they replace, and the ``lockstep`` executor of ``avic compare`` against the
+process executor on every arm paper scenario.
 """
 
 from __future__ import annotations
+
+import copy
 
 import numpy as np
 import pytest
 from avic.batch import make_jobs, paper_suite
 from avic.core.errors import ConfigError
 from avic.envs.arm.lockstep import refusal, simulate_lockstep
-from avic.envs.arm.run import simulate_arm
+from avic.envs.arm.run import build_scene, simulate_arm
+from avic.geometry.surfaces import make_surface
+from avic.geometry.surfaces.complex import ComplexSurface
+from avic.geometry.surfaces.freeform import FreeformSurface
+from avic.geometry.surfaces.plane import PlaneSurface
+from avic.geometry.surfaces.sinusoid import SinusoidSurface
+from avic.geometry.surfaces.slope import SlopeSurface
 
 # Rounding differences (numpy's batched LU and einsum in the IK against LeanDLS's Cholesky
 # and MuJoCo's dot products: ~1e-16 relative in the joint commands) are amplified by the
@@ -40,10 +51,13 @@ def runs():
         _paper("plane-sine", "pid_p_avic", 0.8),
         _paper("slope-constant", "pid_p_anfis_avic", 0.8),
         _paper("sinusoid-constant", "avic", 0.8),  # a height field: the contact proxy
+        _paper("complex-sine", "aic", 0.8),  # two waves on a slope (proxy rows of 2 terms)
         _paper("stiffness-change-constant", "pid_p_avic", 0.8),  # k_e: 10 -> 14 kN/m at 0.7 s
     ]
     low = _paper("plane-constant", "pid_p_avic", 0.8)
     scns.append(low.replace(arm=low.arm.replace(force_limit=5.0)))  # stops: 20 N > 5 N
+    ff = _paper("sinusoid-constant", "pid_p_avic", 0.8)  # another kind: each run's own proxy
+    scns.append(ff.replace(name="freeform", surface=FreeformSurface()))
     return scns, simulate_lockstep(scns), [simulate_arm(s) for s in scns]
 
 
@@ -78,10 +92,10 @@ def test_every_run_equals_its_single_run(runs) -> None:
 def test_the_runs_did_what_they_were_chosen_for(runs) -> None:
     """The comparison covers contact, a stiffness change and a stopped run."""
     _scns, lock, _ = runs
-    assert all(tr.f_true.max() > 10.0 for tr in lock[:5])  # in contact, pressing
-    assert set(np.unique(lock[4].k_e)) == {10000.0, 14000.0}
-    assert "exceeded the limit 5 N" in lock[5].stop_reason
-    assert 0 < len(lock[5].t) < len(lock[1].t)
+    assert all(tr.f_true.max() > 10.0 for tr in lock[:6] + lock[7:])  # in contact, pressing
+    assert set(np.unique(lock[5].k_e)) == {10000.0, 14000.0}
+    assert "exceeded the limit 5 N" in lock[6].stop_reason
+    assert 0 < len(lock[6].t) < len(lock[1].t)
 
 
 def test_a_broken_engine_differs(runs, monkeypatch) -> None:
@@ -127,3 +141,162 @@ def test_compare_executor_runs_lockstep_and_falls_back(tmp_path, capsys) -> None
     assert a["true_peak_force"] > 5.0
     assert a["true_peak_force"] == pytest.approx(b["true_peak_force"], abs=ATOL_FORCE)
     assert a["meas_iae"] == pytest.approx(b["meas_iae"], rel=1e-6)
+
+
+# The row kernels repeat the scalar code's IEEE operations in its order (numpy's sin and cos
+# equal libm's here): 1e-15 leaves room for a platform whose vector sin is an ulp apart.
+ATOL_KERNEL = 1e-15
+
+
+def test_surfaces_on_rows_equal_the_scalar_lookups() -> None:
+    """_Surfaces.at against each surface's height_normal_at (the single run's lookup), for
+    every wave-family kind, yawed and off-centre, and a freeform one (its per-run path)."""
+    from avic.envs.arm.lockstep import _Surfaces
+
+    cfgs = [PlaneSurface(z0=0.01), SlopeSurface(angle=-12.0, direction=40.0),
+            SinusoidSurface(direction=-70.0, phase=30.0), ComplexSurface(direction=15.0),
+            FreeformSurface()]  # fmt: skip
+    rng = np.random.default_rng(3)
+    for cfg in cfgs:
+        surfs = [make_surface(cfg, (0.45, -0.05)), make_surface(cfg, (0.5, 0.1))]
+        rows = _Surfaces([surfs[k % 2] for k in range(6)])
+        x, y = rng.uniform(0.3, 0.7, 6), rng.uniform(-0.25, 0.25, 6)
+        h, n = rows.at(x, y)
+        for k in range(6):
+            want = surfs[k % 2].height_normal_at(float(x[k]), float(y[k]))
+            np.testing.assert_allclose([h[k], *n[k]], want, rtol=0, atol=ATOL_KERNEL,
+                                       err_msg=cfg.KIND)  # fmt: skip
+    # a broken table (a wave's phase lost) is caught
+    bad = _Surfaces([make_surface(cfgs[2], (0.5, 0.0))])
+    assert bad.rows is not None
+    bad.rows.PH[:] = 0.0
+    hb, _ = bad.at(np.array([0.52]), np.array([0.0]))
+    assert abs(hb[0] - make_surface(cfgs[2], (0.5, 0.0)).height_normal_at(0.52, 0.0)[0]) > 1e-4
+
+
+class _FakeSeg:
+    """A segment's proxy inputs and outputs without a batch (for _ProxyRows)."""
+
+    def __init__(self, proxies: list, rows: list[int]) -> None:
+        n = len(proxies)
+        self.proxy_list, self.rows = proxies, np.array(rows)
+        self.C, self.B = np.zeros((n, 3)), np.zeros((n, 3))
+        self.Rb = np.tile(np.eye(3).reshape(9), (n, 1))
+        self.time = np.zeros(n)
+        self.pos, self.quat = np.zeros((n, 3)), np.zeros((n, 4))
+
+    def p_tool_geom(self):
+        return self.C
+
+    def p_parent(self):
+        return self.B
+
+    def R_parent(self):
+        return self.Rb
+
+    def set_proxy(self, pos, quat) -> None:
+        self.pos[:], self.quat[:] = pos, quat
+
+
+class _Pose:
+    """An MjData/MjModel stand-in for ContactProxy.update: one body's pose, one geom's."""
+
+    def __init__(self, p) -> None:
+        nb = max(p.body_id, p.parent_id) + 1
+        self.geom_xpos = np.zeros((p.tool_geom + 1, 3))
+        self.xpos, self.xmat = np.zeros((nb, 3)), np.zeros((nb, 9))
+        self.body_pos, self.body_quat = np.zeros((nb, 3)), np.zeros((nb, 4))
+        self.time = 0.0
+
+
+def test_proxies_on_rows_equal_each_runs_contact_proxy() -> None:
+    """_ProxyRows.update against ContactProxy.update (the single run's), step by step: two
+    scenes (sinusoid, complex on a slope) with moving, tilted surface bodies and tools that
+    sweep along and across the waves, one run stopped half way."""
+    from avic.envs.arm.lockstep import _ProxyRows
+
+    segs, singles = [], []
+    for name in ("sinusoid-constant", "complex-sine"):
+        sc = build_scene(_paper(name, "aic", 0.1))
+        assert sc.proxy is not None
+        px = [copy.copy(sc.proxy) for _ in range(3)]
+        for p in px:
+            p.reset()
+        segs.append(_FakeSeg(px, list(range(3 * len(segs), 3 * len(segs) + 3))))
+        singles.append([copy.copy(sc.proxy) for _ in range(3)])
+    for row in singles:
+        for p in row:
+            p.reset()
+    rows = _ProxyRows(segs)
+    rng = np.random.default_rng(7)
+    live = np.ones(6, dtype=bool)
+    for step in range(60):
+        if step == 30:
+            live[4] = False  # a stopped run is no longer moved
+        for sg in segs:
+            for k in range(3):
+                th = 0.02 * np.sin(0.1 * step + k)
+                R = np.array([[np.cos(th), 0.0, np.sin(th)], [0.0, 1.0, 0.0],
+                              [-np.sin(th), 0.0, np.cos(th)]])  # fmt: skip
+                sg.Rb[k] = R.reshape(9)
+                sg.B[k] = [0.5, 0.0, 0.3 + 1e-4 * np.sin(0.3 * step)]
+                sg.C[k] = sg.B[k] + R @ [0.002 * step - 0.05 + 0.01 * k, 0.001 * step * k,
+                                         0.0051 + 0.003 * rng.random()]  # fmt: skip
+                sg.time[k] = 0.001 * step
+        rows.update(live)
+        for j, sg in enumerate(segs):
+            for k in range(3):
+                if not live[3 * j + k]:
+                    continue
+                p = singles[j][k]
+                pose = _Pose(p)
+                pose.geom_xpos[p.tool_geom] = sg.C[k]
+                pose.xpos[p.parent_id], pose.xmat[p.parent_id] = sg.B[k], sg.Rb[k]
+                pose.time = float(sg.time[k])
+                p.update(pose, pose)
+                where = f"step {step} row {3 * j + k}"
+                np.testing.assert_allclose(sg.pos[k], pose.body_pos[p.body_id], rtol=0,
+                                           atol=ATOL_KERNEL, err_msg=where)  # fmt: skip
+                np.testing.assert_allclose(sg.quat[k], pose.body_quat[p.body_id], rtol=0,
+                                           atol=ATOL_KERNEL, err_msg=where)  # fmt: skip
+                assert rows.normal is not None
+                np.testing.assert_allclose(rows.normal[3 * j + k], p.normal_world, rtol=0,
+                                           atol=ATOL_KERNEL, err_msg=where)  # fmt: skip
+
+
+# The executor's metrics against the process executor's, run by run: the traces agree to
+# ATOL_FORCE (above), so every metric does to 1e-4 in its unit (N, N s, s, m, fractions:
+# measured <= 3e-6 on these runs, the largest an overshoot of the force-change run).
+ATOL_METRIC = 1e-4
+
+
+def test_executor_equals_the_process_executor_on_every_paper_scenario(tmp_path) -> None:
+    """``--executor lockstep`` against ``--executor local`` on each of the 12 arm paper
+    scenarios (height fields included), the four arm controller kinds in turn."""
+    import math
+
+    from avic.batch import Job, run_suite
+
+    kinds = ("aic", "avic", "pid_p_avic", "pid_p_anfis_avic")
+    names: list[str] = []
+    for job in make_jobs(paper_suite().override(level="arm")):
+        if job.scenario.name not in names:
+            names.append(job.scenario.name)
+    assert len(names) == 12
+    jobs = [Job.of(_paper(n, kinds[i % 4], 0.8)) for i, n in enumerate(names)]
+    a = run_suite(jobs, tmp_path / "lock", executor="lockstep", plots=False)
+    b = run_suite(jobs, tmp_path / "local", executor="local", workers=1, plots=False)
+    key = lambda r: (r["scenario"], r["controller"])  # noqa: E731
+    rows_a, rows_b = sorted(a.rows, key=key), sorted(b.rows, key=key)
+    assert [key(r) for r in rows_a] == [key(r) for r in rows_b]
+    assert {r["status"] for r in rows_b} == {"ok"}
+    for ra, rb in zip(rows_a, rows_b, strict=True):
+        for k, v in rb.items():
+            if k in ("wall_s", "run_dir"):
+                continue
+            w = ra[k]
+            if isinstance(v, float) and isinstance(w, float):
+                if not (math.isnan(v) and math.isnan(w)):
+                    assert w == pytest.approx(v, rel=0, abs=ATOL_METRIC), (key(rb), k)
+            else:
+                assert w == v, (key(rb), k)
