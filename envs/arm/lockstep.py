@@ -524,8 +524,8 @@ class _Lockstep:
                 c_last = c
             # -- 4. targets on the estimated surface, IK ----------------------------------
             # Pinocchio per run: one kinematics pass (joint Jacobians, the tool placement)
-            Js = []
-            Hl = []
+            Js: list[Arr] = []
+            Hl: list[Arr] = []
             add_j, add_h = Js.append, Hl.append
             for qk in q_cmd:
                 cjj(pm, pdata, qk)
@@ -605,8 +605,8 @@ class _Lockstep:
         self.clearance = clearance
         out = [self._trace(k, rec[: j_rec[k], :, k], stop[k]) for k in range(N)]
         if profile is not None:
-            for k, v in sec.items():
-                profile.seconds[k] = profile.seconds.get(k, 0.0) + v
+            for name, v in sec.items():
+                profile.seconds[name] = profile.seconds.get(name, 0.0) + v
             profile.ticks += ticks
             profile.runs += N
             profile.finish += clock() - c_last
