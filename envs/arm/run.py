@@ -477,7 +477,7 @@ class ArmEnv:
         self._inputs = np.column_stack(
             [fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], z_all[1:]]
         )  # (n, 11)
-        self._blk: list = []
+        self._blk: list[float] = []  # rows _blk0 .. _blk_end of _inputs, flat
         self._blk0 = self._blk_end = 0
 
         # what every tick needs, unpacked in one go (plain floats: docs/performance.md)
@@ -526,10 +526,12 @@ class ArmEnv:
         clock = self._clock
         t = i * self.dt
         if i < self.n:
-            if i == self._blk_end:  # the per-tick inputs as floats, a chunk at a time
-                self._blk = blk = self._inputs[i : i + 1024].tolist()
-                self._blk0, self._blk_end = i, i + len(blk)
-            row = self._blk[i - self._blk0]
+            if i == self._blk_end:  # the per-tick inputs as floats, a chunk at a time, flat
+                blk = self._inputs[i : i + 1024]  # (one list: nothing for the GC to traverse)
+                self._blk = blk.ravel().tolist()
+                self._blk0, self._blk_end = i, i + blk.shape[0]
+            o = 11 * (i - self._blk0)
+            row = self._blk[o : o + 11]
             self._row = row
             f_d, k_e = row[0], row[1]
         else:  # the end of the run: the last observation
@@ -791,6 +793,8 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
     rec = _Rows(trace, fields, fd_mode, every, env.t_ctl, env.fd_all, env.ke_all, env.tip_all,
                 env.n_s_all, env.z_tool0)  # fmt: skip
     rows = rec.rows
+    rows_ext, rows_app = rows.extend, rows.append
+    chunk = _CHUNK * rec.width
     get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))
     obs_every = max(1, round(0.1 / (dt * every)))
     ctl_step = controller.step
@@ -814,9 +818,11 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
         c4 = clock()
         t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            rows.append((*row, e_hat, *get_ctl(controller)))
+            rows_ext(row)
+            rows_app(e_hat)
+            rows_ext(get_ctl(controller))
             j += 1
-            if len(rows) >= _CHUNK:
+            if len(rows) >= chunk:
                 rec.flush()
             if observer is not None and j - last_obs >= obs_every:
                 rec.flush()
@@ -861,11 +867,13 @@ def _getter(names: tuple[str, ...]):
     return lambda c: ()
 
 
-_CHUNK = 256  # recorded rows buffered as tuples before they are written to the trace arrays
+_CHUNK = 256  # recorded rows buffered before they are written to the trace arrays
 
 
 class _Rows:
-    """Recorded rows, buffered as tuples and written to the preallocated trace in chunks.
+    """Recorded rows, buffered in one flat list of floats (``width`` a row: no container per
+    row for the garbage collector to traverse) and written to the preallocated trace in
+    chunks.
 
     A row is ``(f_meas, f_true, x_e, x_ref, contact, q0..q6, p_tool (3), n_est (3),
     f_sensor (3), tau_sensor (3), sensor_age, f_contact (3), e_hat, controller fields...)``
@@ -881,7 +889,8 @@ class _Rows:
         self.trace, self.fields, self.fd_mode, self.every = trace, fields, fd_mode, every
         self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
         self.p_s_all, self.n_s_all, self.z_tool0 = p_s_all, n_s_all, z_tool0
-        self.rows: list[tuple] = []
+        self.rows: list[float] = []  # the buffered rows, flat
+        self.width = 29 + len(fields) + (fd_mode == "attr")  # floats per row
         self.j = 0  # rows written to the trace
 
     def flush(self) -> int:
@@ -889,7 +898,7 @@ class _Rows:
         rows = self.rows
         if not rows:
             return self.j
-        R = np.array(rows, dtype=float)
+        R = np.array(rows, dtype=float).reshape(-1, self.width)
         rows.clear()
         tr = self.trace
         j0 = self.j

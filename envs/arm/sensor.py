@@ -141,8 +141,10 @@ class FTSensor:
     def reset(self) -> None:
         """Forget all samples and restart the noise stream from ``seed``."""
         self._rng = np.random.default_rng(self.config.seed)
-        self._noise: list[list[float]] = []
-        self._noise_i = 0
+        # the noise rows of the current block, flat (6 floats a row: one list, not 1024, so
+        # the garbage collector has nothing to traverse), and the offset of the next unused row
+        self._noise: list[float] = []
+        self._noise_j = 0
         self._t0: float | None = None
         self._k = -1  # index of the last processed sample
         self._y = [0.0] * 6  # filter state
@@ -265,29 +267,30 @@ class FTSensor:
         cx, cy, cz = self._com
         b0, b1, b2, b3, b4, b5 = self._bias
         f, tau = f_sensor, tau_sensor
-        x = [
-            f[0] + wx + b0,
-            f[1] + wy + b1,
-            f[2] + wz + b2,
-            tau[0] + cy * wz - cz * wy + b3,
-            tau[1] + cz * wx - cx * wz + b4,
-            tau[2] + cx * wy - cy * wx + b5,
-        ]
+        x0 = f[0] + wx + b0
+        x1 = f[1] + wy + b1
+        x2 = f[2] + wz + b2
+        x3 = tau[0] + cy * wz - cz * wy + b3
+        x4 = tau[1] + cz * wx - cx * wz + b4
+        x5 = tau[2] + cx * wy - cy * wx + b5
         if self._direct:  # keep = 1: what the loop below does, without the ring and filter
-            if n_new > 1:
-                self._skip_noise(n_new - 1)
-            if self._noisy:
-                i = self._noise_i
-                if i >= len(self._noise):
-                    e = self._next_noise()
+            if self._noisy:  # the rows of the n_new samples: the newest one is added
+                j = self._noise_j + 6 * n_new
+                e = self._noise
+                if j <= len(e):
+                    self._noise_j = j
+                    j -= 6
                 else:
-                    e = self._noise[i]
-                    self._noise_i = i + 1
-                x = [x[0] + e[0], x[1] + e[1], x[2] + e[2], x[3] + e[3], x[4] + e[4], x[5] + e[5]]
+                    e, j = self._take_noise(n_new)
+                x = [x0 + e[j], x1 + e[j + 1], x2 + e[j + 2], x3 + e[j + 3], x4 + e[j + 4],
+                     x5 + e[j + 5]]  # fmt: skip
+            else:
+                x = [x0, x1, x2, x3, x4, x5]
             self._y = self._out = self._line[0] = x
             self._k = k_now
             self._last_time = self._t0 + k_now * self._period
             return x
+        x = [x0, x1, x2, x3, x4, x5]
         first = self._k < 0
         # samples older than the delay line plus the filter memory cannot show: skip them
         keep = self._keep
@@ -302,13 +305,9 @@ class FTSensor:
         noisy = self._noisy
         for _ in range(n_new):
             if noisy:
-                i = self._noise_i
-                if i >= len(self._noise):
-                    e = self._next_noise()
-                else:
-                    e = self._noise[i]
-                    self._noise_i = i + 1
-                xn = [x[0] + e[0], x[1] + e[1], x[2] + e[2], x[3] + e[3], x[4] + e[4], x[5] + e[5]]
+                e, j = self._take_noise(1)
+                xn = [x[0] + e[j], x[1] + e[j + 1], x[2] + e[j + 2], x[3] + e[j + 3],
+                      x[4] + e[j + 4], x[5] + e[j + 5]]  # fmt: skip
             else:
                 xn = x
             if first:  # the filter and the delay line start full of the first sample
@@ -331,28 +330,39 @@ class FTSensor:
 
     # ------------------------------------------------------------------ helpers
 
-    def _next_noise(self) -> list[float]:
-        if self._noise_i >= len(self._noise):
-            self._noise = (self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std).tolist()
-            self._noise_i = 0
-        row = self._noise[self._noise_i]
-        self._noise_i += 1
-        return row
+    def _take_noise(self, n: int) -> tuple[list[float], int]:
+        """Consume the noise rows of ``n`` >= 1 samples; return the flat block and the
+        offset of the last one (the k-th sample always gets row k of the stream)."""
+        j = self._noise_j + 6 * n
+        if j <= len(self._noise):
+            self._noise_j = j
+            return self._noise, j - 6
+        self._skip_noise(n - 1)
+        j = self._noise_j
+        if j >= len(self._noise):  # the block is used up: the next one
+            self._noise = self._new_block()
+            j = 0
+        self._noise_j = j + 6
+        return self._noise, j
+
+    def _new_block(self) -> list[float]:
+        """The next ``_NOISE_BLOCK`` rows of the stream, flat."""
+        return (self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std).ravel().tolist()
 
     def _skip_noise(self, n: int) -> None:
         """Consume ``n`` noise rows, so sample k always gets the k-th row of the stream."""
         if not self._noisy:
             return
-        left = len(self._noise) - self._noise_i
+        left = (len(self._noise) - self._noise_j) // 6
         if n <= left:
-            self._noise_i += n
+            self._noise_j += 6 * n
             return
         n -= left
         full, rest = divmod(n, _NOISE_BLOCK)
         for _ in range(full):
             self._rng.standard_normal((_NOISE_BLOCK, 6))
-        self._noise = (self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std).tolist()
-        self._noise_i = rest
+        self._noise = self._new_block()
+        self._noise_j = 6 * rest
 
 
 def normal_force(f_world: ArrayLike, n_world: ArrayLike) -> float:
