@@ -151,6 +151,58 @@ def test_lean_dls_equals_the_svd_formulation() -> None:
     assert cfg.singular_threshold > LEAN_MIN_SINGULAR
 
 
+def test_lean_dls_rows_equals_the_svd_formulation() -> None:
+    """solve_rows (posture step as the last row of the Jacobian, one Gram matrix) against
+    the SVD formulation, in the far, damped and SVD regimes; and the buffer it shares with
+    its right-hand side leaves no trace from one call to the next."""
+    cfg = DiffIKConfig()
+    w = np.array([1.0, 1.0, 1.0, 0.2, 0.2])
+    dls = LeanDLS(5, 7, cfg.damping, cfg.damping_max, cfg.singular_threshold, w)
+    rng = np.random.default_rng(5)
+    regimes = set()
+    for k in range(300):
+        U = np.linalg.qr(rng.normal(size=(5, 5)))[0]
+        V = np.linalg.qr(rng.normal(size=(7, 7)))[0][:5]
+        s = np.sort(rng.uniform(0.05, 1.5, 5))[::-1]
+        s[-1] = [0.5, 0.02, 0.004, 1e-5, 0.0][k % 5]
+        A = U @ np.diag(s) @ V
+        e = rng.normal(size=5) * 1e-3
+        dq_post = rng.normal(size=7) * 1e-3
+        Jp = np.vstack([A / w[:, None], dq_post])  # (6, 7)
+        before = (dls.damped, dls.fallbacks)
+        got = dls.solve_rows(Jp, tuple((e / w).tolist())).copy()
+        regimes.add((dls.damped - before[0], dls.fallbacks - before[1]))
+        ref = _reference_dls(A, e, dq_post, cfg)
+        # 1e-12: Cholesky of the normal equations against the SVD (as solve's test)
+        np.testing.assert_allclose(got, ref, rtol=0, atol=1e-12 * max(1.0, np.abs(ref).max()))
+    assert regimes == {(0, 0), (1, 0), (0, 1)}
+
+
+def test_diffik_servo_command_is_servo_ctrl() -> None:
+    """step_fast's servo command (one product of the last two commands) is servo_ctrl of
+    its q_cmd and qdot_cmd, also when q_cmd was set from outside between two steps."""
+    from avic.robot_assets import servo_ctrl
+
+    robot = ARM["arm-plane"].arm.robot
+    kin = ArmKinematics(robot)
+    ik = DiffIK(kin)
+    ff = np.asarray(robot.kv, dtype=float) / np.asarray(robot.kp, dtype=float)
+    ctrl = np.zeros(7)
+    p0, _ = kin.tool_pose(kin.q_home)
+    for k in range(60):
+        dt = 0.005 if k < 30 else 0.001  # the period's constants are renewed
+        if k == 40:
+            ik.reset(kin.q_home + 0.01)
+        p = p0 + 0.05 * np.sin(0.05 * k + np.arange(3.0))
+        ik.step_fast(kin.q_home, *p.tolist(), 0.1, 0.0, -1.0, dt, ctrl, ff)
+        ref = servo_ctrl(ik.q_cmd, ik.qdot_cmd, robot)
+        # (1 + ff/dt) q - (ff/dt) q_prev against q + ff (q - q_prev)/dt: a few ulps of |q|
+        np.testing.assert_allclose(ctrl, ref, rtol=0, atol=1e-14)
+        if k == 40:  # the step from the posture set by reset
+            np.testing.assert_allclose(ik.qdot_cmd, (ik.q_cmd - (kin.q_home + 0.01)) / dt,
+                                       rtol=0, atol=1e-12)  # fmt: skip
+
+
 @pytest.mark.parametrize("heading", ["free", "hold"])
 def test_diffik_fast_step_equals_step(heading: str) -> None:
     kin = ArmKinematics()

@@ -254,8 +254,45 @@ class LeanDLS:
         self._x_e, self._x_post = self._x[m : 2 * m], self._x[2 * m :]
         self._u = np.zeros(m)
         self._dq = np.zeros(n)
+        # solve_rows: the Gram matrix of [Â; dq_postᵀ], [[G, b], [bᵀ, c]] (m+1, m+1) with
+        # b = Â dq_post, in one buffer whose floats m² - m .. m² + 2m are the right-hand side
+        # [0; ê; b] of the block solve: b is its row m as computed, the rows of G it overlaps
+        # are read (into _M) before 0 and ê are written over them
+        self._buf = np.zeros((m + 1) ** 2)
+        self._Gp = self._buf.reshape(m + 1, m + 1)
+        self._Gp_G = self._Gp[:m, :m]
+        self._rhs_p = self._buf[m * m - m : m * m + 2 * m]
+        self._rhs_p_head = self._rhs_p[: 2 * m]
+        self._zeros = (0.0,) * m
+        self._u1 = np.ones(m + 1)  # [u; 1]: Jpᵀ [u; 1] = Âᵀ u + dq_post
+        self._u1_head = self._u1[:m]
         self.damped = 0
         self.fallbacks = 0
+
+    def solve_rows(self, Jp: Mat, e_hat: tuple[float, ...]) -> Vec:
+        """:meth:`solve` with the posture step as an extra row: ``Jp`` (m+1, n) is ``Â``
+        with ``dq_post`` below it (C-contiguous, e.g. Pinocchio's 6×7 Jacobian whose unused
+        last row was overwritten). Seven calls instead of ten: one Gram matrix gives G and
+        ``Â dq_post``, one product ``Jpᵀ [u; 1]`` gives ``Âᵀ u + dq_post``; the same
+        operations on the same numbers as :meth:`solve` (``tests/test_fastpaths.py``).
+
+        Args:
+            Jp: the rows of Â (m) and the posture step [rad] (1), (m+1, n).
+            e_hat: the unweighted task error, a tuple of m floats.
+
+        Returns:
+            A scratch buffer (n,), overwritten by the next call.
+        """
+        mujoco.mju_mulMatMatT(self._Gp, Jp, Jp)
+        np.add(self._Gp_G, self._shift, out=self._blocks)  # diag(G - t² W⁻², G + d² W⁻², G)
+        self._rhs_p_head[:] = self._zeros + e_hat  # [0; ê]; b follows in place
+        m = self.m
+        if mujoco.mju_cholFactor(self._M, _MINDIAG) != 3 * m:  # near a singularity
+            return self.solve(Jp[:m], e_hat, Jp[m].copy())
+        mujoco.mju_cholSolve(self._x, self._M, self._rhs_p)
+        np.subtract(self._x_e, self._x_post, out=self._u1_head)
+        mujoco.mju_mulMatTVec(self._dq, Jp, self._u1)
+        return self._dq
 
     def solve(self, A_hat: Mat, e_hat: ArrayLike, dq_post: Vec) -> Vec:
         """The joint step [rad] (n,).
@@ -321,7 +358,8 @@ class DiffIK:
         kin: the arm kinematics.
         cfg: the parameters.
         q_cmd: last joint command [rad] (7,).
-        qdot_cmd: ``(q_cmd - previous q_cmd) / dt`` [rad/s] (7,), for servo feed-forward.
+        qdot_cmd: ``(q_cmd - previous q_cmd) / dt`` [rad/s] (7,), for servo feed-forward
+            (after :meth:`step_fast`, computed when read).
         x_ref: reference tool x axis (world) for ``heading="hold"``.
         error: last task error before the step ``(|e_p| [m], tilt/rotation angle [rad])``.
     """
@@ -333,7 +371,6 @@ class DiffIK:
         self._lo = kin.q_lower + c.joint_margin
         self._hi = kin.q_upper - c.joint_margin
         self.q_cmd: Vec = kin.q_home.copy()
-        self.qdot_cmd: Vec = np.zeros(kin.nq)
         self.x_ref: Vec = np.array([1.0, 0.0, 0.0])
         self.error: tuple[float, float] = (0.0, 0.0)
         nq = kin.nq
@@ -342,13 +379,34 @@ class DiffIK:
         self._dls = LeanDLS(
             m, nq, c.damping, c.damping_max, c.singular_threshold, (1.0, 1.0, 1.0) + (w,) * (m - 3)
         )
-        self._dq_post = np.zeros(nq)
         self._tmp = np.zeros(nq)
-        self._qn = np.zeros(nq)
-        self._qd = np.zeros(nq)
-        # per IK period dt: (dt, dq_max, min(dq_max), c q_home, -c), c = posture_gain dt
+        # step_fast's commands: the last and the new one in the two rows of one buffer, in
+        # turn (row _par holds q_cmd), so that one product gives the servo command
+        self._QQ = np.zeros((2, nq))
+        self._QQ_flat = self._QQ.reshape(2 * nq)
+        self._Qrow = (self._QQ[0], self._QQ[1])
+        self._par = 0
+        self._q_prev: Vec = self._QQ[1]  # the command before q_cmd (step_fast's qdot_cmd)
+        self._qd_dt = 1.0
+        self._qdot: Vec | None = np.zeros(nq)  # qdot_cmd once known (None: to compute)
+        # per IK period dt: (dt, max_speed dt, max_angular_speed dt, gain, dq_max,
+        # min(dq_max), c q_home, -c), c = posture_gain dt
         self._per_dt: tuple = (0.0,)
+        # per (dt, ff) of step_fast's servo command: (dt, ff, K for q_cmd in row 0, row 1)
+        self._servo: tuple = (0.0, None, None, None)
         self.reset(kin.q_home)
+
+    @property
+    def qdot_cmd(self) -> Vec:
+        """``(q_cmd - previous q_cmd) / dt`` [rad/s] (7,)."""
+        qd = self._qdot
+        if qd is None:
+            qd = self._qdot = (self.q_cmd - self._q_prev) / self._qd_dt
+        return qd
+
+    @qdot_cmd.setter
+    def qdot_cmd(self, value: Vec) -> None:
+        self._qdot = value
 
     def reset(self, q: ArrayLike, x_ref: ArrayLike | None = None) -> None:
         """Start from posture ``q`` [rad]; hold heading ``x_ref`` (default: current x axis)."""
@@ -382,9 +440,10 @@ class DiffIK:
         if cfg.heading == "free":
             px, py, pz = np.asarray(p_target, dtype=float).reshape(3).tolist()
             zx, zy, zz = z_t.tolist()
-            self._advance_free(q, px, py, pz, zx, zy, zz, dt)
-            self.q_cmd = self._qn.copy()
-            self.qdot_cmd = self._qd.copy()
+            self._advance_free(np.asarray(q, dtype=float), px, py, pz, zx, zy, zz, dt)
+            qdot = self.qdot_cmd
+            self.q_cmd = self.q_cmd.copy()
+            self.qdot_cmd = qdot
             return self.q_cmd.copy()
         q0 = np.asarray(q, dtype=float) if cfg.use_measured else self.q_cmd
         p, R, J = self.kin.tool_pose_jacobian(q0)
@@ -404,21 +463,33 @@ class DiffIK:
 
     def step_fast(
         self, q: Vec, px: float, py: float, pz: float, zx: float, zy: float, zz: float,
-        dt: float,
+        dt: float, ctrl: Vec | None = None, ff: Vec | None = None,
     ) -> None:  # fmt: skip
-        """:meth:`step` for the control loop: the target as plain floats, no copies.
+        """:meth:`step` for the control loop: the target as plain floats, no copies, and
+        optionally the servo command.
 
-        Updates :attr:`q_cmd` and :attr:`qdot_cmd` in place-reused buffers (a reference
-        held across calls sees them change). ``heading="hold"`` goes through :meth:`step`.
+        :attr:`q_cmd` is one of two buffers used in turn (a reference held across calls
+        sees it overwritten two steps later); :attr:`qdot_cmd` is computed when read.
+        ``heading="hold"`` goes through :meth:`step`.
 
         Args:
             q: measured joint positions [rad] (7,) (read when ``cfg.use_measured``).
             px, py, pz: tool-tip target in the world [m].
             zx, zy, zz: desired tool axis (non-zero; normalised here).
             dt: IK period [s] (> 0).
+            ctrl: if given, ``q_cmd + ff * qdot_cmd`` is written into it (7,)
+                (:func:`avic.robot_assets.servo_ctrl`'s command, as ``(1 + ff/dt) q_cmd -
+                (ff/dt) q_prev`` in one product: rounding differs by ~1e-15 rad).
+            ff: the servo's velocity feed-forward gains ``kv / kp`` (7,), with ``ctrl``;
+                read once per (``dt``, array object): do not modify it in place.
         """
         if self.cfg.heading != "free":
             self.step(q, np.array([px, py, pz]), np.array([zx, zy, zz]), dt)
+            if ctrl is not None:
+                if ff is None:
+                    raise ConfigError("a servo command needs ff", field="ff")
+                np.multiply(ff, self.qdot_cmd, out=ctrl)
+                ctrl += self.q_cmd
             return
         if not dt > 0.0:
             raise ConfigError(f"must be positive, got {dt!r}", field="dt")
@@ -427,36 +498,66 @@ class DiffIK:
             raise ConfigError(f"must be a finite non-zero 3-vector, got {(zx, zy, zz)!r}",
                               field="z_target")  # fmt: skip
         self._advance_free(q, px, py, pz, zx / nz, zy / nz, zz / nz, dt)
-        # the new command becomes q_cmd; the old buffer is the next step's scratch
-        self.q_cmd, self._qn = self._qn, self.q_cmd
-        self.qdot_cmd, self._qd = self._qd, self.qdot_cmd
+        if ctrl is not None:
+            sv = self._servo
+            if sv[0] != dt or sv[1] is not ff:
+                sv = self._servo = self._servo_matrices(dt, ff)
+            mujoco.mju_mulMatVec(ctrl, sv[2 + self._par], self._QQ_flat)
+
+    def _servo_matrices(self, dt: float, ff: ArrayLike | None) -> tuple:
+        """``(dt, ff, K0, K1)``: ``K_r [q_row0; q_row1] = (1 + f) q_cmd - f q_prev`` with
+        ``f = ff / dt`` and q_cmd in row r of the command buffer (7, 14)."""
+        if ff is None:
+            raise ConfigError("a servo command needs ff", field="ff")
+        f = np.asarray(ff, dtype=float) / dt
+        n = self.kin.nq
+        K0 = np.zeros((n, 2 * n))
+        K0[:, :n] = np.diag(1.0 + f)
+        K0[:, n:] = np.diag(-f)
+        K1 = np.ascontiguousarray(np.roll(K0, n, axis=1))
+        return (dt, ff, K0, K1)
 
     def _advance_free(
         self, q: ArrayLike, px: float, py: float, pz: float, zx: float, zy: float, zz: float,
         dt: float,
     ) -> None:  # fmt: skip
-        """One free-heading step from :attr:`q_cmd` (or ``q``) into ``_qn`` / ``_qd``; the
-        unit tool axis target is (zx, zy, zz). Task error on plain floats, the Jacobian
-        products and solves in :class:`LeanDLS`."""
+        """One free-heading step from :attr:`q_cmd` (or ``q``): the new command into the
+        other row of the command buffer, which becomes :attr:`q_cmd`; the unit tool axis
+        target is (zx, zy, zz). Task error on plain floats, the Jacobian products and
+        solves in :meth:`LeanDLS.solve_rows`."""
+        a = self._par
+        qc = self._Qrow[a]
+        if self.q_cmd is not qc:  # set from outside (reset, step): into the buffer
+            qc[:] = self.q_cmd
+            self.q_cmd = qc
         cfg = self.cfg
         kin = self.kin
-        q0 = np.asarray(q, dtype=float) if cfg.use_measured else self.q_cmd
+        q0 = np.asarray(q, dtype=float) if cfg.use_measured else qc
         # one kinematics pass (joint Jacobians, tool placement), then the Jacobian in the tool
         # frame (LOCAL): rows 0-2 the tip velocity in tool axes, rows 3-4 the angular
         # velocity about the tool's x and y axes, B^T J_w: the 5-D task in tool axes (a
-        # rotation of the world-axes task: the same step)
+        # rotation of the world-axes task: the same step); row 5 (about the tool axis, free)
+        # is overwritten with the posture step
         model, data, fid = kin.model, kin.data, kin.fid_tool
         pin.computeJointJacobians(model, data, q0)
         J = pin.getFrameJacobian(model, data, fid, _LOCAL)
         (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = pin.updateFramePlacement(
             model, data, fid
         ).homogeneous.tolist()
+        per_dt = self._per_dt
+        if per_dt[0] != dt:  # the constants of this IK period
+            c_post = cfg.posture_gain * dt
+            dq_max = self._qdot_max * dt
+            per_dt = self._per_dt = (
+                dt, cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain, dq_max,
+                float(np.min(dq_max)), c_post * kin.q_home, -c_post,
+            )  # fmt: skip
+        _, lim_p, lim_w, g, dq_max, dq_min, c_qhome, m_c = per_dt
         # position error, limited to max_speed * dt
         ex, ey, ez = px - p0, py - p1, pz - p2
         n_p = math.sqrt(ex * ex + ey * ey + ez * ez)
-        lim = cfg.max_speed * dt
-        if n_p > lim:
-            k = lim / n_p
+        if n_p > lim_p:
+            k = lim_p / n_p
             ex, ey, ez = ex * k, ey * k, ez * k
         # tilt error (tilt_error): rotation vector turning the tool axis R[:, 2] onto z
         ax = r12 * zz - r22 * zy
@@ -473,11 +574,9 @@ class DiffIK:
             wx, wy, wz = ax * k, ay * k, az * k
         n_w = math.sqrt(wx * wx + wy * wy + wz * wz)
         self.error = (n_p, n_w)
-        lim = cfg.max_angular_speed * dt
-        if n_w > lim:
-            k = lim / n_w
+        if n_w > lim_w:
+            k = lim_w / n_w
             wx, wy, wz = wx * k, wy * k, wz * k
-        g = cfg.gain
         # the errors in tool axes: R^T e_p, and the tilt about x and y, B^T e_w (unweighted:
         # the rotation weight is in the solver)
         e = (
@@ -487,34 +586,25 @@ class DiffIK:
             g * (r00 * wx + r10 * wy + r20 * wz),
             g * (r01 * wx + r11 * wy + r21 * wz),
         )
-        per_dt = self._per_dt
-        if per_dt[0] != dt:  # the constants of this IK period
-            c_post = cfg.posture_gain * dt
-            dq_max = self._qdot_max * dt
-            per_dt = self._per_dt = (
-                dt,
-                dq_max,
-                float(np.min(dq_max)),
-                c_post * kin.q_home,
-                -c_post,
-            )
-        # posture step c (q_home - q0), as c q_home - c q0 in one call
-        dq_post = self._dq_post
-        mujoco.mju_addScl(dq_post, per_dt[3], q0, per_dt[4])
-        dq = self._dls.solve(J[:5], e, dq_post)
+        # posture step c (q_home - q0), as c q_home - c q0 in one call, into row 5
+        mujoco.mju_addScl(J[5], c_qhome, q0, m_c)
+        dq = self._dls.solve_rows(J, e)
         # scale to the joint speed limits (scale_to_speed), then clamp to the joint limits
-        if max(map(abs, dq.tolist())) > per_dt[2]:  # else all |dq_i| <= min(dq_max): ratio <= 1
+        if max(map(abs, dq.tolist())) > dq_min:  # else all |dq_i| <= min(dq_max): ratio <= 1
             tmp = self._tmp
             np.abs(dq, out=tmp)
-            np.divide(tmp, per_dt[1], out=tmp)
+            np.divide(tmp, dq_max, out=tmp)
             ratio = float(np.max(tmp))
             if not ratio <= 1.0:
                 dq /= ratio
-        qn = self._qn
+        qn = self._Qrow[1 - a]
         np.add(q0, dq, out=qn)
         _clip(qn, self._lo, self._hi, out=qn)
-        np.subtract(qn, self.q_cmd, out=self._qd)
-        np.divide(self._qd, dt, out=self._qd)
+        self._q_prev = qc
+        self._qd_dt = dt
+        self._qdot = None
+        self.q_cmd = qn
+        self._par = 1 - a
 
 
 class CommandInterpolator:

@@ -632,7 +632,7 @@ class ArmEnv:
         """:meth:`step` without the new :class:`Obs`: ``None`` after steps 4-5 and 1-2 of
         the next tick (its values in ``_rec``/``_head``), or the stop's observation.
         (:func:`simulate_arm` calls this and reads the floats.)"""
-        (ik, ik_step, qpos7, ctrl7, ff, force_limit, sensor_timeout, model, data, n_sub, qpos,
+        (_ik, ik_step, qpos7, ctrl7, ff, force_limit, sensor_timeout, model, data, n_sub, qpos,
          warn, dt, clock, phys) = self._s  # fmt: skip
         i = self.tick
         t = i * dt
@@ -651,9 +651,7 @@ class ArmEnv:
             zx, zy, zz = (pzx, pzy, pzz) if target.axis is None else (float(v) for v in target.axis)
             if not all(map(math.isfinite, (ptgx, ptgy, ptgz, zx, zy, zz))):
                 return self._stop(f"the tool target is not finite at t = {t:.3f} s")
-        ik_step(qpos7, ptgx, ptgy, ptgz, zx, zy, zz, dt)
-        np.multiply(ff, ik.qdot_cmd, out=ctrl7)  # servo_ctrl: q + (kv/kp) qdot
-        ctrl7 += ik.q_cmd
+        ik_step(qpos7, ptgx, ptgy, ptgz, zx, zy, zz, dt, ctrl7, ff)  # and the servo command
         c5 = clock()
         self.t_ik += c5 - c4
         # safety: bounded true force and a seeing sensor, or retract and stop
