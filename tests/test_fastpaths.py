@@ -7,6 +7,7 @@ it is reordered (the damped least squares by Cholesky instead of SVD, the scalar
 
 from __future__ import annotations
 
+import math
 import pickle
 
 import mujoco
@@ -14,6 +15,7 @@ import numpy as np
 import pytest
 from avic import paper
 from avic.controllers import PIDPAVICConfig, build
+from avic.envs.arm import run as arm_run
 from avic.envs.arm.contact import contact_force_total, contact_normal_along, contact_reading
 from avic.envs.arm.faults import FaultConfig
 from avic.envs.arm.ik import LEAN_MIN_SINGULAR, DiffIK, DiffIKConfig, LeanDLS, dls_solve
@@ -277,6 +279,110 @@ def test_profiled_arm_loop_gives_the_same_trace(faults: FaultConfig) -> None:
     per = prof.per_tick_us()
     assert set(per) == {*LoopProfile.STATIONS, "total"}
     assert sum(per[s] for s in LoopProfile.STATIONS) == pytest.approx(per["total"], rel=1e-9)
+
+
+def _bitwise(a, b) -> bool:
+    """Trace.equals, with NaN equal to NaN (a blind sensor's readings)."""
+    import dataclasses
+
+    for f in dataclasses.fields(a):
+        x, y = getattr(a, f.name), getattr(b, f.name)
+        if isinstance(x, dict):
+            if x.keys() != y.keys():
+                return False
+            pairs = [(x[k], y[k]) for k in x]
+        elif isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            pairs = [(x, y)]
+        else:
+            if x != y:
+                return False
+            continue
+        for u, v in pairs:
+            if u is None or v is None or u.shape != v.shape or u.dtype != v.dtype:
+                return False
+            if not np.array_equal(u, v, equal_nan=u.dtype.kind == "f"):
+                return False
+    return True
+
+
+def _lean_cases():
+    plane = ARM["arm-plane"].replace(duration=0.5)
+    yield "freeform-faults", ARM["arm-freeform"].replace(duration=0.6).replace(
+        arm=ARM["arm-freeform"].arm.replace(
+            faults=FaultConfig(dropout=((0.3, 0.31),), spikes=(0.45,), bias_jump_time=0.2,
+                               bias_jump_force=2.0)))  # fmt: skip
+    sin = ARM["arm-sinusoid"].replace(duration=0.4)  # height field: the contact proxy
+    yield "sinusoid-1khz-every3", sin.replace(arm=sin.arm.replace(control_dt=0.001, record_every=3))
+    yield "shift", plane.replace(arm=plane.arm.replace(
+        faults=FaultConfig(surface_shift=((0.2, 0.3, 0.002),))))  # fmt: skip
+    yield "blind-stop", plane.replace(arm=plane.arm.replace(faults=FaultConfig(nan=((0.25, 0.5),))))
+    yield "force-stop", plane.replace(duration=0.8, arm=plane.arm.replace(force_limit=15.0))
+    yield "stiffness", ARM["arm-stiffness-change"].replace(duration=1.2)
+
+
+@pytest.mark.parametrize(
+    ("name", "scn"), list(_lean_cases()), ids=lambda v: v if isinstance(v, str) else ""
+)
+def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
+    """simulate_arm's fused loop against the loop over ArmEnv._tick: the same operations in
+    the same order, so bit for bit: the trace, what the observer is given, the stop, the
+    profile's tick count, and the scene as the run leaves it."""
+
+    def run(lean: bool):
+        monkeypatch.setattr(arm_run, "_LEAN", lean)
+        calls: list = []
+
+        class Obs:
+            def start(self, info):
+                calls.append("start")
+
+            def update(self, trace, i0, i1):
+                calls.append((i0, i1, float(trace.f_true[i1 - 1]), float(trace.e_hat[i1 - 1])))
+
+            def finish(self, trace):
+                calls.append(("finish", len(trace), trace.stop_reason))
+
+        scene = build_scene(scn)
+        prof = LoopProfile()
+        tr = simulate_arm(scn, observer=Obs(), scene=scene, profile=prof)
+        state = (scene.data.qpos.copy(), scene.model.geom_contype.copy())
+        return tr, calls, prof.ticks, state
+
+    ref, ref_calls, ref_ticks, ref_state = run(False)
+    got, got_calls, got_ticks, got_state = run(True)
+    assert _bitwise(got, ref)
+    assert got_calls == ref_calls
+    assert got_ticks == ref_ticks
+    np.testing.assert_array_equal(got_state[0], ref_state[0])
+    np.testing.assert_array_equal(got_state[1], ref_state[1])
+    if name.endswith("stop"):
+        assert got.stop_reason
+        assert got.stop_reason == ref.stop_reason
+
+
+def test_lean_loop_stops_on_a_non_finite_command_and_turns_the_guard_on(monkeypatch) -> None:
+    """A controller that returns NaN stops both loops at the same tick; a guard margin wider
+    than the arm's distance turns the links' collisions on in both."""
+    scn = ARM["arm-plane"].replace(duration=0.3)
+    monkeypatch.setattr(arm_run, "GUARD_MARGIN", 0.5)
+
+    def run(lean: bool):
+        monkeypatch.setattr(arm_run, "_LEAN", lean)
+        ctl = build(arm_run.arm_controller_config(scn))
+        step = ctl.step
+        count = [0]
+
+        def bad_step(f_d, f):
+            count[0] += 1
+            return math.nan if count[0] == 40 else step(f_d, f)
+
+        ctl.step = bad_step
+        return simulate_arm(scn, controller=ctl, scene=build_scene(scn))
+
+    ref, got = run(False), run(True)
+    assert got.stop_reason.startswith("the controller returned nan")
+    assert got.equals(ref)
+    assert got.arm_clearance == ref.arm_clearance < 0.5
 
 
 def test_trace_file_float32_roundtrip(tmp_path) -> None:

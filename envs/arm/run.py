@@ -790,11 +790,51 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
     fd_mode = "field" if "fd_smooth" in fields else "attr" if hasattr(controller, "fd_smooth") else "raw"  # fmt: skip
     rec = _Rows(trace, fields, fd_mode, every, env.t_ctl, env.fd_all, env.ke_all, env.tip_all,
                 env.n_s_all, env.z_tool0)  # fmt: skip
+    get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))
+    obs_every = max(1, round(0.1 / (dt * every)))
+    loop = _loop_lean if _LEAN else _loop_env
+    t_start = clock()
+    stop, ticks, t_ctl, t_rec, last_obs = loop(env, controller, rec, observer, trace, get_ctl,
+                                               obs_every, every, profile is not None)  # fmt: skip
+    j = rec.flush()
+    if stop:
+        trace = _truncate(trace, j, stop)
+    trace = dataclasses.replace(trace, arm_clearance=env.clearance)
+    if observer is not None:
+        if last_obs < j:
+            observer.update(trace, last_obs, j)
+        observer.finish(trace)
+    if profile is not None:
+        wall = clock() - t_start
+        stations = (env.t_phys, env.t_sens, env.t_surf, env.t_cont, t_ctl, env.t_ik, t_rec)
+        profile.physics += env.t_phys
+        profile.sensor += env.t_sens
+        profile.surface += env.t_surf
+        profile.contact += env.t_cont
+        profile.controller += t_ctl
+        profile.ik += env.t_ik
+        profile.record += t_rec
+        profile.other += wall - sum(stations)
+        profile.wall += wall
+        profile.ticks += ticks  # a stopped tick counts
+    return trace
+
+
+_LEAN = True
+"""simulate_arm runs :func:`_loop_lean` (False: :func:`_loop_env`, the reference it is
+tested against, ``tests/test_fastpaths.py``)."""
+
+
+def _loop_env(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_ctl,
+              obs_every: int, every: int, prof: bool) -> tuple[str, int, float, float, int]:  # fmt: skip
+    """The loop of :func:`simulate_arm` over :meth:`ArmEnv._tick`: ``(stop reason, ticks
+    run (a stopped one counts), controller time, recording time, rows given to the
+    observer)``; the env's station times are in ``env.t_*``."""
+    n = env.n
+    clock = time.perf_counter if prof else _no_clock
     rows = rec.rows
     rows_ext, rows_app = rows.extend, rows.append
     chunk = _CHUNK * rec.width
-    get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))
-    obs_every = max(1, round(0.1 / (dt * every)))
     ctl_step = controller.step
     env_tick = env._tick  # env.step without building the Obs: the loop reads the floats
     isfinite = math.isfinite
@@ -803,7 +843,6 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
     last_obs = 0
     j = 0  # rows recorded
     env.t_phys = env.t_sens = env.t_surf = env.t_cont = env.t_ik = 0.0  # the loop's stations
-    t_start = clock()
     stopped: Obs | None = None
     for i in range(n):
         # 3. controller (a NaN reading is never passed on: the last finite one is held)
@@ -831,28 +870,191 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
         if stopped is not None or env._done:
             break
     stop = "" if stopped is None else stopped.stop_reason
-    j = rec.flush()
+    return stop, env.tick + (1 if stop else 0), t_ctl, t_rec, last_obs
+
+
+def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_ctl,
+               obs_every: int, every: int, prof: bool) -> tuple[str, int, float, float, int]:  # fmt: skip
+    """:func:`_loop_env` fused into one function: :meth:`ArmEnv._tick` and
+    :meth:`ArmEnv._sense` inlined on local variables, without the observation's tuples (only
+    the recorded row), the station marks only when ``prof``. The same operations on the
+    same numbers in the same order: the trace is :func:`_loop_env`'s bit for bit
+    (``tests/test_fastpaths.py``); stops, the guard and the retract go through the env."""
+    (model, data, _ik, update, sensor_faults, truth_hn, a_f, a_t, sd, xmat_ft, xpos_tool,
+     qpos7, _qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
+     _fl, sensor) = env._c  # fmt: skip
+    (_ik, ik_step, _q7, ctrl7, ff, force_limit, sensor_timeout, _m, _d, n_sub, qpos, warn, dt,
+     _clock, phys) = env._s  # fmt: skip
+    clock = time.perf_counter
+    n = env.n
+    proxy, mount, ext_rows, inputs = env._proxy, env._mount, env._ext_rows, env._inputs
+    shifting, faults, shift_adr = env._shifting, env.faults, env.shift_adr
+    ctl_step = controller.step
+    rows = rec.rows
+    rows_ext, rows_app = rows.extend, rows.append
+    chunk = _CHUNK * rec.width
+    isfinite, sqrt = math.isfinite, math.sqrt
+    # tick 0 as ArmEnv.reset sensed it
+    rrow = env._rec  # the recorded values of the current tick (ArmEnv._rec)
+    f_true, t_fresh, k_prev, shift_now = env._f_true, env._t_fresh, env._k_prev, env._shift_now
+    f_d = env._head[1]
+    row_in = env._row
+    blk, blk0, blk_end = env._blk, env._blk0, env._blk_end
+    guard_next = env._guard_next
+    t_ctl = t_rec = t_phys = t_sens = t_surf = t_cont = t_ik = 0.0
+    c0 = c1 = c2 = c3 = c4 = c5 = 0.0
+    f_last_good = 0.0
+    last_obs = 0
+    j = 0  # rows recorded
+    stop = ""
+    i = 0
+    for i in range(n):
+        t = i * dt
+        # 3. controller (a NaN reading is never passed on: the last finite one is held)
+        f_meas = rrow[0]
+        if isfinite(f_meas):
+            f_last_good = f_meas
+        if prof:
+            c3 = clock()
+        e_hat = ctl_step(f_d, f_last_good)
+        if prof:
+            c4 = clock()
+            t_ctl += c4 - c3
+        if i % every == 0 and isfinite(e_hat):
+            rows_ext(rrow)
+            rows_app(e_hat)
+            rows_ext(get_ctl(controller))
+            j += 1
+            if len(rows) >= chunk:
+                rec.flush()
+            if observer is not None and j - last_obs >= obs_every:
+                rec.flush()
+                observer.update(trace, last_obs, j)
+                last_obs = j
+            if prof:
+                c5 = clock()
+                t_rec += c5 - c4
+                c4 = c5
+        # 4. target for the next period: path point on the estimated surface, ê along −n̂
+        _f_d, _k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = row_in
+        if type(e_hat) is not float:
+            e_hat = normal_offset(e_hat)
+            if e_hat is None:
+                raise TypeError("simulate_arm's controller returns ê [m], not a ToolTarget")
+        if not isfinite(e_hat):
+            env.tick = i
+            stop = env._stop(f"the controller returned {e_hat!r} at t = {t:.3f} s").stop_reason
+            break
+        ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
+        ik_step(qpos7, ptgx, ptgy, ptgz, pzx, pzy, pzz, dt, ctrl7, ff)  # and the servo command
+        if prof:
+            c5 = clock()
+            t_ik += c5 - c4
+        # safety: bounded true force and a seeing sensor, or retract and stop
+        if f_true > force_limit:
+            env.tick = i
+            env._retract(ptgx, ptgy, ptgz, nsx, nsy, nsz)
+            stop = env._stop(
+                f"true contact force {f_true:.1f} N exceeded the limit {force_limit:g} N at t = {t:.3f} s"
+            ).stop_reason
+            break
+        if t - t_fresh > sensor_timeout:  # blind: NaN, dropout or no new sample
+            env.tick = i
+            env._retract(ptgx, ptgy, ptgz, nsx, nsy, nsz)
+            stop = env._stop(
+                f"sensor blind for {1e3 * (t - t_fresh):.0f} ms (no fresh finite reading "
+                f"since t = {t_fresh:.3f} s; arm.sensor_timeout = {sensor_timeout:g} s) "
+                f"at t = {t:.3f} s"
+            ).stop_reason
+            break
+        if i >= guard_next:  # the collision guard (ArmEnv's docstring)
+            env.tick = i
+            env._guard(t)
+            guard_next = env._guard_next
+        # 5. physics
+        phys(model, data, nstep=n_sub)
+        bad = not isfinite(qpos[0]) or any(warn.tolist())
+        if prof:
+            t_phys += clock() - c5
+        if bad:
+            env.tick = i
+            stop = env._stop(_diverged(data, t)).stop_reason
+            break
+        i1 = i + 1
+        if i1 >= n:
+            break
+        # 1-2 of tick i + 1 (ArmEnv._sense)
+        t = i1 * dt
+        if i1 == blk_end:  # the per-tick inputs as floats, a chunk at a time, flat
+            b = inputs[i1 : i1 + 1024]
+            blk = b.ravel().tolist()
+            blk0, blk_end = i1, i1 + b.shape[0]
+        o = 11 * (i1 - blk0)
+        row_in = blk[o : o + 11]
+        f_d, k_e = row_in[0], row_in[1]
+        if k_e != k_prev:
+            set_stiffness(model, mount, k_e)
+            k_prev = k_e
+        if shifting:
+            dz = surface_shift_at(faults, t)
+            if dz != shift_now:  # move the spring's rest position: a gap or a lifted section
+                model.qpos_spring[shift_adr] = dz
+                shift_now = dz
+        # 1. sensor -> measured normal force along the estimate's normal
+        if prof:
+            c0 = clock()
+        sdl = sd.tolist()
+        R = xmat_ft.tolist()
+        w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
+        fresh = True
+        if sensor_faults is not None:
+            w = sensor_faults.apply_values(t, w)
+            fresh = sensor_faults.fresh
+        w0, w1, w2, w3, w4, w5 = w
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
+        fwx = r0 * w0 + r1 * w1 + r2 * w2  # R_ws @ w[:3]
+        fwy = r3 * w0 + r4 * w1 + r5 * w2
+        fwz = r6 * w0 + r7 * w1 + r8 * w2
+        if prof:
+            c1 = clock()
+        ptx, pty, ptz = xpos_tool.tolist()
+        h, nx, ny, nz = truth_hn(ptx, pty)
+        if proxy is not None and proxy.normal_world is not None:  # the normal at the contact
+            nx, ny, nz = proxy.normal_world
+        if plane_est:
+            nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
+        else:
+            nex, ney, nez, zest = nx, ny, nz, h - offset * nz
+        f_meas = -(fwx * nex + fwy * ney + fwz * nez) / sqrt(nex * nex + ney * ney + nez * nez)
+        if isfinite(f_meas) and fresh:
+            t_fresh = sensor.last_sample_time
+        # 2. ground truth
+        if prof:
+            c2 = clock()
+        fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms, ext_rows,
+                                                   cbuf)  # fmt: skip
+        f_true = -(fcx * nx + fcy * ny + fcz * nz) / sqrt(nx * nx + ny * ny + nz * nz)
+        if prof:
+            c3 = clock()
+            t_sens += c1 - c0
+            t_surf += c2 - c1
+            t_cont += c3 - c2
+        rrow = (
+            f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, bool(n_con and f_true > 0.0),
+            *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez, fwx, fwy, fwz,
+            r0 * w3 + r1 * w4 + r2 * w5, r3 * w3 + r4 * w4 + r5 * w5, r6 * w3 + r7 * w4 + r8 * w5,
+            t - t_fresh, fcx, fcy, fcz,
+        )  # fmt: skip
     if stop:
-        trace = _truncate(trace, j, stop)
-    trace = dataclasses.replace(trace, arm_clearance=env.clearance)
-    if observer is not None:
-        if last_obs < j:
-            observer.update(trace, last_obs, j)
-        observer.finish(trace)
-    if profile is not None:
-        wall = clock() - t_start
-        stations = (env.t_phys, env.t_sens, env.t_surf, env.t_cont, t_ctl, env.t_ik, t_rec)
-        profile.physics += env.t_phys
-        profile.sensor += env.t_sens
-        profile.surface += env.t_surf
-        profile.contact += env.t_cont
-        profile.controller += t_ctl
-        profile.ik += env.t_ik
-        profile.record += t_rec
-        profile.other += wall - sum(stations)
-        profile.wall += wall
-        profile.ticks += env.tick + (1 if stop else 0)  # a stopped tick counts
-    return trace
+        ticks = i + 1
+    else:
+        ticks = n
+        env.tick = n
+        env._done = True
+        env._end()
+    env._t_fresh = t_fresh
+    env.t_phys, env.t_sens, env.t_surf, env.t_cont, env.t_ik = t_phys, t_sens, t_surf, t_cont, t_ik
+    return stop, ticks, t_ctl, t_rec, last_obs
 
 
 def _getter(names: tuple[str, ...]):
