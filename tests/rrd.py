@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import time
 from collections import Counter
+from collections.abc import Mapping
 from pathlib import Path
 
 from rerun.chunk import RrdReader
@@ -18,6 +20,28 @@ def read_rows(path: Path) -> tuple[Counter[str], set[str]]:
         else:
             rows[chunk.entity_path] += chunk.num_rows
     return rows, static
+
+
+def wait_for_rows(
+    path: Path, want: Mapping[str, int], *, timeout: float = 60.0, every: float = 0.2
+) -> dict[str, int]:
+    """Poll a recording that a live receiver is still writing until its temporal rows per
+    entity path are exactly ``want``'s counts, or ``timeout`` [s] has passed (every
+    ``every`` [s]). Returns the rows last read: empty if the file never appeared or never
+    parsed, so that the caller's assertions fail when nothing arrived."""
+    deadline = time.monotonic() + timeout
+    rows: dict[str, int] = {}
+    while True:
+        if path.exists():
+            try:
+                rows = dict(read_rows(path)[0])
+            except Exception:  # the receiver is still writing (a partial chunk)
+                rows = {}
+            if all(rows.get(k) == n for k, n in want.items()):
+                return rows
+        if time.monotonic() >= deadline:
+            return rows
+        time.sleep(every)
 
 
 def blueprint_views(path: Path) -> dict[str, tuple[str, str]]:

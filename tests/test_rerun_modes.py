@@ -24,7 +24,7 @@ from avic.core.errors import OutputError
 from avic.envs.observer import RunInfo
 from avic.recorder import RerunRecorder
 from avic.recorder.modes import CONNECT_TIMEOUT, has_display, parse_mode, viewer_executable
-from rrd import read_rows
+from rrd import wait_for_rows
 from test_recorder import DT, column, make_trace
 
 
@@ -136,16 +136,8 @@ def test_connect_streams_to_a_real_receiver(tmp_path: Path, arm_model: mujoco.Mj
             rec.update(trace, i0, i0 + 20)
         rec.finish(trace)
         n_frames = len(range(0, 400, 4)) + 1
-        rows: dict[str, int] = {}
-        while time.monotonic() < deadline:
-            if got.exists():
-                try:
-                    rows = dict(read_rows(got)[0])
-                except Exception:  # the receiver is still writing
-                    rows = {}
-                if rows.get("/force/measured") == 400 and rows.get("/world/tool") == n_frames:
-                    break
-            time.sleep(0.2)
+        links = {f"/world/panda_link{i}": n_frames for i in range(1, 8)}
+        rows = wait_for_rows(got, {"/force/measured": 400, "/world/tool": n_frames, **links})
         assert rows.get("/force/measured") == 400, rows
         assert rows.get("/world/tool") == n_frames
         assert all(rows.get(f"/world/panda_link{i}") == n_frames for i in range(1, 8))

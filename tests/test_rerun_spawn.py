@@ -10,7 +10,6 @@ import contextlib
 import os
 import signal
 import socket
-import time
 from pathlib import Path
 
 import mujoco
@@ -21,7 +20,7 @@ from avic.envs.observer import RunInfo
 from avic.recorder import RerunRecorder
 from avic.recorder import modes as rec_modes
 from avic.recorder import recorder as rec_module
-from rrd import read_rows
+from rrd import wait_for_rows
 from test_recorder import DT, column, make_trace
 
 SPAWN_PORT = 9876  # rerun's spawn default: the recorder does not choose one
@@ -68,17 +67,8 @@ def test_spawn_streams_to_the_viewer_it_starts(
             rec.update(trace, i0, i0 + 20)
         rec.finish(trace)
         n_frames = len(range(0, 400, 4)) + 1
-        rows: dict[str, int] = {}
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            if got.exists():
-                try:
-                    rows = dict(read_rows(got)[0])
-                except Exception:  # the receiver is still writing
-                    rows = {}
-                if rows.get("/force/measured") == 400 and rows.get("/world/tool") == n_frames:
-                    break
-            time.sleep(0.2)
+        links = {f"/world/panda_link{i}": n_frames for i in range(1, 8)}
+        rows = wait_for_rows(got, {"/force/measured": 400, "/world/tool": n_frames, **links})
         assert pid_file.exists(), "spawn did not start the viewer"
         assert f"--port={SPAWN_PORT}" in args_file.read_text().split()
         assert rows.get("/force/measured") == 400, rows
