@@ -18,7 +18,9 @@ so a second run only re-checks what changed.
     bash scripts/mutation.sh --survivors controllers/ntd.py # the surviving mutants' diffs
 
 Equivalent mutants (no test can tell them from the original) are listed, each with its
-reason, in ``scripts/mutation_equivalent.toml``; the score leaves them out.
+reason, in ``scripts/mutation_equivalent.toml``; the score leaves them out. ``--write-docs``
+writes the table from this tree's runs and keeps the other modules' rows (figures, date,
+the hashes of the module and tests they were made with) from ``scripts/mutation_runs.json``.
 """
 
 from __future__ import annotations
@@ -39,6 +41,10 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 STAGE = ROOT / ".mutation"
 EQUIVALENT = ROOT / "scripts" / "mutation_equivalent.toml"
+# every module's last run as docs/testing.md shows it (figures, run date, the hashes of the
+# module and its tests then): kept for modules that were not run in this tree
+RUNS = ROOT / "scripts" / "mutation_runs.json"
+KILLED = ("killed", "timeout", "caught by type check")
 
 # import package -> source folder ([tool.setuptools.package-dir] in pyproject.toml)
 PACKAGE_DIR = {
@@ -145,15 +151,18 @@ def last_run(source: str) -> dict | None:
     return json.loads(f.read_text()) if f.exists() else None
 
 
-def run_note(source: str) -> str:
+def run_note(source: str, rec: dict | None = None) -> str:
     """When the module ran and whether its verdicts still hold: "stale" when the module or
-    its tests changed since, "survivors only" when the last run re-checked only those."""
-    rec = last_run(source)
+    its tests changed since (the hashes the record was made with against today's files),
+    "survivors only" when the last run re-checked only those."""
+    rec = rec if rec is not None else record(source)
     if rec is None:
         return "(no record)"
-    note = f"{rec['started_utc']} UTC, {rec['minutes']:g} min"
-    stamp = STAGE / _slug(source) / "source.sha256"
-    if not stamp.exists() or stamp.read_text() != _tree_hash([ROOT / source]):
+    if not rec.get("started_utc"):
+        note = "no function to mutate" if rec.get("mutants") == 0 else "(no date)"
+    else:
+        note = f"{rec['started_utc']} UTC, {rec['minutes']:g} min"
+    if rec.get("source_sha256") != _tree_hash([ROOT / source]):
         note += ", **stale: module changed**"
     elif rec.get("tests_sha256") != _tests_hash(MODULES.get(source, [])):
         note += ", **stale: tests changed**"
@@ -276,8 +285,7 @@ def run(source: str, children: int, fresh: bool = False, survivors_only: bool = 
     if res.returncode != 0 and "could not find any test case for any mutant" in res.stdout:
         # e.g. controllers/__init__.py: only module-level code, which mutmut does not mutate
         print(f"    no mutant of {source} is reached by its tests: nothing to run")
-        return
-    if res.returncode != 0:
+    elif res.returncode != 0:
         print(res.stdout, res.stderr)
         raise SystemExit(f"mutmut failed on {source} (exit {res.returncode})")
     record = {
@@ -330,76 +338,129 @@ def statuses(source: str) -> dict[str, str] | None:
     return out
 
 
-def row(source: str) -> Row | None:
+def _from_cache(source: str) -> dict | None:
+    """The record of the module's run in this tree (run.json and mutmut's verdicts in its
+    stage), with its figures, equivalents and the hashes of the module and its tests."""
+    rec = last_run(source)
+    stamp = STAGE / _slug(source) / "source.sha256"
+    if rec is None or not stamp.exists():
+        return None
     st = statuses(source)
     if st is None:
         return None
     eq = equivalents()
-    killed = sum(s in ("killed", "timeout", "caught by type check") for s in st.values())
-    n_eq = sum(1 for n, s in st.items() if n in eq and s not in ("killed", "timeout"))
+    killed = sum(s in KILLED for s in st.values())
+    judged = {n: eq[n] for n in sorted(st) if n in eq and st[n] not in KILLED}
     survived = sum(1 for n, s in st.items() if s == "survived" and n not in eq)
-    other = len(st) - killed - n_eq - survived
-    return Row(source, len(st), killed, n_eq, survived, other)
+    import mutmut
+
+    return {
+        **rec,
+        "source_sha256": stamp.read_text(),
+        "mutmut": mutmut.__version__,
+        "mutants": len(st),
+        "killed": killed,
+        "equivalent": len(judged),
+        "survived": survived,
+        "not_run": len(st) - killed - len(judged) - survived,
+        "equivalents": judged,
+    }
 
 
-def table(sources: list[str]) -> str:
+def kept_records() -> dict[str, dict]:
+    """The records docs/testing.md was last written from (scripts/mutation_runs.json)."""
+    return json.loads(RUNS.read_text()) if RUNS.exists() else {}
+
+
+def record(source: str, kept: dict[str, dict] | None = None) -> dict | None:
+    """The module's last run: this tree's (its cache) or the kept one, whichever is newer."""
+    here = _from_cache(source)
+    old = (kept_records() if kept is None else kept).get(source)
+    if here is None or (old is not None and old["started_utc"] > here["started_utc"]):
+        return old
+    return here
+
+
+def row(source: str, rec: dict | None = None) -> Row | None:
+    rec = rec if rec is not None else record(source)
+    if rec is None:
+        return None
+    return Row(source, rec["mutants"], rec["killed"], rec["equivalent"], rec["survived"],
+               rec["not_run"])  # fmt: skip
+
+
+def table(sources: list[str], recs: dict[str, dict | None] | None = None) -> str:
+    recs = recs if recs is not None else {s: record(s) for s in sources}
     lines = [
         "| module | mutants | killed | equivalent | survived | not run | score | run |",
         "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for s in sources:
-        r = row(s)
+        r = row(s, recs[s]) if recs[s] is not None else None
         if r is None:
             lines.append(f"| `{s}` | (not run) | | | | | | |")
             continue
         lines.append(
             f"| `{s}` | {r.mutants} | {r.killed} | {r.equivalent} | {r.survived} "
-            f"| {r.other} | {r.score:.1f} % | {run_note(s)} |"
+            f"| {r.other} | {r.score:.1f} % | {run_note(s, recs[s])} |"
         )
     return "\n".join(lines)
 
 
 def write_docs(sources: list[str]) -> None:
-    """Replace the table between the markers of docs/testing.md, with the equivalents."""
+    """Replace the table between the markers of docs/testing.md, with the equivalents.
+
+    A module run in this tree gives its row from the cache; any other keeps the row of its
+    last run from scripts/mutation_runs.json (its figures, date and the hashes of the
+    module and tests it was made with, so that a later change still marks it stale).
+    The file is updated with the rows written."""
     doc = ROOT / "docs" / "testing.md"
     text = doc.read_text()
     start, end = "<!-- mutation-table -->", "<!-- /mutation-table -->"
     i, j = text.index(start) + len(start), text.index(end)
-    eq = equivalents()
-    import mutmut
-
-    runs = [r for r in (last_run(m) for m in sources) if r is not None]
+    kept = kept_records()
+    recs = {s: record(s, kept) for s in sources}
+    here = sorted(s for s, r in recs.items() if r is not None and r is not kept.get(s))
+    runs = [r for r in recs.values() if r is not None and r.get("started_utc")]
     total = sum(r["minutes"] for r in runs)
+    loads = [x for r in runs for x in r.get("load", [])]
+    versions = sorted({str(r.get("mutmut", "?")) for r in runs})
     lines = [
         "",
-        f"Generated by `bash scripts/mutation.sh --write-docs` (mutmut {mutmut.__version__}) from "
-        "each module's last run; the run column says when it started (UTC), how long it took "
-        "and whether the module or its tests changed since (stale). Regenerate with",
+        f"Generated by `bash scripts/mutation.sh --write-docs` (mutmut {', '.join(versions)}) "
+        "from each module's last run; the run column says when it started (UTC), how long it "
+        "took and whether the module or its tests changed since (stale). A module not run in "
+        "the tree that writes the table keeps its row from `scripts/mutation_runs.json` (the "
+        "records of the rows, with the hashes of the module and of its selected tests they "
+        "were made with), so a row is as old as its date says. Regenerate with",
         "",
+        "    bash scripts/mutation.sh --children 2 MODULE          # re-run one module",
         "    bash scripts/mutation.sh --all --fresh --children 2   # every module, from scratch",
-        "    bash scripts/mutation.sh --write-docs                 # this block, from the cache",
+        "    bash scripts/mutation.sh --write-docs                 # this block",
         "",
         "(A run that is not `--fresh` re-checks only what mutmut forgot since the module's "
         "previous run, so its minutes are not the module's whole cost. "
         f"{total:.0f} min for these last runs on the shared 2-core machine, niced, load "
-        f"{min((r['load'][0] for r in runs), default=0):g}–"
-        f"{max((max(r['load']) for r in runs), default=0):g}.)",
+        f"{min(loads, default=0):g}–{max(loads, default=0):g} where recorded.)",
         "",
-        table(sources),
+        table(sources, recs),
         "",
         'score = killed / (mutants − equivalent); killed includes timeouts; "not run" (no '
         "test of the selection reaches the function) counts against the score.",
         "",
-        "Equivalent mutants (`scripts/mutation_equivalent.toml`):",
+        "Equivalent mutants (`scripts/mutation_equivalent.toml`; a kept row lists those of "
+        "its run):",
         "",
     ]
     for s in sources:
-        st = statuses(s) or {}
-        for name in sorted(n for n in st if n in eq and st[n] not in ("killed", "timeout")):
-            lines.append(f"- `{name}`: {eq[name]}")
+        for name, why in sorted((recs[s] or {}).get("equivalents", {}).items()):
+            lines.append(f"- `{name}`: {why}")
     lines.append("")
     doc.write_text(text[:i] + "\n".join(lines) + text[j:])
-    print(f"wrote the table of {len(sources)} modules into {doc.relative_to(ROOT)}")
+    kept.update({s: r for s, r in recs.items() if r is not None})
+    RUNS.write_text(json.dumps(dict(sorted(kept.items())), indent=1, ensure_ascii=False) + "\n")
+    print(f"wrote the table of {len(sources)} modules into {doc.relative_to(ROOT)} "
+          f"(from this tree's runs: {', '.join(here) or 'none'}; the rest kept)")  # fmt: skip
 
 
 def survivors(source: str) -> None:
