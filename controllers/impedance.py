@@ -629,6 +629,10 @@ class ImpedanceBatch:
         self._sigma_const = (
             np.array(const, dtype=float) if all(s is not None for s in const) else None
         )
+        # the other rows' sources are called one by one; the constant rows' σ is a row
+        self._sigma_rows = np.array([math.nan if s is None else s for s in const], dtype=float)
+        self._var = [j for j, s in enumerate(const) if s is None]
+        self._var_rates = [self._rates[j] for j in self._var]
         self.reset(np.zeros(len(ctl)))
 
     def reset(self, e0: NDArray[np.float64]) -> None:
@@ -644,9 +648,12 @@ class ImpedanceBatch:
     def _rate_step(self, df: NDArray[np.float64], dr: Any) -> NDArray[np.float64]:
         if self._sigma_const is not None:
             return self._sigma_const.copy()
-        dr_rows = np.broadcast_to(dr, df.shape).tolist()
-        return np.array([rt(a, b) for rt, a, b in zip(self._rates, df.tolist(), dr_rows,
-                                                      strict=True)])  # fmt: skip
+        var = self._var
+        out = self._sigma_rows.copy()
+        dr_var = np.broadcast_to(dr, df.shape)[var].tolist()
+        out[var] = [rt(a, b) for rt, a, b in zip(self._var_rates, df[var].tolist(), dr_var,
+                                                 strict=True)]  # fmt: skip
+        return out
 
     def step(self, f_d: NDArray[np.float64], f_e: NDArray[np.float64]) -> NDArray[np.float64]:
         return impedance_step(self, f_d, f_e, ROWS)

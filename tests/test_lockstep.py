@@ -300,3 +300,45 @@ def test_executor_equals_the_process_executor_on_every_paper_scenario(tmp_path) 
                     assert w == pytest.approx(v, rel=0, abs=ATOL_METRIC), (key(rb), k)
             else:
                 assert w == v, (key(rb), k)
+
+
+def test_guard_bounds_are_lower_bounds_and_the_guard_equals_measuring_every_pair() -> None:
+    """The guard skips a link-surface pair whose bound clears the margin: each bound is below
+    MuJoCo's distance (mj_geomDistance, uncapped) on postures from the start to links on the
+    surface, and the guard's clearance and collision switch equal measuring every pair."""
+    import mujoco
+    from avic.envs.arm.lockstep import GUARD_MARGIN, _build_controllers, _Lockstep
+
+    scns = [_paper("plane-constant", "aic", 0.1), _paper("complex-constant", "avic", 0.1)]
+    eng = _Lockstep(scns, _build_controllers(scns), [build_scene(s) for s in scns], 1)
+    rng = np.random.default_rng(11)
+    seen_near = seen_far = 0
+    for sg in eng.segments:
+        home = sg.qpos[0, :7].copy()
+        model = sg._gmodel
+        for trial in range(12):
+            n = len(sg.rows)
+            spread = 0.15 * trial  # from the start posture to links far down
+            sg.qpos[:, :7] = home + rng.normal(0.0, spread, (n, 7))
+            sg.batch.forward()
+            b = sg._bounds()
+            want_clear, want_on = [], []
+            for k in range(n):
+                d = mujoco.MjData(model)
+                d.qpos[:] = sg.qpos[k]
+                mujoco.mj_kinematics(model, d)
+                near = GUARD_MARGIN
+                for li, g in enumerate(sg.link_geoms):
+                    for si, s in enumerate(sg.guard_geoms):
+                        exact = mujoco.mj_geomDistance(model, d, g, s, 10.0, None)
+                        assert b[k, li, si] <= exact + 1e-9, (trial, k, g, s)
+                        near = min(near, mujoco.mj_geomDistance(model, d, g, s, GUARD_MARGIN, None))
+                seen_near += near < GUARD_MARGIN
+                seen_far += near == GUARD_MARGIN
+                want_clear.append(min(float(sg.clearance[k]), near))
+                want_on.append(bool(sg.links_on[k]) or near < GUARD_MARGIN)
+            sg.guard(np.ones(eng.N, dtype=bool), 0.0)
+            np.testing.assert_array_equal(sg.clearance, want_clear)
+            assert sg.links_on.tolist() == want_on
+    assert seen_near  # both branches
+    assert seen_far

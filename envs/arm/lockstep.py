@@ -335,6 +335,7 @@ class _Lockstep:
         lim_p, lim_w, gain = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
         ff = np.asarray(envs[0].robot.kv, dtype=float) / np.asarray(envs[0].robot.kp, dtype=float)
         cjj, gfj, ufp = pin.computeJointJacobians, pin.getFrameJacobian, pin.updateFramePlacement
+        ik_buf = _IKBuffers(N)
 
         # controllers: batches over their rows; the recorded columns are the union of the
         # groups' fields (and a plug-in's fd_smooth attribute, as the single loop records it)
@@ -541,7 +542,7 @@ class _Lockstep:
             Z = ZP / np.sqrt(np.einsum("ni,ni->n", ZP, ZP))[:, None]
             q_new = _ik_rows(
                 q_cmd, np.array(Js)[:, :5], np.array(Hl), P, Z, lim_p, lim_w, gain, c_qhome,
-                c_post, sh_test, sh_damp, dls, dq_max, min_dq, lo, hi,
+                c_post, sh_test, sh_damp, dls, dq_max, min_dq, lo, hi, ik_buf,
             )  # fmt: skip
             qd = q_new - q_cmd
             qd /= dt
@@ -647,24 +648,22 @@ class _Lockstep:
 def _ik_rows(
     q0: Arr, A: Arr, H: Arr, P: Arr, Z: Arr, lim_p: float, lim_w: float, g: float,
     c_qhome: Arr, c_post: float, sh_test: Arr, sh_damp: Arr, dls: LeanDLS,
-    dq_max: Arr, min_dq: float, lo: Arr, hi: Arr,
+    dq_max: Arr, min_dq: float, lo: Arr, hi: Arr, buf: _IKBuffers,
 ) -> Arr:  # fmt: skip
     """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands (N, 7)
     from the commands ``q0`` (N, 7), the tool-frame Jacobians ``A`` (N, 5, 7), the tool
     placements ``H`` (N, 4, 4), the targets ``P`` (N, 3) [m] and unit tool axes ``Z`` (N, 3)."""
     R = H[:, :3, :3]
-    e_p = P - H[:, :3, 3]  # position error, limited to max_speed dt: e_p min(1, lim / |e_p|)
-    n_p = np.sqrt(np.einsum("ni,ni->n", e_p, e_p))
-    with np.errstate(divide="ignore"):
-        e_p = e_p * np.minimum(1.0, lim_p / n_p)[:, None]
+    # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
+    e_p = P - H[:, :3, 3]
+    n_p = np.sqrt(_dot3(e_p, e_p))
+    e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
     # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
     zt = R[:, :, 2]
-    ax = np.empty_like(zt)
-    ax[:, 0] = zt[:, 1] * Z[:, 2] - zt[:, 2] * Z[:, 1]
-    ax[:, 1] = zt[:, 2] * Z[:, 0] - zt[:, 0] * Z[:, 2]
-    ax[:, 2] = zt[:, 0] * Z[:, 1] - zt[:, 1] * Z[:, 0]
-    s = np.sqrt(np.einsum("ni,ni->n", ax, ax))
-    c = np.einsum("ni,ni->n", zt, Z)
+    ax = zt[:, _YZX] * Z[:, _ZXY]
+    ax -= zt[:, _ZXY] * Z[:, _YZX]
+    s = np.sqrt(_dot3(ax, ax))
+    c = _dot3(zt, Z)
     small = s < 1e-12
     if small.any():  # aligned (no tilt) or antiparallel (pi about the tool x axis)
         kw = np.arctan2(s, c) / np.where(small, 1.0, s)
@@ -674,40 +673,67 @@ def _ik_rows(
         w[flip] = math.pi * R[flip, :, 0]
     else:
         w = ax * (np.arctan2(s, c) / s)[:, None]
-    n_w = np.sqrt(np.einsum("ni,ni->n", w, w))
-    with np.errstate(divide="ignore"):
-        w = w * np.minimum(1.0, lim_w / n_w)[:, None]
-    # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the solve)
-    e = np.empty((len(q0), 5))
-    e[:, :3] = np.einsum("nji,nj->ni", R, e_p)
-    e[:, 3:] = np.einsum("nji,nj->ni", R[:, :, :2], w)
+    n_w = np.sqrt(_dot3(w, w))
+    w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
+    # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
+    # solve), into the right-hand side of the first solve
+    ew = buf.ew
+    ew[:, 0] = e_p
+    ew[:, 1] = w
+    rhs, mats = buf.rhs, buf.mats
+    e = rhs[:, 0, :, 0]  # (N, 5) view
+    et = np.matmul(ew, R)  # (N, 2, 3): R^T e_p, R^T w
+    e[:, :3] = et[:, 0]
+    e[:, 3:] = et[:, 1, :2]
     e *= g
     dq_post = c_qhome + q0 * (-c_post)  # (N, 7)
     # LeanDLS.solve on rows: A^T ((G + d² W⁻²)⁻¹ e − G⁻¹ A dq_post) + dq_post, G = A Aᵀ,
     # where G − t² W⁻² is positive definite (the smallest singular value above t)
-    G = A @ A.transpose(0, 2, 1)
-    Adq = np.einsum("nij,nj->ni", A, dq_post)
+    G = mats[:, 1]
+    np.matmul(A, A.transpose(0, 2, 1), out=G)
+    np.add(G, sh_damp, out=mats[:, 0])
+    np.matmul(A, dq_post[:, :, None], out=rhs[:, 1])
     ok = _pos_def(G + sh_test)
-    rhs = np.stack([e, Adq], axis=1)[..., None]  # (N, 2, 5, 1)
-    mats = np.stack([G + sh_damp, G], axis=1)  # (N, 2, 5, 5)
     if ok.all():
-        x = np.linalg.solve(mats, rhs)[..., 0]
+        x = np.linalg.solve(mats, rhs)
     else:
-        x = np.zeros((len(q0), 2, 5))
+        x = np.zeros((len(q0), 2, 5, 1))
         if ok.any():
-            x[ok] = np.linalg.solve(mats[ok], rhs[ok])[..., 0]
-    u = x[:, 0] - x[:, 1]
-    dq = np.einsum("nij,ni->nj", A, u) + dq_post
-    for k in np.flatnonzero(~ok).tolist():  # near a singularity: the run's own solver
+            x[ok] = np.linalg.solve(mats[ok], rhs[ok])
+    u = x[:, 0] - x[:, 1]  # (N, 5, 1)
+    dq = np.matmul(A.transpose(0, 2, 1), u)[:, :, 0]
+    dq += dq_post
+    for k in np.flatnonzero(~ok).tolist():  # near a singularity: LeanDLS itself
         dq[k] = dls.solve(np.ascontiguousarray(A[k]), e[k].tolist(), dq_post[k].copy())
-    # joint speed limits (uniform scaling), then the joint limits
-    big = np.max(np.abs(dq), axis=1) > min_dq
-    if big.any():
-        ratio = np.max(np.abs(dq) / dq_max, axis=1)
-        scale = big & ~(ratio <= 1.0)
+    # joint speed limits (uniform scaling by the largest |dq_i| / dq_max_i above 1), then
+    # the joint limits; a row whose |dq| are all below min(dq_max) has a ratio <= 1
+    a = np.abs(dq)
+    if a.max() > min_dq:
+        ratio = (a / dq_max).max(axis=1)
+        scale = ~(ratio <= 1.0)
         if scale.any():
-            dq = np.where(scale[:, None], dq / np.where(scale, ratio, 1.0)[:, None], dq)
-    return np.clip(q0 + dq, lo, hi)
+            dq[scale] /= ratio[scale, None]
+    q = q0 + dq
+    return _uclip(q, lo, hi, out=q)  # type: ignore[no-any-return]
+
+
+class _IKBuffers:
+    """Scratch of :func:`_ik_rows` for N rows (the solves' stacked systems)."""
+
+    def __init__(self, n: int) -> None:
+        self.ew = np.zeros((n, 2, 3))
+        self.rhs = np.zeros((n, 2, 5, 1))
+        self.mats = np.zeros((n, 2, 5, 5))
+
+
+_GUARD_SLACK = 1e-3
+"""[m] above GUARD_MARGIN a pair's lower bound must reach for the guard to skip measuring
+it: far more than the rounding of the bound and of ``mj_geomDistance`` (GJK on the convex
+hulls, ~1e-10 m)."""
+_TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
+_YZX = np.array([1, 2, 0])
+_ZXY = np.array([2, 0, 1])
+_uclip = (getattr(np, "_core", None) or np.core).umath.clip  # the ufunc, as avic.envs.arm.ik
 
 
 def _pos_def(M: Arr) -> NDArray[np.bool_]:
@@ -797,6 +823,12 @@ class _Segment:
         self.contype = batch.expand("geom_contype") if sc.link_geoms else None
         self._gd = mujoco.MjData(sc.model)  # the poses of one run, for mj_geomDistance
         self._gmodel = sc.model
+        m = sc.model
+        self._l_r = np.array([m.geom_rbound[g] for g in self.link_geoms])  # (L,)
+        self._l_cen = np.array([m.geom_aabb[g, :3] for g in self.link_geoms]).reshape(-1, 3)
+        self._l_half = np.array([m.geom_aabb[g, 3:] for g in self.link_geoms]).reshape(-1, 3)
+        self._g_cen = np.array([m.geom_aabb[g, :3] for g in self.guard_geoms]).reshape(-1, 3)
+        self._g_half = np.array([m.geom_aabb[g, 3:] for g in self.guard_geoms]).reshape(-1, 3)
         # bound before the first call (a field bound later reads zero until the next one)
         self.qpos, self.ctrl, sd, xmat, xpos, cfrc, self.ncon = (batch.bind(f) for f in (
             "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "cfrc_ext", "ncon"))  # fmt: skip
@@ -852,28 +884,71 @@ class _Segment:
     # -- the collision guard ----------------------------------------------------------------
     def guard(self, active: NDArray[np.bool_], t: float) -> None:
         """:meth:`ArmEnv._guard` for the active runs: the links' smallest distance to the
-        surface geoms (``mj_geomDistance`` on the run's poses, one physics step old); a
-        run's links collide from the first time one is nearer than ``GUARD_MARGIN``."""
+        surface geoms (``mj_geomDistance`` on the run's poses, one physics step old, capped
+        at ``GUARD_MARGIN``); a run's links collide from the first time one is nearer.
+
+        A pair whose lower bound (:meth:`_bounds`) is at least ``GUARD_MARGIN +
+        _GUARD_SLACK`` is not measured: its capped distance is the margin, what
+        ``mj_geomDistance`` would return (the slack covers its rounding and the bounds')."""
         if not self.link_geoms:
+            return
+        act = np.flatnonzero(active[self.a : self.b])
+        if not len(act):
+            return
+        need = self._bounds() < GUARD_MARGIN + _GUARD_SLACK  # (n, L, S)
+        clear = self.clearance
+        clear[act] = np.minimum(clear[act], GUARD_MARGIN)  # a run's distances are capped
+        rows = act[need[act].any(axis=(1, 2))]
+        if not len(rows):
             return
         gd, model = self._gd, self._gmodel
         dist = mujoco.mj_geomDistance
-        both = self.link_geoms + self.guard_geoms
-        for k in np.flatnonzero(active[self.a : self.b]).tolist():
-            gd.geom_xpos[both] = self.gxpos[k, both]
-            gd.geom_xmat[both] = self.gxmat[k, both]
+        links, guards = self.link_geoms, self.guard_geoms
+        gxpos, gxmat = gd.geom_xpos, gd.geom_xmat
+        for k in rows.tolist():
             near = GUARD_MARGIN
-            for g in self.link_geoms:
-                for s in self.guard_geoms:
-                    d = dist(model, gd, g, s, GUARD_MARGIN, None)
-                    if d < near:
-                        near = d
-            if near < self.clearance[k]:
-                self.clearance[k] = near
+            for li, si in np.argwhere(need[k]).tolist():
+                g, s = links[li], guards[si]
+                gxpos[g], gxmat[g] = self.gxpos[k, g], self.gxmat[k, g]
+                gxpos[s], gxmat[s] = self.gxpos[k, s], self.gxmat[k, s]
+                d = dist(model, gd, g, s, GUARD_MARGIN, None)
+                if d < near:
+                    near = d
+            if near < clear[k]:
+                clear[k] = near
             if near < GUARD_MARGIN and not self.links_on[k]:
                 assert self.contype is not None
                 self.contype[k, self.link_geoms] = self.link_contype
                 self.links_on[k] = True
+
+    def _bounds(self) -> Arr:
+        """(n, L, S) lower bounds [m] of the distance of each link geom to each surface geom
+        on every run's poses: each geom lies in its bounding box (``geom_aabb``, in its
+        frame), the link also in its bounding sphere (``geom_rbound`` about its frame); the
+        larger of the boxes' gap along the surface box's axes (a projection: never more
+        than the distance) and the sphere's gap to the surface box."""
+        n = len(self.rows)
+        P = self.gxpos[:, self.link_geoms]  # (n, L, 3)
+        Rl = self.gxmat[:, self.link_geoms].reshape(n, -1, 3, 3)
+        Pc = P + np.einsum("nlij,lj->nli", Rl, self._l_cen)  # the links' box centres
+        out = np.empty((n, len(self.link_geoms), len(self.guard_geoms)))
+        for j, s in enumerate(self.guard_geoms):
+            Rs = self.gxmat[:, s].reshape(n, 3, 3)
+            cs = self.gxpos[:, s] + np.einsum("nij,j->ni", Rs, self._g_cen[j])
+            hs = self._g_half[j]
+            # the sphere: its centre's excess over the box, in the box's axes, less r
+            ex = np.abs(np.matmul(P - cs[:, None], Rs))  # R_sᵀ (p - c) as rows: (n, L, 3)
+            ex -= hs
+            np.maximum(ex, 0.0, out=ex)
+            sphere = np.sqrt(np.einsum("nli,nli->nl", ex, ex))
+            sphere -= self._l_r
+            # the boxes along the surface box's axes a: |a·(c_l - c_s)| - h_s,a - Σ_i |a·r_i| h_l,i
+            gap = np.abs(np.matmul(Pc - cs[:, None], Rs))  # (n, L, 3)
+            gap -= hs
+            M = np.abs(np.matmul(Rs.transpose(0, 2, 1)[:, None], Rl))  # |R_sᵀ R_l| (n, L, 3, 3)
+            gap -= np.einsum("nlai,li->nla", M, self._l_half)
+            np.maximum(sphere, gap.max(axis=2), out=out[:, :, j])
+        return out
 
     # -- physics ----------------------------------------------------------------------------
     def command(self, u: Arr, active: NDArray[np.bool_]) -> None:
@@ -1067,68 +1142,100 @@ class _ProxyRows:
             raise ConfigError("lockstep: the contact proxies differ in max_iter", field="proxy")
         self.max_iter = iters.pop()
         self.one = len(segs) == 1
-        # the state of ContactProxy.reset: no last position, foot at the origin
-        self.has_last = np.zeros(n, dtype=bool)
+        self.nhu, self.nhv = -self.hu, -self.hv
+        # the state of ContactProxy.reset: no last position (the first update neither
+        # extrapolates nor warm-starts), foot at the origin
+        self.first = True
         self.last = np.zeros((n, 3))
-        self.last_time = np.full(n, -1.0)
-        self.foot = np.zeros((n, 3))
-        self.foot_prev = np.zeros((n, 2))
+        self.fl_u, self.fl_v, self.fp_u, self.fp_v = (np.zeros(n) for _ in range(4))
         self.normal: Arr | None = None  # (n, 3) world, after the first update
+        self.pos, self.quat = np.zeros((n, 3)), np.zeros((n, 4))
+        self.nl = np.zeros((n, 3))  # the local normal (n_u, n_v = 0, n_w)
+        if not self.one:
+            self.bufs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 9)), np.zeros(n))
 
     def _inputs(self) -> tuple[Arr, Arr, Arr, Arr]:
         if self.one:
             sg = self.segs[0]
             return sg.p_tool_geom(), sg.p_parent(), sg.R_parent(), sg.time
         parts = [(sg.p_tool_geom(), sg.p_parent(), sg.R_parent(), sg.time) for sg in self.segs]
-        return tuple(np.concatenate([p[j] for p in parts]) for j in range(4))  # type: ignore[return-value]
+        for j, buf in enumerate(self.bufs):
+            np.concatenate([p[j] for p in parts], out=buf)
+        return self.bufs
 
     def update(self, live: NDArray[np.bool_]) -> None:
-        """Move the proxies of the rows ``live`` (n,) (the others are not stepped)."""
-        C, B, Rb, time = self._inputs()  # tool sphere centres, surface bodies' poses, times
-        Rt = Rb.reshape(self.n, 3, 3)
+        """Move the proxies of the rows ``live`` (n,) (the others are not stepped: their
+        values are computed and ignored)."""
+        C, B, Rb, _time = self._inputs()  # tool sphere centres, surface bodies' poses
+        n = self.n
+        Rt = Rb.reshape(n, 3, 3)
         # R^T (c - p_body): the sphere centre in the body frame (the scalar code's sums)
         c = np.einsum("nji,nj->ni", Rt, C - B)
-        last, self.last = self.last, c
-        ext = self.has_last & (time > self.last_time)  # extrapolate one step
-        if ext.any():
-            c = np.where(ext[:, None], 2.0 * c - last, c)
-        self.last_time = time.copy()
-        cu, cv, cw = c[:, 0], c[:, 1], c[:, 2]
-        fl = self.foot
-        hl = self.has_last
-        u = np.where(hl, 2.0 * fl[:, 0] - self.foot_prev[:, 0], cu)  # warm start
-        v = np.where(hl, 2.0 * fl[:, 1] - self.foot_prev[:, 1], cv)
-        self.foot_prev = fl[:, :2].copy()
-        self.has_last = hl | live
-        hu, hv, far, tol = self.hu, self.hv, self.far, self.tol
+        if self.first:  # no last position: no extrapolation, the foot starts under c
+            self.first = False
+            cx = c
+            u, v = c[:, 0], c[:, 1]
+        else:  # a live run's time advanced since its last update: extrapolate one step,
+            # warm-start from the last foot moved on by its last step
+            cx = 2.0 * c
+            cx -= self.last
+            u = 2.0 * self.fl_u
+            u -= self.fp_u
+            v = 2.0 * self.fl_v
+            v -= self.fp_v
+        self.last = c
+        self.fp_u, self.fp_v = self.fl_u, self.fl_v
+        cu, cv, cw = cx[:, 0], cx[:, 1], cx[:, 2]
+        hu, hv, nhu, nhv, far, tol = self.hu, self.hv, self.nhu, self.nhv, self.far, self.tol
+        # f_v = 0 for this family: n_v = -0, the next v is c_v and only |c_v - v| enters the
+        # test (the first iteration's v is the warm start, clipped; later ones c_v, clipped)
+        v = v1 = np.minimum(np.maximum(v, nhv), hv)  # min(hv, max(-hv, v))
+        dv = np.abs(cv - v)
+        u = np.minimum(np.maximum(u, nhu), hu)
         done = ~live
-        for _ in range(self.max_iter):
-            u = np.clip(u, -hu, hu)
-            v = np.clip(v, -hv, hv)
-            f, fu = self.surf.at(u)  # f_v = 0
-            inv = 1.0 / np.sqrt(1.0 + fu * fu)  # 1 + f_u² + f_v²
-            nu = -fu * inv
-            nw = inv
-            # d = (c - foot)·n and the next foot c_uv - d n_uv; n_v = -f_v inv = -0: its
-            # terms add zeros (the scalar sums to the last bit), and the next v is c_v
-            d = (cu - u) * nu + (cw - f) * nw
+        done0: NDArray[np.bool_] | None = None
+        last_it = self.max_iter - 1
+        for it in range(self.max_iter):
+            f, fu = self.surf.at(u)
+            inv = 1.0 / np.sqrt(1.0 + fu * fu)  # n = (-f_u, -f_v, 1) / |.|
+            nu = fu * inv
+            np.negative(nu, out=nu)
+            d = (cu - u) * nu  # (c - foot)·n (the v term adds zeros)
+            d += (cw - f) * inv
             un = cu - d * nu
-            done = done | (np.abs(un - u) + np.abs(cv - v) < tol) | (d > far)
+            conv = np.abs(un - u)
+            conv += dv
+            done = done | (conv < tol) | (d > far)
             if done.all():
                 break
-            u = np.where(done, u, un)
-            v = np.where(done, v, cv)
-        else:  # the scalar loop ran out: the last (u, v), unclipped
-            u = np.where(done, u, un)
-            v = np.where(done, v, cv)
-        nv = np.zeros(self.n)
+            if it == last_it:  # the scalar loop ran out: the last (u, v), unclipped
+                u = np.where(done, u, un)
+                v = np.where(done, v, cv)
+                break
+            if it == 0:
+                done0 = done
+                v = np.minimum(np.maximum(cv, nhv), hv)
+                dv = np.abs(cv - v)
+            u = np.minimum(np.maximum(np.where(done, u, un), nhu), hu)
+        if done0 is not None:  # rows done in the first iteration keep its v
+            v = np.where(done0, v1, v)
+        self.fl_u, self.fl_v = u, v
         t = self.thick
-        q = 1.0 / np.sqrt(2.0 * (1.0 + nw))
-        pos = np.stack([u - t * nu, v - t * nv, f - t * nw], axis=1)
-        quat = np.stack([(1.0 + nw) * q, -nv * q, nu * q, nv * 0.0], axis=1)
-        self.foot = np.stack([u, v, f], axis=1)
-        nl = np.stack([nu, nv, nw], axis=1)
+        pos, quat = self.pos, self.quat
+        np.subtract(u, t * nu, out=pos[:, 0])  # the box's centre: the foot less t along n
+        pos[:, 1] = v  # v - t n_v, n_v = -0
+        np.subtract(f, t * inv, out=pos[:, 2])
+        onep = 1.0 + inv  # the rotation taking +z to n: (1 + n_w, -n_v, n_u, 0) normalised
+        q = 1.0 / np.sqrt(2.0 * onep)
+        np.multiply(onep, q, out=quat[:, 0])  # quat[:, 1] = -n_v q = 0, quat[:, 3] = 0
+        np.multiply(nu, q, out=quat[:, 2])
+        nl = self.nl
+        nl[:, 0] = nu
+        nl[:, 2] = inv
         self.normal = np.einsum("nji,nj->ni", np.ascontiguousarray(Rt.transpose(0, 2, 1)), nl)
+        if self.one:
+            self.segs[0].set_proxy(pos, quat)
+            return
         a = 0
         for sg in self.segs:
             b = a + len(sg.rows)
