@@ -381,7 +381,21 @@ class _Lockstep:
         ctl_rec = np.zeros((N, nf))
         block = np.empty((29 + nf, N))  # a tick's record, the columns of avic.envs.arm.run._Rows
         every_same = bool(np.all(every == every[0]))
+        aligned = True  # j_rec equal in every row
         ticks = 0
+        # what happens at known ticks: stiffness changes, the ends of shorter runs
+        ke_all = inputs[:, :, 1]
+        ke_moves = np.zeros(n_max, dtype=bool)
+        ke_moves[0] = bool(np.any(ke_all[0] != ke_prev))
+        ke_moves[1:] = np.any(ke_all[1:] != ke_all[:-1], axis=1)
+        ke_moves = ke_moves.tolist()
+        end_ticks = {int(n) for n in n_each.tolist() if n < n_max}
+        # the planned tool axes, unit (DiffIK.step_fast's normalisation, its sums)
+        zp = inputs[:, :, 8:11]
+        nz = zp[..., 0] * zp[..., 0] + zp[..., 1] * zp[..., 1]
+        nz += zp[..., 2] * zp[..., 2]
+        Z_all = zp / np.sqrt(nz)[..., None]
+        any_bias_f, any_bias_t = bool(np.any(bias_f != 0.0)), bool(np.any(bias_t != 0.0))
         if profile is not None:
             c = clock()
             profile.setup += c - c_last
@@ -393,8 +407,8 @@ class _Lockstep:
             # -- 1-2. sense tick i -------------------------------------------------------
             row = inputs[i]
             f_d, k_e = row[:, 0], row[:, 1]
-            changed = k_e != ke_prev
-            if changed.any():
+            if ke_moves[i]:  # a run's stiffness changes at this tick
+                changed = k_e != ke_prev
                 for k in np.flatnonzero(changed & active).tolist():
                     set_stiffness(models[k], mounts[k], float(k_e[k]))
                 ke_prev = np.where(active, k_e, ke_prev)
@@ -406,17 +420,19 @@ class _Lockstep:
                     W = np.einsum("nji,nj->ni", Rm, grav)  # m Rᵀg, sensor axes
                     W *= mass[:, None]
                     w_f = F + W
-                    w_f += bias_f
+                    if any_bias_f:  # (+ 0.0 changes nothing)
+                        w_f += bias_f
                     w_t = np.empty((N, 3))  # τ + c × W + bias, the scalar's order
                     np.multiply(com[:, 1], W[:, 2], out=w_t[:, 0])
                     np.multiply(com[:, 2], W[:, 0], out=w_t[:, 1])
                     np.multiply(com[:, 0], W[:, 1], out=w_t[:, 2])
                     w_t += TAU
-                    w_t -= com[:, [2, 0, 1]] * W[:, [1, 2, 0]]
-                    w_t += bias_t
+                    w_t -= com[:, _ZXY] * W[:, _YZX]
+                    if any_bias_t:
+                        w_t += bias_t
                     k_last = k_now
                     last_sample = k_now * period
-                sample_t = np.full(N, last_sample)
+                sample_t: Any = last_sample
             else:
                 ws = np.array([s.update_values(t, a, b, r) for s, a, b, r in
                                zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)])  # fmt: skip
@@ -440,13 +456,14 @@ class _Lockstep:
             if any_plane:
                 NE = np.where(plane_est[:, None], up, NT)
                 zest = np.where(plane_est, zest_plane, zest)
-            f_meas = -_dot3(FW, NE) / np.sqrt(_dot3(NE, NE))
+            n_true = np.sqrt(_dot3(NT, NT))
+            n_est = np.sqrt(_dot3(NE, NE)) if any_plane else n_true
+            f_meas = -_dot3(FW, NE) / n_est
             valid = np.isfinite(f_meas)
             t_fresh = np.where(valid & active, sample_t, t_fresh)
-            f_true = -_dot3(FC, NT) / np.sqrt(_dot3(NT, NT))
-            ended = active & (n_each <= i)  # runs shorter than the longest: done
-            if ended.any():
-                active &= ~ended
+            f_true = -_dot3(FC, NT) / n_true
+            if i in end_ticks:  # runs shorter than the longest: done
+                active &= ~(n_each <= i)
                 ids = np.flatnonzero(active)
             if profile is not None:
                 c = clock()
@@ -487,22 +504,25 @@ class _Lockstep:
                 block[26:29] = FC.T
                 if nf:
                     block[29:] = np.asarray(ctl_rec).T
-                if due.all() and bool(np.all(j_rec == j_rec[0])):
+                if aligned and due.all():  # every run records its row j
                     rec[j_rec[0]] = block
                     j_rec += 1
-                else:
-                    for k in np.flatnonzero(due).tolist():
-                        rec[j_rec[k], :, k] = block[:, k]
-                        j_rec[k] += 1
+                else:  # the due runs at once, each at its own row
+                    aligned = False
+                    kk = np.flatnonzero(due)
+                    rec[j_rec[kk], :, kk] = block[:, kk].T
+                    j_rec[kk] += 1
             if profile is not None:
                 c = clock()
                 sec["record"] += c - c_last
                 c_last = c
             # -- stops (the single run's order: ê, force limit, blind sensor, physics) -----
-            bad = active & ~fin
-            over = active & fin & (f_true > force_limit)
-            blind = active & fin & ~over & (t - t_fresh > timeout)
-            if bad.any() or over.any() or blind.any():
+            alarm = ~fin | (f_true > force_limit) | (t - t_fresh > timeout)
+            alarm &= active
+            if alarm.any():
+                bad = active & ~fin
+                over = active & fin & (f_true > force_limit)
+                blind = active & fin & ~over & (t - t_fresh > timeout)
                 for k in np.flatnonzero(bad).tolist():
                     stop[k] = f"the controller returned {float(e_hat[k])!r} at t = {t:.3f} s"
                 for k in np.flatnonzero(over).tolist():
@@ -538,8 +558,7 @@ class _Lockstep:
                 c_last = c
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
             P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
-            ZP = row[:, 8:11]
-            Z = ZP / np.sqrt(np.einsum("ni,ni->n", ZP, ZP))[:, None]
+            Z = Z_all[i]
             q_new = _ik_rows(
                 q_cmd, np.array(Js)[:, :5], np.array(Hl), P, Z, lim_p, lim_w, gain, c_qhome,
                 c_post, sh_test, sh_damp, dls, dq_max, min_dq, lo, hi, ik_buf,
