@@ -2,7 +2,7 @@
 
 Usage::
 
-    python scripts/bench_lockstep.py [--quick] [--rounds N] [--duration S]
+    python scripts/bench_lockstep.py [--quick] [--rounds N] [--duration S] [--baseline FILE]
 
 Workload: the arm paper suite (48 runs, 4 scenes; ``avic compare --level arm``), each run
 ``--duration`` s (default: the suite's 2 s). Per round, in one process and on one thread
@@ -22,6 +22,11 @@ throughput per core (simulated run-seconds per CPU-second) of lockstep over sing
 shared code at N = 1); ``lockstep_dev_f_meas``: the largest |Δf_meas| [N] of a lockstep run
 against its single run over the round's runs (target <= 1e-3 N, tests/test_lockstep.py's
 reason). The load average is printed beside them.
+
+``--baseline FILE`` times another version of ``envs/arm/lockstep.py`` (e.g. ``git show
+REV:envs/arm/lockstep.py > /tmp/old.py``) in the same rounds, in rotated order:
+``baseline_ratio`` is its lockstep_ratio, ``after_over_before`` the CPU time of the baseline
+over this version's (the before/after of a change, measured in one run).
 """
 
 from __future__ import annotations
@@ -55,12 +60,29 @@ def _cpu(fn: Any) -> tuple[float, Any]:
     return time.thread_time() - t0, out
 
 
+def _load_baseline(path: str) -> Any:
+    """The ``simulate_lockstep`` of another version of envs/arm/lockstep.py (a file)."""
+    import importlib.util
+    import sys
+
+    name = "avic.envs.arm._lockstep_baseline"
+    spec = importlib.util.spec_from_file_location(name, path)
+    if spec is None or spec.loader is None:
+        raise SystemExit(f"cannot load {path}")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod.simulate_lockstep
+
+
 def bench_lockstep(quick: bool = False, rounds: int | None = None,
-                   duration: float | None = None) -> dict[str, Any]:  # fmt: skip
+                   duration: float | None = None, baseline: str | None = None) -> dict[str, Any]:  # fmt: skip
     """The figures of the module docstring: ``{name: {"median", "min", "max", "samples",
     "target", "reached", "unit"}}`` plus ``"load"`` (the 1/5/15-min load averages)."""
     from avic.envs.arm.lockstep import simulate_lockstep
     from avic.envs.arm.run import simulate_arm
+
+    base = _load_baseline(baseline) if baseline else None
 
     if quick:
         rounds, duration = rounds or 1, duration or 0.2
@@ -68,7 +90,11 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
     groups = _groups(duration)
     n_total = sum(len(g) for g in groups)
     ratio, rtf_l, rtf_s, n1, dev = [], [], [], [], []
+    ratio_b, gain = [], []
+    all_runs = [s for g in groups for s in g]
     simulate_lockstep(groups[0][:2])  # warm-up: imports, first compile
+    if base is not None:
+        base(groups[0][:2])
     simulate_arm(groups[0][0])
     for r in range(rounds):
         sim_s = sum(s.duration for g in groups for s in g)
@@ -97,10 +123,20 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
                 locks[s.name, s.controller.KIND] = tr
             return c
 
-        if r % 2 == 0:
-            cpu_single, cpu_lock = single(), lock()
-        else:
-            cpu_lock, cpu_single = lock(), single()
+        if base is None:
+            if r % 2 == 0:
+                cpu_single, cpu_lock = single(), lock()
+            else:
+                cpu_lock, cpu_single = lock(), single()
+        else:  # three variants, the order rotated every round
+            out: dict[str, float] = {}
+            runs = {"single": single, "lock": lock, "base": lambda: _cpu(lambda: base(all_runs))[0]}
+            order = ["single", "lock", "base"]
+            for name in order[r % 3 :] + order[: r % 3]:
+                out[name] = runs[name]()
+            cpu_single, cpu_lock = out["single"], out["lock"]
+            ratio_b.append(cpu_single / out["base"])
+            gain.append(out["base"] / cpu_lock)
         for k, a in singles.items():
             b = locks[k]
             if len(a.f_meas) == len(b.f_meas):
@@ -125,7 +161,12 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
         return {"median": med, "min": min(samples), "max": max(samples), "samples": samples,
                 "target": target, "reached": reached, "unit": unit}  # fmt: skip
 
+    extra = {}
+    if base is not None:
+        extra = {"baseline_ratio": fig(ratio_b, None, "x"),
+                 "after_over_before": fig(gain, None, "x")}  # fmt: skip
     return {
+        **extra,
         "lockstep_ratio": fig(ratio, TARGET_RATIO, "x"),
         "lockstep_rtf_per_core": fig(rtf_l, None, "x real time"),
         "single_rtf_per_core": fig(rtf_s, None, "x real time"),
@@ -183,11 +224,13 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="a smoke run (0.2 s runs, 1 round)")
     ap.add_argument("--rounds", type=int, default=None, help="rounds (default 3)")
     ap.add_argument("--duration", type=float, default=None, help="seconds per run (default 2)")
+    ap.add_argument("--baseline", default=None, metavar="FILE",
+                    help="another version of envs/arm/lockstep.py to time in the same rounds")  # fmt: skip
     a = ap.parse_args()
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):  # one core: no BLAS pool in the batched solves
-        print_figures(bench_lockstep(a.quick, a.rounds, a.duration))
+        print_figures(bench_lockstep(a.quick, a.rounds, a.duration, a.baseline))
 
 
 if __name__ == "__main__":

@@ -675,14 +675,15 @@ def _ik_rows(
     R = H[:, :3, :3]
     # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
     e_p = P - H[:, :3, 3]
-    n_p = np.sqrt(_dot3(e_p, e_p))
-    e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
+    n_p = np.sqrt(np.einsum("ni,ni->n", e_p, e_p))
+    if (n_p > lim_p).any():
+        e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
     # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
     zt = R[:, :, 2]
     ax = zt[:, _YZX] * Z[:, _ZXY]
     ax -= zt[:, _ZXY] * Z[:, _YZX]
-    s = np.sqrt(_dot3(ax, ax))
-    c = _dot3(zt, Z)
+    s = np.sqrt(np.einsum("ni,ni->n", ax, ax))
+    c = np.einsum("ni,ni->n", zt, Z)
     small = s < 1e-12
     if small.any():  # aligned (no tilt) or antiparallel (pi about the tool x axis)
         kw = np.arctan2(s, c) / np.where(small, 1.0, s)
@@ -692,8 +693,9 @@ def _ik_rows(
         w[flip] = math.pi * R[flip, :, 0]
     else:
         w = ax * (np.arctan2(s, c) / s)[:, None]
-    n_w = np.sqrt(_dot3(w, w))
-    w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
+    n_w = np.sqrt(np.einsum("ni,ni->n", w, w))
+    if (n_w > lim_w).any():
+        w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
     # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
     # solve), into the right-hand side of the first solve
     ew = buf.ew
