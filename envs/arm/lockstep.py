@@ -385,10 +385,10 @@ class _Lockstep:
         ticks = 0
         # what happens at known ticks: stiffness changes, the ends of shorter runs
         ke_all = inputs[:, :, 1]
-        ke_moves = np.zeros(n_max, dtype=bool)
-        ke_moves[0] = bool(np.any(ke_all[0] != ke_prev))
-        ke_moves[1:] = np.any(ke_all[1:] != ke_all[:-1], axis=1)
-        ke_moves = ke_moves.tolist()
+        moves = np.zeros(n_max, dtype=bool)
+        moves[0] = bool(np.any(ke_all[0] != ke_prev))
+        moves[1:] = np.any(ke_all[1:] != ke_all[:-1], axis=1)
+        ke_moves: list[bool] = moves.tolist()
         end_ticks = {int(n) for n in n_each.tolist() if n < n_max}
         # the planned tool axes, unit (DiffIK.step_fast's normalisation, its sums)
         zp = inputs[:, :, 8:11]
@@ -735,7 +735,7 @@ def _ik_rows(
         if scale.any():
             dq[scale] /= ratio[scale, None]
     q = q0 + dq
-    return _uclip(q, lo, hi, out=q)  # type: ignore[no-any-return]
+    return _uclip(q, lo, hi, out=q)
 
 
 class _IKBuffers:
