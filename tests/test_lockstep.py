@@ -58,6 +58,7 @@ def runs():
     scns.append(low.replace(arm=low.arm.replace(force_limit=5.0)))  # stops: 20 N > 5 N
     ff = _paper("sinusoid-constant", "pid_p_avic", 0.8)  # another kind: each run's own proxy
     scns.append(ff.replace(name="freeform", surface=FreeformSurface()))
+    scns.append(_paper("slope-sine", "avic", 0.6))  # shorter: ends while the others go on
     return scns, simulate_lockstep(scns), [simulate_arm(s) for s in scns]
 
 
@@ -342,3 +343,37 @@ def test_guard_bounds_are_lower_bounds_and_the_guard_equals_measuring_every_pair
             assert sg.links_on.tolist() == want_on
     assert seen_near  # both branches
     assert seen_far
+
+
+def test_ik_rows_equal_diffik_including_near_singular_postures() -> None:
+    """_IKRows (Pinocchio per row, the step on rows) against DiffIK.step_fast (the single
+    run's IK) on random postures, a quarter with the elbow stretched and a quarter with the
+    wrist near its singularity (LeanDLS's damped path, which the rows hand to LeanDLS
+    itself), targets a few mm and degrees off; at 1 ms and at 20 ms (the speed limits)."""
+    from avic.envs.arm.ik import DiffIK
+    from avic.envs.arm.kinematics import ArmKinematics
+    from avic.envs.arm.lockstep import _IKRows
+
+    kin = ArmKinematics()
+    ik = DiffIK(kin)
+    rng = np.random.default_rng(1)
+    n = 64
+    Q = rng.uniform(kin.q_lower + 0.1, kin.q_upper - 0.1, (n, 7))
+    Q[:16, 3] = kin.q_upper[3] - 0.02 - rng.uniform(0.0, 0.05, 16)  # elbow stretched
+    Q[16:32, 5] = rng.uniform(-0.01, 0.05, 16)  # wrist
+    for dt in (0.001, 0.02):
+        rows = _IKRows(ik, dt, n)
+        A, H = rows.kinematics(Q)
+        P = H[:, :3, 3] + rng.normal(0.0, 0.003, (n, 3))
+        Z = H[:, :3, 2] + rng.normal(0.0, 0.03, (n, 3))
+        Z /= np.linalg.norm(Z, axis=1)[:, None]
+        got = rows.advance(Q, A, H, P, Z)
+        damped0 = ik.lean_stats[0]
+        for k in range(n):
+            ik.reset(Q[k])
+            ik.step_fast(Q[k], *P[k].tolist(), *Z[k].tolist(), dt)
+            # LU on rows against LeanDLS's Cholesky: rounding (~1e-16), amplified near a
+            # singularity by the conditioning of the damped solve
+            np.testing.assert_allclose(got[k], ik.q_cmd, rtol=0, atol=1e-12, err_msg=f"{dt} {k}")
+        assert ik.lean_stats[0] - damped0 > 0  # the damped path was taken
+        assert rows.dls.damped > 0  # and the rows handed those to LeanDLS

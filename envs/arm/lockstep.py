@@ -311,31 +311,9 @@ class _Lockstep:
         robots = {e.robot for e in envs}
         if len(robots) != 1:
             raise ConfigError("lockstep: the runs of one call share the robot", field="robot")
-        ik0 = envs[0].ik
-        kin = ik0.kin
-        pm, pdata, fid = kin.model, kin.data, kin.fid_tool
-        cfg = ik0.cfg
-        if cfg.heading != "free" or cfg.use_measured:
-            raise ConfigError("lockstep IK: heading = free, use_measured = false only", field="ik")
+        ikr = _IKRows(envs[0].ik, dt, N)
         q_cmd = self.q_start.copy()  # (N, 7)
-        # DiffIK's constants from its config (its __init__'s expressions)
-        dq_max = cfg.velocity_scale * np.asarray(pm.velocityLimit, float) * dt
-        min_dq = float(np.min(dq_max))
-        c_post = cfg.posture_gain * dt
-        c_qhome = c_post * kin.q_home
-        lo, hi = kin.q_lower + cfg.joint_margin, kin.q_upper - cfg.joint_margin
-        w = cfg.rotation_weight
-        dls = LeanDLS(
-            5, kin.nq, cfg.damping, cfg.damping_max, cfg.singular_threshold, (1.0, 1.0, 1.0, w, w)
-        )  # fmt: skip  (a run near a singularity)
-        winv2 = 1.0 / dls.weights**2  # (5,)
-        t2, d2 = dls.threshold**2, dls.damping**2
-        sh_test = -t2 * np.diag(winv2)
-        sh_damp = d2 * np.diag(winv2)
-        lim_p, lim_w, gain = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
         ff = np.asarray(envs[0].robot.kv, dtype=float) / np.asarray(envs[0].robot.kp, dtype=float)
-        cjj, gfj, ufp = pin.computeJointJacobians, pin.getFrameJacobian, pin.updateFramePlacement
-        ik_buf = _IKBuffers(N)
 
         # controllers: batches over their rows; the recorded columns are the union of the
         # groups' fields (and a plug-in's fd_smooth attribute, as the single loop records it)
@@ -544,14 +522,7 @@ class _Lockstep:
                 sec["stops"] += c - c_last
                 c_last = c
             # -- 4. targets on the estimated surface, IK ----------------------------------
-            # Pinocchio per run: one kinematics pass (joint Jacobians, the tool placement)
-            Js: list[Arr] = []
-            Hl: list[Arr] = []
-            add_j, add_h = Js.append, Hl.append
-            for qk in q_cmd:
-                cjj(pm, pdata, qk)
-                add_j(gfj(pm, pdata, fid, _LOCAL))
-                add_h(ufp(pm, pdata, fid).homogeneous)
+            A, H = ikr.kinematics(q_cmd)  # Pinocchio per run
             if profile is not None:
                 c = clock()
                 sec["pinocchio"] += c - c_last
@@ -559,10 +530,7 @@ class _Lockstep:
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
             P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
             Z = Z_all[i]
-            q_new = _ik_rows(
-                q_cmd, np.array(Js)[:, :5], np.array(Hl), P, Z, lim_p, lim_w, gain, c_qhome,
-                c_post, sh_test, sh_damp, dls, dq_max, min_dq, lo, hi, ik_buf,
-            )  # fmt: skip
+            q_new = ikr.advance(q_cmd, A, H, P, Z)
             qd = q_new - q_cmd
             qd /= dt
             u = ff * qd
@@ -664,87 +632,121 @@ class _Lockstep:
         return dataclasses.replace(tr, arm_clearance=float(self.clearance[k]))
 
 
-def _ik_rows(
-    q0: Arr, A: Arr, H: Arr, P: Arr, Z: Arr, lim_p: float, lim_w: float, g: float,
-    c_qhome: Arr, c_post: float, sh_test: Arr, sh_damp: Arr, dls: LeanDLS,
-    dq_max: Arr, min_dq: float, lo: Arr, hi: Arr, buf: _IKBuffers,
-) -> Arr:  # fmt: skip
-    """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands (N, 7)
-    from the commands ``q0`` (N, 7), the tool-frame Jacobians ``A`` (N, 5, 7), the tool
-    placements ``H`` (N, 4, 4), the targets ``P`` (N, 3) [m] and unit tool axes ``Z`` (N, 3)."""
-    R = H[:, :3, :3]
-    # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
-    e_p = P - H[:, :3, 3]
-    n_p = np.sqrt(np.einsum("ni,ni->n", e_p, e_p))
-    if (n_p > lim_p).any():
-        e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
-    # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
-    zt = R[:, :, 2]
-    ax = zt[:, _YZX] * Z[:, _ZXY]
-    ax -= zt[:, _ZXY] * Z[:, _YZX]
-    s = np.sqrt(np.einsum("ni,ni->n", ax, ax))
-    c = np.einsum("ni,ni->n", zt, Z)
-    small = s < 1e-12
-    if small.any():  # aligned (no tilt) or antiparallel (pi about the tool x axis)
-        kw = np.arctan2(s, c) / np.where(small, 1.0, s)
-        w = ax * kw[:, None]
-        flip = small & ~(c > 0.0)
-        w[small] = 0.0
-        w[flip] = math.pi * R[flip, :, 0]
-    else:
-        w = ax * (np.arctan2(s, c) / s)[:, None]
-    n_w = np.sqrt(np.einsum("ni,ni->n", w, w))
-    if (n_w > lim_w).any():
-        w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
-    # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
-    # solve), into the right-hand side of the first solve
-    ew = buf.ew
-    ew[:, 0] = e_p
-    ew[:, 1] = w
-    rhs, mats = buf.rhs, buf.mats
-    e = rhs[:, 0, :, 0]  # (N, 5) view
-    et = np.matmul(ew, R)  # (N, 2, 3): R^T e_p, R^T w
-    e[:, :3] = et[:, 0]
-    e[:, 3:] = et[:, 1, :2]
-    e *= g
-    dq_post = c_qhome + q0 * (-c_post)  # (N, 7)
-    # LeanDLS.solve on rows: A^T ((G + d² W⁻²)⁻¹ e − G⁻¹ A dq_post) + dq_post, G = A Aᵀ,
-    # where G − t² W⁻² is positive definite (the smallest singular value above t)
-    G = mats[:, 1]
-    np.matmul(A, A.transpose(0, 2, 1), out=G)
-    np.add(G, sh_damp, out=mats[:, 0])
-    np.matmul(A, dq_post[:, :, None], out=rhs[:, 1])
-    ok = _pos_def(G + sh_test)
-    if ok.all():
-        x = np.linalg.solve(mats, rhs)
-    else:
-        x = np.zeros((len(q0), 2, 5, 1))
-        if ok.any():
-            x[ok] = np.linalg.solve(mats[ok], rhs[ok])
-    u = x[:, 0] - x[:, 1]  # (N, 5, 1)
-    dq = np.matmul(A.transpose(0, 2, 1), u)[:, :, 0]
-    dq += dq_post
-    for k in np.flatnonzero(~ok).tolist():  # near a singularity: LeanDLS itself
-        dq[k] = dls.solve(np.ascontiguousarray(A[k]), e[k].tolist(), dq_post[k].copy())
-    # joint speed limits (uniform scaling by the largest |dq_i| / dq_max_i above 1), then
-    # the joint limits; a row whose |dq| are all below min(dq_max) has a ratio <= 1
-    a = np.abs(dq)
-    if a.max() > min_dq:
-        ratio = (a / dq_max).max(axis=1)
-        scale = ~(ratio <= 1.0)
-        if scale.any():
-            dq[scale] /= ratio[scale, None]
-    q = q0 + dq
-    return _uclip(q, lo, hi, out=q)
+class _IKRows:
+    """:class:`~avic.envs.arm.ik.DiffIK` (free heading, from the last command) for N runs:
+    Pinocchio per run (:meth:`kinematics`), the step's arithmetic on rows (:meth:`advance`),
+    its constants from the IK's config (``DiffIK.__init__``'s expressions)."""
 
-
-class _IKBuffers:
-    """Scratch of :func:`_ik_rows` for N rows (the solves' stacked systems)."""
-
-    def __init__(self, n: int) -> None:
+    def __init__(self, ik: Any, dt: float, n: int) -> None:
+        kin, cfg = ik.kin, ik.cfg
+        if cfg.heading != "free" or cfg.use_measured:
+            raise ConfigError("lockstep IK: heading = free, use_measured = false only", field="ik")
+        self.pm, self.pdata, self.fid = kin.model, kin.data, kin.fid_tool
+        self.dq_max = cfg.velocity_scale * np.asarray(kin.model.velocityLimit, float) * dt
+        self.min_dq = float(np.min(self.dq_max))
+        self.c_post = cfg.posture_gain * dt
+        self.c_qhome = self.c_post * kin.q_home
+        self.lo, self.hi = kin.q_lower + cfg.joint_margin, kin.q_upper - cfg.joint_margin
+        w = cfg.rotation_weight
+        # the solver of a run near a singularity (LeanDLS's damped path)
+        self.dls = LeanDLS(5, kin.nq, cfg.damping, cfg.damping_max, cfg.singular_threshold,
+                           (1.0, 1.0, 1.0, w, w))  # fmt: skip
+        winv2 = 1.0 / self.dls.weights**2  # (5,)
+        self.sh_test = -(self.dls.threshold**2) * np.diag(winv2)
+        self.sh_damp = self.dls.damping**2 * np.diag(winv2)
+        self.lim_p, self.lim_w, self.g = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
         self.ew = np.zeros((n, 2, 3))
         self.rhs = np.zeros((n, 2, 5, 1))
         self.mats = np.zeros((n, 2, 5, 5))
+
+    def kinematics(self, q: Arr) -> tuple[Arr, Arr]:
+        """One Pinocchio pass per row of ``q`` (N, 7): the tool-frame (LOCAL) Jacobians' task
+        rows (N, 5, 7) and the tool placements (N, 4, 4)."""
+        pm, pdata, fid = self.pm, self.pdata, self.fid
+        cjj, gfj, ufp = pin.computeJointJacobians, pin.getFrameJacobian, pin.updateFramePlacement
+        Js: list[Arr] = []
+        Hl: list[Arr] = []
+        add_j, add_h = Js.append, Hl.append
+        for qk in q:
+            cjj(pm, pdata, qk)
+            add_j(gfj(pm, pdata, fid, _LOCAL))
+            add_h(ufp(pm, pdata, fid).homogeneous)
+        return np.array(Js)[:, :5], np.array(Hl)
+
+    def advance(self, q0: Arr, A: Arr, H: Arr, P: Arr, Z: Arr) -> Arr:
+        """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands
+        (N, 7) from the commands ``q0`` (N, 7), the task Jacobians ``A`` (N, 5, 7) and tool
+        placements ``H`` (N, 4, 4) at ``q0``, the targets ``P`` (N, 3) [m] and unit tool axes
+        ``Z`` (N, 3)."""
+        lim_p, lim_w, g = self.lim_p, self.lim_w, self.g
+        c_qhome, c_post, sh_test, sh_damp = self.c_qhome, self.c_post, self.sh_test, self.sh_damp
+        dls, dq_max, min_dq, lo, hi = self.dls, self.dq_max, self.min_dq, self.lo, self.hi
+        R = H[:, :3, :3]
+        # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
+        e_p = P - H[:, :3, 3]
+        n_p = np.sqrt(np.einsum("ni,ni->n", e_p, e_p))
+        if (n_p > lim_p).any():
+            e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
+        # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
+        zt = R[:, :, 2]
+        ax = zt[:, _YZX] * Z[:, _ZXY]
+        ax -= zt[:, _ZXY] * Z[:, _YZX]
+        s = np.sqrt(np.einsum("ni,ni->n", ax, ax))
+        c = np.einsum("ni,ni->n", zt, Z)
+        small = s < 1e-12
+        if small.any():  # aligned (no tilt) or antiparallel (pi about the tool x axis)
+            kw = np.arctan2(s, c) / np.where(small, 1.0, s)
+            w = ax * kw[:, None]
+            flip = small & ~(c > 0.0)
+            w[small] = 0.0
+            w[flip] = math.pi * R[flip, :, 0]
+        else:
+            w = ax * (np.arctan2(s, c) / s)[:, None]
+        n_w = np.sqrt(np.einsum("ni,ni->n", w, w))
+        if (n_w > lim_w).any():
+            w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
+        # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
+        # solve), into the right-hand side of the first solve
+        ew = self.ew
+        ew[:, 0] = e_p
+        ew[:, 1] = w
+        rhs, mats = self.rhs, self.mats
+        e = rhs[:, 0, :, 0]  # (N, 5) view
+        et = np.matmul(ew, R)  # (N, 2, 3): R^T e_p, R^T w
+        e[:, :3] = et[:, 0]
+        e[:, 3:] = et[:, 1, :2]
+        e *= g
+        dq_post = c_qhome + q0 * (-c_post)  # (N, 7)
+        # LeanDLS.solve on rows: A^T ((G + d² W⁻²)⁻¹ e − G⁻¹ A dq_post) + dq_post, G = A Aᵀ,
+        # where G − t² W⁻² is positive definite (the smallest singular value above t)
+        G = mats[:, 1]
+        np.matmul(A, A.transpose(0, 2, 1), out=G)
+        np.add(G, sh_damp, out=mats[:, 0])
+        np.matmul(A, dq_post[:, :, None], out=rhs[:, 1])
+        ok = _pos_def(G + sh_test)
+        all_ok = bool(ok.all())
+        if all_ok:
+            x = np.linalg.solve(mats, rhs)
+        else:
+            x = np.zeros((len(q0), 2, 5, 1))
+            if ok.any():
+                x[ok] = np.linalg.solve(mats[ok], rhs[ok])
+        u = x[:, 0] - x[:, 1]  # (N, 5, 1)
+        dq = np.matmul(A.transpose(0, 2, 1), u)[:, :, 0]
+        dq += dq_post
+        if not all_ok:
+            for k in np.flatnonzero(~ok).tolist():  # near a singularity: LeanDLS itself
+                dq[k] = dls.solve(np.ascontiguousarray(A[k]), e[k].tolist(), dq_post[k].copy())
+        # joint speed limits (uniform scaling by the largest |dq_i| / dq_max_i above 1), then
+        # the joint limits; a row whose |dq| are all below min(dq_max) has a ratio <= 1
+        a = np.abs(dq)
+        if a.max() > min_dq:
+            ratio = (a / dq_max).max(axis=1)
+            scale = ~(ratio <= 1.0)
+            if scale.any():
+                dq[scale] /= ratio[scale, None]
+        q = q0 + dq
+        return _uclip(q, lo, hi, out=q)
 
 
 _GUARD_SLACK = 1e-3
