@@ -52,8 +52,11 @@ def _tag(kind: str) -> str:
 
 
 @contextlib.contextmanager
-def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[Any]]:
-    """Open a temporary sibling of ``path`` for writing; rename it over ``path`` on success."""
+def atomic_open(path: str | os.PathLike[str], mode: str = "w", *,
+                sync: bool = True) -> Iterator[IO[Any]]:  # fmt: skip
+    """Open a temporary sibling of ``path`` for writing; rename it over ``path`` on success
+    (``sync``: fsync'ed first; a file in a staging folder that a manifest vouches for needs
+    no fsync: a torn file after a power loss fails the manifest's check)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name[:80]}{_tag(TMP_TAG)}", dir=path.parent)
@@ -64,7 +67,8 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
         with os.fdopen(fd, "wb") if binary else os.fdopen(fd, "w", encoding="utf-8") as f:
             yield f
             f.flush()
-            os.fsync(f.fileno())
+            if sync:
+                os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -72,15 +76,15 @@ def atomic_open(path: str | os.PathLike[str], mode: str = "w") -> Iterator[IO[An
         raise
 
 
-def write_text(path: str | os.PathLike[str], text: str) -> None:
-    """Write ``text`` to ``path`` atomically."""
-    with atomic_open(path) as f:
+def write_text(path: str | os.PathLike[str], text: str, *, sync: bool = True) -> None:
+    """Write ``text`` to ``path`` atomically (``sync``: see :func:`atomic_open`)."""
+    with atomic_open(path, sync=sync) as f:
         f.write(text)
 
 
-def write_json(path: str | os.PathLike[str], data: Any) -> None:
+def write_json(path: str | os.PathLike[str], data: Any, *, sync: bool = True) -> None:
     """Write ``data`` as indented JSON atomically (NaN is written as null)."""
-    write_text(path, json.dumps(_nan_to_none(data), indent=2, sort_keys=False) + "\n")
+    write_text(path, json.dumps(_nan_to_none(data), indent=2, sort_keys=False) + "\n", sync=sync)
 
 
 def write_with(path: str | os.PathLike[str], writer: Callable[[str], None]) -> None:
@@ -400,9 +404,10 @@ def file_digest(path: str | os.PathLike[str]) -> tuple[int, str]:
 
 
 def write_manifest(folder: str | os.PathLike[str], files: Sequence[str | os.PathLike[str]],
-                   **meta: Any) -> Path:  # fmt: skip
+                   *, sync: bool = True, **meta: Any) -> Path:  # fmt: skip
     """Write ``folder/manifest.json``: ``meta`` and the size and SHA-256 of each of
-    ``files`` (paths inside ``folder``). Write it last: it vouches for the others."""
+    ``files`` (paths inside ``folder``). Write it last: it vouches for the others
+    (``sync``: see :func:`atomic_open`)."""
     folder = Path(folder)
     entries = {}
     for f in files:
@@ -411,7 +416,7 @@ def write_manifest(folder: str | os.PathLike[str], files: Sequence[str | os.Path
         size, sha = file_digest(folder / rel)
         entries[rel] = {"size": size, "sha256": sha}
     path = folder / MANIFEST
-    write_json(path, {"schema": MANIFEST_SCHEMA, **meta, "files": entries})
+    write_json(path, {"schema": MANIFEST_SCHEMA, **meta, "files": entries}, sync=sync)
     return path
 
 

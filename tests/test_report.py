@@ -108,6 +108,66 @@ def test_arm_figure_has_tangential_force_when_traced_and_the_tool_path() -> None
     assert ax_t.get_lines()[0].get_ydata() == pytest.approx(np.full(n, 5.0))
 
 
+def _text_boxes(fig) -> list[tuple[object, object]]:  # (axes, bbox in display units)
+    """Every visible, non-empty text of every top-level axes (title, labels, tick labels)."""
+    renderer = fig.canvas.get_renderer()
+    out = []
+    for ax in fig.axes:
+        texts = [ax.title, ax._left_title, ax._right_title, ax.xaxis.label, ax.yaxis.label]
+        for axis in (ax.xaxis, ax.yaxis):  # the tick labels drawn: ticks inside the view
+            lo, hi = sorted(axis.get_view_interval())
+            eps = 1e-9 * max(1.0, abs(hi - lo))
+            texts += [t.label1 for t in axis.get_major_ticks()
+                      if lo - eps <= t.get_loc() <= hi + eps]  # fmt: skip
+            texts += [t.label2 for t in axis.get_major_ticks()
+                      if lo - eps <= t.get_loc() <= hi + eps]  # fmt: skip
+        for t in texts:
+            if t.get_visible() and t.get_text().strip():
+                out.append((ax, t.get_window_extent(renderer)))
+    return out
+
+
+@pytest.mark.parametrize("arm", [False, True])
+@pytest.mark.parametrize("schedule", ["none", "fd", "k+fd"])
+def test_fixed_layout_clips_nothing_and_panels_do_not_overlap(arm: bool, schedule: str) -> None:
+    """The figures have fixed margins (no layout engine): every label, title and tick label
+    lies inside the figure and outside every other panel, for wide tick labels (forces up
+    to 1000 N, stiffness 20 kN/m with f_d steps on a second axis)."""
+    f = 1000.0 * _step_response(T, 0.05) / 20.0
+    fd = np.where(T < 0.8, 200.0, 950.0) if schedule != "none" else 500.0
+    k = np.where(T < 0.7, 1e4, 2e4) if schedule == "k+fd" else 1e4
+    kw: dict[str, np.ndarray] = {}
+    if arm:
+        n = T.size
+        kw = {"p_tool": np.column_stack([0.35 + 0.2 * T, 0.001 * np.sin(T), np.zeros(n)]),
+              "n_est": np.tile([0.0, 0.0, 1.0], (n, 1)),
+              "f_contact": np.column_stack([300.0 * np.ones(n), np.zeros(n), f])}  # fmt: skip
+        kw["p_ref"] = kw["p_tool"]
+    traces = {"aic": _trace(f, fd=fd, k_e=k, **kw),
+              "pid_p_anfis_avic": _trace(0.98 * f, fd=fd, k_e=k, **kw)}  # fmt: skip
+    fig = P.force_figure(traces, "stiffness change, sinusoidal f_d, Franka arm in MuJoCo "
+                                 "(cf. Figure 10(b))")  # fmt: skip
+    fig.canvas.draw()
+    assert fig.get_layout_engine() is None  # the margins are fixed (a layout engine would
+    # lay the figure out twice per savefig)
+    page = fig.bbox
+    boxes = _text_boxes(fig)
+    assert len(boxes) > 10
+    for ax, b in boxes:
+        assert page.x0 - 0.5 <= b.x0, (ax.get_label(), b)  # half a pixel: rounding
+        assert b.x1 <= page.x1 + 0.5, (ax.get_label(), b)
+        assert page.y0 - 0.5 <= b.y0, (ax.get_label(), b)
+        assert b.y1 <= page.y1 + 0.5, (ax.get_label(), b)
+        for other in fig.axes:
+            if other is ax or other.bbox.bounds == ax.bbox.bounds:  # itself or its twin
+                continue
+            assert not b.overlaps(other.bbox), (ax.get_label(), other.get_label(), b)
+    for i, (ax, b) in enumerate(boxes):  # nor a text of another panel (its twin included)
+        for other, c in boxes[i + 1 :]:
+            assert other is ax or not b.overlaps(c), (ax.get_label(), other.get_label(), b, c)
+    fig.clf()
+
+
 def test_display_names() -> None:
     assert R.display_name("pid_p_anfis_avic") == "PID-P-ANFIS-AVIC"
     assert R.display_name("pid_p_avic") == "PID-P-AVIC"

@@ -869,6 +869,27 @@ def test_staged_dir_replaces_in_one_step(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["d"]
 
 
+def test_run_files_are_fsynced_only_when_written_in_place(tmp_path, monkeypatch):
+    """A run folder written through a staging folder is published whole and vouched for by
+    its manifest (a torn file after a power loss fails verify_manifest), so its files are
+    not fsync'ed one by one; written in place (into a folder that is not ours), each text
+    file is."""
+    from avic import runner
+    from avic.core import io
+    from avic.scenario import all_scenarios
+
+    res = runner.run(all_scenarios()["plane-constant"].replace(duration=0.05))
+    synced: list[int] = []
+    real = io.os.fsync
+    monkeypatch.setattr(io.os, "fsync", lambda fd: (synced.append(fd), real(fd))[1])
+    runner.write_run(res, tmp_path / "staged", plots=False)
+    assert synced == []
+    assert verify_manifest(tmp_path / "staged") == ""
+    runner.write_run(res, tmp_path / "inplace", plots=False, in_place=True)
+    assert len(synced) == 4  # the writability probe, scenario.toml, metrics.json, manifest
+    assert verify_manifest(tmp_path / "inplace") == ""
+
+
 # ========================================================================================
 # class 9: concurrency, 4 cases
 

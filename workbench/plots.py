@@ -248,6 +248,21 @@ def _tangential(tr: Trace) -> np.ndarray | None:
     return np.asarray(np.linalg.norm(ft, axis=1))
 
 
+def _gap(gap: float, span: float, n: int) -> float:
+    """A GridSpec ``wspace``/``hspace`` for a gap of ``gap`` [in] between ``n`` cells that
+    share ``span`` [in] (the spacing is a fraction of the mean cell size)."""
+    return gap / max(1e-6, (span - (n - 1) * gap) / n)
+
+
+def _margins(w: float, h: float, *, left: float, right: float, top: float, bottom: float,
+             gap_w: float = 0.0, n_w: int = 1, gap_h: float = 0.0,
+             n_h: int = 1) -> dict[str, float]:  # fmt: skip
+    """GridSpec keywords for a ``w`` × ``h`` [in] figure with margins and gaps in inches."""
+    return {"left": left / w, "right": 1.0 - right / w, "bottom": bottom / h,
+            "top": 1.0 - top / h, "wspace": _gap(gap_w, w - left - right, n_w),
+            "hspace": _gap(gap_h, h - top - bottom, n_h)}  # fmt: skip
+
+
 # ----------------------------------------------------------------------------------------
 # figures
 
@@ -264,20 +279,31 @@ def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
     arm = any(tr.p_tool is not None for tr in traces.values())
     tang = {n: _tangential(tr) for n, tr in traces.items()} if arm else {}
     has_tang = any(v is not None for v in tang.values())
-    rows = 2 if has_schedule else 1
+    twin = k_changes and fd_steps  # the schedule panel's second y axis, on its right
     if arm:
-        fig = plt.figure(figsize=(12.5, 5.4 if has_schedule else 4.8), layout="constrained")
-        outer = fig.add_gridspec(1, 2, width_ratios=(1.7, 1.0))
+        w, h = 12.5, 5.4 if has_schedule else 4.8
+        fig = plt.figure(figsize=(w, h))
+        # fixed margins [in] (no layout engine: constrained layout laid the figure out twice
+        # per savefig, half its cost); tests/test_report.py checks that nothing is clipped
+        # or overlaps
+        outer = fig.add_gridspec(1, 2, width_ratios=(1.7, 1.0),
+                                 **_margins(w, h, left=0.75, right=0.2, top=0.4, bottom=0.55,
+                                            gap_w=0.85 + 0.55 * twin, n_w=2))  # fmt: skip
         left = outer[0, 0].subgridspec(2 if has_schedule else 1, 1,
-                                       height_ratios=(3, 1.1) if has_schedule else (1,))  # fmt: skip
-        right = outer[0, 1].subgridspec(2 if has_tang else 1, 1)
+                                       height_ratios=(3, 1.1) if has_schedule else (1,),
+                                       hspace=_gap(0.3, h - 0.95, 2))  # fmt: skip
+        right = outer[0, 1].subgridspec(2 if has_tang else 1, 1, hspace=_gap(0.85, h - 0.95, 2))
         ax = fig.add_subplot(left[0, 0])
         ax_s = fig.add_subplot(left[1, 0], sharex=ax) if has_schedule else None
         ax_t = fig.add_subplot(right[0, 0]) if has_tang else None
         ax_p = fig.add_subplot(right[1, 0] if has_tang else right[0, 0])
     else:
-        fig = plt.figure(figsize=(7.5, 5.4 if has_schedule else 4.3), layout="constrained")
-        gs = fig.add_gridspec(rows, 1, height_ratios=(3, 1.1) if has_schedule else (1,))
+        w, h = 7.5, 5.4 if has_schedule else 4.3
+        fig = plt.figure(figsize=(w, h))
+        gs = fig.add_gridspec(2 if has_schedule else 1, 1,
+                              height_ratios=(3, 1.1) if has_schedule else (1,),
+                              **_margins(w, h, left=0.75, right=0.2 + 0.55 * twin, top=0.4,
+                                         bottom=0.55, gap_h=0.3, n_h=2))  # fmt: skip
         ax = fig.add_subplot(gs[0, 0])
         ax_s = fig.add_subplot(gs[1, 0], sharex=ax) if has_schedule else None
         ax_t = ax_p = None

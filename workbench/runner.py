@@ -332,20 +332,22 @@ def write_run(res: RunResult, out: Path, plots: bool = True, *, in_place: bool =
             with contextlib.suppress(FileNotFoundError):
                 (out / MANIFEST).unlink()
             names = _write_files(res, out, plots, progress)
-        else:
+        else:  # no fsync per file: the folder is published whole, its manifest checks it
             with staged_dir(out) as stage:
-                names = _write_files(res, stage, plots, progress)
+                names = _write_files(res, stage, plots, progress, sync=False)
     except OSError as e:
         raise fs_error(e, out, "cannot write the run") from None
     return [out / n for n in names]
 
 
-def _write_files(res: RunResult, folder: Path, plots: bool, progress: Any) -> list[str]:
-    """Write trace, scenario, plots, metrics and (last) the manifest into ``folder``."""
+def _write_files(res: RunResult, folder: Path, plots: bool, progress: Any,
+                 sync: bool = True) -> list[str]:  # fmt: skip
+    """Write trace, scenario, plots, metrics and (last) the manifest into ``folder``
+    (``sync``: fsync each text file, :func:`avic.core.io.atomic_open`)."""
     if progress:
         progress("writing the trace")
     write_trace(folder / "trace.parquet", res.trace)
-    write_text(folder / "scenario.toml", dumps(res.scenario))
+    write_text(folder / "scenario.toml", dumps(res.scenario), sync=sync)
     names = ["trace.parquet", "scenario.toml"]
     if plots:
         if progress:
@@ -359,10 +361,10 @@ def _write_files(res: RunResult, folder: Path, plots: bool, progress: Any) -> li
                                          title=res.scenario.name,
                                          radius=footprint_radius(res.scenario)).name)  # fmt: skip
     rec = metrics_record(res)
-    write_json(folder / "metrics.json", rec)
+    write_json(folder / "metrics.json", rec, sync=sync)
     names.append("metrics.json")
     s = res.scenario
-    write_manifest(folder, names, kind="run", key=rec["key"], scenario=s.name,
+    write_manifest(folder, names, sync=sync, kind="run", key=rec["key"], scenario=s.name,
                    controller=s.controller.KIND, level=s.level, seed=s.seed,
                    status=rec["status"], version=__version__)  # fmt: skip
     names.append(MANIFEST)
