@@ -74,6 +74,12 @@ PHASE_TARGETS: dict[str, tuple[str, str, float | None]] = {
     for k in ("import", "make_jobs", "runs", "write", "plots", "summary")
 }
 TARGETS.update(PHASE_TARGETS)
+TIMELINE_KEYS = ("wall_s", "start_s", "jobs_cpu_s", "plots_cpu_s", "summary_s", "idle_s",
+                 "tail_s")  # fmt: skip
+TIMELINE_TARGETS: dict[str, tuple[str, str, float | None]] = {
+    f"timeline_j{j}_{k}": ("s", "", None) for j in (1, 2) for k in TIMELINE_KEYS
+}
+TARGETS.update(TIMELINE_TARGETS)
 
 SAMPLE_EVERY = 0.02  # [s] sampling period of the process tree
 
@@ -352,6 +358,81 @@ def bench_phases(opts: Any = None) -> dict[str, Any]:
     }
 
 
+def read_timeline(path: Path) -> list[dict[str, Any]]:
+    """The events ``avic compare`` appended with ``AVIC_BATCH_TIMELINE`` set."""
+    import json
+
+    if not path.exists():
+        return []
+    return [json.loads(ln) for ln in path.read_text().splitlines() if ln.strip()]
+
+
+def timeline_figures(events: list[dict[str, Any]], launch: float, exit_: float,
+                     workers: int) -> dict[str, float]:  # fmt: skip
+    """From one compare's events (wall times since the epoch): its wall time, the start-up
+    (launch to the first job), the CPU of the jobs and of the plots, the summary, the idle
+    time of the ``workers`` processes between the first job's start and the last event's
+    end (workers × span − their busy time), and the tail (the last job or plot to exit)."""
+    work = [e for e in events if e["kind"] in ("job", "plot")]
+    if not work:
+        return {}
+    first = min(e["start"] for e in work)
+    last = max(e["end"] for e in work)
+    busy = sum(e["end"] - e["start"] for e in work)
+    summary = sum(e["end"] - e["start"] for e in events if e["name"] == "summary")
+    return {"wall_s": exit_ - launch, "start_s": first - launch,
+            "jobs_cpu_s": sum(e["cpu"] for e in work if e["kind"] == "job"),
+            "plots_cpu_s": sum(e["cpu"] for e in work if e["kind"] == "plot"),
+            "summary_s": summary, "idle_s": max(0.0, workers * (last - first) - busy),
+            "tail_s": exit_ - last}  # fmt: skip
+
+
+def timeline_chart(events: list[dict[str, Any]], launch: float, exit_: float,
+                   width: int = 72) -> list[str]:  # fmt: skip
+    """One text row per process: ``J`` a job, ``P`` a plot, ``d`` a driver phase, ``.``
+    nothing recorded, in ``width`` columns from launch to exit."""
+    span = max(1e-9, exit_ - launch)
+    rows: dict[int, list[str]] = {}
+    for e in sorted(events, key=lambda e: e["start"]):
+        row = rows.setdefault(e["pid"], ["."] * width)
+        c = {"job": "J", "plot": "P"}.get(e["kind"], "d")
+        a = int((e["start"] - launch) / span * width)
+        b = max(a + 1, round((e["end"] - launch) / span * width))
+        for i in range(max(0, a), min(width, b)):
+            row[i] = c if row[i] in ".d" or c != "d" else row[i]
+    return [f"  pid {pid:>7} |{''.join(r)}|" for pid, r in rows.items()] + [
+        f"  {'':11}0 s{'':{width - 8}}{span:.1f} s"
+    ]
+
+
+def bench_timeline(opts: Any = None) -> dict[str, Any]:
+    """One ``avic compare --level arm`` with -j 1 and one with -j 2, each recording its
+    timeline (``AVIC_BATCH_TIMELINE``): where the wall time goes, and the workers' idle time."""
+    fig = _figure_of(opts)
+    quick = bool(getattr(opts, "quick", False))
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        d = Path(tmp)
+        for j in (1, 2):
+            path = d / f"timeline{j}.jsonl"
+            l0 = load_average()
+            env = {**os.environ, "AVIC_BATCH_TIMELINE": str(path)}
+            launch = time.time()
+            proc = subprocess.run(compare_args(d, quick, j, d / f"out{j}"), cwd=d, env=env,
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+            exit_ = time.time()
+            if proc.returncode != 0:
+                raise RuntimeError(proc.stderr.decode(errors="replace")[-800:])
+            events = read_timeline(path)
+            loads = [l0, load_average()]
+            print(f"timeline -j {j} (J job, P plot, d driver; load {l0:.2f}):")
+            print("\n".join(timeline_chart(events, launch, exit_)))
+            for k, v in timeline_figures(events, launch, exit_, j).items():
+                key = f"timeline_j{j}_{k}"
+                out[key] = fig(v, key, f"-j {j}, one run", load=loads)
+    return out
+
+
 SECTIONS: list[tuple[str, Callable[[Any], dict[str, Any]]]] = [
     ("compare", bench_compare),
     ("compare_memory", bench_compare_memory),
@@ -383,16 +464,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke run (not comparable)")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
-    parser.add_argument("--only", action="append", choices=("compare", "memory", "phases"),
+    parser.add_argument("--only", action="append",
+                        choices=("compare", "memory", "phases", "timeline"),
                         help="run only these sections (repeatable)")  # fmt: skip
     args = parser.parse_args(argv)
     opts = argparse.Namespace(quick=args.quick, compare_rounds=max(1, args.rounds))
-    sections = {"compare": bench_compare, "memory": bench_compare_memory, "phases": bench_phases}
+    sections = {"compare": bench_compare, "memory": bench_compare_memory, "phases": bench_phases,
+                "timeline": bench_timeline}  # fmt: skip
     print(f"avic-sim batch benchmark: {os.cpu_count()} CPUs, load {load_average():.2f}")
     for name, fn in sections.items():
         if args.only and name not in args.only:
             continue
-        if not args.only and name == "phases":
+        if not args.only and name in ("phases", "timeline"):
             continue
         for key, f in fn(opts).items():
             print(line(key, f), flush=True)

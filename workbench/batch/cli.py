@@ -262,6 +262,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _check_compare_out(out, identity, resume=args.resume, force=args.force)
     if executor == "ray" and args.address:
         check_ray_address(args.address)
+    import os
+    import time
+
+    from avic.batch.executors import timeline_event
+
+    if os.environ.get("AVIC_BATCH_TIMELINE"):  # start-up: imports, the suite and its checks
+        now = time.time()
+        timeline_event("driver", "prepare", now - _since_start(), now, time.process_time())
     res = run_suite(jobs, out, workers=args.jobs, executor=executor, address=args.address,
                     resume=args.resume, plots=args.plots, run_plots=args.run_plots,
                     quiet=args.quiet, suite_name=suite.name, identity=identity)  # fmt: skip

@@ -26,6 +26,7 @@ from avic.batch.executors import (
     RayExecutor,
     _one_blas_thread,
     available_cpus,
+    timed,
     worker_preload,
 )
 from avic.batch.jobs import STATUSES, finished_row, verify_run
@@ -320,10 +321,11 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                 if plots:
                     result.plots = plotter.finish(done, bar)
                 result.wall = time.perf_counter() - t0
-                summary = summary_markdown(done, suite_name=suite_name, plots=result.plots,
-                                           out=out, wall=result.wall)  # fmt: skip
-                write_html_report(out / REPORT_HTML, summary, result.plots, suite_name)
-                write_text(out / SUMMARY_MD, summary)  # last: its presence says it finished
+                with timed("driver", "summary"):
+                    summary = summary_markdown(done, suite_name=suite_name, plots=result.plots,
+                                               out=out, wall=result.wall)  # fmt: skip
+                    write_html_report(out / REPORT_HTML, summary, result.plots, suite_name)
+                    write_text(out / SUMMARY_MD, summary)  # last: its presence says it finished
             elif not interrupted:
                 result.interrupted = True
     except KeyboardInterrupt:  # while closing or plotting: the table is consistent already
@@ -399,7 +401,8 @@ class _Plots:
             if plot.name in self.drawn:
                 paths.append(self.drawn[plot.name])
             else:
-                paths.append(draw_overlay(plot, self.out))
+                with timed("plot", plot.name):
+                    paths.append(draw_overlay(plot, self.out))
                 if plot not in self._submitted.values():
                     bar.update(1)
         return paths

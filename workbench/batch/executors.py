@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import signal
+import time
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
@@ -42,6 +44,41 @@ def start_forkserver(preload: list[str]) -> None:
 
     mp.get_context("forkserver").set_forkserver_preload(preload)
     forkserver.ensure_running()
+
+
+# ----------------------------------------------------------------------------------------
+# the timeline (scripts/bench_batch.py --only timeline)
+
+TIMELINE_ENV = "AVIC_BATCH_TIMELINE"
+
+
+def timeline_event(kind: str, name: str, start: float, end: float, cpu: float) -> None:
+    """With ``AVIC_BATCH_TIMELINE=FILE`` in the environment: append one JSON line (pid, kind,
+    name, wall start and end [s since the epoch], CPU [s]) to FILE; else nothing."""
+    path = os.environ.get(TIMELINE_ENV)
+    if not path:
+        return
+    line = json.dumps({"pid": os.getpid(), "kind": kind, "name": name, "start": start,
+                       "end": end, "cpu": cpu})  # fmt: skip
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, (line + "\n").encode())  # one short append: whole lines, any writer
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def timed(kind: str, name: str) -> Iterator[None]:
+    """A :func:`timeline_event` for the block (``kind``: job, plot, driver), its CPU the
+    thread's; costs one environment lookup when no timeline is asked for."""
+    if not os.environ.get(TIMELINE_ENV):
+        yield
+        return
+    t0, c0 = time.time(), time.thread_time()
+    try:
+        yield
+    finally:
+        timeline_event(kind, name, t0, time.time(), time.thread_time() - c0)
 
 
 # ----------------------------------------------------------------------------------------
@@ -104,7 +141,8 @@ class InProcess:
         if not self._queue:
             return []
         index, job = self._queue[0]
-        row = run_job(job, self.out_root, self.plots)
+        with timed("job", job.label):
+            row = run_job(job, self.out_root, self.plots)
         self._queue.popleft()
         return [(index, row)]
 
@@ -154,7 +192,8 @@ def _pool_job(job: Job, out_root: Path, plots: bool) -> dict[str, Any]:
     global _IN_JOB
     _IN_JOB = True
     try:
-        return run_job(job, out_root, plots)
+        with timed("job", job.label):
+            return run_job(job, out_root, plots)
     except _Terminated:
         os._exit(128 + signal.SIGTERM)
     finally:
@@ -165,7 +204,8 @@ def _pool_plot(plot: OverlayPlot, out_root: Path) -> Path:
     global _IN_JOB
     _IN_JOB = True
     try:
-        return draw_overlay(plot, out_root)
+        with timed("plot", plot.name):
+            return draw_overlay(plot, out_root)
     except _Terminated:
         os._exit(128 + signal.SIGTERM)
     finally:
