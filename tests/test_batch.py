@@ -350,6 +350,19 @@ def test_local_pool_equals_in_process(reference: Path, suite4: Path, tmp_path: P
         "", (reference / "summary.md").read_text())  # fmt: skip
 
 
+def test_submission_order_interleaves_the_last_groups_only() -> None:
+    """With workers drawing the plots, the jobs of the last `workers` groups are submitted
+    in turn (their plots then start together); the others keep job order; one worker or
+    one group: job order (orders written out by hand)."""
+    g = ["a"] * 3 + ["b"] * 2 + ["c"] * 3 + ["d"] * 3
+    assert batch.submission_order(range(11), g, 2) == [0, 1, 2, 3, 4, 5, 8, 6, 9, 7, 10]
+    assert batch.submission_order(range(11), g, 3) == [0, 1, 2, 3, 5, 8, 4, 6, 9, 7, 10]
+    assert batch.submission_order(range(11), g, 1) == list(range(11))
+    assert batch.submission_order([3, 4, 7, 9, 10], g, 2) == [3, 4, 7, 9, 10]  # c has one job left
+    assert batch.submission_order([0, 1], g, 2) == [0, 1]
+    assert batch.submission_order([], g, 2) == []
+
+
 # the Ray executor: tests/test_ray_cluster.py (a real two-node cluster, no shared storage)
 
 

@@ -32,6 +32,7 @@ from avic.batch.driver import (
     TABLE_EVERY_JOB_MAX,
     BatchResult,
     run_suite,
+    submission_order,
 )
 from avic.batch.executors import (
     WORKER_PRELOAD,
@@ -143,6 +144,7 @@ __all__ = [
     "run_job_detached",
     "run_suite",
     "store_job_output",
+    "submission_order",
     "suite_from_mapping",
     "summary_markdown",
     "table_columns",

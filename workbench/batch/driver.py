@@ -245,6 +245,8 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                     worker_preload(levels, plots or run_plots)) if todo else None)  # fmt: skip
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
     plotter = _Plots(jobs, out, ex if plots else None)
+    if plotter.ex is not None:  # the last plots drawn side by side, not one after another
+        todo = deque(submission_order(list(todo), plotter.group_of, _parallelism(ex)))
     bar = _progress(len(jobs) + (len(plotter.members) if plots else 0), resumed, quiet)
 
     last_write = [0.0]
@@ -337,6 +339,36 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
         blas.restore_original_limits()
     result.wall = time.perf_counter() - t0
     return result
+
+
+def submission_order(todo: Sequence[int], group_of: Sequence[Any], workers: int) -> list[int]:
+    """The jobs ``todo`` (indices, in job order) in the order to submit them when the
+    workers also draw the plots: each plot (a group of jobs, ``group_of[i]``) can start
+    only when its group's last run is done, so in job order the last group's plot is drawn
+    alone at the end while the other workers wait. The jobs of the last ``workers`` groups
+    are interleaved instead (one of each in turn): those groups finish together and their
+    plots are drawn side by side. Earlier groups keep job order (each plot starts as soon
+    as possible, while the runs go on). The results do not depend on this order."""
+    groups: dict[Any, list[int]] = {}
+    for i in todo:
+        groups.setdefault(group_of[i], []).append(i)
+    members = list(groups.values())
+    if workers <= 1 or len(members) < 2:
+        return list(todo)
+    head, tail = members[:-workers], members[-workers:]
+    order = [i for g in head for i in g]
+    for k in range(max(len(g) for g in tail)):
+        order += [g[k] for g in tail if k < len(g)]
+    return order
+
+
+def _parallelism(ex: Executor | None) -> int:
+    """How many jobs ``ex`` runs at once (its capacity less the one it keeps queued)."""
+    if isinstance(ex, LocalPool):
+        return max(1, ex.capacity - 1)
+    if isinstance(ex, RayExecutor):
+        return max(1, ex.capacity // 2)
+    return 1
 
 
 class _Plots:
