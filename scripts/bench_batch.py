@@ -3,7 +3,8 @@ suite, 48 arm runs, with its plots) on 1 and 2 local workers, and its memory.
 
 Usage::
 
-    python scripts/bench_batch.py [--quick] [--rounds N] [--only compare|memory|phases]
+    python scripts/bench_batch.py [--quick] [--rounds N] [--before REV,...]
+                                   [--only compare|memory|phases|timeline]
 
 Prints every figure with its target, reached / NOT reached and the load average while it
 was measured. ``scripts/benchmark.py`` runs the same :data:`SECTIONS` (its ``TARGETS`` are
@@ -176,13 +177,14 @@ def _rss_pss_kb(pid: int) -> tuple[int, int]:
         return 0, 0
 
 
-def run_tree(args: list[str], cwd: Path, memory: bool = False) -> dict[str, Any]:
+def run_tree(args: list[str], cwd: Path, memory: bool = False,
+             env: dict[str, str] | None = None) -> dict[str, Any]:  # fmt: skip
     """Run ``args`` and follow its process tree every :data:`SAMPLE_EVERY` s: its wall time
     [s], CPU (user + system of every process of the tree, the last reading of each) [s],
     and with ``memory`` the peaks of its summed RSS and PSS [MB]."""
     t0 = time.perf_counter()
     with tempfile.TemporaryFile() as err:
-        proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err)
+        proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err, env=env)
         cpu: dict[int, float] = {}
         depth_of: dict[int, int] = {}
         peak_rss = peak_pss = 0
@@ -211,54 +213,71 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False) -> dict[str, Any]
 # sections
 
 
+def _versions(opts: Any, tmp: Path) -> list[tuple[str, dict[str, str]]]:
+    """(label, environment) of the code measured: the current one ("") and each
+    ``opts.before`` revision (its tree imported first through ``PYTHONPATH``, as
+    ``scripts/benchmark.py --before`` does)."""
+    out: list[tuple[str, dict[str, str]]] = [("", dict(os.environ))]
+    for rev in getattr(opts, "before", ()) or ():
+        from benchmark import import_root  # scripts/ is on sys.path (this script's folder)
+
+        root = import_root(rev, tmp)
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(root), env.get("PYTHONPATH")]))
+        out.append((rev, env))
+    return out
+
+
 def bench_compare(opts: Any = None) -> dict[str, Any]:
-    """``avic compare --level arm`` with -j 1 and -j 2, interleaved, per-round ratios."""
+    """``avic compare --level arm`` with -j 1 and -j 2, interleaved, per-round ratios; with
+    ``opts.before`` also on older revisions in the same rounds (keys ``...@REV``)."""
     fig = _figure_of(opts)
     quick = bool(getattr(opts, "quick", False))
     rounds = 1 if quick else int(getattr(opts, "compare_rounds", 3))
-    walls: dict[int, list[float]] = {1: [], 2: []}
-    cpus: dict[int, list[float]] = {1: [], 2: []}
-    ratios, loads, critical = [], [], []
+    out: dict[str, Any] = {}
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
+        versions = _versions(opts, d)
+        walls = {v: {1: [], 2: []} for v, _ in versions}
+        cpus = {v: {1: [], 2: []} for v, _ in versions}
+        ratios: dict[str, list[float]] = {v: [] for v, _ in versions}
+        critical: dict[str, list[float]] = {v: [] for v, _ in versions}
+        loads: list[float] = []
         for r in range(rounds):
             order = (1, 2) if r % 2 == 0 else (2, 1)
-            w: dict[int, float] = {}
-            for j in order:
+            vers = versions if r % 2 == 0 else versions[::-1]
+            for v, env in vers:
+                w: dict[int, float] = {}
+                for j in order:
+                    loads.append(load_average())
+                    args = compare_args(d, quick, j, d / f"out{j}{v}")
+                    res = run_tree(args, d, env=env)
+                    w[j] = res["wall"]
+                    walls[v][j].append(w[j])
+                    cpus[v][j].append(res["cpu"])
+                    if j == 2:
+                        critical[v].append(res["cpu_driver"] + res["cpu_worker_max"])
                 loads.append(load_average())
-                args = compare_args(d, quick, j, d / f"out{j}")
-                res = run_tree(args, d)
-                w[j] = res["wall"]
-                walls[j].append(w[j])
-                cpus[j].append(res["cpu"])
-                if j == 2:
-                    critical.append(res["cpu_driver"] + res["cpu_worker_max"])
-            loads.append(load_average())
-            ratios.append(w[1] / w[2])
-    what = "2 arm runs of 0.5 s (quick)" if quick else "48 arm runs, paper suite, plots on"
-    return {
-        "compare_arm_j1_s": fig(walls[1], "compare_arm_j1_s", f"-j 1; {what}", load=loads),
-        "compare_arm_j2_s": fig(walls[2], "compare_arm_j2_s", f"-j 2; {what}", load=loads),
-        "compare_arm_cpu_j1_s": fig(
-            cpus[1], "compare_arm_cpu_j1_s", "user + system CPU of the tree, -j 1", load=loads
-        ),
-        "compare_arm_cpu_j2_s": fig(
-            cpus[2], "compare_arm_cpu_j2_s", "user + system CPU of the tree, -j 2", load=loads
-        ),
-        "compare_arm_speedup_est": fig(
-            [c1 / max(1e-9, c2) for c1, c2 in zip(cpus[1], critical, strict=True)],
-            "compare_arm_speedup_est",
-            "-j 1 CPU over (-j 2 driver CPU + busiest worker's CPU): the ratio on an idle "
-            "machine if CPU time were wall time (an estimate, not a measurement)",
-            load=loads,
-        ),
-        "compare_arm_speedup": fig(
-            ratios,
-            "compare_arm_speedup",
-            f"per-round -j1/-j2 wall, {rounds} rounds; meaningful at load < 2",
-            load=loads,
-        ),
-    }
+                ratios[v].append(w[1] / w[2])
+        what = "2 arm runs of 0.5 s (quick)" if quick else "48 arm runs, paper suite, plots on"
+        for v, _ in versions:
+            at = f"@{v}" if v else ""
+            code = f"; code {v}" if v else ""
+
+            def put(key: str, samples: list[float], note: str) -> None:
+                out[key + at] = fig(samples, key, note + code, load=loads)  # noqa: B023
+
+            put("compare_arm_j1_s", walls[v][1], f"-j 1; {what}")
+            put("compare_arm_j2_s", walls[v][2], f"-j 2; {what}")
+            put("compare_arm_cpu_j1_s", cpus[v][1], "user + system CPU of the tree, -j 1")
+            put("compare_arm_cpu_j2_s", cpus[v][2], "user + system CPU of the tree, -j 2")
+            put("compare_arm_speedup_est",
+                [c1 / max(1e-9, c2) for c1, c2 in zip(cpus[v][1], critical[v], strict=True)],
+                "-j 1 CPU over (-j 2 driver CPU + busiest worker's CPU): the ratio on an idle "
+                "machine if CPU time were wall time (an estimate, not a measurement)")  # fmt: skip
+            put("compare_arm_speedup", ratios[v],
+                f"per-round -j1/-j2 wall, {rounds} rounds; meaningful at load < 2")  # fmt: skip
+    return out
 
 
 def bench_compare_memory(opts: Any = None) -> dict[str, Any]:
@@ -464,11 +483,18 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smoke run (not comparable)")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (default 3)")
+    parser.add_argument(
+        "--before",
+        default="",
+        metavar="REV[,REV...]",
+        help="also measure these git revisions in the same rounds (compare)",
+    )
     parser.add_argument("--only", action="append",
                         choices=("compare", "memory", "phases", "timeline"),
                         help="run only these sections (repeatable)")  # fmt: skip
     args = parser.parse_args(argv)
-    opts = argparse.Namespace(quick=args.quick, compare_rounds=max(1, args.rounds))
+    opts = argparse.Namespace(quick=args.quick, compare_rounds=max(1, args.rounds),
+                              before=tuple(r for r in args.before.split(",") if r))  # fmt: skip
     sections = {"compare": bench_compare, "memory": bench_compare_memory, "phases": bench_phases,
                 "timeline": bench_timeline}  # fmt: skip
     print(f"avic-sim batch benchmark: {os.cpu_count()} CPUs, load {load_average():.2f}")
