@@ -731,7 +731,7 @@ def test_reproduce_and_train_anfis_reuse_their_own_folders(tmp_path, stub_report
 
 
 # ========================================================================================
-# class 8: a folder appears complete or not at all (staging, interrupts), 10 cases
+# class 8: a folder appears complete or not at all (staging, interrupts), 11 cases
 
 
 @pytest.mark.parametrize("where", ["write_trace", "plot_run", "write_manifest", "write_json"])
