@@ -178,3 +178,25 @@ def test_simulate_arm_reuses_a_scene_of_the_same_key() -> None:
     assert arm_run.scene_key(other) != arm_run.scene_key(scn)
     simulate_arm(other)
     assert len(arm_run._SCENES) == 2
+
+
+def test_run_plan_and_configs_are_remembered_per_scenario() -> None:
+    """The per-run plan (profiles, targets, tool axes, start point) remembered on a scene is
+    the one computed afresh, read-only, and a scenario that differs gets its own; the
+    controller config remembered is the one derived."""
+    scn = ARM["arm-sine-force"].replace(duration=0.4)
+    scene = build_scene(scn)
+    a = arm_run._plan(scn, scene)
+    assert arm_run._plan(scn, scene) is a
+    fresh = arm_run._make_plan(scn, scene)
+    for name in ("t_ctl", "fd_all", "ke_all", "p_s_all", "n_s_all", "z_all", "tip_all",
+                 "p_start", "inputs"):  # fmt: skip
+        np.testing.assert_array_equal(getattr(a, name), getattr(fresh, name))
+        assert not getattr(a, name).flags.writeable
+    other = scn.replace(duration=0.5)
+    assert arm_run._plan(other, scene) is not a
+    assert arm_run._plan(other, scene).inputs.shape[0] == round(0.5 / scn.arm.control_dt)
+    assert arm_run.arm_controller_config(scn) == arm_run._arm_controller_config(scn)
+    stiff = scn.replace(arm=scn.arm.replace(control_dt=0.005))
+    assert arm_run.arm_controller_config(stiff) == arm_run._arm_controller_config(stiff)
+    assert arm_run.arm_controller_config(stiff) != arm_run.arm_controller_config(scn)

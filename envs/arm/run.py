@@ -298,10 +298,29 @@ def _solve_start_posture(kin: ArmKinematics, ik: DiffIK, q0: np.ndarray, p: np.n
     return q
 
 
+_CTL_CONFIGS: dict[tuple, ControllerConfig] = {}
+_CTL_CONFIGS_MAX = 64  # remembered controller configs (oldest dropped first)
+
+
 def arm_controller_config(scn) -> ControllerConfig:  # scn: avic.scenario.Scenario
     """The scenario's controller config on the arm: dt = ``control_dt``, the σ model of
     the arm's loop for ``model = "builtin"``, and, for the impedance family, the mass rule
-    (:func:`loop_mass`; ``mass_rule = "keep"`` refuses a mass the loop cannot resolve)."""
+    (:func:`loop_mass`; ``mass_rule = "keep"`` refuses a mass the loop cannot resolve).
+    Remembered per (controller, control_dt, k_e, servo bandwidth, mass rule): a validated
+    replace and the mass rule's root finding, ~0.1-0.3 ms, saved per run."""
+    arm = scn.arm
+    key = (scn.controller, arm.control_dt, scn.stiffness.values, arm.servo_bandwidth,
+           arm.mass_rule)  # fmt: skip
+    cfg = _CTL_CONFIGS.get(key)
+    if cfg is None:
+        cfg = _arm_controller_config(scn)
+        while len(_CTL_CONFIGS) >= _CTL_CONFIGS_MAX:
+            _CTL_CONFIGS.pop(next(iter(_CTL_CONFIGS)))
+        _CTL_CONFIGS[key] = cfg
+    return cfg
+
+
+def _arm_controller_config(scn) -> ControllerConfig:
     arm = scn.arm
     dt = arm.control_dt
     k_e_max = float(max(scn.stiffness.values))
@@ -322,6 +341,97 @@ def arm_controller_config(scn) -> ControllerConfig:  # scn: avic.scenario.Scenar
             )
         cfg = cfg.replace(m=m_need)
     return cfg
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """What :meth:`ArmEnv.reset` derives from a scenario's profiles and path on a scene
+    (arrays read-only: shared by every run of the same scenario on the scene)."""
+
+    t_ctl: np.ndarray  # (n+1,) [s]
+    fd_all: np.ndarray  # (n+1,) desired force, capped at fd_limit [N]
+    ke_all: np.ndarray  # (n+1,) surface stiffness [N/m]
+    est: SurfaceEstimate
+    p_s_all: np.ndarray  # (n+1, 3) points on the estimated surface [m]
+    n_s_all: np.ndarray  # (n+1, 3) its normals
+    z_all: np.ndarray  # (n+1, 3) planned tool axes
+    tilt_sigma: float  # the tool axis plan's smoothing width [s]
+    tip_all: np.ndarray  # (n+1, 3) tip targets at ê = 0 [m]
+    p_start: np.ndarray  # (3,) the start tip position [m]
+    # row i is what tick i needs: f_d, k_e, the tip target at ê = 0, the estimated normal
+    # and the planned tool axis at i + 1 (n, 11)
+    inputs: np.ndarray
+
+
+_PLANS_MAX = 8  # plans remembered per scene (oldest dropped first)
+
+
+def _plan(scn, scene: ArmScene) -> _Plan:  # scn: avic.scenario.Scenario
+    """The run's :class:`_Plan`, computed once per (profiles, path, surface, arm settings)
+    on ``scene`` (about 0.5-1 ms of numpy per run saved; the same arrays bit for bit)."""
+    key = (scn.duration, scn.force, scn.stiffness, scn.path, scn.eta, scn.surface, scn.arm)
+    plans = scene.cache.setdefault("plans", {})
+    plan = plans.get(key)
+    if plan is None:
+        plan = _make_plan(scn, scene)
+        while len(plans) >= _PLANS_MAX:
+            plans.pop(next(iter(plans)))
+        plans[key] = plan
+    return plan
+
+
+def _make_plan(scn, scene: ArmScene) -> _Plan:
+    arm = scn.arm
+    dt = arm.control_dt
+    n = round(scn.duration / dt)
+    robot = arm.robot
+    # time profiles (sampled once)
+    t_ctl = np.arange(n + 1) * dt  # (n+1,)
+    fd_all = np.minimum(
+        scn.force(t_ctl), arm.fd_limit
+    )  # a desired force beyond the limit is capped
+    ke_all = scn.stiffness(t_ctl)
+    cx, cy = arm.surface_center
+    xy_all = scn.path.xy(t_ctl) + np.array([cx, cy])  # (n+1, 2) world
+    truth = scene.surface
+    offset = scn.eta * arm.gap
+    z_plane = arm.surface_height + scn.surface.z0
+    est = SurfaceEstimate(truth, arm.estimate, offset, z_plane)
+    # the targets along the whole path on the estimated surface, evaluated once, with the
+    # planned tool axis and the tip target that puts the sphere's centre where the
+    # contact wants it whatever the axis (envs/arm/tool_axis.py)
+    p_s_all, n_s_all = est.points_normals(xy_all[:, 0], xy_all[:, 1])
+    z_all, tilt_sigma = plan_tool_axis(-n_s_all, dt, arm.tilt_rate)
+    tip_all = tip_targets(p_s_all, n_s_all, z_all, robot.tool_radius)
+    # start: the tool `gap` above the true surface at the path start, along its normal
+    x0, y0 = xy_all[0]
+    z_true0 = float(truth.height(x0, y0))
+    n_true0 = np.asarray(truth.normal(x0, y0), dtype=float).reshape(3)
+    p_start = tip_targets(np.array([x0, y0, z_true0]) + arm.gap * n_true0, n_true0, z_all[0],
+                          robot.tool_radius)  # fmt: skip
+    inputs = np.column_stack([fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], z_all[1:]])
+    arrays = (t_ctl, fd_all, ke_all, p_s_all, n_s_all, z_all, tip_all, p_start, inputs)
+    for a in arrays:
+        a.setflags(write=False)
+    return _Plan(t_ctl=t_ctl, fd_all=fd_all, ke_all=ke_all, est=est, p_s_all=p_s_all,
+                 n_s_all=n_s_all, z_all=z_all, tilt_sigma=float(tilt_sigma), tip_all=tip_all,
+                 p_start=p_start, inputs=inputs)  # fmt: skip
+
+
+def _sensor_config(scene: ArmScene, cfg: FTSensorConfig, seed: int) -> FTSensorConfig:
+    """``cfg`` calibrated with the tool identified on ``scene`` (where the configured tool
+    mass or COM is unset) and the run's noise seed; remembered per (config, calibration,
+    seed) on the scene (two validated replaces, ~0.15 ms, saved per run)."""
+    mass, com = _tool_calibration(scene)
+    key = (cfg, mass, com, seed)
+    cfgs = scene.cache.setdefault("sensor_cfgs", {})
+    out = cfgs.get(key)
+    if out is None:
+        out = cfg.calibrated(mass, com).replace(seed=seed)
+        while len(cfgs) >= _PLANS_MAX:
+            cfgs.pop(next(iter(cfgs)))
+        cfgs[key] = out
+    return out
 
 
 class ArmEnv:
@@ -388,7 +498,7 @@ class ArmEnv:
         dt = arm.control_dt
         self.dt = dt
         self.n_sub = round(dt / arm.physics_dt)
-        self.n = n = round(scn.duration / dt)
+        self.n = round(scn.duration / dt)
         scene = self._scene_arg or build_scene(scn)
         self.scene = scene
         self.model, self.data = model, data = scene.model, scene.data
@@ -411,9 +521,7 @@ class ArmEnv:
 
         # gravity compensation with the calibration the controller believes: the configured
         # tool mass and COM, or (unset) the tool identified from the model
-        sensor_cfg: FTSensorConfig = arm.sensor.calibrated(*_tool_calibration(scene)).replace(
-            seed=arm.sensor.seed + scn.seed
-        )
+        sensor_cfg = _sensor_config(scene, arm.sensor, arm.sensor.seed + scn.seed)
         self.sensor = FTSensor(sensor_cfg)
         faults = arm.faults
         self.faults = faults
@@ -425,35 +533,14 @@ class ArmEnv:
             "qpos_spring0", float(model.qpos_spring[self.shift_adr])
         )
 
-        # time profiles (sampled once)
-        t_ctl = np.arange(n + 1) * dt  # (n+1,)
-        fd_all = np.minimum(
-            scn.force(t_ctl), arm.fd_limit
-        )  # a desired force beyond the limit is capped
-        ke_all = scn.stiffness(t_ctl)
-        cx, cy = arm.surface_center
-        xy_all = scn.path.xy(t_ctl) + np.array([cx, cy])  # (n+1, 2) world
-        truth = scene.surface
-        offset = scn.eta * arm.gap
-        z_plane = arm.surface_height + scn.surface.z0
-        est = SurfaceEstimate(truth, arm.estimate, offset, z_plane)
-        self.truth, self.est = truth, est
-        self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
-
-        # the targets along the whole path on the estimated surface, evaluated once, with the
-        # planned tool axis and the tip target that puts the sphere's centre where the
-        # contact wants it whatever the axis (envs/arm/tool_axis.py)
-        p_s_all, n_s_all = est.points_normals(xy_all[:, 0], xy_all[:, 1])
-        z_all, self.tilt_sigma = plan_tool_axis(-n_s_all, dt, arm.tilt_rate)
-        tip_all = tip_targets(p_s_all, n_s_all, z_all, robot.tool_radius)
+        # time profiles, targets, tool axes and the start point: once per scenario and scene
+        plan = _plan(scn, scene)
+        self.truth, self.est, self.tilt_sigma = scene.surface, plan.est, plan.tilt_sigma
+        self.t_ctl, self.fd_all, self.ke_all = plan.t_ctl, plan.fd_all, plan.ke_all
+        ke_all = plan.ke_all
+        p_s_all, n_s_all, z_all, tip_all = plan.p_s_all, plan.n_s_all, plan.z_all, plan.tip_all
         self.p_s_all, self.n_s_all, self.z_all, self.tip_all = p_s_all, n_s_all, z_all, tip_all
-
-        # start: the tool `gap` above the true surface at the path start, along its normal
-        x0, y0 = xy_all[0]
-        z_true0 = float(truth.height(x0, y0))
-        n_true0 = np.asarray(truth.normal(x0, y0), dtype=float).reshape(3)
-        p_start = tip_targets(np.array([x0, y0, z_true0]) + arm.gap * n_true0, n_true0, z_all[0],
-                              robot.tool_radius)  # fmt: skip
+        truth, est, p_start = scene.surface, plan.est, plan.p_start
         n_est0 = n_s_all[0]
         q_start = _start_posture(kin, ik, np.asarray(robot.home), p_start, z_all[0])
         data.qpos[:7] = q_start
@@ -472,11 +559,7 @@ class ArmEnv:
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
 
-        # row i of `inputs` is what tick i needs (f_d, k_e, the tip target at ê = 0, the
-        # estimated normal and the planned tool axis at i + 1)
-        self._inputs = np.column_stack(
-            [fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], z_all[1:]]
-        )  # (n, 11)
+        self._inputs = plan.inputs
         self._blk: list[float] = []  # rows _blk0 .. _blk_end of _inputs, flat
         self._blk0 = self._blk_end = 0
 
@@ -496,7 +579,12 @@ class ArmEnv:
         self._proxy = scene.proxy
         self._mount = scene.mount
         self._t_fresh = 0.0  # time of the last fresh, finite sensor sample [s]
-        ff = np.asarray(robot.kv, dtype=float) / np.asarray(robot.kp, dtype=float)
+        ff = scene.cache.get(("ff", robot))  # one array per robot: the IK's servo constants
+        if ff is None:
+            ff = scene.cache[("ff", robot)] = np.asarray(robot.kv, dtype=float) / np.asarray(
+                robot.kp, dtype=float
+            )
+            ff.setflags(write=False)
         self._shifting = bool(faults.surface_shift)
         self._shift_now = 0.0
         self._k_prev = float(ke_all[0])
