@@ -389,9 +389,12 @@ class DiffIK:
         self._q_prev: Vec = self._QQ[1]  # the command before q_cmd (step_fast's qdot_cmd)
         self._qd_dt = 1.0
         self._qdot: Vec | None = np.zeros(nq)  # qdot_cmd once known (None: to compute)
-        # per IK period dt: (dt, max_speed dt, max_angular_speed dt, gain, dq_max,
-        # min(dq_max), c q_home, -c), c = posture_gain dt
-        self._per_dt: tuple = (0.0,)
+        # per IK period dt: _period_constants
+        self._per_dt: tuple = (math.nan,)
+        # what step_fast reads per call, in one tuple
+        self._free = c.heading == "free"
+        self._fast = (kin.model, kin.data, kin.fid_tool, self._dls.solve_rows, self._lo,
+                      self._hi, self._Qrow, c.use_measured)  # fmt: skip
         # per (dt, ff) of step_fast's servo command: (dt, ff, K for q_cmd in row 0, row 1)
         self._servo: tuple = (0.0, None, None, None)
         self.reset(kin.q_home)
@@ -440,7 +443,7 @@ class DiffIK:
         if cfg.heading == "free":
             px, py, pz = np.asarray(p_target, dtype=float).reshape(3).tolist()
             zx, zy, zz = z_t.tolist()
-            self._advance_free(np.asarray(q, dtype=float), px, py, pz, zx, zy, zz, dt)
+            self.step_fast(np.asarray(q, dtype=float), px, py, pz, zx, zy, zz, dt, _unit=True)
             qdot = self.qdot_cmd
             self.q_cmd = self.q_cmd.copy()
             self.qdot_cmd = qdot
@@ -463,7 +466,7 @@ class DiffIK:
 
     def step_fast(
         self, q: Vec, px: float, py: float, pz: float, zx: float, zy: float, zz: float,
-        dt: float, ctrl: Vec | None = None, ff: Vec | None = None,
+        dt: float, ctrl: Vec | None = None, ff: Vec | None = None, _unit: bool = False,
     ) -> None:  # fmt: skip
         """:meth:`step` for the control loop: the target as plain floats, no copies, and
         optionally the servo command.
@@ -482,8 +485,9 @@ class DiffIK:
                 (ff/dt) q_prev`` in one product: rounding differs by ~1e-15 rad).
             ff: the servo's velocity feed-forward gains ``kv / kp`` (7,), with ``ctrl``;
                 read once per (``dt``, array object): do not modify it in place.
+            _unit: the axis is unit already (:meth:`step`: not normalised again).
         """
-        if self.cfg.heading != "free":
+        if not self._free:
             self.step(q, np.array([px, py, pz]), np.array([zx, zy, zz]), dt)
             if ctrl is not None:
                 if ff is None:
@@ -491,68 +495,34 @@ class DiffIK:
                 np.multiply(ff, self.qdot_cmd, out=ctrl)
                 ctrl += self.q_cmd
             return
-        if not dt > 0.0:
-            raise ConfigError(f"must be positive, got {dt!r}", field="dt")
-        nz = math.sqrt(zx * zx + zy * zy + zz * zz)
-        if not math.isfinite(nz) or nz < 1e-12:
-            raise ConfigError(f"must be a finite non-zero 3-vector, got {(zx, zy, zz)!r}",
-                              field="z_target")  # fmt: skip
-        self._advance_free(q, px, py, pz, zx / nz, zy / nz, zz / nz, dt)
-        if ctrl is not None:
-            sv = self._servo
-            if sv[0] != dt or sv[1] is not ff:
-                sv = self._servo = self._servo_matrices(dt, ff)
-            mujoco.mju_mulMatVec(ctrl, sv[2 + self._par], self._QQ_flat)
-
-    def _servo_matrices(self, dt: float, ff: ArrayLike | None) -> tuple:
-        """``(dt, ff, K0, K1)``: ``K_r [q_row0; q_row1] = (1 + f) q_cmd - f q_prev`` with
-        ``f = ff / dt`` and q_cmd in row r of the command buffer (7, 14)."""
-        if ff is None:
-            raise ConfigError("a servo command needs ff", field="ff")
-        f = np.asarray(ff, dtype=float) / dt
-        n = self.kin.nq
-        K0 = np.zeros((n, 2 * n))
-        K0[:, :n] = np.diag(1.0 + f)
-        K0[:, n:] = np.diag(-f)
-        K1 = np.ascontiguousarray(np.roll(K0, n, axis=1))
-        return (dt, ff, K0, K1)
-
-    def _advance_free(
-        self, q: ArrayLike, px: float, py: float, pz: float, zx: float, zy: float, zz: float,
-        dt: float,
-    ) -> None:  # fmt: skip
-        """One free-heading step from :attr:`q_cmd` (or ``q``): the new command into the
-        other row of the command buffer, which becomes :attr:`q_cmd`; the unit tool axis
-        target is (zx, zy, zz). Task error on plain floats, the Jacobian products and
-        solves in :meth:`LeanDLS.solve_rows`."""
+        per_dt = self._per_dt
+        if per_dt[0] != dt:  # the constants of this IK period
+            per_dt = self._per_dt = self._period_constants(dt)
+        if not _unit:
+            nz = math.sqrt(zx * zx + zy * zy + zz * zz)
+            if not math.isfinite(nz) or nz < 1e-12:
+                raise ConfigError(f"must be a finite non-zero 3-vector, got {(zx, zy, zz)!r}",
+                                  field="z_target")  # fmt: skip
+            zx, zy, zz = zx / nz, zy / nz, zz / nz
+        _, lim_p, lim_w, g, dq_max, dq_min, c_qhome, m_c = per_dt
+        model, data, fid, solve_rows, lo, hi, rows, measured = self._fast
+        # the new command goes into the other row of the command buffer, then is q_cmd
         a = self._par
-        qc = self._Qrow[a]
+        qc = rows[a]
         if self.q_cmd is not qc:  # set from outside (reset, step): into the buffer
             qc[:] = self.q_cmd
             self.q_cmd = qc
-        cfg = self.cfg
-        kin = self.kin
-        q0 = np.asarray(q, dtype=float) if cfg.use_measured else qc
+        q0 = np.asarray(q, dtype=float) if measured else qc
         # one kinematics pass (joint Jacobians, tool placement), then the Jacobian in the tool
         # frame (LOCAL): rows 0-2 the tip velocity in tool axes, rows 3-4 the angular
         # velocity about the tool's x and y axes, B^T J_w: the 5-D task in tool axes (a
         # rotation of the world-axes task: the same step); row 5 (about the tool axis, free)
         # is overwritten with the posture step
-        model, data, fid = kin.model, kin.data, kin.fid_tool
         pin.computeJointJacobians(model, data, q0)
         J = pin.getFrameJacobian(model, data, fid, _LOCAL)
         (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = pin.updateFramePlacement(
             model, data, fid
         ).homogeneous.tolist()
-        per_dt = self._per_dt
-        if per_dt[0] != dt:  # the constants of this IK period
-            c_post = cfg.posture_gain * dt
-            dq_max = self._qdot_max * dt
-            per_dt = self._per_dt = (
-                dt, cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain, dq_max,
-                float(np.min(dq_max)), c_post * kin.q_home, -c_post,
-            )  # fmt: skip
-        _, lim_p, lim_w, g, dq_max, dq_min, c_qhome, m_c = per_dt
         # position error, limited to max_speed * dt
         ex, ey, ez = px - p0, py - p1, pz - p2
         n_p = math.sqrt(ex * ex + ey * ey + ez * ez)
@@ -588,23 +558,53 @@ class DiffIK:
         )
         # posture step c (q_home - q0), as c q_home - c q0 in one call, into row 5
         mujoco.mju_addScl(J[5], c_qhome, q0, m_c)
-        dq = self._dls.solve_rows(J, e)
-        # scale to the joint speed limits (scale_to_speed), then clamp to the joint limits
-        if max(map(abs, dq.tolist())) > dq_min:  # else all |dq_i| <= min(dq_max): ratio <= 1
+        dq = solve_rows(J, e)
+        # scale to the joint speed limits (scale_to_speed), then clamp to the joint limits;
+        # |dq| <= min(dq_max) (|dq|_2 first: one call) means every ratio <= 1
+        if mujoco.mju_norm(dq) > dq_min and max(map(abs, dq.tolist())) > dq_min:
             tmp = self._tmp
             np.abs(dq, out=tmp)
             np.divide(tmp, dq_max, out=tmp)
             ratio = float(np.max(tmp))
             if not ratio <= 1.0:
                 dq /= ratio
-        qn = self._Qrow[1 - a]
+        qn = rows[1 - a]
         np.add(q0, dq, out=qn)
-        _clip(qn, self._lo, self._hi, out=qn)
+        _clip(qn, lo, hi, out=qn)
         self._q_prev = qc
         self._qd_dt = dt
         self._qdot = None
         self.q_cmd = qn
-        self._par = 1 - a
+        self._par = a = 1 - a
+        if ctrl is not None:
+            sv = self._servo
+            if sv[0] != dt or sv[1] is not ff:
+                sv = self._servo = self._servo_matrices(dt, ff)
+            mujoco.mju_mulMatVec(ctrl, sv[2 + a], self._QQ_flat)
+
+    def _period_constants(self, dt: float) -> tuple:
+        """``(dt, max_speed dt, max_angular_speed dt, gain, dq_max, min(dq_max), c q_home,
+        -c)`` with ``c = posture_gain dt``, for :meth:`step_fast`."""
+        if not dt > 0.0:
+            raise ConfigError(f"must be positive, got {dt!r}", field="dt")
+        cfg = self.cfg
+        c_post = cfg.posture_gain * dt
+        dq_max = self._qdot_max * dt
+        return (dt, cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain, dq_max,
+                float(np.min(dq_max)), c_post * self.kin.q_home, -c_post)  # fmt: skip
+
+    def _servo_matrices(self, dt: float, ff: ArrayLike | None) -> tuple:
+        """``(dt, ff, K0, K1)``: ``K_r [q_row0; q_row1] = (1 + f) q_cmd - f q_prev`` with
+        ``f = ff / dt`` and q_cmd in row r of the command buffer (7, 14)."""
+        if ff is None:
+            raise ConfigError("a servo command needs ff", field="ff")
+        f = np.asarray(ff, dtype=float) / dt
+        n = self.kin.nq
+        K0 = np.zeros((n, 2 * n))
+        K0[:, :n] = np.diag(1.0 + f)
+        K0[:, n:] = np.diag(-f)
+        K1 = np.ascontiguousarray(np.roll(K0, n, axis=1))
+        return (dt, ff, K0, K1)
 
 
 class CommandInterpolator:
