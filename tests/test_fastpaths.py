@@ -407,3 +407,21 @@ def test_warning_counters_are_a_live_view() -> None:
     view = scene.data.warning.number
     scene.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 3
     assert any(view.tolist())
+
+
+def test_contact_list_is_a_live_view() -> None:
+    """``data.contact`` taken once follows ncon and the contacts of later steps (the lean
+    loop holds it)."""
+    scn = ARM["arm-plane"].replace(duration=0.8)
+    scene = build_scene(scn)
+    held = scene.data.contact
+    seen = []
+    for _ in range(2):
+        simulate_arm(scn, scene=scene)
+        seen.append(scene.data.ncon)
+        assert held.geom.shape == (scene.data.ncon, 2)
+        np.testing.assert_array_equal(held.geom, scene.data.contact.geom)
+        np.testing.assert_array_equal(held.dist, scene.data.contact.dist)
+    assert max(seen) > 0
+    mujoco.mj_resetData(scene.model, scene.data)
+    assert held.geom.shape == (0, 2)

@@ -158,6 +158,7 @@ def contact_force_total(
     surface_geom_ids: frozenset[int] | set[int],
     ext_rows: tuple[NDArray[np.float64], ...],
     buf: NDArray[np.float64],
+    contacts=None,  # mujoco's contact list view (data.contact), held: it follows ncon
 ) -> tuple[float, float, float, int]:
     """:func:`contact_force_world` from what MuJoCo has already summed, for the loop.
 
@@ -173,6 +174,8 @@ def contact_force_total(
     Args:
         ext_rows: ``data.cfrc_ext[b]`` (views) of the bodies holding the surface geoms.
         buf: a scratch array of 6 floats for the fallback.
+        contacts: ``data.contact`` taken once (a live view of the first ``ncon`` contacts;
+            making it costs ~0.3 µs a call).
 
     Returns:
         ``(f_x, f_y, f_z [N], n_contacts)`` as :func:`contact_force_world`.
@@ -180,7 +183,7 @@ def contact_force_total(
     ncon = data.ncon
     if not ncon:
         return 0.0, 0.0, 0.0, 0
-    for g1, g2 in data.contact.geom.tolist():
+    for g1, g2 in (data.contact if contacts is None else contacts).geom.tolist():
         if not (
             (g1 == tool_geom_id and g2 in surface_geom_ids)
             or (g2 == tool_geom_id and g1 in surface_geom_ids)

@@ -976,6 +976,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     clock = time.perf_counter
     n = env.n
     proxy, mount, ext_rows, inputs = env._proxy, env._mount, env._ext_rows, env._inputs
+    contacts = data.contact  # a live view: its length follows ncon
     shifting, faults, shift_adr = env._shifting, env.faults, env.shift_adr
     ctl_step = controller.step
     rows = rec.rows
@@ -1120,7 +1121,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         if prof:
             c2 = clock()
         fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms, ext_rows,
-                                                   cbuf)  # fmt: skip
+                                                   cbuf, contacts)  # fmt: skip
         f_true = -(fcx * nx + fcy * ny + fcz * nz) / sqrt(nx * nx + ny * ny + nz * nz)
         if prof:
             c3 = clock()
