@@ -1187,7 +1187,7 @@ class _Rows:
         rows = self.rows
         if not rows:
             return self.j
-        R = np.array(rows, dtype=float).reshape(-1, self.width)
+        R = np.fromiter(rows, float, len(rows)).reshape(-1, self.width)  # (np.array: 1.5× slower)
         rows.clear()
         tr = self.trace
         j0 = self.j
