@@ -280,3 +280,47 @@ def test_noise_free_sensor_controller_is_the_plain_controller():
     for _ in range(50):
         noisy.step(20.0, 19.0)
     assert noisy._k == run_controller_config(cfg, run).k
+
+
+def test_closing_blocks_cover_only_large_closing_errors():
+    # by hand for the 7 × 7 packed cells: Δf centres 0, ±0.074, ±0.593, ±2; Δr 0, ±3.7, ...
+    from avic.sigma_training import closing_blocks
+
+    cfg = SigmaDataConfig()
+    df_c, dr_c = cfg.centres()
+    blocks = closing_blocks(cfg)
+    assert len(blocks) == 18  # 3 Δf thresholds × 3 Δr thresholds × 2 signs
+    for b in blocks:
+        i, j = np.nonzero(b)
+        assert np.all(df_c[i] * dr_c[j] < 0.0)  # error and its rate of opposite signs
+    assert blocks[0].sum() == 9  # the largest first: Δf ≥ 0.074, Δr ≤ −3.7
+    assert blocks[0][4:, :3].all()
+    assert blocks[1][:3, 4:].all()  # its mirror image
+    assert blocks[-1].sum() == 1  # the smallest: Δf = −2, Δr = +100
+    assert blocks[-1][0, 6]
+
+
+def test_validation_of_the_fixed_rate_is_no_worse_and_never_better(tmp_path):
+    # an ANFIS that returns σ_start everywhere is the fixed-rate controller: every validation
+    # run must come out equal (no worse, not better); the trends are counted per run
+    from avic.anfis import Anfis
+    from avic.sigma_training import VALIDATION_SEED, validate, validation_runs
+
+    cfg = SigmaDataConfig()
+    model = Anfis.grid(ranges=[cfg.df_range, cfg.dr_range], n_mfs=2, mf="gaussian",
+                       output_bounds=(0.0, 0.25))  # fmt: skip
+    model = model.with_consequents(np.tile([0.0, 0.0, cfg.sigma_start], (4, 1)))
+    path = tmp_path / "const.json"
+    model.save(path)
+    val = validate(str(path), cfg, n_runs=3, trend_runs=1)
+    assert len(val.rows) == 3
+    assert val.n_no_worse == 3
+    assert val.n_better == 0
+    for r in val.rows:
+        assert r.overshoot_anfis == pytest.approx(r.overshoot_fixed, abs=1e-9)
+        assert r.ss_anfis == pytest.approx(r.ss_fixed, abs=1e-9)
+    assert all(n == 1 for _, n in val.trends.values())
+    # the validation family is neither the training family nor the tests' unseen seeds
+    assert VALIDATION_SEED not in (cfg.family_seed, 12345, 777)
+    train = {r.label for r in training_runs(cfg.replace(n_runs=24))}
+    assert not train & {r.label for r in validation_runs(cfg)}

@@ -21,6 +21,19 @@ SS_WINDOW = 0.2  # steady-state window: the last 0.2 s of each segment [s]
 MAD_TO_SIGMA = 1.4826  # σ of a normal distribution per median absolute deviation
 
 
+def no_worse(value: float, reference: float) -> bool:
+    """``value`` is no worse (not larger) than ``reference`` within the comparison
+    tolerance of 1 % or 5 mN, whichever is larger (a difference below it is not a
+    difference): the rule of the held-out and validation comparisons of the σ ANFIS
+    against fixed σ (docs/anfis-training.md)."""
+    return value <= reference + max(0.01 * abs(reference), 0.005)
+
+
+def clearly_better(value: float, reference: float) -> bool:
+    """``value`` is below ``reference`` by more than the tolerance of :func:`no_worse`."""
+    return value < reference - max(0.01 * abs(reference), 0.005)
+
+
 @dataclass(frozen=True, slots=True)
 class SegmentMetrics:
     """Metrics of one segment [t_start, t_end) of a run."""

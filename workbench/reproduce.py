@@ -413,20 +413,16 @@ class HeldOutRow:
     paper_fixed: float | None  # paper's overshoot [N]
     paper_anfis: float | None
 
-    # tolerances of "no worse": 1 % or 0.005 N (a difference below is not a difference)
+    # tolerances of "no worse": 1 % or 0.005 N (M.no_worse: a difference below is none)
     def no_worse(self) -> bool:
         """ANFIS's overshoot and ss error both no worse than fixed σ's (within tolerance)."""
-        tol = lambda a: max(0.01 * abs(a), 0.005)  # noqa: E731
-        return (self.overshoot_anfis <= self.overshoot_fixed + tol(self.overshoot_fixed)
-                and self.ss_anfis <= self.ss_fixed + tol(self.ss_fixed))  # fmt: skip
+        return (M.no_worse(self.overshoot_anfis, self.overshoot_fixed)
+                and M.no_worse(self.ss_anfis, self.ss_fixed))  # fmt: skip
 
     def better(self) -> bool:
         """No worse, and strictly better on at least one of the two by more than tolerance."""
-        tol = lambda a: max(0.01 * abs(a), 0.005)  # noqa: E731
-        return self.no_worse() and (
-            self.overshoot_anfis < self.overshoot_fixed - tol(self.overshoot_fixed)
-            or self.ss_anfis < self.ss_fixed - tol(self.ss_fixed)
-        )
+        return self.no_worse() and (M.clearly_better(self.overshoot_anfis, self.overshoot_fixed)
+                                    or M.clearly_better(self.ss_anfis, self.ss_fixed))  # fmt: skip
 
 
 def held_out_rows(cells: Sequence[CellResult]) -> list[HeldOutRow]:

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import bisect
 import concurrent.futures
+import dataclasses
 import itertools
 import math
 import time
@@ -115,6 +116,9 @@ class SigmaDataConfig(Config):
     )  # fmt: skip
     max_jumps: int = param(
         2, lo=1, hi=3, doc="stiffness jumps in a run that has jumps (1 to max_jumps)"
+    )
+    block_moves: bool = param(
+        False, doc="try the closing-error blocks (closing_blocks) before the single cells"
     )
     overshoot_weight: float = param(2.0, lo=0.0, doc="w_o")
     ss_weight: float = param(10.0, lo=0.0, doc="w_ss")
@@ -427,12 +431,16 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
         best = cost0
         for _ in range(cfg.sweeps):
             visits = _visits(samples, cfg.n_cells)
-            for i, j in zip(*np.nonzero(visits), strict=True):  # every visited cell, in order
+            # block moves first (a whole region at once), then every visited cell, in order
+            moves: list[np.ndarray | tuple[int, int]] = []
+            moves += closing_blocks(cfg) if cfg.block_moves else []
+            moves += [(int(i), int(j)) for i, j in zip(*np.nonzero(visits), strict=True)]
+            for where in moves:
                 for s in cfg.sigma_grid:
-                    if s == table[i, j]:
+                    if np.all(table[where] == s):
                         continue
                     trial = table.copy()
-                    trial[i, j] = s
+                    trial[where] = s
                     res = ev.per_run(trial)
                     c = sum(r.j for r in res)
                     if c < best - 1e-12 and (not cfg.guard or _guarded(res, base, cfg.guard_tol)):
@@ -457,6 +465,26 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
                      time.perf_counter() - t0)  # fmt: skip
 
 
+def closing_blocks(cfg: SigmaDataConfig) -> list[np.ndarray]:
+    """The block moves of the search: regions where the error is large **and closing**
+    (Δf and Δr of opposite signs, |Δf| ≥ a row centre, |Δr| ≥ a column centre), largest
+    first, each as a boolean mask of the table. One cell at a time the search cannot find
+    "no adaptation while the proportional path is closing a large error" (the paper's
+    initial-phase principle): a single cell changes only a sliver of a transient, so its
+    gain is small against the noise of the runs; a block changes the whole phase."""
+    df_c, dr_c = cfg.centres()
+    rows = [i for i in range(df_c.size) if df_c[i] > 0.0]  # Δf ≥ df_c[i]
+    cols = [j for j in reversed(range(dr_c.size)) if dr_c[j] < 0.0]  # Δr ≤ dr_c[j]
+    row, col = np.indices((df_c.size, dr_c.size))  # (n_df, n_dr) each
+    out = []
+    for i in rows:
+        for j in cols:
+            pos = (row >= i) & (col <= j)  # Δf > 0 and falling: f_e rising towards f_d
+            neg = (row <= df_c.size - 1 - i) & (col >= dr_c.size - 1 - j)  # the mirror image
+            out += [pos, neg]
+    return out
+
+
 def _guarded(res: list[RunCost], base: list[RunCost], tol: float) -> bool:
     """True when no run's overshoot or ss error is worse than the fixed rate's by more
     than ``tol`` [N]: the search may only trade within what fixed σ already achieves, so
@@ -471,6 +499,133 @@ def _visits(samples: list, shape: tuple[int, int]) -> np.ndarray:
     for _, _, i, j in samples:
         v[i, j] += 1
     return v
+
+
+# ----------------------------------------------------------------------------------------
+# the validation family: where the configuration of the pipeline is chosen
+
+VALIDATION_SEED = 2
+"""``family_seed`` of the validation family. The pipeline's options (grid, windows,
+weights, ...) are chosen on it, never on the paper's tables (the held-out test) and never on
+the seeds the tests judge the shipped model on (12345, 777)."""
+
+FIG12_GAINS = (("k_p", (3.5, 4.0, 4.5)), ("k_d", (0.6, 0.8, 1.0)))
+"""The gain sweeps of the paper's Figure 12, repeated on validation runs."""
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """One validation run: the σ ANFIS against the fixed rate (true force, metrics of
+    docs/metrics.md, the held-out table's rule of "no worse": :func:`avic.metrics.no_worse`)."""
+
+    label: str
+    overshoot_fixed: float  # [N]
+    overshoot_anfis: float  # [N]
+    ss_fixed: float  # [N]
+    ss_anfis: float  # [N]
+
+    def no_worse(self) -> bool:
+        return M.no_worse(self.overshoot_anfis, self.overshoot_fixed) and M.no_worse(
+            self.ss_anfis, self.ss_fixed
+        )
+
+    def better(self) -> bool:
+        return self.no_worse() and (
+            M.clearly_better(self.overshoot_anfis, self.overshoot_fixed)
+            or M.clearly_better(self.ss_anfis, self.ss_fixed)
+        )
+
+
+@dataclass(frozen=True)
+class Validation:
+    """The validation family's verdict on one model."""
+
+    rows: list[Comparison]
+    trends: dict[str, tuple[int, int]]  # Figure 12 trend -> (runs where it holds, runs)
+
+    @property
+    def n_no_worse(self) -> int:
+        return sum(r.no_worse() for r in self.rows)
+
+    @property
+    def n_better(self) -> int:
+        return sum(r.better() for r in self.rows)
+
+    def score(self) -> tuple[int, int, int]:
+        """What selection maximises, in order: runs no worse, runs better, trends held."""
+        return self.n_no_worse, self.n_better, sum(h for h, _ in self.trends.values())
+
+
+def validation_runs(cfg: SigmaDataConfig, n_runs: int = 24) -> list[TrainingRun]:
+    """The validation family: the training family's generator with :data:`VALIDATION_SEED`,
+    2 s runs (the tables' length, so the metrics' windows are the tables')."""
+    return training_runs(cfg.replace(family_seed=VALIDATION_SEED, n_runs=n_runs, duration=2.0))
+
+
+def _run_metrics(cfg: SigmaDataConfig, run: TrainingRun, ctl_cfg: PIDPAVICConfig) -> M.Metrics:
+    rate = ctl_cfg.rate_source()  # fixed σ or the ANFIS
+    ctl = NoisySensorController(ctl_cfg, rate, cfg.sensor_noise, cfg.sensor_tau, run.noise_seed)
+    tr = simulate(run.one, ctl)
+    return M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+
+
+def validate(model_path: str, cfg: SigmaDataConfig, n_runs: int = 24,
+             trend_runs: int = 6) -> Validation:  # fmt: skip
+    """Judge a σ model file on the validation family, with the family's sensor noise:
+    per run, PID-P-ANFIS-AVIC against PID-P-AVIC with σ = ``sigma_start`` (same gains), and
+    the Figure 12 trends (a larger k_p overshoots less and settles sooner, a larger k_d
+    overshoots more) with the Figure 12 gain values on the first ``trend_runs`` runs."""
+    from avic.controllers.anfis_rate import PIDPANFISAVICConfig
+
+    def configs(run: TrainingRun, **gains: float) -> tuple[PIDPAVICConfig, PIDPAVICConfig]:
+        base = run_controller_config(cfg, run).replace(**gains)
+        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(PIDPAVICConfig)}
+        return (base.replace(sigma=cfg.sigma_start),
+                PIDPANFISAVICConfig(**fields, model=model_path))  # fmt: skip
+
+    runs = validation_runs(cfg, n_runs)
+    rows = []
+    for run in runs:
+        fixed, anfis = (_run_metrics(cfg, run, c) for c in configs(run))
+        rows.append(Comparison(run.label, fixed.overshoot, anfis.overshoot, fixed.ss_error,
+                               anfis.ss_error))  # fmt: skip
+    held = {"k_p overshoot falls": 0, "k_p settling falls": 0, "k_d overshoot rises": 0}
+    for run in runs[:trend_runs]:
+        series = {g: [_run_metrics(cfg, run, configs(run, **{g: v})[1]) for v in vals]
+                  for g, vals in FIG12_GAINS}  # fmt: skip
+        held["k_p overshoot falls"] += _monotone([m.overshoot for m in series["k_p"]], -1, 0.005)
+        held["k_p settling falls"] += _monotone([m.settling_time for m in series["k_p"]], -1, 0.01)
+        held["k_d overshoot rises"] += _monotone([m.overshoot for m in series["k_d"]], 1, 0.005)
+    n_t = min(trend_runs, len(runs))
+    return Validation(rows, {k: (v, n_t) for k, v in held.items()})
+
+
+def _monotone(v: list[float], direction: int, tol: float) -> bool:
+    """Whether v falls (direction −1) or rises (+1) step by step, within ``tol``."""
+    return all(direction * (b - a) >= -tol for a, b in itertools.pairwise(v))
+
+
+def validation_markdown(val: Validation) -> list[str]:
+    """The validation family's table for the training report."""
+    out = [
+        f"## Validation family (family_seed {VALIDATION_SEED}; the pipeline's options are "
+        "chosen here, not on the paper's tables)",
+        "",
+        f"PID-P-ANFIS-AVIC against fixed σ on {len(val.rows)} random 2 s runs with the "
+        f"family's sensor noise: **{val.n_no_worse} no worse, {val.n_better} better** "
+        "(overshoot and ss error, tolerance 1 % or 5 mN). Figure 12 trends with the paper's "
+        "gain values on validation runs: "
+        + ", ".join(f"{k} on {h} of {n}" for k, (h, n) in val.trends.items())
+        + ".",
+        "",
+        "| run | overshoot fixed σ [N] | overshoot ANFIS [N] | ss fixed σ [N] | ss ANFIS [N] "
+        "| no worse | better |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    out += [f"| {r.label} | {r.overshoot_fixed:.3f} | {r.overshoot_anfis:.3f} | "
+            f"{r.ss_fixed:.3f} | {r.ss_anfis:.3f} | {'yes' if r.no_worse() else '**no**'} | "
+            f"{'yes' if r.better() else 'no'} |" for r in val.rows]  # fmt: skip
+    return [*out, ""]
 
 
 ARM_SIGMA_MAX = 0.05
@@ -581,6 +736,7 @@ class TrainingReport:
     principle: list[tuple[str, int, float]]  # (|Δf| bin, samples, mean σ target)
     wall: float  # [s]
     routh_min: float = 0.5  # smallest Routh upper bound of σ over the training gains
+    validation: Validation | None = None  # the validation family's verdict, if judged
 
 
 def principle_check(data: SigmaData) -> list[tuple[str, int, float]]:
@@ -664,6 +820,8 @@ def report_markdown(rep: TrainingReport, data_cfg: SigmaDataConfig, n_default: i
         "`rule_surface_<n>mf.png`.",
         "",
     ]
+    if rep.validation is not None:
+        lines += validation_markdown(rep.validation)
     return "\n".join(lines)
 
 
@@ -740,15 +898,21 @@ def plot_rule_surfaces(rep: TrainingReport, data_cfg: SigmaDataConfig, out_dir: 
 
 def write_training(out_dir: Path, data_cfg: SigmaDataConfig, model_cfg: SigmaModelConfig,
                    mf_counts: tuple[int, ...] = (3, 5, 7, 9), plots: bool = True,
-                   install: bool = False, builtin: str = "builtin") -> TrainingReport:  # fmt: skip
+                   install: bool = False, builtin: str = "builtin",
+                   validation: tuple[int, int] | None = (24, 6)) -> TrainingReport:  # fmt: skip
     """Run the pipeline; write the model, the report and the rule surfaces into out_dir.
 
-    With ``install`` the model also replaces the shipped one named ``builtin``.
+    ``validation``: (runs, trend runs) of the validation family the model is judged on
+    (:func:`validate`; the report's last section), or None. With ``install`` the model also
+    replaces the shipped one named ``builtin``.
     """
     rep = run_training(data_cfg, model_cfg, mf_counts)
     out_dir.mkdir(parents=True, exist_ok=True)
     model = rep.models[model_cfg.n_mfs].model
     model.save(out_dir / "sigma_anfis.json")
+    if validation is not None:
+        val = validate(str(out_dir / "sigma_anfis.json"), data_cfg, *validation)
+        rep = dataclasses.replace(rep, validation=val)
     write_text(out_dir / "report.md", report_markdown(rep, data_cfg, model_cfg.n_mfs))
     if plots:
         plot_rule_surfaces(rep, data_cfg, out_dir)
