@@ -641,7 +641,8 @@ def arm_sigma_model(cfg: SigmaModelConfig) -> SigmaModelConfig:
 
 def arm_sigma_data(cfg: SigmaDataConfig) -> SigmaDataConfig:
     """The data config for the arm's loop: the arm scenarios' gains (docs/arm.md), a 5 ms
-    first-order servo lag standing in for the position servo, a 1 kHz loop."""
+    first-order servo lag standing in for the position servo, a 1 kHz loop, the arm's
+    sensor noise, and runs long enough to score the steady state under that noise."""
     from avic.scenario import ARM_PID_P_AVIC
 
     return cfg.replace(
@@ -651,8 +652,11 @@ def arm_sigma_data(cfg: SigmaDataConfig) -> SigmaDataConfig:
         sigma_grid=(0.0, 0.005, 0.01, 0.02, 0.03, ARM_SIGMA_MAX),  # none above σ_max
         k_d_range=(0.1, 0.3),  # around the arm's k_d = 0.2
         k_e_range=(5000.0, 20000.0),  # the arm suites' surfaces (up to Table 6's 18 000 N/m)
-        sensor_noise=0.2,  # the arm scenarios' F/T noise (docs/arm.md) ...
-        sensor_tau=0.005,  # ... after the sensor's low-pass
+        sensor_noise=0.2,  # the arm scenarios' F/T noise (ARM_SENSOR: 0.2 N) ...
+        sensor_tau=1e-4,  # ... white at the 1 kHz loop (ARM_SENSOR has no low-pass)
+        duration=2.5,  # the arm loop settles in about 0.7 s: 1.2 s runs end in transients
+        ss_window=1.0,  # so the ss error under noise is scored over the last second
+        block_moves=True,  # chosen on the arm's validation runs (docs/anfis-training.md)
     )
 
 
