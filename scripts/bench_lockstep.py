@@ -23,6 +23,10 @@ shared code at N = 1); ``lockstep_dev_f_meas``: the largest |Δf_meas| [N] of a 
 against its single run over the round's runs (target <= 1e-3 N, tests/test_lockstep.py's
 reason). The load average is printed beside them.
 
+``--profile`` prints instead the thread CPU per run and tick of each station of the lockstep
+tick (``LockstepProfile``) at N = 4 (one run per scene), 8 (the plane scene), 24 (the
+complex scene) and 48 (the suite).
+
 ``--baseline FILE`` times another version of ``envs/arm/lockstep.py`` (e.g. ``git show
 REV:envs/arm/lockstep.py > /tmp/old.py``) in the same rounds, in rotated order:
 ``baseline_ratio`` is its lockstep_ratio, ``after_over_before`` the CPU time of the baseline
@@ -206,6 +210,25 @@ SECTIONS = [("lockstep", _section)]
 """(name, function(opts) -> {figure: record}) for scripts/benchmark.py."""
 
 
+def print_profile(duration: float | None) -> None:
+    """The stations of the lockstep tick [µs per run and tick] at a few batch sizes."""
+    from avic.envs.arm.lockstep import LockstepProfile, simulate_lockstep
+
+    groups = _groups(duration or 1.0)
+    cases = [("4 (one per scene)", [g[0] for g in groups]), ("8 (plane)", groups[0]),
+             ("24 (complex)", groups[-1]), ("48 (suite)", [s for g in groups for s in g])]  # fmt: skip
+    simulate_lockstep(groups[0][:2])
+    print(f"lockstep stations [µs per run and tick], thread CPU, load average "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}")  # fmt: skip
+    print("N".ljust(18) + "".join(f"{k:>11}" for k in LockstepProfile.STATIONS) + "       tick")
+    for name, scns in cases:
+        prof = LockstepProfile()
+        simulate_lockstep(scns, profile=prof)
+        us = prof.per_run_tick_us()
+        print(name.ljust(18) + "".join(f"{us[k]:11.2f}" for k in LockstepProfile.STATIONS)
+              + f"{us['tick']:11.2f}")  # fmt: skip
+
+
 def print_figures(figs: dict[str, Any]) -> None:
     """One line per figure: median, min–max, target, reached / not reached."""
     print(f"lockstep: {figs['runs']} arm runs in {len(figs['scenes'])} scenes {figs['scenes']}, "
@@ -226,10 +249,14 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=None, help="seconds per run (default 2)")
     ap.add_argument("--baseline", default=None, metavar="FILE",
                     help="another version of envs/arm/lockstep.py to time in the same rounds")  # fmt: skip
+    ap.add_argument("--profile", action="store_true", help="the tick's stations at N = 4 .. 48")
     a = ap.parse_args()
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):  # one core: no BLAS pool in the batched solves
+        if a.profile:
+            print_profile(a.duration)
+            return
         print_figures(bench_lockstep(a.quick, a.rounds, a.duration, a.baseline))
 
 

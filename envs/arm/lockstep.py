@@ -552,7 +552,7 @@ class _Lockstep:
                     c_last = c
             # -- 5. physics (each segment's active runs) ------------------------------------
             for sg in segs:
-                sg.command(u, active)
+                sg.command(u, None if ids is None else active)
             for _ in range(n_sub):
                 if prox is not None:  # the proxies under the tools, then one step
                     prox.update(active[prox_rows])
@@ -872,6 +872,7 @@ class _Segment:
         self.warn = batch.warning
         self._ids: NDArray[np.intp] | None = None
         self._idle = False
+        self._all = np.ones(n, dtype=bool)
         batch.forward()  # the derived fields of each run's start (its reset's mj_forward)
 
     def _fc(self) -> Arr:
@@ -974,9 +975,16 @@ class _Segment:
         return out
 
     # -- physics ----------------------------------------------------------------------------
-    def command(self, u: Arr, active: NDArray[np.bool_]) -> None:
+    def command(self, u: Arr, active: NDArray[np.bool_] | None) -> None:
         """The servo commands ``u`` (N, 7) to this segment's active runs (the next steps
-        advance those only)."""
+        advance those only; ``active`` None: every run is)."""
+        self._errors: list[tuple[int, str]] = []
+        if active is None:
+            self._idle = False
+            self._act = self._all
+            self._ids = None
+            self.ctrl[:, :7] = u[self.a : self.b]
+            return
         act = active[self.a : self.b]
         self._idle = not act.any()
         self._act = act
@@ -988,8 +996,6 @@ class _Segment:
         else:
             self._ids = ids = np.flatnonzero(act)
             self.ctrl[ids, :7] = u[self.a + ids]
-        self._errors: list[tuple[int, str]] = []
-        self._t = 0.0
 
     def step(self, nstep: int) -> None:
         """``nstep`` physics steps of the commanded runs (a run that fails is reported by
