@@ -265,15 +265,13 @@ class _Lockstep:
 
             gather()
         surfaces = _Surfaces([sc.surface for sc in self.scenes])
+        # the height-field proxies: the wave family's on rows, any other kind's each run's
+        # own ContactProxy (correct, slower)
         prox_segs = [sg for sg in segs if sg.proxy_list]
-        prox: _ProxyRows | None = None
-        per_run_proxy = False
-        if prox_segs:
-            if all(_wave_terms(p.surface) is not None for sg in prox_segs for p in sg.proxy_list):
-                prox = _ProxyRows(prox_segs)
-            else:  # another surface kind: each run's own ContactProxy (correct, slower)
-                per_run_proxy = True
-        prox_rows = np.concatenate([sg.rows for sg in prox_segs]) if prox_segs else None
+        wave_segs = [sg for sg in prox_segs if _wave_terms(sg.proxy_list[0].surface) is not None]
+        own_segs = [sg for sg in prox_segs if sg not in wave_segs]
+        prox = _ProxyRows(wave_segs) if wave_segs else None
+        prox_rows = np.concatenate([sg.rows for sg in wave_segs]) if wave_segs else None
 
         # per-run constants as rows (the sensors' configs: FTSensor's compensation)
         sens = [e.sensor for e in envs]
@@ -424,8 +422,8 @@ class _Lockstep:
             h, NT = surfaces.at(PT[:, 0], PT[:, 1])  # the true height and normal under the tool
             if prox is not None and prox.normal is not None:  # the normal at the contact
                 NT[prox_rows] = prox.normal
-            elif per_run_proxy:
-                for sg in prox_segs:
+            if own_segs:
+                for sg in own_segs:
                     for k, px in zip(sg.rows.tolist(), sg.proxy_list, strict=True):
                         if px.normal_world is not None:
                             NT[k] = px.normal_world
@@ -556,9 +554,8 @@ class _Lockstep:
             for _ in range(n_sub):
                 if prox is not None:  # the proxies under the tools, then one step
                     prox.update(active[prox_rows])
-                elif per_run_proxy:
-                    for sg in prox_segs:
-                        sg.update_proxies(active)
+                for sg in own_segs:
+                    sg.update_proxies(active)
                 if profile is not None and prox_segs:
                     c = clock()
                     sec["proxy"] += c - c_last
