@@ -847,6 +847,8 @@ class _Segment:
         self._l_r = np.array([m.geom_rbound[g] for g in self.link_geoms])  # (L,)
         self._l_cen = np.array([m.geom_aabb[g, :3] for g in self.link_geoms]).reshape(-1, 3)
         self._l_half = np.array([m.geom_aabb[g, 3:] for g in self.link_geoms]).reshape(-1, 3)
+        self._fixed = [j for j, g in enumerate(self.link_geoms)
+                       if int(m.body_weldid[m.geom_bodyid[g]]) == 0]  # fmt: skip
         self._g_cen = np.array([m.geom_aabb[g, :3] for g in self.guard_geoms]).reshape(-1, 3)
         self._g_half = np.array([m.geom_aabb[g, 3:] for g in self.guard_geoms]).reshape(-1, 3)
         # bound before the first call (a field bound later reads zero until the next one)
@@ -945,13 +947,17 @@ class _Segment:
     def _bounds(self) -> Arr:
         """(n, L, S) lower bounds [m] of the distance of each link geom to each surface geom
         on every run's poses: each geom lies in its bounding box (``geom_aabb``, in its
-        frame), the link also in its bounding sphere (``geom_rbound`` about its frame); the
-        larger of the boxes' gap along the surface box's axes (a projection: never more
-        than the distance) and the sphere's gap to the surface box."""
+        frame), a link also in its bounding sphere (``geom_rbound`` about its frame): the
+        sphere's gap to the surface box, and for the links welded to the world (the base:
+        beside the surface, where its sphere is too coarse) the larger of that and the
+        boxes' gap along the surface box's axes (a projection: never more than the
+        distance)."""
         n = len(self.rows)
         P = self.gxpos[:, self.link_geoms]  # (n, L, 3)
-        Rl = self.gxmat[:, self.link_geoms].reshape(n, -1, 3, 3)
-        Pc = P + np.einsum("nlij,lj->nli", Rl, self._l_cen)  # the links' box centres
+        fixed = self._fixed
+        if fixed:
+            Rl = self.gxmat[:, [self.link_geoms[f] for f in fixed]].reshape(n, -1, 3, 3)
+            Pc = P[:, fixed] + np.einsum("nlij,lj->nli", Rl, self._l_cen[fixed])
         out = np.empty((n, len(self.link_geoms), len(self.guard_geoms)))
         for j, s in enumerate(self.guard_geoms):
             Rs = self.gxmat[:, s].reshape(n, 3, 3)
@@ -961,14 +967,16 @@ class _Segment:
             ex = np.abs(np.matmul(P - cs[:, None], Rs))  # R_sᵀ (p - c) as rows: (n, L, 3)
             ex -= hs
             np.maximum(ex, 0.0, out=ex)
-            sphere = np.sqrt(np.einsum("nli,nli->nl", ex, ex))
+            sphere = out[:, :, j]
+            np.sqrt(np.einsum("nli,nli->nl", ex, ex), out=sphere)
             sphere -= self._l_r
-            # the boxes along the surface box's axes a: |a·(c_l - c_s)| - h_s,a - Σ_i |a·r_i| h_l,i
-            gap = np.abs(np.matmul(Pc - cs[:, None], Rs))  # (n, L, 3)
-            gap -= hs
-            M = np.abs(np.matmul(Rs.transpose(0, 2, 1)[:, None], Rl))  # |R_sᵀ R_l| (n, L, 3, 3)
-            gap -= np.einsum("nlai,li->nla", M, self._l_half)
-            np.maximum(sphere, gap.max(axis=2), out=out[:, :, j])
+            if fixed:  # the boxes along the surface box's axes a:
+                # |a·(c_l - c_s)| - h_s,a - Σ_i |a·r_i| h_l,i
+                gap = np.abs(np.matmul(Pc - cs[:, None], Rs))  # (n, F, 3)
+                gap -= hs
+                M = np.abs(np.matmul(Rs.transpose(0, 2, 1)[:, None], Rl))  # |R_sᵀ R_l|
+                gap -= np.einsum("nlai,li->nla", M, self._l_half[fixed])
+                sphere[:, fixed] = np.maximum(sphere[:, fixed], gap.max(axis=2))
         return out
 
     # -- physics ----------------------------------------------------------------------------
