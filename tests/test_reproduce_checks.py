@@ -278,3 +278,14 @@ def test_sigma_surface_plot_shows_the_model_and_both_bounds(monkeypatch, tmp_pat
     assert f"Routh bound {routh:.3f} (Table 1)" in title
     assert "orange: σ_max, red: Routh bound" in title
     assert math.isfinite(routh)
+
+
+def test_fig12_gap0_text_says_whether_the_k_d_trend_holds_from_contact() -> None:
+    def rows(over: list[float]) -> list[Fig12Result]:
+        return [Fig12Result(R.FIG12_GAP0, v, o, 0.2, 0.0)
+                for v, o in zip((1.0, 0.6, 0.8), (over[2], over[0], over[1]), strict=True)]  # fmt: skip
+
+    text = " ".join(R._fig12_gap0_text(rows([0.05, 0.06, 0.07])))
+    assert "k_d → more overshoot holds: 0.050 / 0.060 / 0.070 N for k_d = 0.6 / 0.8 / 1" in text
+    assert "does **not** hold" in " ".join(R._fig12_gap0_text(rows([0.07, 0.06, 0.05])))
+    assert R._fig12_gap0_text(_fig12([0.3, 0.2, 0.1], [0.5, 0.4, 0.3], [0.1, 0.2, 0.3])) == []

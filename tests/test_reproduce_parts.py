@@ -225,9 +225,11 @@ def test_run_fig2_matches_the_closed_form(monkeypatch: pytest.MonkeyPatch) -> No
 def test_run_fig12_and_order_study_on_short_runs(short_cases) -> None:
     rows, traces = R.run_fig12()
     assert [(r.gain, r.value) for r in rows] == [
-        ("k_p", 3.5), ("k_p", 4.0), ("k_p", 4.5), ("k_d", 0.6), ("k_d", 0.8), ("k_d", 1.0)]  # fmt: skip
-    assert sorted(traces) == sorted(f"{g} = {v:g}" for g, v in ((r.gain, r.value) for r in rows))
-    for r in rows:
+        ("k_p", 3.5), ("k_p", 4.0), ("k_p", 4.5), ("k_d", 0.6), ("k_d", 0.8), ("k_d", 1.0),
+        (R.FIG12_GAP0, 0.6), (R.FIG12_GAP0, 0.8), (R.FIG12_GAP0, 1.0)]  # fmt: skip
+    swept = rows[:6]  # the gap-0 rows are the cause check, not curves of the figure
+    assert sorted(traces) == sorted(f"{g} = {v:g}" for g, v in ((r.gain, r.value) for r in swept))
+    for r in swept:
         assert r.overshoot == pytest.approx(_overshoot(traces[f"{r.gain} = {r.value:g}"]), abs=1e-9)
     order = R.run_order_study()
     assert [g for g, _, _ in order] == [0.01, 0.005, 0.002, 0.0]

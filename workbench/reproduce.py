@@ -339,7 +339,17 @@ def run_fig12() -> tuple[list[Fig12Result], dict[str, Trace]]:
             m = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
             out.append(Fig12Result(gain, v, m.overshoot, m.settling_time, m.ss_error))
             traces[f"{gain} = {v:g}"] = tr
+    # the cause of the k_d trend: the same sweep starting in contact (no free approach)
+    at_surface = case.config.replace(surface=case.config.surface.replace(gap=0.0))
+    for v in dict(FIG12)["k_d"]:
+        cfg = controller_config("pid_p_anfis_avic", case.config.dt, k_d=v)
+        tr = simulate(at_surface, build(cfg))
+        m = M.compute(tr.t, tr.fd_raw, tr.f_true, tr.contact, tr.breakpoints)
+        out.append(Fig12Result(FIG12_GAP0, v, m.overshoot, m.settling_time, m.ss_error))
     return out, traces
+
+
+FIG12_GAP0 = "k_d, gap 0"  # the k_d sweep started at the surface (no 10 mm approach)
 
 
 def _fig12_markdown(rows: list[Fig12Result]) -> list[str]:
@@ -387,7 +397,28 @@ def fig12_trend_text(rows: Sequence[Fig12Result]) -> list[str]:
         f"{yes(t['k_p settling falls'])}, k_d → more overshoot {yes(t['k_d overshoot rises'])}. "
         "The σ ANFIS was trained on gains drawn around Table 1 (k_p ∈ [3.2, 4.8], "
         "k_d ∈ [0.5, 2.2]), so these sweeps are inside its training distribution but none "
-        "of them is a training run."
+        "of them is a training run.",
+        *_fig12_gap0_text(rows),
+    ]
+
+
+def _fig12_gap0_text(rows: Sequence[Fig12Result]) -> list[str]:
+    """The k_d sweep started in contact against the one with the 10 mm approach."""
+    gap0 = sorted((r for r in rows if r.gain == FIG12_GAP0), key=lambda r: r.value)
+    if not gap0:
+        return []
+    over = [r.overshoot for r in gap0]
+    rises = all(b >= a - 0.005 for a, b in itertools.pairwise(over))
+    return [
+        "",
+        "Why the k_d trend depends on the start: with the 10 mm free approach (our choice; the "
+        "paper gives none) the overshoot is the adaptive law's Γ wound up while the force "
+        "rises, and a larger k_d shortens that rise (its k_d ḟ_d feed-forward drives the "
+        "approach); fixed σ shows the same falling trend at every σ. Started in contact "
+        f"(gap 0, rows \"{FIG12_GAP0}\"), k_d → more overshoot "
+        f"{'holds' if rises else 'does **not** hold'}: "
+        + " / ".join(f"{o:.3f}" for o in over) + " N for k_d = "
+        + " / ".join(f"{r.value:g}" for r in gap0) + ".",
     ]
 
 
