@@ -415,10 +415,12 @@ def _fig12_gap0_text(rows: Sequence[Fig12Result]) -> list[str]:
         "paper gives none) the overshoot is the adaptive law's Γ wound up while the force "
         "rises, and a larger k_d shortens that rise (its k_d ḟ_d feed-forward drives the "
         "approach); fixed σ shows the same falling trend at every σ. Started in contact "
-        f"(gap 0, rows \"{FIG12_GAP0}\"), k_d → more overshoot "
+        f'(gap 0, rows "{FIG12_GAP0}"), k_d → more overshoot '
         f"{'holds' if rises else 'does **not** hold'}: "
-        + " / ".join(f"{o:.3f}" for o in over) + " N for k_d = "
-        + " / ".join(f"{r.value:g}" for r in gap0) + ".",
+        + " / ".join(f"{o:.3f}" for o in over)
+        + " N for k_d = "
+        + " / ".join(f"{r.value:g}" for r in gap0)
+        + ".",
     ]
 
 
