@@ -125,6 +125,10 @@ def test_held_out_markdown_counts_and_marks() -> None:
         "steady-state error (tolerance 1 % or 5 mN), better on 1 (target: all no worse, ≥ 3 "
         "better)."
     )
+    # the worse cell's shortfall, by metric (the overshoot only: its ss error is equal)
+    assert md[12].startswith("Short of the target by: Table 2 plane (constant): overshoot "
+                             "1.000 → 1.200 N. The measured causes")  # fmt: skip
+    assert "ss error" not in md[12].split(". ")[0]
     assert md[-1] == ""
     assert R.held_out_markdown(rows)[0] == (
         "## Held out: PID-P-ANFIS-AVIC against PID-P-AVIC with fixed σ = 0.01 (Tables 2–7)"

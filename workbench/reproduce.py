@@ -505,7 +505,25 @@ def held_out_markdown(rows: Sequence[HeldOutRow], heading_suffix: str = "") -> l
         f"(target: all no worse, ≥ {math.ceil(0.75 * len(rows))} better).",
         "",
     ]
+    worse = [_shortfall(r) for r in rows if not r.no_worse()]
+    if worse:
+        out += [
+            "Short of the target by: " + "; ".join(worse) + ". The measured causes are in "
+            "docs/anfis-training.md, section 4 (the ss error of the last 0.2 s samples a "
+            "residual oscillation there; the RMS error over the last second falls).",
+            "",
+        ]
     return out
+
+
+def _shortfall(r: HeldOutRow) -> str:
+    """How much worse than fixed σ a held-out cell is, metric by metric."""
+    parts = []
+    if not M.no_worse(r.overshoot_anfis, r.overshoot_fixed):
+        parts.append(f"overshoot {r.overshoot_fixed:.3f} → {r.overshoot_anfis:.3f} N")
+    if not M.no_worse(r.ss_anfis, r.ss_fixed):
+        parts.append(f"ss error {r.ss_fixed:.3f} → {r.ss_anfis:.3f} N")
+    return f"{r.table} {r.label} ({r.force_kind}): " + ", ".join(parts)
 
 
 ORDER_GAPS = (0.01, 0.005, 0.002, 0.0)  # [m] initial gap to the surface
