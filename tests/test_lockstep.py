@@ -377,3 +377,20 @@ def test_ik_rows_equal_diffik_including_near_singular_postures() -> None:
             np.testing.assert_allclose(got[k], ik.q_cmd, rtol=0, atol=1e-12, err_msg=f"{dt} {k}")
         assert ik.lean_stats[0] - damped0 > 0  # the damped path was taken
         assert rows.dls.damped > 0  # and the rows handed those to LeanDLS
+
+
+def test_a_second_call_on_the_cached_scenes_is_the_first_bit_for_bit() -> None:
+    """simulate_lockstep keeps its compiled scenes for the next call: a reused scene (its
+    runs' resets restore what the last call changed: stiffness, proxy pose, collisions)
+    gives the same traces as a new one; a stiffness change and a height field included."""
+    from avic.envs.arm import lockstep as ls
+
+    scns = [_paper("sinusoid-constant", "avic", 0.6),
+            _paper("stiffness-change-constant", "pid_p_avic", 0.8)]  # fmt: skip
+    ls._SCENES.clear()
+    a = simulate_lockstep(scns)
+    assert len(ls._SCENES) == 2
+    b = simulate_lockstep(scns)
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x.f_meas, y.f_meas)
+        np.testing.assert_array_equal(x.q, y.q)

@@ -31,6 +31,7 @@ docs/lockstep.md has the design, the tolerance and the measured throughput.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import math
@@ -111,7 +112,9 @@ def simulate_lockstep(
             default: built from each ``scn.controller`` (:func:`arm_controller_config`).
         nthread: threads of each physics batch (1: this thread only).
         scenes: compiled scenes by :func:`scene_key` to use (missing ones are built, and
-            added to it).
+            added to it); default: the scenes an earlier call of this process compiled and
+            no call holds (each run's ``ArmEnv.reset`` starts it as on a new one), else new
+            ones, kept for the next call.
         profile: if given, the thread CPU time of each station of the tick is added to it
             (the traces are the same).
 
@@ -124,11 +127,17 @@ def simulate_lockstep(
             raise ConfigError(f"{s.name}: cannot run in lockstep ({why})", field="lockstep")
     if controllers is None:
         controllers = _build_controllers(scns)
+    own = scenes is None
     scenes = {} if scenes is None else scenes
     for s in scns:
         key = scene_key(s)
         if key not in scenes:
-            scenes[key] = build_scene(s)
+            free = _SCENES.get(key) if own else None
+            sc = None
+            if free:
+                with contextlib.suppress(IndexError):  # another thread took the last one
+                    sc = free.pop()
+            scenes[key] = sc if sc is not None else build_scene(s)
     # the engine's rows: the runs of a scene consecutive (in the order of the first run of
     # each scene); the traces go back in the caller's order
     keys = [scene_key(s) for s in scns]
@@ -137,10 +146,21 @@ def simulate_lockstep(
     eng = _Lockstep([scns[j] for j in order], [controllers[j] for j in order],
                     [scenes[keys[j]] for j in order], nthread)  # fmt: skip
     traces = eng.run(profile)
+    if own:  # the scenes for the next call
+        for key, sc in scenes.items():
+            free = _SCENES.setdefault(key, [])
+            if not free:
+                free.append(sc)
+        while len(_SCENES) > _SCENES_MAX:
+            _SCENES.pop(next(iter(_SCENES)), None)
     out: list[Trace] = [traces[0]] * len(scns)
     for r, j in enumerate(order):
         out[j] = traces[r]
     return out
+
+
+_SCENES: dict[str, list[ArmScene]] = {}
+_SCENES_MAX = 8  # scene keys kept between calls (oldest dropped first)
 
 
 def _build_controllers(scns: Sequence[Any]) -> list[Any]:
