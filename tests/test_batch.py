@@ -350,6 +350,23 @@ def test_local_pool_equals_in_process(reference: Path, suite4: Path, tmp_path: P
         "", (reference / "summary.md").read_text())  # fmt: skip
 
 
+def test_plots_of_a_non_drawing_executor_go_to_a_pool(
+    reference: Path, suite4: Path, tmp_path: Path
+) -> None:
+    """The lockstep executor draws no plots: with -j 2 they are drawn by a pool of their
+    own, side by side, and are the files -j 1 writes (the 1-D jobs take the normal path)."""
+    res = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path, workers=2,
+                          executor="lockstep", suite_name="four")  # fmt: skip
+    assert res.count("ok") == 4
+    assert res.plots_on_workers == 2 == len(res.plots)
+    assert _table(tmp_path) == _table(reference)
+    assert _run_files(tmp_path) == _run_files(reference)
+    one = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path / "one", workers=1,
+                          executor="lockstep", suite_name="four")  # fmt: skip
+    assert one.plots_on_workers == 0  # -j 1: drawn in this process
+    assert [p.read_bytes() for p in one.plots] == [p.read_bytes() for p in res.plots]
+
+
 def test_submission_order_interleaves_the_last_groups_only() -> None:
     """With workers drawing the plots, the jobs of the last `workers` groups are submitted
     in turn (their plots then start together); the others keep job order; one worker or

@@ -225,15 +225,19 @@ def cmd_compare(args: argparse.Namespace) -> int:
     where the suite has them), OUT/plots/<scenario>.png and OUT/report.html (tables and
     figures in one file). Ctrl-C stops cleanly; --resume
     continues. Exit status 0, 1 if a run failed, 130 after Ctrl-C."""
-    if (args.executor or ("ray" if args.address else "local")) == "local" and (
-        args.jobs or available_cpus()) > 1:  # fmt: skip
+    kind = args.executor or ("ray" if args.address else "local")
+    if kind in ("local", "lockstep") and (args.jobs or available_cpus()) > 1:
         # the pool's fork server imports what the workers need while this process imports
-        # and checks the suite (the levels: --level, a built-in suite's, else both)
+        # and checks the suite (the levels: --level, a built-in suite's, else both); the
+        # lockstep executor's pool draws only the plots
         from avic.batch.executors import start_forkserver, worker_preload
 
         builtin = {PAPER_SUITE: {"1d"}, PAPER_RAW_SUITE: {"arm"}}
         levels = {args.level} if args.level else builtin.get(args.suite, {"1d", "arm"})
-        start_forkserver(worker_preload(levels, args.plots or args.run_plots))
+        if kind == "local":
+            start_forkserver(worker_preload(levels, args.plots or args.run_plots))
+        elif args.plots:
+            start_forkserver(worker_preload((), True))
     try:
         suite = resolve_suite(args.suite)
         seeds = None

@@ -67,6 +67,7 @@ class BatchResult:
     plots: list[Path] = field(default_factory=list)
     recomputed: list[tuple[str, str]] = field(default_factory=list)  # (job label, why)
     swept: list[Path] = field(default_factory=list)  # temporaries of killed writers removed
+    plots_on_workers: int = 0  # of ``plots``, those drawn by worker processes
 
     def count(self, status: str) -> int:
         """Rows with ``status``."""
@@ -244,8 +245,9 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
     ex = (_executor(executor, workers, out, run_plots, address, len(todo),
                     worker_preload(levels, plots or run_plots)) if todo else None)  # fmt: skip
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
-    plotter = _Plots(jobs, out, ex if plots else None)
-    if plotter.ex is not None:  # the last plots drawn side by side, not one after another
+    plotter = _Plots(jobs, out, ex if plots else None,
+                     _plot_pool(ex, workers, out, jobs) if plots else None)  # fmt: skip
+    if plotter.ex is not None and plotter.ex is ex:  # the last plots side by side
         todo = deque(submission_order(list(todo), plotter.group_of, _parallelism(ex)))
     bar = _progress(len(jobs) + (len(plotter.members) if plots else 0), resumed, quiet)
 
@@ -272,17 +274,23 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                 for i, r in enumerate(rows):  # resumed: their plots can start now
                     if r is not None:
                         plotter.finished(i, rows)
-                while ex is not None and (todo or ex.in_flight() or plotter.in_flight()):
-                    while todo and not sig.stop and len(ex.in_flight()) < ex.capacity:
+                while (ex is not None and (todo or ex.in_flight())) or plotter.in_flight():
+                    busy = ex is not None and bool(todo or ex.in_flight())
+                    if plotter.separate:  # the plots' own pool: collect what it has drawn
+                        plotter.wait(0.0 if busy else 0.2)
+                    while ex is not None and todo and not sig.stop and (
+                            len(ex.in_flight()) < ex.capacity):  # fmt: skip
                         i = todo.popleft()
                         ex.submit(i, jobs[i])
-                    for i, row in ex.poll(0.2):
+                    polled = ex is not None and (busy or not plotter.separate)  # its plots
+                    for i, row in ex.poll(0.2) if ex is not None and polled else ():
                         if row["status"] == "failed" and row["error"].startswith(_FAULTS):
                             # the environment's (a full disk, EIO): every run would fail
                             # the same way; stop, and say it once (exit 1)
                             fault = fault or row["error"].split(": ", 1)[1]
                             todo.clear()
-                            ex.cancel_pending()
+                            ex.cancel_pending()  # type: ignore[union-attr]  # polled: not None
+                            plotter.cancel_pending()
                             continue
                         rows[i] = row
                         if table_due():
@@ -301,15 +309,19 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                     if sig.stop and not interrupted:
                         interrupted = True
                         todo.clear()
-                        ex.cancel_pending()
+                        if ex is not None:
+                            ex.cancel_pending()
+                        plotter.cancel_pending()
             except KeyboardInterrupt:  # the second Ctrl-C: abort the running jobs
                 interrupted = True
                 if ex is not None:
                     aborted = ex.in_flight()
                     ex.abort()
+                plotter.abort()
             finally:
                 if ex is not None:
                     ex.close()
+                plotter.close()
             for i in aborted:  # a job may have finished its files while being aborted
                 sweep_stale([runs])
                 if rows[i] is None:
@@ -322,6 +334,7 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
             if not interrupted and not sig.stop:
                 if plots:
                     result.plots = plotter.finish(done, bar)
+                    result.plots_on_workers = len(plotter.drawn)
                 result.wall = time.perf_counter() - t0
                 with timed("driver", "summary"):
                     summary = summary_markdown(done, suite_name=suite_name, plots=result.plots,
@@ -371,15 +384,34 @@ def _parallelism(ex: Executor | None) -> int:
     return 1
 
 
+def _plot_pool(ex: Executor | None, workers: int | None, out: Path,
+               jobs: Sequence[Job]) -> LocalPool | None:  # fmt: skip
+    """A local pool that draws only the overlay plots, for an executor that does not draw
+    them (the lockstep one; every job resumed; one job left) when more than one worker is
+    asked for and there is more than one plot: they are drawn side by side there, not one
+    after another in this process. None otherwise."""
+    if isinstance(ex, DrawsPlots):
+        return None
+    n_plots = len({(j.scenario.name, j.scenario.level) for j in jobs})
+    n = min(workers or available_cpus(), n_plots)
+    if n <= 1:
+        return None
+    return LocalPool(n, out, False, worker_preload((), True))
+
+
 class _Plots:
     """The overlay plots of a compare: each submitted to the executor (if it draws plots,
-    :class:`DrawsPlots`) as soon as the last run of its scenario × level has finished; what
-    is left at the end (an executor that does not draw them, a plot that failed on a
-    worker) is drawn here. The plots are those :func:`overlay_plots` makes of the rows."""
+    :class:`DrawsPlots`) or to a pool of their own (``pool``) as soon as the last run of
+    its scenario × level has finished; what is left at the end (no executor draws them, a
+    plot that failed on a worker) is drawn here. The plots are those :func:`overlay_plots`
+    makes of the rows."""
 
-    def __init__(self, jobs: Sequence[Job], out: Path, ex: Executor | None) -> None:
+    def __init__(self, jobs: Sequence[Job], out: Path, ex: Executor | None,
+                 pool: LocalPool | None = None) -> None:  # fmt: skip
         self.out = out
-        self.ex = ex if isinstance(ex, DrawsPlots) else None
+        self.ex: DrawsPlots | None = ex if isinstance(ex, DrawsPlots) else pool
+        self._pool = pool if self.ex is pool else None
+        self.separate = self._pool is not None  # plots on their own pool (polled here)
         self.group_of: list[tuple[str, str]] = [(j.scenario.name, j.scenario.level)
                                                  for j in jobs]  # fmt: skip
         self.members: dict[tuple[str, str], list[int]] = {}
@@ -407,6 +439,26 @@ class _Plots:
 
     def in_flight(self) -> bool:
         return self.ex is not None and bool(self.ex.plots_in_flight())
+
+    def wait(self, timeout: float) -> None:
+        """The plots' own pool: wait up to ``timeout`` s for a plot to finish."""
+        if self._pool is not None:
+            self._pool.poll(timeout)  # it has no jobs: it only collects the plots drawn
+
+    def cancel_pending(self) -> None:
+        """The plots' own pool: drop the plots that have not started."""
+        if self._pool is not None:
+            self._pool.cancel_pending()
+
+    def abort(self) -> None:
+        """The plots' own pool: stop it now."""
+        if self._pool is not None:
+            self._pool.abort()
+
+    def close(self) -> None:
+        """The plots' own pool: release its workers."""
+        if self._pool is not None:
+            self._pool.close()
 
     def collect(self) -> list[tuple[str, BaseException | None]]:
         """Plots the executor has drawn since the last call: (name, its error or None)."""

@@ -24,7 +24,9 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
 
 # what the forkserver imports once for every pool worker (the workers are forked from it:
 # they start with these imported and share their pages)
-WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "avic.envs.oned"]
+# (pyarrow.parquet, the traces' format: 0.1 s that each worker would import on its own)
+WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "avic.envs.oned",
+                  "pyarrow.parquet"]  # fmt: skip
 ARM_PRELOAD = ["avic.envs.arm.run", "avic.robot_assets"]  # MuJoCo, Pinocchio, the arm loop
 PLOT_PRELOAD = ["avic.plots"]  # matplotlib (Agg)
 
