@@ -87,6 +87,10 @@ GUARD_MARGIN = 0.05
 link would have to close it at more than GUARD_MARGIN / GUARD_PERIOD = 5 m/s to touch the
 surface between two probes (the Panda's links move at under 2 m/s at its joint speed
 limits)."""
+GUARD_SLACK = 1e-3
+"""[m] above ``GUARD_MARGIN`` a (link, surface geom) pair's lower bound must reach for the
+guard to skip its ``mj_geomDistance`` call (:func:`guard_bounds`): far more than the
+rounding of the bound and of ``mj_geomDistance`` (~1e-10 m)."""
 
 
 @dataclass
@@ -181,6 +185,70 @@ def build_scene(scn) -> ArmScene:  # scn: avic.scenario.Scenario
             g for g in range(model.ngeom) if int(model.geom_bodyid[g]) in surf_bodies
         ),
     )
+
+
+def _fixed_orientation(model: mujoco.MjModel, body: int, moved: int) -> bool:
+    """Whether ``body``'s world orientation cannot change during a run: it and its ancestors
+    have slide joints only, no mocap, and none is ``moved`` (a body whose pose the loop
+    writes, the contact proxy's; -1: none)."""
+    while body > 0:
+        if body == moved or model.body_mocapid[body] >= 0:
+            return False
+        a, n = int(model.body_jntadr[body]), int(model.body_jntnum[body])
+        if any(int(model.jnt_type[j]) != mujoco.mjtJoint.mjJNT_SLIDE for j in range(a, a + n)):
+            return False
+        body = int(model.body_parentid[body])
+    return True
+
+
+def _support(model: mujoco.MjModel, g: int, R: np.ndarray, A: np.ndarray, fixed: bool) -> np.ndarray:
+    """(D,) upper bounds of a·(x − p_g) over the points x of geom ``g`` (frame origin p_g,
+    world rotation ``R``) for the unit directions ``A`` (D, 3): the support of its box
+    ``geom_aabb`` (centre c, half sizes h in its frame: a·R c + Σ_i |a·R_i| h_i; a height
+    field's box holds its prisms, base to highest elevation) if its orientation is
+    ``fixed``, else its ``geom_rbound`` (a sphere about p_g holding the geom)."""
+    if not fixed:
+        return np.full(len(A), float(model.geom_rbound[g]))
+    c, h = model.geom_aabb[g, :3], model.geom_aabb[g, 3:]
+    return A @ (R @ c) + np.abs(A @ R) @ h
+
+
+def guard_bounds(
+    scene: ArmScene, margin: float
+) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]], np.ndarray]:
+    """The collision guard's pre-check: ``(W, b, pairs, xpos)`` such that the pair
+    ``pairs[k]`` = (link geom, surface geom) is farther than ``margin + GUARD_SLACK`` apart
+    whenever ``(W @ xpos)[k] >= b[k]`` (W: (K, 3 G), b: (K,), ``xpos`` a live flat view of
+    ``data.geom_xpos[:G]``), so that its ``mj_geomDistance(…, margin)`` is exactly
+    ``margin``.
+
+    Row k is a separating direction a (world frame, unit): a·(p_l − p_s) ≥ σ_s(a) +
+    σ_l(−a) + margin + slack, with p the geoms' frame origins and σ their support bounds
+    (:func:`_support`; an orientation counts as fixed by :func:`_fixed_orientation`, read
+    at this call). Any a gives a valid bound; a is the best at this call among the
+    surface geom's axes both ways (the world axes for one that may turn) and the direction
+    from the surface geom to the link."""
+    model, data = scene.model, scene.data
+    links, guards = scene.link_geoms, scene.guard_geoms
+    pairs = [(g, s) for g in links for s in guards]
+    G = 1 + max((*links, *guards), default=-1)
+    moved = scene.proxy.body_id if scene.proxy is not None else -1
+    W = np.zeros((len(pairs), 3 * G))
+    b = np.zeros(len(pairs))
+    for k, (g, s) in enumerate(pairs):
+        fix_s = _fixed_orientation(model, int(model.geom_bodyid[s]), moved)
+        fix_l = _fixed_orientation(model, int(model.geom_bodyid[g]), moved)
+        Rs = data.geom_xmat[s].reshape(3, 3) if fix_s else np.eye(3)
+        Rl = data.geom_xmat[g].reshape(3, 3)
+        d = data.geom_xpos[g] - data.geom_xpos[s]
+        n = float(np.linalg.norm(d))
+        A = np.vstack([Rs.T, -Rs.T] + ([d / n] if n > 0 else []))  # (D, 3) unit directions
+        need = _support(model, s, Rs, A, fix_s) + _support(model, g, Rl, -A, fix_l)
+        j = int(np.argmax(A @ d - need))
+        W[k, 3 * g : 3 * g + 3] = A[j]
+        W[k, 3 * s : 3 * s + 3] -= A[j]
+        b[k] = need[j] + margin + GUARD_SLACK
+    return W, b, pairs, data.geom_xpos[:G].reshape(-1)
 
 
 _SCENES: dict[tuple, list[ArmScene]] = {}
@@ -555,6 +623,7 @@ class ArmEnv:
         self.guard_time = None
         self._guard_every = max(1, round(GUARD_PERIOD / dt))
         self._guard_next = 0
+        self._guard_pre = guard_bounds(scene, GUARD_MARGIN)
         self.e0 = float((tip_all[0] - p_start) @ n_est0)  # ê: along −n̂ from the estimated surface
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
@@ -770,14 +839,19 @@ class ArmEnv:
 
     def _guard(self, t: float) -> None:
         """Measure the arm links' distance to the surface; turn their collisions on when one
-        is nearer than GUARD_MARGIN. Positions as of the last step (one physics step old)."""
+        is nearer than GUARD_MARGIN. Positions as of the last step (one physics step old).
+        Only the pairs the pre-check (:func:`guard_bounds`) cannot place beyond the margin
+        are measured: the others' capped distance is exactly the margin."""
         scene = self.scene
         assert scene is not None
         model, data = self.model, self.data
         dist = mujoco.mj_geomDistance
         near = GUARD_MARGIN
-        for g in scene.link_geoms:
-            for s in scene.guard_geoms:
+        W, b, pairs, xpos = self._guard_pre
+        need = W @ xpos < b  # (K,): the pairs the pre-check cannot place beyond the margin
+        if need.any():
+            for k in need.nonzero()[0].tolist():
+                g, s = pairs[k]
                 d = dist(model, data, g, s, GUARD_MARGIN, None)
                 if d < near:
                     near = d
