@@ -201,7 +201,9 @@ def _fixed_orientation(model: mujoco.MjModel, body: int, moved: int) -> bool:
     return True
 
 
-def _support(model: mujoco.MjModel, g: int, R: np.ndarray, A: np.ndarray, fixed: bool) -> np.ndarray:
+def _support(
+    model: mujoco.MjModel, g: int, R: np.ndarray, A: np.ndarray, fixed: bool
+) -> np.ndarray:
     """(D,) upper bounds of a·(x − p_g) over the points x of geom ``g`` (frame origin p_g,
     world rotation ``R``) for the unit directions ``A`` (D, 3): the support of its box
     ``geom_aabb`` (centre c, half sizes h in its frame: a·R c + Σ_i |a·R_i| h_i; a height
@@ -225,9 +227,10 @@ def guard_bounds(
     Row k is a separating direction a (world frame, unit): a·(p_l − p_s) ≥ σ_s(a) +
     σ_l(−a) + margin + slack, with p the geoms' frame origins and σ their support bounds
     (:func:`_support`; an orientation counts as fixed by :func:`_fixed_orientation`, read
-    at this call). Any a gives a valid bound; a is the best at this call among the
-    surface geom's axes both ways (the world axes for one that may turn) and the direction
-    from the surface geom to the link."""
+    at this call, and the same on every run of the scene: only the contact proxy's pose is
+    written). Any a gives a valid bound; a is the best at this call among the surface
+    geom's axes both ways (the world axes for one that may turn) and the direction from the
+    surface geom to the link."""
     model, data = scene.model, scene.data
     links, guards = scene.link_geoms, scene.guard_geoms
     pairs = [(g, s) for g in links for s in guards]
@@ -623,7 +626,10 @@ class ArmEnv:
         self.guard_time = None
         self._guard_every = max(1, round(GUARD_PERIOD / dt))
         self._guard_next = 0
-        self._guard_pre = guard_bounds(scene, GUARD_MARGIN)
+        pre = scene.cache.get(("guard", GUARD_MARGIN))  # valid on every run of the scene
+        if pre is None:
+            pre = scene.cache[("guard", GUARD_MARGIN)] = guard_bounds(scene, GUARD_MARGIN)
+        self._guard_pre = pre
         self.e0 = float((tip_all[0] - p_start) @ n_est0)  # ê: along −n̂ from the estimated surface
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
@@ -848,8 +854,8 @@ class ArmEnv:
         dist = mujoco.mj_geomDistance
         near = GUARD_MARGIN
         W, b, pairs, xpos = self._guard_pre
-        need = W @ xpos < b  # (K,): the pairs the pre-check cannot place beyond the margin
-        if need.any():
+        need = W.dot(xpos) < b  # (K,): the pairs the pre-check cannot place beyond the margin
+        if np.count_nonzero(need):  # (cheaper than need.any())
             for k in need.nonzero()[0].tolist():
                 g, s = pairs[k]
                 d = dist(model, data, g, s, GUARD_MARGIN, None)
