@@ -100,7 +100,11 @@ MODULES: dict[str, list[str]] = {
         "tests/test_env.py::test_1d_env_tool_target_and_done",
         "tests/test_env.py::test_gym_wrapper_passes_gymnasiums_checker",
     ],
-    "workbench/metrics.py": ["tests/test_metrics_cases.py", "tests/test_metrics.py"],
+    "workbench/metrics.py": [
+        "tests/test_metrics_cases.py",
+        "tests/test_metrics.py",
+        "tests/test_metrics_rules.py",  # no_worse / clearly_better
+    ],
     # the Mackey-Glass tests take 12 s: the other Jang checks reach the same code
     "anfis/train.py": [
         "tests/test_anfis.py",
