@@ -303,10 +303,10 @@ def test_executor_equals_the_process_executor_on_every_paper_scenario(tmp_path) 
                 assert w == v, (key(rb), k)
 
 
-def test_guard_bounds_are_lower_bounds_and_the_guard_equals_measuring_every_pair() -> None:
-    """The guard skips a link-surface pair whose bound clears the margin: each bound is below
-    MuJoCo's distance (mj_geomDistance, uncapped) on postures from the start to links on the
-    surface, and the guard's clearance and collision switch equal measuring every pair."""
+def test_the_guard_equals_measuring_every_pair() -> None:
+    """The guard skips the link-surface pairs the single run's pre-check places beyond the
+    margin (its bounds: tests/test_guard_precheck.py): on postures from the start to links on
+    the surface its clearance and collision switch equal measuring every pair."""
     import mujoco
     from avic.envs.arm.lockstep import GUARD_MARGIN, _build_controllers, _Lockstep
 
@@ -322,17 +322,14 @@ def test_guard_bounds_are_lower_bounds_and_the_guard_equals_measuring_every_pair
             spread = 0.15 * trial  # from the start posture to links far down
             sg.qpos[:, :7] = home + rng.normal(0.0, spread, (n, 7))
             sg.batch.forward()
-            b = sg._bounds()
             want_clear, want_on = [], []
             for k in range(n):
                 d = mujoco.MjData(model)
                 d.qpos[:] = sg.qpos[k]
                 mujoco.mj_kinematics(model, d)
                 near = GUARD_MARGIN
-                for li, g in enumerate(sg.link_geoms):
-                    for si, s in enumerate(sg.guard_geoms):
-                        exact = mujoco.mj_geomDistance(model, d, g, s, 10.0, None)
-                        assert b[k, li, si] <= exact + 1e-9, (trial, k, g, s)
+                for g in sg.link_geoms:
+                    for s in sg.guard_geoms:
                         near = min(near, mujoco.mj_geomDistance(model, d, g, s, GUARD_MARGIN, None))
                 seen_near += near < GUARD_MARGIN
                 seen_far += near == GUARD_MARGIN

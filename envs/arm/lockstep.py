@@ -57,6 +57,7 @@ from avic.envs.arm.run import (
     _truncate,
     arm_controller_config,
     build_scene,
+    scene_guard_bounds,
 )
 from avic.geometry.surfaces import Surface
 from avic.geometry.surfaces.base import LinearSurface, WaveSurface
@@ -766,10 +767,6 @@ class _IKRows:
         return _uclip(q, lo, hi, out=q)
 
 
-_GUARD_SLACK = 1e-3
-"""[m] above GUARD_MARGIN a pair's lower bound must reach for the guard to skip measuring
-it: far more than the rounding of the bound and of ``mj_geomDistance`` (GJK on the convex
-hulls, ~1e-10 m)."""
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
 _ZXY = np.array([2, 0, 1])
@@ -863,14 +860,10 @@ class _Segment:
         self.contype = batch.expand("geom_contype") if sc.link_geoms else None
         self._gd = mujoco.MjData(sc.model)  # the poses of one run, for mj_geomDistance
         self._gmodel = sc.model
-        m = sc.model
-        self._l_r = np.array([m.geom_rbound[g] for g in self.link_geoms])  # (L,)
-        self._l_cen = np.array([m.geom_aabb[g, :3] for g in self.link_geoms]).reshape(-1, 3)
-        self._l_half = np.array([m.geom_aabb[g, 3:] for g in self.link_geoms]).reshape(-1, 3)
-        self._fixed = [j for j, g in enumerate(self.link_geoms)
-                       if int(m.body_weldid[m.geom_bodyid[g]]) == 0]  # fmt: skip
-        self._g_cen = np.array([m.geom_aabb[g, :3] for g in self.guard_geoms]).reshape(-1, 3)
-        self._g_half = np.array([m.geom_aabb[g, 3:] for g in self.guard_geoms]).reshape(-1, 3)
+        # the single run's pre-check (ArmEnv.reset built it for this scene): pair k is
+        # beyond the margin on run j when (W @ geom_xpos[j, :G])[k] >= b[k]
+        W, b, _, _ = scene_guard_bounds(sc)
+        self._guard_Wt, self._guard_b, self._guard_G = W.T.copy(), b, W.shape[1] // 3
         # bound before the first call (a field bound later reads zero until the next one)
         self.qpos, self.ctrl, sd, xmat, xpos, cfrc, self.ncon = (batch.bind(f) for f in (
             "qpos", "ctrl", "sensordata", "site_xmat", "site_xpos", "cfrc_ext", "ncon"))  # fmt: skip
@@ -930,15 +923,19 @@ class _Segment:
         surface geoms (``mj_geomDistance`` on the run's poses, one physics step old, capped
         at ``GUARD_MARGIN``); a run's links collide from the first time one is nearer.
 
-        A pair whose lower bound (:meth:`_bounds`) is at least ``GUARD_MARGIN +
-        _GUARD_SLACK`` is not measured: its capped distance is the margin, what
-        ``mj_geomDistance`` would return (the slack covers its rounding and the bounds')."""
+        A pair the single run's pre-check (:func:`avic.envs.arm.run.guard_bounds`, the same
+        table) places beyond the margin is not measured: its capped distance is the margin,
+        what ``mj_geomDistance`` would return."""
         if not self.link_geoms:
             return
         act = np.flatnonzero(active[self.a : self.b])
         if not len(act):
             return
-        need = self._bounds() < GUARD_MARGIN + _GUARD_SLACK  # (n, L, S)
+        n, G = len(self.rows), self._guard_G
+        xpos = self.gxpos[:, :G].reshape(n, 3 * G)  # (n, 3 G)
+        need = (xpos @ self._guard_Wt < self._guard_b).reshape(
+            n, len(self.link_geoms), len(self.guard_geoms)
+        )  # (n, L, S): the pairs the pre-check cannot place beyond the margin
         clear = self.clearance
         clear[act] = np.minimum(clear[act], GUARD_MARGIN)  # a run's distances are capped
         rows = act[need[act].any(axis=(1, 2))]
@@ -963,41 +960,6 @@ class _Segment:
                 assert self.contype is not None
                 self.contype[k, self.link_geoms] = self.link_contype
                 self.links_on[k] = True
-
-    def _bounds(self) -> Arr:
-        """(n, L, S) lower bounds [m] of the distance of each link geom to each surface geom
-        on every run's poses: each geom lies in its bounding box (``geom_aabb``, in its
-        frame), a link also in its bounding sphere (``geom_rbound`` about its frame): the
-        sphere's gap to the surface box, and for the links welded to the world (the base:
-        beside the surface, where its sphere is too coarse) the larger of that and the
-        boxes' gap along the surface box's axes (a projection: never more than the
-        distance)."""
-        n = len(self.rows)
-        P = self.gxpos[:, self.link_geoms]  # (n, L, 3)
-        fixed = self._fixed
-        if fixed:
-            Rl = self.gxmat[:, [self.link_geoms[f] for f in fixed]].reshape(n, -1, 3, 3)
-            Pc = P[:, fixed] + np.einsum("nlij,lj->nli", Rl, self._l_cen[fixed])
-        out = np.empty((n, len(self.link_geoms), len(self.guard_geoms)))
-        for j, s in enumerate(self.guard_geoms):
-            Rs = self.gxmat[:, s].reshape(n, 3, 3)
-            cs = self.gxpos[:, s] + np.einsum("nij,j->ni", Rs, self._g_cen[j])
-            hs = self._g_half[j]
-            # the sphere: its centre's excess over the box, in the box's axes, less r
-            ex = np.abs(np.matmul(P - cs[:, None], Rs))  # R_sᵀ (p - c) as rows: (n, L, 3)
-            ex -= hs
-            np.maximum(ex, 0.0, out=ex)
-            sphere = out[:, :, j]
-            np.sqrt(np.einsum("nli,nli->nl", ex, ex), out=sphere)
-            sphere -= self._l_r
-            if fixed:  # the boxes along the surface box's axes a:
-                # |a·(c_l - c_s)| - h_s,a - Σ_i |a·r_i| h_l,i
-                gap = np.abs(np.matmul(Pc - cs[:, None], Rs))  # (n, F, 3)
-                gap -= hs
-                M = np.abs(np.matmul(Rs.transpose(0, 2, 1)[:, None], Rl))  # |R_sᵀ R_l|
-                gap -= np.einsum("nlai,li->nla", M, self._l_half[fixed])
-                sphere[:, fixed] = np.maximum(sphere[:, fixed], gap.max(axis=2))
-        return out
 
     # -- physics ----------------------------------------------------------------------------
     def command(self, u: Arr, active: NDArray[np.bool_] | None) -> None:

@@ -254,6 +254,17 @@ def guard_bounds(
     return W, b, pairs, data.geom_xpos[:G].reshape(-1)
 
 
+def scene_guard_bounds(
+    scene: ArmScene,
+) -> tuple[np.ndarray, np.ndarray, list[tuple[int, int]], np.ndarray]:
+    """:func:`guard_bounds` of ``scene`` at ``GUARD_MARGIN``, built once per scene (valid on
+    every run of it: single runs and the lockstep engine's rows)."""
+    pre = scene.cache.get(("guard", GUARD_MARGIN))
+    if pre is None:
+        pre = scene.cache[("guard", GUARD_MARGIN)] = guard_bounds(scene, GUARD_MARGIN)
+    return pre
+
+
 _SCENES: dict[tuple, list[ArmScene]] = {}
 _SCENES_MAX = 8  # scene keys kept by simulate_arm (oldest dropped first), two scenes each
 
@@ -626,10 +637,7 @@ class ArmEnv:
         self.guard_time = None
         self._guard_every = max(1, round(GUARD_PERIOD / dt))
         self._guard_next = 0
-        pre = scene.cache.get(("guard", GUARD_MARGIN))  # valid on every run of the scene
-        if pre is None:
-            pre = scene.cache[("guard", GUARD_MARGIN)] = guard_bounds(scene, GUARD_MARGIN)
-        self._guard_pre = pre
+        self._guard_pre = scene_guard_bounds(scene)
         self.e0 = float((tip_all[0] - p_start) @ n_est0)  # ê: along −n̂ from the estimated surface
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
