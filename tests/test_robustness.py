@@ -357,7 +357,7 @@ def test_freeform_checks_do_not_apply_on_the_1d_level(capsys):
 
 
 # ========================================================================================
-# class 5: messages and the command line, 38 cases
+# class 5: messages and the command line, 39 cases
 
 ARGV_CASES = [
     (["bogus"], "invalid choice: 'bogus'"),
@@ -393,6 +393,8 @@ ARGV_CASES = [
     (["compare", "--resum"], "avic compare: error: unrecognized arguments: --resum; did you mean --resume?"),
     (["run", "plane-constant", "--no-plot"], "did you mean --no-plots?"),
     (["train-anfis", "--qui"], "unrecognized arguments: --qui"),
+    # a field that did nothing was removed (issue 10): it stays refused, not silently ignored
+    (["validate", "arm-plane", "--set", "arm.sensor.sensor_frame='tool'"], "arm.sensor.sensor_frame: unknown key"),
 ]  # fmt: skip
 
 
