@@ -6,6 +6,7 @@ import time
 from collections import Counter
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 from rerun.chunk import RrdReader
 
@@ -42,6 +43,20 @@ def wait_for_rows(
         if time.monotonic() >= deadline:
             return rows
         time.sleep(every)
+
+
+def stream_in_chunks(rec: Any, info: Any, trace: Any, n: int, chunk: int = 20) -> dict[str, int]:
+    """Stream ``n`` trace rows through a recorder (``start``, ``update`` every ``chunk``
+    rows, ``finish``), as a run does; returns the temporal rows a receiver must then hold
+    (written out here, not read from the recorder): every force sample, and the tool and
+    the seven links once per 4 rows plus the final frame (the arm's 50 Hz at 200 Hz)."""
+    rec.start(info)
+    for i0 in range(0, n, chunk):
+        rec.update(trace, i0, i0 + chunk)
+    rec.finish(trace)
+    n_frames = len(range(0, n, 4)) + 1
+    links = {f"/world/panda_link{i}": n_frames for i in range(1, 8)}
+    return {"/force/measured": n, "/world/tool": n_frames, **links}
 
 
 def blueprint_views(path: Path) -> dict[str, tuple[str, str]]:

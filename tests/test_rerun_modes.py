@@ -24,7 +24,7 @@ from avic.core.errors import OutputError
 from avic.envs.observer import RunInfo
 from avic.recorder import RerunRecorder
 from avic.recorder.modes import CONNECT_TIMEOUT, has_display, parse_mode, viewer_executable
-from rrd import wait_for_rows
+from rrd import stream_in_chunks, wait_for_rows
 from test_recorder import DT, column, make_trace
 
 
@@ -130,14 +130,10 @@ def test_connect_streams_to_a_real_receiver(tmp_path: Path, arm_model: mujoco.Mj
                 assert time.monotonic() < deadline, "the receiver did not start"
                 time.sleep(0.1)
         trace = make_trace(400, arm=True)
-        rec = RerunRecorder(f"connect=127.0.0.1:{port}")
-        rec.start(RunInfo(name="live", level="arm", model=arm_model, scenario={}, dt_record=DT))
-        for i0 in range(0, 400, 20):
-            rec.update(trace, i0, i0 + 20)
-        rec.finish(trace)
-        n_frames = len(range(0, 400, 4)) + 1
-        links = {f"/world/panda_link{i}": n_frames for i in range(1, 8)}
-        rows = wait_for_rows(got, {"/force/measured": 400, "/world/tool": n_frames, **links})
+        info = RunInfo(name="live", level="arm", model=arm_model, scenario={}, dt_record=DT)
+        want = stream_in_chunks(RerunRecorder(f"connect=127.0.0.1:{port}"), info, trace, 400)
+        rows = wait_for_rows(got, want)
+        n_frames = want["/world/tool"]
         assert rows.get("/force/measured") == 400, rows
         assert rows.get("/world/tool") == n_frames
         assert all(rows.get(f"/world/panda_link{i}") == n_frames for i in range(1, 8))

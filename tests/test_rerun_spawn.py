@@ -20,7 +20,7 @@ from avic.envs.observer import RunInfo
 from avic.recorder import RerunRecorder
 from avic.recorder import modes as rec_modes
 from avic.recorder import recorder as rec_module
-from rrd import wait_for_rows
+from rrd import stream_in_chunks, wait_for_rows
 from test_recorder import DT, column, make_trace
 
 SPAWN_PORT = 9876  # rerun's spawn default: the recorder does not choose one
@@ -61,14 +61,10 @@ def test_spawn_streams_to_the_viewer_it_starts(
     monkeypatch.setattr(rec_module, "viewer_executable", lambda: str(stand_in))
     trace = make_trace(400, arm=True)
     try:
-        rec = RerunRecorder("spawn")
-        rec.start(RunInfo(name="live", level="arm", model=arm_model, scenario={}, dt_record=DT))
-        for i0 in range(0, 400, 20):
-            rec.update(trace, i0, i0 + 20)
-        rec.finish(trace)
-        n_frames = len(range(0, 400, 4)) + 1
-        links = {f"/world/panda_link{i}": n_frames for i in range(1, 8)}
-        rows = wait_for_rows(got, {"/force/measured": 400, "/world/tool": n_frames, **links})
+        info = RunInfo(name="live", level="arm", model=arm_model, scenario={}, dt_record=DT)
+        want = stream_in_chunks(RerunRecorder("spawn"), info, trace, 400)
+        rows = wait_for_rows(got, want)
+        n_frames = want["/world/tool"]
         assert pid_file.exists(), "spawn did not start the viewer"
         assert f"--port={SPAWN_PORT}" in args_file.read_text().split()
         assert rows.get("/force/measured") == 400, rows

@@ -780,16 +780,23 @@ SLOW_WRITE = textwrap.dedent("""
 """)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
-def test_signal_during_a_real_write_keeps_the_old_folder(a_run, sig):
-    """Ctrl-C (or a TERM) to a real process in the middle of writing over an earlier run."""
-    old = {p.name: p.read_bytes() for p in a_run.iterdir()}
+def _start_slow_write(script: str, a_run) -> subprocess.Popen:
+    """``avic run`` over ``a_run`` in a real process running ``script``, returned once it
+    prints "writing" (in the middle of writing the run folder)."""
     env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
-    p = subprocess.Popen([sys.executable, "-c", SLOW_WRITE, "run", "plane-constant", "--out",
+    p = subprocess.Popen([sys.executable, "-c", script, "run", "plane-constant", "--out",
                           str(a_run), "--force", "--no-plots", "--set", "duration=0.1"],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
     assert p.stdout is not None
     assert p.stdout.readline().strip() == "writing"
+    return p
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_during_a_real_write_keeps_the_old_folder(a_run, sig):
+    """Ctrl-C (or a TERM) to a real process in the middle of writing over an earlier run."""
+    old = {p.name: p.read_bytes() for p in a_run.iterdir()}
+    p = _start_slow_write(SLOW_WRITE, a_run)
     p.send_signal(sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 130, err
@@ -817,12 +824,7 @@ def test_more_interrupts_during_the_clean_up_are_ignored(a_run):
     staging folder is being removed: still one line, exit 130, the earlier folder as it
     was, no staging folder left (the clean-up was cut short before)."""
     old = {p.name: p.read_bytes() for p in a_run.iterdir()}
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONWARNINGS"}
-    p = subprocess.Popen([sys.executable, "-c", SLOW_CLEANUP, "run", "plane-constant", "--out",
-                          str(a_run), "--force", "--no-plots", "--set", "duration=0.1"],
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)  # fmt: skip
-    assert p.stdout is not None
-    assert p.stdout.readline().strip() == "writing"
+    p = _start_slow_write(SLOW_CLEANUP, a_run)
     p.send_signal(signal.SIGINT)
     assert p.stdout.readline().strip() == "cleaning"
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGINT):
