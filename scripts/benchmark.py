@@ -30,6 +30,10 @@ Several runs of each kind warm up first. Each code version runs in its own worke
 ``avic`` package assembled from ``git archive`` in a temporary folder, checked to be the
 one imported), interleaved with the current code round by round: the "before and after"
 table of one invocation, and with several revisions, what each change bought.
+``floor_ratio_*`` (measured only, the current code's worker) is bare over the *floor probe*
+in the same rounds, on the other side of the replay: the replay plus the least per-tick
+work of the law in pure Python with Pinocchio (``ArmWorkload.floor_of``), the ceiling a
+``bare_ratio_*`` of this machine can reach.
 
 Other sections: ``stations`` (time per tick by station, ``LoopProfile``: informational,
 wall clock), ``rerun`` (recording to an .rrd over not), ``oned`` (the 1-D paper suite),
@@ -75,7 +79,8 @@ ARM_RATES: tuple[tuple[str, float], ...] = (("200hz", 0.005), ("1khz", 0.001))
 
 FIGURE_KEYS = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "floor_ratio_200hz", "floor_ratio_1khz",
+    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -91,6 +96,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "bare_ratio_1khz": ("", ">=", 0.27),
     "bare_ratio_full_200hz": ("", ">=", 0.6),
     "bare_ratio_full_1khz": ("", ">=", 0.27),
+    "floor_ratio_200hz": ("", "", None),
+    "floor_ratio_1khz": ("", "", None),
     "rerun_ratio": ("", ">=", 0.5),
     "oned_suite_s": ("s", "<=", 5.0),
     "anfis_eval_us": ("µs", "<=", 10.0),
@@ -282,6 +289,74 @@ class ArmWorkload:
     def replay(self, label: str, full: bool = False) -> None:
         self.replay_of(self.cases[label], full)
 
+    def _floor_setup(self, case: dict[str, Any]) -> None:
+        """The floor probe's Pinocchio model, scratch arrays and a check: it ends in the
+        run's final state bit for bit (it writes the recorded controls)."""
+        import numpy as np
+        import pinocchio as pin
+        from avic.envs.arm.kinematics import ArmKinematics
+
+        kin = ArmKinematics(case["scn"].arm.robot)
+        scene = case["scene"]
+        case["floor_kit"] = (
+            kin.model, kin.data, kin.fid_tool, pin.ReferenceFrame.LOCAL, np.zeros((6, 6)),
+            1e-8 * np.eye(6), np.zeros(6), np.zeros(6), np.zeros(7), np.zeros(7),
+            tuple(float(v) for v in kin.tool_pose(kin.q_home)[0]),
+        )  # fmt: skip
+        self.floor_of(case)
+        end = self._state(scene)
+        self.replay_of(case)
+        case["floor_diff"] = float(np.max(np.abs(self._state(scene) - end)))
+
+    def floor_of(self, case: dict[str, Any]) -> None:
+        """The floor probe: the least a pure-Python tick of the law does, on the bare
+        replay. Per control tick: Pinocchio's tool Jacobian (kinematics and the one frame's
+        Jacobian in one call, ``computeFrameJacobian``) and tool pose at the measured q, the
+        position error in tool axes on floats, one damped solve (Gram matrix, damping,
+        MuJoCo's Cholesky factor and solve, ``Jᵀx``), the new command ``q + dq``, then the
+        recorded controls written and ``mj_step(nstep)`` as in the replay (so the physics
+        is the replay's bit for bit: checked). No sensor, controller, surface, contact,
+        recording, guard, limits, null space or singularity test."""
+        import mujoco
+        import numpy as np
+        import pinocchio as pin
+
+        scene = case["scene"]
+        m, d = scene.model, scene.data
+        pm, pd, fid, local, G, lam, rhs, x, dq, qn, (tx, ty, tz) = case["floor_kit"]
+        if case.get("links_off"):
+            scene.set_link_collision(False)
+        mujoco.mj_setState(m, d, case["start"], self.spec)
+        ctrl, q = d.ctrl, d.qpos[:7]
+        step, jac, place = mujoco.mj_step, pin.computeFrameJacobian, pin.updateFramePlacement
+        gram, fac, sol, jtx = (mujoco.mju_mulMatMatT, mujoco.mju_cholFactor,
+                               mujoco.mju_cholSolve, mujoco.mju_mulMatTVec)  # fmt: skip
+        add = np.add
+        for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
+            J = jac(pm, pd, q, fid, local)
+            (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = place(
+                pm, pd, fid
+            ).homogeneous.tolist()
+            ex, ey, ez = tx - p0, ty - p1, tz - p2
+            rhs[:3] = (r00 * ex + r10 * ey + r20 * ez, r01 * ex + r11 * ey + r21 * ez,
+                       r02 * ex + r12 * ey + r22 * ez)  # fmt: skip
+            gram(G, J, J)
+            add(G, lam, out=G)
+            fac(G, 1e-300)
+            sol(x, G, rhs)
+            jtx(dq, J, x)
+            add(q, dq, out=qn)
+            ctrl[:] = c
+            step(m, d, k)
+        if case.get("links_off"):
+            scene.set_link_collision(True)
+
+    def floor(self, label: str) -> None:
+        case = self.cases[label]
+        if "floor_kit" not in case:
+            self._floor_setup(case)
+        self.floor_of(case)
+
     def run(self, label: str) -> None:
         from avic.envs.arm.run import simulate_arm
 
@@ -303,18 +378,27 @@ class ArmWorkload:
             }  # fmt: skip
         return out
 
-    def round(self, k: int) -> dict[str, Any]:
-        """One round: per rate the run and its bare replay (order alternating with ``k``)."""
+    def round(self, k: int, floor: bool = False) -> dict[str, Any]:
+        """One round: per rate the run and its bare replay (order alternating with ``k``)
+        and, with ``floor``, the floor probe on the other side of the replay."""
         out: dict[str, Any] = {}
         for label in self.cases:
+            if floor and "floor_kit" not in self.cases[label]:
+                self._floor_setup(self.cases[label])
+            probe = (lambda label=label: self.floor(label)) if floor else (lambda: None)
             if k % 2 == 0:
                 run = timed2(lambda label=label: self.run(label))
                 bare = timed2(lambda label=label: self.replay(label))
+                flo = timed2(probe)
             else:
+                flo = timed2(probe)
                 bare = timed2(lambda label=label: self.replay(label))
                 run = timed2(lambda label=label: self.run(label))
             out[label] = {"run_wall": run[0], "run_cpu": run[1], "bare_wall": bare[0],
                           "bare_cpu": bare[1], "load": load_average()}  # fmt: skip
+            if floor:
+                out[label].update(floor_wall=flo[0], floor_cpu=flo[1],
+                                  floor_diff=self.cases[label]["floor_diff"])  # fmt: skip
             # bare on the compiled model (every collision on): what the issue compared with
             full = (timed2(lambda label=label: self.replay(label, full=True))
                     if self.cases[label]["links_off"] else bare)  # fmt: skip
@@ -363,7 +447,7 @@ def worker_main(duration: float, warmup: int) -> int:
             elif work is None:
                 raise RuntimeError("no setup")
             elif cmd["cmd"] == "round":
-                reply = work.round(int(cmd["k"]))
+                reply = work.round(int(cmd["k"]), bool(cmd.get("floor", False)))
             elif cmd["cmd"] == "stations":
                 reply = work.stations(int(cmd["runs"]))
             else:
@@ -484,7 +568,7 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
             results: dict[str, list[dict[str, Any]]] = {w.name: [] for w in workers}
             for k in range(rounds):
                 for w in workers if k % 2 == 0 else workers[::-1]:
-                    results[w.name].append(w.ask(cmd="round", k=k))
+                    results[w.name].append(w.ask(cmd="round", k=k, floor=w is workers[0]))
             stations = workers[0].ask(cmd="stations", runs=2 if opts.quick else 3)
         finally:
             for w in workers:
@@ -517,6 +601,20 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
             f"bare on the compiled model (arm links colliding; {full}) / run, thread-CPU; "
             f"best-of-rounds {_best(s, 'bare_full_rtf_cpu'):.3f}",
             s["load"],
+        )  # fmt: skip
+    for label, _ in ARM_RATES:
+        rs = [r[label] for r in results["current"]]
+        fr = [r["bare_cpu"] / r["floor_cpu"] for r in rs]
+        diff = max(r["floor_diff"] for r in rs)
+        same = "its physics the replay's bit for bit" if diff == 0.0 else (
+            f"its final state differs from the replay's by {diff:.2g}")  # fmt: skip
+        figs[f"floor_ratio_{label}"] = figure(
+            fr, f"floor_ratio_{label}",
+            "bare/floor probe thread-CPU per round, measured only: the least pure-Python tick "
+            "of the law (Pinocchio Jacobian + tool pose, one damped solve, the command; "
+            f"ArmWorkload.floor_of), the ceiling of bare_ratio_{label} ({same}); wall "
+            f"{_med([r['bare_wall'] / r['floor_wall'] for r in rs]):.3f}",
+            [r["load"] for r in rs],
         )  # fmt: skip
     b = cur["200hz"]
     figs["bare_rtf"] = figure(b["bare_rtf_cpu"], "bare_rtf",
