@@ -33,7 +33,8 @@ table of one invocation, and with several revisions, what each change bought.
 ``floor_ratio_*`` (measured only, the current code's worker) is bare over the *floor probe*
 in the same rounds, on the other side of the replay: the replay plus the least per-tick
 work of the law in pure Python with Pinocchio (``ArmWorkload.floor_of``), the ceiling a
-``bare_ratio_*`` of this machine can reach.
+``bare_ratio_*`` of this machine can reach; ``floor_ik_ratio_*`` the same probe with the
+law's exact IK step (``DiffIK.step_fast``) in place of its one damped solve.
 
 Other sections: ``stations`` (time per tick by station, ``LoopProfile``: informational,
 wall clock), ``rerun`` (recording to an .rrd over not), ``oned`` (the 1-D paper suite),
@@ -80,7 +81,7 @@ ARM_RATES: tuple[tuple[str, float], ...] = (("200hz", 0.005), ("1khz", 0.001))
 FIGURE_KEYS = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
     "bare_ratio_full_200hz", "bare_ratio_full_1khz", "floor_ratio_200hz", "floor_ratio_1khz",
-    "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -98,6 +99,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "bare_ratio_full_1khz": ("", ">=", 0.27),
     "floor_ratio_200hz": ("", "", None),
     "floor_ratio_1khz": ("", "", None),
+    "floor_ik_ratio_200hz": ("", "", None),
+    "floor_ik_ratio_1khz": ("", "", None),
     "rerun_ratio": ("", ">=", 0.5),
     "oned_suite_s": ("s", "<=", 5.0),
     "anfis_eval_us": ("µs", "<=", 10.0),
@@ -292,23 +295,35 @@ class ArmWorkload:
     def _floor_setup(self, case: dict[str, Any]) -> None:
         """The floor probe's Pinocchio model, scratch arrays and a check: it ends in the
         run's final state bit for bit (it writes the recorded controls)."""
+        import mujoco
         import numpy as np
         import pinocchio as pin
         from avic.envs.arm.kinematics import ArmKinematics
 
         kin = ArmKinematics(case["scn"].arm.robot)
         scene = case["scene"]
+        mujoco.mj_setState(scene.model, scene.data, case["start"], self.spec)
+        p0, R0 = kin.tool_pose(scene.data.qpos[:7])  # the targets: the start's tool pose
         case["floor_kit"] = (
             kin.model, kin.data, kin.fid_tool, pin.ReferenceFrame.LOCAL, np.zeros((6, 6)),
             1e-8 * np.eye(6), np.zeros(6), np.zeros(6), np.zeros(7), np.zeros(7),
-            tuple(float(v) for v in kin.tool_pose(kin.q_home)[0]),
+            tuple(p0.tolist()), tuple(R0[:, 2].tolist()),
         )  # fmt: skip
-        self.floor_of(case)
-        end = self._state(scene)
-        self.replay_of(case)
-        case["floor_diff"] = float(np.max(np.abs(self._state(scene) - end)))
+        from avic.envs.arm.ik import DiffIK
 
-    def floor_of(self, case: dict[str, Any]) -> None:
+        robot = case["scn"].arm.robot
+        ik = DiffIK(ArmKinematics(robot))
+        case["law_kit"] = (ik, np.asarray(robot.kv, float) / np.asarray(robot.kp, float),
+                           np.zeros(7), case["scn"].arm.control_dt)  # fmt: skip
+        self.replay_of(case)
+        end = self._state(scene)
+        diff = 0.0
+        for law in (False, True):
+            self.floor_of(case, law)
+            diff = max(diff, float(np.max(np.abs(self._state(scene) - end))))
+        case["floor_diff"] = diff
+
+    def floor_of(self, case: dict[str, Any], law: bool = False) -> None:
         """The floor probe: the least a pure-Python tick of the law does, on the bare
         replay. Per control tick: Pinocchio's tool Jacobian (kinematics and the one frame's
         Jacobian in one call, ``computeFrameJacobian``) and tool pose at the measured q, the
@@ -316,19 +331,36 @@ class ArmWorkload:
         MuJoCo's Cholesky factor and solve, ``Jᵀx``), the new command ``q + dq``, then the
         recorded controls written and ``mj_step(nstep)`` as in the replay (so the physics
         is the replay's bit for bit: checked). No sensor, controller, surface, contact,
-        recording, guard, limits, null space or singularity test."""
+        recording, guard, limits, null space or singularity test.
+
+        ``law``: instead of that solve, the law's own IK step, ``DiffIK.step_fast`` with
+        the servo command (null space, singularity test, speed and joint limits; its
+        command into a scratch array), toward the start's tool pose: the floor with the
+        exact IK the loop runs."""
         import mujoco
         import numpy as np
         import pinocchio as pin
 
         scene = case["scene"]
         m, d = scene.model, scene.data
-        pm, pd, fid, local, G, lam, rhs, x, dq, qn, (tx, ty, tz) = case["floor_kit"]
+        pm, pd, fid, local, G, lam, rhs, x, dq, qn, (tx, ty, tz), (zx, zy, zz) = case["floor_kit"]
         if case.get("links_off"):
             scene.set_link_collision(False)
         mujoco.mj_setState(m, d, case["start"], self.spec)
         ctrl, q = d.ctrl, d.qpos[:7]
-        step, jac, place = mujoco.mj_step, pin.computeFrameJacobian, pin.updateFramePlacement
+        step = mujoco.mj_step
+        if law:
+            ik, ff, cbuf, dt = case["law_kit"]
+            ik.reset(q)
+            ik_step = ik.step_fast
+            for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
+                ik_step(q, tx, ty, tz, zx, zy, zz, dt, cbuf, ff)
+                ctrl[:] = c
+                step(m, d, k)
+            if case.get("links_off"):
+                scene.set_link_collision(True)
+            return
+        jac, place = pin.computeFrameJacobian, pin.updateFramePlacement
         gram, fac, sol, jtx = (mujoco.mju_mulMatMatT, mujoco.mju_cholFactor,
                                mujoco.mju_cholSolve, mujoco.mju_mulMatTVec)  # fmt: skip
         add = np.add
@@ -351,11 +383,11 @@ class ArmWorkload:
         if case.get("links_off"):
             scene.set_link_collision(True)
 
-    def floor(self, label: str) -> None:
+    def floor(self, label: str, law: bool = False) -> None:
         case = self.cases[label]
         if "floor_kit" not in case:
             self._floor_setup(case)
-        self.floor_of(case)
+        self.floor_of(case, law)
 
     def run(self, label: str) -> None:
         from avic.envs.arm.run import simulate_arm
@@ -386,18 +418,21 @@ class ArmWorkload:
             if floor and "floor_kit" not in self.cases[label]:
                 self._floor_setup(self.cases[label])
             probe = (lambda label=label: self.floor(label)) if floor else (lambda: None)
+            probe_law = (lambda label=label: self.floor(label, True)) if floor else (lambda: None)
             if k % 2 == 0:
                 run = timed2(lambda label=label: self.run(label))
                 bare = timed2(lambda label=label: self.replay(label))
                 flo = timed2(probe)
+                law = timed2(probe_law)
             else:
+                law = timed2(probe_law)
                 flo = timed2(probe)
                 bare = timed2(lambda label=label: self.replay(label))
                 run = timed2(lambda label=label: self.run(label))
             out[label] = {"run_wall": run[0], "run_cpu": run[1], "bare_wall": bare[0],
                           "bare_cpu": bare[1], "load": load_average()}  # fmt: skip
             if floor:
-                out[label].update(floor_wall=flo[0], floor_cpu=flo[1],
+                out[label].update(floor_wall=flo[0], floor_cpu=flo[1], law_cpu=law[1],
                                   floor_diff=self.cases[label]["floor_diff"])  # fmt: skip
             # bare on the compiled model (every collision on): what the issue compared with
             full = (timed2(lambda label=label: self.replay(label, full=True))
@@ -614,6 +649,13 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
             "of the law (Pinocchio Jacobian + tool pose, one damped solve, the command; "
             f"ArmWorkload.floor_of), the ceiling of bare_ratio_{label} ({same}); wall "
             f"{_med([r['bare_wall'] / r['floor_wall'] for r in rs]):.3f}",
+            [r["load"] for r in rs],
+        )  # fmt: skip
+        figs[f"floor_ik_ratio_{label}"] = figure(
+            [r["bare_cpu"] / r["law_cpu"] for r in rs], f"floor_ik_ratio_{label}",
+            "the floor probe with the law's own IK step (DiffIK.step_fast: null space, "
+            "singularity test, limits, servo command) instead of its one damped solve: the "
+            "ceiling with the exact IK and nothing else",
             [r["load"] for r in rs],
         )  # fmt: skip
     b = cur["200hz"]
