@@ -34,7 +34,8 @@ table of one invocation, and with several revisions, what each change bought.
 in the same rounds, on the other side of the replay: the replay plus the least per-tick
 work of the law in pure Python with Pinocchio (``ArmWorkload.floor_of``), the ceiling a
 ``bare_ratio_*`` of this machine can reach; ``floor_ik_ratio_*`` the same probe with the
-law's exact IK step (``DiffIK.step_fast``) in place of its one damped solve.
+law's exact IK step (``DiffIK.step_fast``) in place of its one damped solve,
+``floor_ctl_ratio_*`` that with the run's controller stepped on the run's own forces.
 
 Other sections: ``stations`` (time per tick by station, ``LoopProfile``: informational,
 wall clock), ``rerun`` (recording to an .rrd over not), ``oned`` (the 1-D paper suite),
@@ -81,7 +82,8 @@ ARM_RATES: tuple[tuple[str, float], ...] = (("200hz", 0.005), ("1khz", 0.001))
 FIGURE_KEYS = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
     "bare_ratio_full_200hz", "bare_ratio_full_1khz", "floor_ratio_200hz", "floor_ratio_1khz",
-    "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "floor_ctl_ratio_200hz",
+    "floor_ctl_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -101,6 +103,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "floor_ratio_1khz": ("", "", None),
     "floor_ik_ratio_200hz": ("", "", None),
     "floor_ik_ratio_1khz": ("", "", None),
+    "floor_ctl_ratio_200hz": ("", "", None),
+    "floor_ctl_ratio_1khz": ("", "", None),
     "rerun_ratio": ("", ">=", 0.5),
     "oned_suite_s": ("s", "<=", 5.0),
     "anfis_eval_us": ("µs", "<=", 10.0),
@@ -263,6 +267,9 @@ class ArmWorkload:
         case["links_off"] = bool(getattr(tr, "arm_clearance", None) is not None
                                  and getattr(scene, "link_geoms", ()))  # fmt: skip
         case.update(start=start[0], ctrls=ctrls, nsteps=nsteps, steps=sum(nsteps))
+        # what the run's controller saw and returned per tick (record_every = 1), for the
+        # floor probe with the controller
+        case["ctl_io"] = (tr.fd_raw.tolist(), tr.f_meas.tolist(), tr.e_hat.tolist())
         self.replay_of(case)
         case["replay_diff"] = float(np.max(np.abs(self._state(scene) - end)))
         case["replay_full_diff"] = None
@@ -309,21 +316,41 @@ class ArmWorkload:
             1e-8 * np.eye(6), np.zeros(6), np.zeros(6), np.zeros(7), np.zeros(7),
             tuple(p0.tolist()), tuple(R0[:, 2].tolist()),
         )  # fmt: skip
+        from avic.controllers import build
         from avic.envs.arm.ik import DiffIK
+        from avic.envs.arm.run import arm_controller_config, simulate_arm
 
         robot = case["scn"].arm.robot
         ik = DiffIK(ArmKinematics(robot))
+        controller = build(arm_controller_config(case["scn"]))
         case["law_kit"] = (ik, np.asarray(robot.kv, float) / np.asarray(robot.kp, float),
-                           np.zeros(7), case["scn"].arm.control_dt)  # fmt: skip
+                           np.zeros(7), case["scn"].arm.control_dt, controller, [])  # fmt: skip
+        # the e0 the run resets its controller with: one more run, its reset seen
+        reset = controller.reset
+        seen: dict[str, Any] = {}
+
+        def seeing(**kw: Any) -> None:
+            seen.update(kw)
+            reset(**kw)
+
+        controller.reset = seeing  # type: ignore[method-assign]
+        try:
+            simulate_arm(case["scn"], controller, scene=scene)
+        finally:
+            del controller.reset
+        case["e0"] = float(seen["e0"])
         self.replay_of(case)
         end = self._state(scene)
         diff = 0.0
-        for law in (False, True):
+        for law in ("", "ik", "ctl"):
             self.floor_of(case, law)
             diff = max(diff, float(np.max(np.abs(self._state(scene) - end))))
         case["floor_diff"] = diff
+        # the controller probe's ê against the run's (the same law on the same inputs)
+        e_run, e_probe = case["ctl_io"][2], case["law_kit"][5]
+        case["ctl_diff"] = max(abs(a - b) for a, b in zip(e_run, e_probe, strict=True))
 
-    def floor_of(self, case: dict[str, Any], law: bool = False) -> None:
+    def floor_of(self, case: dict[str, Any], law: str = "") -> None:
         """The floor probe: the least a pure-Python tick of the law does, on the bare
         replay. Per control tick: Pinocchio's tool Jacobian (kinematics and the one frame's
         Jacobian in one call, ``computeFrameJacobian``) and tool pose at the measured q, the
@@ -333,10 +360,12 @@ class ArmWorkload:
         is the replay's bit for bit: checked). No sensor, controller, surface, contact,
         recording, guard, limits, null space or singularity test.
 
-        ``law``: instead of that solve, the law's own IK step, ``DiffIK.step_fast`` with
-        the servo command (null space, singularity test, speed and joint limits; its
+        ``law="ik"``: instead of that solve, the law's own IK step, ``DiffIK.step_fast``
+        with the servo command (null space, singularity test, speed and joint limits; its
         command into a scratch array), toward the start's tool pose: the floor with the
-        exact IK the loop runs."""
+        exact IK the loop runs. ``law="ctl"``: that, and before it the run's controller
+        stepped on the run's own desired and measured forces (its ê, the run's: checked,
+        moves the IK target along z)."""
         import mujoco
         import numpy as np
         import pinocchio as pin
@@ -350,13 +379,26 @@ class ArmWorkload:
         ctrl, q = d.ctrl, d.qpos[:7]
         step = mujoco.mj_step
         if law:
-            ik, ff, cbuf, dt = case["law_kit"]
+            ik, ff, cbuf, dt, controller, e_out = case["law_kit"]
             ik.reset(q)
             ik_step = ik.step_fast
-            for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
-                ik_step(q, tx, ty, tz, zx, zy, zz, dt, cbuf, ff)
-                ctrl[:] = c
-                step(m, d, k)
+            if law == "ik":
+                for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
+                    ik_step(q, tx, ty, tz, zx, zy, zz, dt, cbuf, ff)
+                    ctrl[:] = c
+                    step(m, d, k)
+            else:
+                fd, fm, _ = case["ctl_io"]
+                controller.reset(e0=case["e0"])
+                ctl = controller.step
+                e_out.clear()
+                keep = e_out.append
+                for c, k, f_d, f_m in zip(case["ctrls"], case["nsteps"], fd, fm, strict=True):
+                    e = ctl(f_d, f_m)
+                    keep(e)
+                    ik_step(q, tx, ty, tz - e, zx, zy, zz, dt, cbuf, ff)
+                    ctrl[:] = c
+                    step(m, d, k)
             if case.get("links_off"):
                 scene.set_link_collision(True)
             return
@@ -383,7 +425,7 @@ class ArmWorkload:
         if case.get("links_off"):
             scene.set_link_collision(True)
 
-    def floor(self, label: str, law: bool = False) -> None:
+    def floor(self, label: str, law: str = "") -> None:
         case = self.cases[label]
         if "floor_kit" not in case:
             self._floor_setup(case)
@@ -418,14 +460,17 @@ class ArmWorkload:
             if floor and "floor_kit" not in self.cases[label]:
                 self._floor_setup(self.cases[label])
             probe = (lambda label=label: self.floor(label)) if floor else (lambda: None)
-            probe_law = (lambda label=label: self.floor(label, True)) if floor else (lambda: None)
+            probe_ik = (lambda label=label: self.floor(label, "ik")) if floor else (lambda: None)
+            probe_ctl = (lambda label=label: self.floor(label, "ctl")) if floor else (lambda: None)
             if k % 2 == 0:
                 run = timed2(lambda label=label: self.run(label))
                 bare = timed2(lambda label=label: self.replay(label))
                 flo = timed2(probe)
-                law = timed2(probe_law)
+                law = timed2(probe_ik)
+                lac = timed2(probe_ctl)
             else:
-                law = timed2(probe_law)
+                lac = timed2(probe_ctl)
+                law = timed2(probe_ik)
                 flo = timed2(probe)
                 bare = timed2(lambda label=label: self.replay(label))
                 run = timed2(lambda label=label: self.run(label))
@@ -433,7 +478,8 @@ class ArmWorkload:
                           "bare_cpu": bare[1], "load": load_average()}  # fmt: skip
             if floor:
                 out[label].update(floor_wall=flo[0], floor_cpu=flo[1], law_cpu=law[1],
-                                  floor_diff=self.cases[label]["floor_diff"])  # fmt: skip
+                                  ctl_cpu=lac[1], floor_diff=self.cases[label]["floor_diff"],
+                                  ctl_diff=self.cases[label]["ctl_diff"])  # fmt: skip
             # bare on the compiled model (every collision on): what the issue compared with
             full = (timed2(lambda label=label: self.replay(label, full=True))
                     if self.cases[label]["links_off"] else bare)  # fmt: skip
@@ -656,6 +702,16 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
             "the floor probe with the law's own IK step (DiffIK.step_fast: null space, "
             "singularity test, limits, servo command) instead of its one damped solve: the "
             "ceiling with the exact IK and nothing else",
+            [r["load"] for r in rs],
+        )  # fmt: skip
+        cd = max(r["ctl_diff"] for r in rs)
+        same_e = "the run's bit for bit" if cd == 0.0 else f"off the run's by {cd:.2g} m"
+        figs[f"floor_ctl_ratio_{label}"] = figure(
+            [r["bare_cpu"] / r["ctl_cpu"] for r in rs], f"floor_ctl_ratio_{label}",
+            "floor_ik's probe with the run's controller stepped on the run's own forces before "
+            f"the IK (its ê {same_e}): "
+            "the ceiling with the exact IK and the controller, without sensor, surface, contact, "
+            "recording or guard",
             [r["load"] for r in rs],
         )  # fmt: skip
     b = cur["200hz"]

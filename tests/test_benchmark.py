@@ -19,7 +19,8 @@ SCRIPT = ROOT / "scripts" / "benchmark.py"
 EXPECTED_FIGURES = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
     "bare_ratio_full_200hz", "bare_ratio_full_1khz", "floor_ratio_200hz", "floor_ratio_1khz",
-    "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
+    "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "floor_ctl_ratio_200hz",
+    "floor_ctl_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
 )  # fmt: skip
@@ -80,6 +81,8 @@ def test_bare_rate_replays_the_run_on_its_scene(quick: dict) -> None:
         assert "replay identical" in f["note"]
         # the floor probe steps the replay's physics (the recorded controls) beside its work
         assert "the replay's bit for bit" in quick["figures"][f"floor_ratio_{label}"]["note"]
+        # ... and its controller probe runs the run's controller sequence: the same ê
+        assert "ê the run's bit for bit" in quick["figures"][f"floor_ctl_ratio_{label}"]["note"]
 
 
 def test_station_profile_adds_up(quick: dict) -> None:
