@@ -315,16 +315,28 @@ class _Lockstep:
         ke_prev = np.array([float(e.ke_all[0]) for e in envs])
         mounts = [sc.mount for sc in self.scenes]
         models = self.models
-        # the inputs of every tick, (n_max, N, 11): f_d, k_e, the tip target at ê = 0, the
-        # estimated normal and the planned tool axis at i + 1 (ArmEnv's, after its reset)
-        inputs = np.zeros((n_max, N, 11))
-        for k, e in enumerate(envs):
-            n = e.n
-            inputs[:n, k] = np.column_stack(
-                [e.fd_all[:n], e.ke_all[:n], e.tip_all[1 : n + 1], e.n_s_all[1 : n + 1],
-                 e.z_all[1 : n + 1]]
-            )  # fmt: skip
-            inputs[n:, k] = inputs[n - 1, k]
+        # the inputs of the ticks [i0, i0 + _CHUNK), (_CHUNK, N, 11): f_d, k_e, the tip target
+        # at ê = 0, the estimated normal and the planned tool axis at i + 1 (ArmEnv's, after
+        # its reset), and the planned tool axes made unit (DiffIK.step_fast's normalisation,
+        # its sums), (_CHUNK, N, 3); a chunk at a time, not all n_max ticks at once (fresh
+        # memory costs a page fault per 4 KiB, ~25 µs each on this kind of VM); new arrays
+        # per chunk: a controller may keep the f_d row it was given
+        def fill_inputs(i0: int) -> tuple[Arr, Arr]:
+            inputs = np.empty((_CHUNK, N, 11))
+            for k, e in enumerate(envs):
+                a, b = min(i0, e.n - 1), min(i0 + _CHUNK, e.n)  # a run past its end: its last
+                dst = inputs[: b - a, k]
+                dst[:, 0] = e.fd_all[a:b]
+                dst[:, 1] = e.ke_all[a:b]
+                dst[:, 2:5] = e.tip_all[a + 1 : b + 1]
+                dst[:, 5:8] = e.n_s_all[a + 1 : b + 1]
+                dst[:, 8:11] = e.z_all[a + 1 : b + 1]
+                if b - a < _CHUNK:
+                    inputs[b - a :, k] = inputs[b - a - 1, k]
+            zp = inputs[:, :, 8:11]
+            nz = zp[..., 0] * zp[..., 0] + zp[..., 1] * zp[..., 1]
+            nz += zp[..., 2] * zp[..., 2]
+            return inputs, zp / np.sqrt(nz)[..., None]
 
         # IK: one Pinocchio model (one robot per call), the rows of every run's DiffIK
         robots = {e.robot for e in envs}
@@ -359,11 +371,18 @@ class _Lockstep:
             np.array([self.col_of[n] - 29 for n in names], dtype=np.intp) for names, _ in getters
         ]
 
-        # the record: (m, 29 + nf, N); row layout of avic.envs.arm.run._Rows
+        # the record: each run's rows, (N, m, 29 + nf) in the layout of avic.envs.arm.run._Rows
+        # (its trace's columns are views of them: no copy); a tick's rows are written to
+        # a buffer of _CHUNK ticks, (_CHUNK, N, 29 + nf), moved to the record every _CHUNK
         m_rec = np.array(
             [len(range(0, int(n), int(ev))) for n, ev in zip(n_each, every, strict=True)]
         )
-        rec = np.zeros((int(m_rec.max()), 29 + nf, N))
+        W = 29 + nf
+        rec = np.empty((N, int(m_rec.max()), W))
+        buf = np.empty((_CHUNK, N, W))
+        due_buf = np.zeros((_CHUNK, N), dtype=bool)
+        c_fill = 0  # ticks in buf
+        chunk_all = True  # every run recorded at every tick of buf
         j_rec = np.zeros(N, dtype=np.intp)
         stop = [""] * N
         guard_every = max(1, round(GUARD_PERIOD / dt))
@@ -376,22 +395,36 @@ class _Lockstep:
         k_last = -1
         last_sample = math.nan
         ctl_rec = np.zeros((N, nf))
-        block = np.empty((29 + nf, N))  # a tick's record, the columns of avic.envs.arm.run._Rows
         every_same = bool(np.all(every == every[0]))
         aligned = True  # j_rec equal in every row
         ticks = 0
         # what happens at known ticks: stiffness changes, the ends of shorter runs
-        ke_all = inputs[:, :, 1]
         moves = np.zeros(n_max, dtype=bool)
-        moves[0] = bool(np.any(ke_all[0] != ke_prev))
-        moves[1:] = np.any(ke_all[1:] != ke_all[:-1], axis=1)
+        for e, kp in zip(envs, ke_prev.tolist(), strict=True):
+            ke = e.ke_all[: e.n]
+            moves[0] |= bool(ke[0] != kp)
+            moves[1 : e.n] |= ke[1:] != ke[:-1]
         ke_moves: list[bool] = moves.tolist()
         end_ticks = {int(n) for n in n_each.tolist() if n < n_max}
-        # the planned tool axes, unit (DiffIK.step_fast's normalisation, its sums)
-        zp = inputs[:, :, 8:11]
-        nz = zp[..., 0] * zp[..., 0] + zp[..., 1] * zp[..., 1]
-        nz += zp[..., 2] * zp[..., 2]
-        Z_all = zp / np.sqrt(nz)[..., None]
+
+        def flush() -> None:  # the buffered ticks' rows to the record
+            nonlocal c_fill, chunk_all, aligned
+            if not c_fill:
+                return
+            if aligned and chunk_all:  # every run records rows j .. j + c_fill
+                j0 = int(j_rec[0])
+                rec[:, j0 : j0 + c_fill] = buf[:c_fill].transpose(1, 0, 2)
+                j_rec[:] += c_fill
+            else:  # each run its due ticks, at its own rows
+                aligned = False
+                for k in range(N):
+                    sel = np.flatnonzero(due_buf[:c_fill, k])
+                    if len(sel):
+                        j0 = int(j_rec[k])
+                        rec[k, j0 : j0 + len(sel)] = buf[sel, k]
+                        j_rec[k] += len(sel)
+            c_fill, chunk_all = 0, True
+
         any_bias_f, any_bias_t = bool(np.any(bias_f != 0.0)), bool(np.any(bias_t != 0.0))
         if profile is not None:
             c = clock()
@@ -401,8 +434,11 @@ class _Lockstep:
         for i in range(n_max):
             t = i * dt
             ticks += 1
+            ic = i % _CHUNK
+            if ic == 0:
+                inputs, Z_chunk = fill_inputs(i)
             # -- 1-2. sense tick i -------------------------------------------------------
-            row = inputs[i]
+            row = inputs[ic]
             f_d, k_e = row[:, 0], row[:, 1]
             if ke_moves[i]:  # a run's stiffness changes at this tick
                 changed = k_e != ke_prev
@@ -489,26 +525,25 @@ class _Lockstep:
             else:
                 due = active & (i % every == 0) & fin
             if due is not None and due.any():
-                block[0], block[1], block[2], block[3], block[4] = (
+                block = buf[c_fill]  # (N, W): the rows of tick i
+                block[:, 0], block[:, 1], block[:, 2], block[:, 3], block[:, 4] = (
                     f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat)  # fmt: skip
-                block[5] = (NC > 0) & (f_true > 0.0)
-                block[6:13] = Q7.T
-                block[13:16] = PT.T
-                block[16:19] = NE.T
-                block[19:22] = FW.T
-                block[22:25] = np.einsum("nji,nj->in", RmT, w_t)  # the torque in world axes
-                block[25] = t - t_fresh
-                block[26:29] = FC.T
+                block[:, 5] = (NC > 0) & (f_true > 0.0)
+                block[:, 6:13] = Q7
+                block[:, 13:16] = PT
+                block[:, 16:19] = NE
+                block[:, 19:22] = FW
+                np.einsum("nji,nj->ni", RmT, w_t, out=block[:, 22:25])  # torque, world axes
+                block[:, 25] = t - t_fresh
+                block[:, 26:29] = FC
                 if nf:
-                    block[29:] = np.asarray(ctl_rec).T
-                if aligned and due.all():  # every run records its row j
-                    rec[j_rec[0]] = block
-                    j_rec += 1
-                else:  # the due runs at once, each at its own row
-                    aligned = False
-                    kk = np.flatnonzero(due)
-                    rec[j_rec[kk], :, kk] = block[:, kk].T
-                    j_rec[kk] += 1
+                    block[:, 29:] = ctl_rec
+                due_buf[c_fill] = due
+                if chunk_all and not due.all():
+                    chunk_all = False
+                c_fill += 1
+                if c_fill == _CHUNK:
+                    flush()
             if profile is not None:
                 c = clock()
                 sec["record"] += c - c_last
@@ -548,7 +583,7 @@ class _Lockstep:
                 c_last = c
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
             P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
-            Z = Z_all[i]
+            Z = Z_chunk[ic]
             q_new = ikr.advance(q_cmd, A, H, P, Z)
             qd = q_new - q_cmd
             qd /= dt
@@ -609,7 +644,8 @@ class _Lockstep:
                 break
         clearance = np.concatenate([sg.clearance for sg in segs])
         self.clearance = clearance
-        out = [self._trace(k, rec[: j_rec[k], :, k], stop[k]) for k in range(N)]
+        flush()
+        out = [self._trace(k, rec[k, : j_rec[k]], stop[k]) for k in range(N)]
         if profile is not None:
             for name, v in sec.items():
                 profile.seconds[name] = profile.seconds.get(name, 0.0) + v
@@ -620,30 +656,31 @@ class _Lockstep:
 
     # ------------------------------------------------------------------------------------
     def _trace(self, k: int, R: Arr, stop: str) -> Trace:
-        """Run k's trace from its recorded rows (the columns of ``_Rows.flush``)."""
+        """Run k's trace from its recorded rows ``R`` (m, W) (the columns of ``_Rows.flush``):
+        the recorded columns are views of ``R`` (strided: a copy would be fresh memory, a
+        page fault per 4 KiB), the derived ones new arrays."""
         env, scn, ctl = self.envs[k], self.scns[k], self.controllers[k]
         every = scn.arm.record_every
         m = R.shape[0]
         fields = tuple(getattr(ctl, "RECORD_FIELDS", ()))
         tick = every * np.arange(m)
-        e_hat = R[:, 4].copy()
+        e_hat = R[:, 4]
         breaks = tuple(sorted(set(scn.force.breakpoints) | set(scn.stiffness.breakpoints)))
         col = self.col_of
-        ctl_cols = {name: R[:, col[name]].copy() for name in fields}
-        fd_raw = env.fd_all[tick].copy()
+        ctl_cols = {name: R[:, col[name]] for name in fields}
+        fd_raw = env.fd_all[tick]
         if "fd_smooth" in fields or hasattr(ctl, "fd_smooth"):  # the single loop's fd_mode
-            fd_smooth = R[:, col["fd_smooth"]].copy()
+            fd_smooth = R[:, col["fd_smooth"]]
         else:
             fd_smooth = fd_raw.copy()
         tr = Trace(
-            t=env.t_ctl[tick].copy(), fd_raw=fd_raw, fd_smooth=fd_smooth, f_meas=R[:, 0].copy(),
-            f_true=R[:, 1].copy(), x=env.z_tool0 - R[:, 15], x_e=R[:, 2].copy(),
-            x_ref=R[:, 3].copy(), e_hat=e_hat, k_e=env.ke_all[tick].copy(),
-            contact=R[:, 5] != 0.0, controller=ctl_cols, q=R[:, 6:13].copy(),
-            p_tool=R[:, 13:16].copy(),
+            t=env.t_ctl[tick], fd_raw=fd_raw, fd_smooth=fd_smooth, f_meas=R[:, 0],
+            f_true=R[:, 1], x=env.z_tool0 - R[:, 15], x_e=R[:, 2], x_ref=R[:, 3], e_hat=e_hat,
+            k_e=env.ke_all[tick], contact=R[:, 5] != 0.0, controller=ctl_cols, q=R[:, 6:13],
+            p_tool=R[:, 13:16],
             p_ref=env.tip_all[tick + 1] - e_hat[:, None] * env.n_s_all[tick + 1],
-            n_est=R[:, 16:19].copy(), f_sensor=R[:, 19:22].copy(), tau_sensor=R[:, 22:25].copy(),
-            sensor_age=R[:, 25].copy(), f_contact=R[:, 26:29].copy(), breakpoints=breaks,
+            n_est=R[:, 16:19], f_sensor=R[:, 19:22], tau_sensor=R[:, 22:25],
+            sensor_age=R[:, 25], f_contact=R[:, 26:29], breakpoints=breaks,
         )  # fmt: skip
         if stop:
             tr = _truncate(tr, m, stop)
@@ -767,6 +804,7 @@ class _IKRows:
         return _uclip(q, lo, hi, out=q)
 
 
+_CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
 _ZXY = np.array([2, 0, 1])
