@@ -46,16 +46,25 @@ class ScalarOps:
     sign = staticmethod(_sign)
 
 
+def _any_rows(x: Any) -> bool:
+    # the number of true rows (np.any's dispatch costs 4x the count)
+    return bool(np.count_nonzero(x))
+
+
+_clip_ufunc = (getattr(np, "_core", None) or np.core).umath.clip  # np.clip without its wrapper
+
+
 class RowOps:
-    """Element-wise operations on (N,) arrays (one row per run)."""
+    """Element-wise operations on (N,) arrays (one row per run); the calls are numpy's
+    ufuncs where its wrapper functions cost several times the operation on small rows."""
 
     __slots__ = ()
 
     where = staticmethod(np.where)
-    clip = staticmethod(np.clip)
+    clip = staticmethod(_clip_ufunc)  # min(max(x, lo), hi), as np.clip
     sqrt = staticmethod(np.sqrt)
     sign = staticmethod(np.sign)
-    any = staticmethod(np.any)
+    any = staticmethod(_any_rows)
 
 
 Ops: TypeAlias = Any  # ScalarOps or RowOps (numpy's signatures do not unify with the floats')

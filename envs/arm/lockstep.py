@@ -524,7 +524,7 @@ class _Lockstep:
                 due = active & fin if i % int(every[0]) == 0 else None
             else:
                 due = active & (i % every == 0) & fin
-            if due is not None and due.any():
+            if due is not None and _any(due):
                 block = buf[c_fill]  # (N, W): the rows of tick i
                 block[:, 0], block[:, 1], block[:, 2], block[:, 3], block[:, 4] = (
                     f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat)  # fmt: skip
@@ -539,7 +539,7 @@ class _Lockstep:
                 if nf:
                     block[:, 29:] = ctl_rec
                 due_buf[c_fill] = due
-                if chunk_all and not due.all():
+                if chunk_all and _any(due) != N:
                     chunk_all = False
                 c_fill += 1
                 if c_fill == _CHUNK:
@@ -551,7 +551,7 @@ class _Lockstep:
             # -- stops (the single run's order: ê, force limit, blind sensor, physics) -----
             alarm = ~fin | (f_true > force_limit) | (t - t_fresh > timeout)
             alarm &= active
-            if alarm.any():
+            if _any(alarm):
                 bad = active & ~fin
                 over = active & fin & (f_true > force_limit)
                 blind = active & fin & ~over & (t - t_fresh > timeout)
@@ -567,7 +567,7 @@ class _Lockstep:
                                f"at t = {t:.3f} s")  # fmt: skip
                 active &= ~(bad | over | blind)
                 ids = np.flatnonzero(active)
-            if not active.any():
+            if not _any(active):
                 break
             if ids is not None:  # stopped runs hold still (a finite target for the row IK)
                 e_hat = np.where(active, e_hat, 0.0)
@@ -638,9 +638,10 @@ class _Lockstep:
                     c = clock()
                     sec["gather"] += c - c_last
                     c_last = c
-            if not active.all():
+            n_act = _any(active)
+            if n_act != N:
                 ids = np.flatnonzero(active)
-            if not active.any():
+            if not n_act:
                 break
         clearance = np.concatenate([sg.clearance for sg in segs])
         self.clearance = clearance
@@ -740,7 +741,7 @@ class _IKRows:
         # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
         e_p = P - H[:, :3, 3]
         n_p = np.sqrt(np.einsum("ni,ni->n", e_p, e_p))
-        if (n_p > lim_p).any():
+        if _any(n_p > lim_p):
             e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
         # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
         zt = R[:, :, 2]
@@ -749,7 +750,7 @@ class _IKRows:
         s = np.sqrt(np.einsum("ni,ni->n", ax, ax))
         c = np.einsum("ni,ni->n", zt, Z)
         small = s < 1e-12
-        if small.any():  # aligned (no tilt) or antiparallel (pi about the tool x axis)
+        if _any(small):  # aligned (no tilt) or antiparallel (pi about the tool x axis)
             kw = np.arctan2(s, c) / np.where(small, 1.0, s)
             w = ax * kw[:, None]
             flip = small & ~(c > 0.0)
@@ -758,7 +759,7 @@ class _IKRows:
         else:
             w = ax * (np.arctan2(s, c) / s)[:, None]
         n_w = np.sqrt(np.einsum("ni,ni->n", w, w))
-        if (n_w > lim_w).any():
+        if _any(n_w > lim_w):
             w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
         # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
         # solve), into the right-hand side of the first solve
@@ -779,12 +780,12 @@ class _IKRows:
         np.add(G, sh_damp, out=mats[:, 0])
         np.matmul(A, dq_post[:, :, None], out=rhs[:, 1])
         ok = _pos_def(G + sh_test)
-        all_ok = bool(ok.all())
+        all_ok = _any(ok) == len(ok)
         if all_ok:
             x = np.linalg.solve(mats, rhs)
         else:
             x = np.zeros((len(q0), 2, 5, 1))
-            if ok.any():
+            if _any(ok):
                 x[ok] = np.linalg.solve(mats[ok], rhs[ok])
         u = x[:, 0] - x[:, 1]  # (N, 5, 1)
         dq = np.matmul(A.transpose(0, 2, 1), u)[:, :, 0]
@@ -798,12 +799,13 @@ class _IKRows:
         if a.max() > min_dq:
             ratio = (a / dq_max).max(axis=1)
             scale = ~(ratio <= 1.0)
-            if scale.any():
+            if _any(scale):
                 dq[scale] /= ratio[scale, None]
         q = q0 + dq
         return _uclip(q, lo, hi, out=q)
 
 
+_any = np.count_nonzero  # the number of true rows: a test "any" 4x faster than .any()
 _CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
@@ -920,6 +922,8 @@ class _Segment:
         self.cfrc, self.bodies = cfrc, bodies
         self.Q7 = self.qpos[:, :7]
         self.warn = batch.warning
+        self._warn1 = self.warn[:, :, 1]  # the warning counters, (n, mjNWARNING)
+        self._q0 = self.qpos[:, 0]
         self._ids: NDArray[np.intp] | None = None
         self._idle = False
         self._all = np.ones(n, dtype=bool)
@@ -1011,11 +1015,12 @@ class _Segment:
             self.ctrl[:, :7] = u[self.a : self.b]
             return
         act = active[self.a : self.b]
-        self._idle = not act.any()
+        n_act = _any(act)
+        self._idle = not n_act
         self._act = act
         if self._idle:
             return
-        if act.all():
+        if n_act == len(act):
             self._ids = None
             self.ctrl[:, :7] = u[self.a : self.b]
         else:
@@ -1037,11 +1042,13 @@ class _Segment:
         """The commanded runs that diverged in this tick's steps (lockstep rows, reason)."""
         if self._idle:
             return []
+        if not self._errors and not _any(self._warn1) and math.isfinite(self._q0.sum()):
+            return []  # (a non-finite qpos makes the sum non-finite; a false alarm is sorted below)
         out = [(self.a + k, f"simulation diverged at t = {t:.3f} s ({why})")
                for k, why in self._errors]  # fmt: skip
-        warn = self.warn[:, :, 1]
-        bad = ~np.isfinite(self.qpos[:, 0])
-        if warn.any() or bad.any():
+        warn = self._warn1
+        bad = ~np.isfinite(self._q0)
+        if _any(warn) or _any(bad):
             bad |= (warn != 0).any(axis=1)
             done = {k for k, _ in out}
             for k in np.flatnonzero(bad & self._act).tolist():
@@ -1260,7 +1267,7 @@ class _ProxyRows:
             conv = np.abs(un - u)
             conv += dv
             done = done | (conv < tol) | (d > far)
-            if done.all():
+            if _any(done) == n:
                 break
             if it == last_it:  # the scalar loop ran out: the last (u, v), unclipped
                 u = np.where(done, u, un)
