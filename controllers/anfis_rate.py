@@ -12,15 +12,21 @@ controller's gains at ``k_e_design`` — so the ANFIS can never choose an unstab
 from __future__ import annotations
 
 import functools
+import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import ClassVar
 
-from avic.anfis import Anfis
+import numpy as np
+from avic.anfis import SUM_EPS, Anfis
 from avic.controllers.impedance import PIDPAVICConfig
 from avic.controllers.rate import RateSource
 from avic.core.config import param
+from numpy.typing import NDArray
+
+Rows = NDArray[np.float64]
 
 BUILTIN = "builtin"  # trained on the paper's 1-D loop (Table 1 gains)
 BUILTIN_ARM = "builtin-arm"  # trained on the arm's loop (docs/anfis-training.md)
@@ -68,6 +74,45 @@ class AnfisRate:
         r = min(max(delta_r, self._dr_lo), self._dr_hi)
         s = self._eval(f, r)
         return min(max(s, self.lo), self.hi)
+
+    @staticmethod
+    def rows(rates: Sequence[AnfisRate]) -> Callable[[Rows, Rows], Rows] | None:
+        """σ of several runs' sources at once (the lockstep engine's controller batches):
+        ``f(delta_f, delta_r) -> σ``, (n,) rows, row i what ``rates[i](delta_f[i],
+        delta_r[i])`` returns (to rounding: the same terms, summed by numpy); ``None`` if the
+        sources do not share one two-input model. Each row keeps its own clip [lo, hi]."""
+        model = rates[0].model if rates else None
+        if model is None or model.n_inputs != 2 or any(r.model is not model for r in rates):
+            return None
+        (f_lo, f_hi), (r_lo, r_hi) = model.input_ranges
+        lo = np.array([r.lo for r in rates], dtype=float)
+        hi = np.array([r.hi for r in rates], dtype=float)
+        mf1, mf2 = model.inputs
+        m2 = model.n_mfs[1]
+        n1 = model.n_rules // m2
+        # _compile_evaluator's rearrangement: G = K μ2, (3 n1,), h = x1 G_0 + x2 G_1 + G_2
+        cons = np.asarray(model.consequents, dtype=float).reshape(n1, m2, 3)
+        KT = np.ascontiguousarray(cons.transpose(2, 0, 1).reshape(3 * n1, m2).T)  # (m2, 3 n1)
+        bounds = model.output_bounds
+        b_lo, b_hi = bounds if bounds is not None else (-math.inf, math.inf)
+        eps = SUM_EPS
+
+        def sigma(delta_f: Rows, delta_r: Rows) -> Rows:
+            f = np.minimum(np.maximum(delta_f, f_lo), f_hi)
+            r = np.minimum(np.maximum(delta_r, r_lo), r_hi)
+            mu1 = mf1.membership(f)  # (n, n1)
+            mu2 = mf2.membership(r)  # (n, m2)
+            G = (mu2 @ KT).reshape(-1, 3, n1)
+            h = G[:, 0] * f[:, None]
+            h += G[:, 1] * r[:, None]
+            h += G[:, 2]
+            s1 = np.maximum(mu1.sum(axis=1), eps)
+            s2 = np.maximum(mu2.sum(axis=1), eps)
+            y = (mu1 * h).sum(axis=1) / (s1 * s2)
+            y = np.minimum(np.maximum(y, b_lo), b_hi)
+            return np.minimum(np.maximum(y, lo), hi)
+
+        return sigma
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -633,6 +633,11 @@ class ImpedanceBatch:
         self._sigma_rows = np.array([math.nan if s is None else s for s in const], dtype=float)
         self._var = [j for j, s in enumerate(const) if s is None]
         self._var_rates = [self._rates[j] for j in self._var]
+        # the other rows' σ in one call where their sources' class offers rows(sources)
+        # (AnfisRate: one model); else one call per row
+        kinds = {type(rt) for rt in self._var_rates}
+        rows_of = getattr(kinds.pop(), "rows", None) if len(kinds) == 1 else None
+        self._var_rows = rows_of(self._var_rates) if rows_of is not None else None
         self.reset(np.zeros(len(ctl)))
 
     def reset(self, e0: NDArray[np.float64]) -> None:
@@ -650,6 +655,9 @@ class ImpedanceBatch:
             return self._sigma_const.copy()
         var = self._var
         out = self._sigma_rows.copy()
+        if self._var_rows is not None:
+            out[var] = self._var_rows(df[var], np.broadcast_to(dr, df.shape)[var])
+            return out
         dr_var = np.broadcast_to(dr, df.shape)[var].tolist()
         out[var] = [rt(a, b) for rt, a, b in zip(self._var_rates, df[var].tolist(), dr_var,
                                                  strict=True)]  # fmt: skip

@@ -7,11 +7,12 @@ Usage::
 Workload: the arm paper suite (48 runs, 4 scenes; ``avic compare --level arm``), each run
 ``--duration`` s (default: the suite's 2 s). Per round, in one process and on one thread
 (``time.thread_time``: the CPU time of this thread, which the other jobs on the shared
-machine disturb far less than wall time), interleaved and the order swapped every round:
+machine disturb far less than wall time), interleaved:
 
 * single: 2 runs of each scene through ``simulate_arm`` (what ``avic compare`` runs per
-  job: scene build, reset, loop); the suite's single-run CPU time is estimated as the
-  scene's per-run mean times its number of runs;
+  job: scene build, reset, loop), one before the lockstep and one after it (so that the
+  load of the round is centred on both alike); the suite's single-run CPU time is
+  estimated as the scene's per-run mean times its number of runs;
 * lockstep: all 48 runs through one ``simulate_lockstep`` (one scene build per scene, 48
   resets, the batched loop: one physics batch per scene), ``nthread = 1``.
 
@@ -28,7 +29,8 @@ tick (``LockstepProfile``) at N = 4 (one run per scene), 8 (the plane scene), 24
 complex scene) and 48 (the suite).
 
 ``--baseline FILE`` times another version of ``envs/arm/lockstep.py`` (e.g. ``git show
-REV:envs/arm/lockstep.py > /tmp/old.py``) in the same rounds, in rotated order:
+REV:envs/arm/lockstep.py > /tmp/old.py``) in the same rounds, between the single runs, the
+order of the two swapped every round:
 ``baseline_ratio`` is its lockstep_ratio, ``after_over_before`` the CPU time of the baseline
 over this version's (the before/after of a change, measured in one run).
 """
@@ -102,23 +104,20 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
     simulate_arm(groups[0][0])
     for r in range(rounds):
         sim_s = sum(s.duration for g in groups for s in g)
-        cpu_single = 0.0
-        cpu_lock = 0.0
         worst = 0.0
         singles_d: dict[tuple[str, str], Any] = {}
         locks: dict[tuple[str, str], Any] = {}
         singles = singles_d
 
-        def single(singles: dict = singles_d) -> float:
-            total = 0.0
+        def single(half: int, singles: dict = singles_d) -> list[float]:
+            """Run ``half`` (0, 1) of each scene: its CPU time per simulated second."""
+            per = []
             for g in groups:
-                per = []
-                for s in g[:2]:
-                    c, tr = _cpu(lambda s=s: simulate_arm(s))
-                    per.append(c / s.duration)
-                    singles[s.name, s.controller.KIND] = tr
-                total += statistics.fmean(per) * sum(s.duration for s in g)
-            return total
+                s = g[half]
+                c, tr = _cpu(lambda s=s: simulate_arm(s))
+                per.append(c / s.duration)
+                singles[s.name, s.controller.KIND] = tr
+            return per
 
         def lock(locks: dict = locks) -> float:
             every = [s for g in groups for s in g]
@@ -127,18 +126,24 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
                 locks[s.name, s.controller.KIND] = tr
             return c
 
-        if base is None:
-            if r % 2 == 0:
-                cpu_single, cpu_lock = single(), lock()
-            else:
-                cpu_lock, cpu_single = lock(), single()
-        else:  # three variants, the order rotated every round
-            out: dict[str, float] = {}
-            runs = {"single": single, "lock": lock, "base": lambda: _cpu(lambda: base(all_runs))[0]}
-            order = ["single", "lock", "base"]
-            for name in order[r % 3 :] + order[: r % 3]:
+        # the single runs around the others (one run of each scene before, one after: the
+        # load the round saw is centred on the lockstep's); the suite's single-run CPU time
+        # is each scene's mean per simulated second times its simulated seconds
+        first, out = r % 2, {}
+        before = single(first)
+        runs = {"lock": lock}
+        if base is not None:
+            runs["base"] = lambda: _cpu(lambda: base(all_runs))[0]
+        for name in ["lock", "base"] if r % 2 == 0 else ["base", "lock"]:
+            if name in runs:
                 out[name] = runs[name]()
-            cpu_single, cpu_lock = out["single"], out["lock"]
+        after = single(1 - first)
+        cpu_single = sum(
+            (a + b) / 2.0 * sum(s.duration for s in g)
+            for a, b, g in zip(before, after, groups, strict=True)
+        )
+        cpu_lock = out["lock"]
+        if base is not None:
             ratio_b.append(cpu_single / out["base"])
             gain.append(out["base"] / cpu_lock)
         for k, a in singles.items():

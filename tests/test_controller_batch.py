@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from avic.controllers import CONFIG_KINDS, ImpedanceController, build
+from avic.controllers.anfis_rate import AnfisRate, load_model
 from avic.controllers.batch import PerRun, stack
 from avic.controllers.impedance import ImpedanceBatch
 
@@ -66,7 +67,10 @@ def _closed_loop(
     return d_e, d_rec, capped
 
 
-def test_batch_equals_the_scalar_controllers_for_every_kind() -> None:
+def test_batch_equals_the_scalar_controllers_for_every_kind(monkeypatch) -> None:
+    # σ of the ANFIS rows one call per row here (the law's arithmetic is checked bit for
+    # bit: this spring loop amplifies any rounding); AnfisRate.rows is checked on its own
+    monkeypatch.setattr(AnfisRate, "rows", None)
     cfgs = _configs()
     groups = stack([build(c) for c in cfgs])
     # one batch: every built-in kind, NTD on and off, cap on and off, ANFIS σ per row
@@ -179,3 +183,25 @@ def test_per_run_rows_of_two_record_layouts_are_two_groups() -> None:
     other = by_rows[(1,)]
     other.reset(np.array([2.0]))
     assert other.record().tolist() == [[1e-5, 2.0]]
+
+
+def test_anfis_rows_equal_the_per_run_sources_to_rounding() -> None:
+    # the rows evaluator sums the same terms as the compiled scalar one, in numpy's order:
+    # equal to a few ulps of σ (~1e-2), over the training domain and past it (saturated)
+    for name in ("builtin", "builtin-arm"):
+        model = load_model(name)
+        rates = [AnfisRate(model, lo, hi) for lo, hi in ((0.0, 0.5), (0.001, 0.02), (0.0, 0.004))]
+        rows = AnfisRate.rows(rates * 4)
+        assert rows is not None
+        (f_lo, f_hi), (r_lo, r_hi) = model.input_ranges
+        rng = np.random.default_rng(7)
+        for _ in range(50):
+            df = rng.uniform(1.3 * f_lo, 1.3 * f_hi, 12)
+            dr = rng.uniform(1.3 * r_lo, 1.3 * r_hi, 12)
+            want = np.array([r(a, b) for r, a, b in zip(rates * 4, df.tolist(), dr.tolist(),
+                                                          strict=True)])  # fmt: skip
+            np.testing.assert_allclose(rows(df, dr), want, rtol=1e-13, atol=1e-17)
+        assert np.any(want == 0.004)  # the per-row clip is exercised
+    # sources of two models: no rows evaluator (the batch calls them one by one)
+    other = AnfisRate(load_model("builtin"), 0.0, 0.5)
+    assert AnfisRate.rows([rates[0], other]) is None

@@ -315,6 +315,7 @@ class _Lockstep:
         ke_prev = np.array([float(e.ke_all[0]) for e in envs])
         mounts = [sc.mount for sc in self.scenes]
         models = self.models
+
         # the inputs of the ticks [i0, i0 + _CHUNK), (_CHUNK, N, 11): f_d, k_e, the tip target
         # at ê = 0, the estimated normal and the planned tool axis at i + 1 (ArmEnv's, after
         # its reset), and the planned tool axes made unit (DiffIK.step_fast's normalisation,
