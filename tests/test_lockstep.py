@@ -144,6 +144,69 @@ def test_compare_executor_runs_lockstep_and_falls_back(tmp_path, capsys) -> None
     assert a["meas_iae"] == pytest.approx(b["meas_iae"], rel=1e-6)
 
 
+def test_executor_with_two_workers_splits_and_writes_in_a_pool(
+    tmp_path, capsys, monkeypatch
+) -> None:
+    """``-j 2``: the suite stepped in two calls (here from 2 runs on) on a thread of its own,
+    the runs written by a pool of processes: the same rows as ``-j 1``'s one call in this
+    process (the engine's rows do not depend on their neighbours: the same numbers)."""
+    import avic.batch.lockstep as lx
+    from avic.batch import Job, run_suite
+
+    s = _paper("plane-constant", "aic", 0.6)
+    faulty = s.replace(name="faulty", duration=0.2,
+                       arm=s.arm.replace(faults=s.arm.faults.replace(dropout=((0.1, 0.15),))))  # fmt: skip
+    jobs = [Job.of(s), Job.of(_paper("slope-sine", "avic", 0.3)), Job.of(faulty),
+            Job.of(_paper("plane-sine", "pid_p_avic", 0.3))]  # fmt: skip
+    one = run_suite(jobs, tmp_path / "one", executor="lockstep", workers=1, plots=False)
+    assert "3 runs in 2 scenes stepped together" in capsys.readouterr().err
+    monkeypatch.setattr(lx, "SPLIT_MIN", 2)
+    two = run_suite(jobs, tmp_path / "two", executor="lockstep", workers=2, plots=False)
+    err = capsys.readouterr().err
+    assert "2 runs in 1 scene stepped together" in err  # the plane scene's two runs
+    assert "1 run in 1 scene stepped together" in err  # then the slope's
+    assert "1 run on the normal path (faults are not vectorised)" in err
+    key = lambda r: (r["scenario"], r["controller"])  # noqa: E731
+    rows_1, rows_2 = sorted(one.rows, key=key), sorted(two.rows, key=key)
+    assert [r["status"] for r in rows_2] == [r["status"] for r in rows_1]
+    assert {r["status"] for r in rows_2} == {"ok", "stopped"}
+    assert max(r["true_peak_force"] for r in rows_2) > 5.0  # in contact
+    for ra, rb in zip(rows_2, rows_1, strict=True):
+        for k, v in rb.items():
+            if k in ("wall_s", "run_dir"):
+                continue
+            if isinstance(v, float):
+                assert ra[k] == pytest.approx(v, rel=1e-12, abs=1e-12, nan_ok=True), (key(rb), k)
+            else:
+                assert ra[k] == v, (key(rb), k)
+    for r in rows_2:  # every run's folder written (by the pool's processes)
+        assert (tmp_path / "two" / r["run_dir"] / "trace.parquet").is_file()
+
+
+def test_split_keeps_scenes_whole_near_half() -> None:
+    from avic.batch import Job
+    from avic.batch.lockstep import SPLIT_MIN, split
+
+    def jobs(counts: dict[str, int]) -> list:
+        out = []
+        for name, n in counts.items():
+            s = _paper(name, "aic", 0.1)
+            out += [Job.of(s.replace(name=f"{name}-{k}")) for k in range(n)]
+        return list(enumerate(out))
+
+    def sizes(calls: list) -> list[int]:
+        return [len(c) for c in calls]
+
+    # the paper suite's scenes: 8, 8, 8 and 24 runs -> the boundary at 24
+    assert sizes(split(jobs({"plane-constant": 8, "slope-constant": 8,
+                             "sinusoid-constant": 8, "complex-constant": 24}))) == [24, 24]  # fmt: skip
+    # no boundary leaves each call a quarter: a split inside the big scene
+    assert sizes(split(jobs({"plane-constant": 40, "slope-constant": 8}))) == [24, 24]
+    assert sizes(split(jobs({"plane-constant": SPLIT_MIN - 1}))) == [SPLIT_MIN - 1]
+    calls = split(jobs({"plane-constant": 5, "slope-constant": 6, "plane-sine": 7}))
+    assert sorted(i for c in calls for i, _ in c) == list(range(18))  # every run once
+
+
 # The row kernels repeat the scalar code's IEEE operations in its order (numpy's sin and cos
 # equal libm's here): 1e-15 leaves room for a platform whose vector sin is an ulp apart.
 ATOL_KERNEL = 1e-15

@@ -990,11 +990,9 @@ class _Segment:
         gxpos, gxmat = gd.geom_xpos, gd.geom_xmat
         for k in rows.tolist():
             near = GUARD_MARGIN
+            gxpos[:], gxmat[:] = self.gxpos[k], self.gxmat[k]  # run k's poses (all geoms)
             for li, si in np.argwhere(need[k]).tolist():
-                g, s = links[li], guards[si]
-                gxpos[g], gxmat[g] = self.gxpos[k, g], self.gxmat[k, g]
-                gxpos[s], gxmat[s] = self.gxpos[k, s], self.gxmat[k, s]
-                d = dist(model, gd, g, s, GUARD_MARGIN, None)
+                d = dist(model, gd, links[li], guards[si], GUARD_MARGIN, None)
                 if d < near:
                     near = d
             if near < clear[k]:

@@ -1,20 +1,27 @@
 """The ``lockstep`` executor of ``avic compare``: the arm runs stepped together.
 
 ``avic compare --level arm --executor lockstep`` runs every job the lockstep engine accepts
-(:func:`avic.envs.arm.lockstep.refusal`: arm runs without faults) through one
+(:func:`avic.envs.arm.lockstep.refusal`: arm runs without faults) through
 :func:`~avic.envs.arm.lockstep.simulate_lockstep` (one physics batch per scene, the tick's
 arithmetic over all runs; docs/lockstep.md), in this process, and every other job on the
 normal in-process path (:func:`avic.batch.jobs.run_job`), saying so on stderr. Each run's
 files and row are those of the normal path (``runner.write_run``, the same record); a run's
-``wall_s`` is the lockstep's wall time divided by its number of runs.
+``wall_s`` is its lockstep call's wall time divided by that call's number of runs.
 
 ``-j N`` gives the physics batches N threads (``mujoco.batch``, the GIL released); the
-rest of the tick runs on this thread.
+rest of the tick runs on this thread. With N >= 2 the finished runs are written (metrics,
+trace, files) by a pool of N worker processes while this process steps on, and a suite
+of at least ``SPLIT_MIN`` runs is stepped in two calls (whole scenes, about half the runs
+each), so that the first half's files are written while the second half steps; the rows
+come back as their runs are written (the driver starts each overlay plot as soon as its
+runs are in). With ``-j 1`` everything runs in this process, in one call.
 """
 
 from __future__ import annotations
 
+import contextlib
 import sys
+import threading
 import time
 from collections import deque
 from pathlib import Path
@@ -23,10 +30,61 @@ from typing import Any
 from avic.batch.jobs import failed_row, row_from_record, run_dir_of, run_job
 from avic.batch.suite import Job
 
+SPLIT_MIN = 16
+"""Fewest runs stepped in two calls (fewer: the second call's fixed cost per tick is not
+paid back by writing the first half early)."""
+
+
+def write_result(job: Job, trace: Any, wall: float, out_root: Path, plots: bool) -> dict[str, Any]:
+    """A finished lockstep run's files and row (what the normal path writes for it)."""
+    from avic import runner
+
+    run_dir = run_dir_of(job, out_root)
+    try:
+        res = runner.result_of(job.scenario, trace, wall)
+        runner.write_run(res, run_dir, plots=plots)
+        rel = run_dir.relative_to(out_root).as_posix()
+        return row_from_record(runner.metrics_record(res), rel)
+    except Exception as e:
+        return failed_row(job, e, wall)
+
+
+def _pool_write(job: Job, trace: Any, wall: float, out_root: Path, plots: bool) -> dict[str, Any]:
+    from avic.batch.executors import timed
+
+    with timed("job", job.label):  # the timeline's bar of this run (its write)
+        return write_result(job, trace, wall, out_root, plots)
+
+
+def split(jobs: list[tuple[int, Job]]) -> list[list[tuple[int, Job]]]:
+    """The lockstep calls of ``jobs``: two (whole scenes, the boundary nearest half the
+    runs; a split inside a scene if no boundary leaves each call a quarter) for at least
+    ``SPLIT_MIN`` runs, else one."""
+    from avic.envs.arm.lockstep import scene_key
+
+    n = len(jobs)
+    if n < SPLIT_MIN:
+        return [jobs]
+    groups: dict[str, list[tuple[int, Job]]] = {}
+    for ij in jobs:
+        groups.setdefault(scene_key(ij[1].scenario), []).append(ij)
+    ordered = [ij for g in groups.values() for ij in g]
+    bounds, a = [], 0
+    for g in list(groups.values())[:-1]:
+        a += len(g)
+        bounds.append(a)
+    cut = min(bounds, key=lambda b: abs(2 * b - n), default=n // 2)
+    if not n // 4 <= cut <= n - n // 4:
+        cut = n // 2
+    return [ordered[:cut], ordered[cut:]]
+
 
 class LockstepExecutor:
-    """All submitted jobs run at the first poll: the lockstep ones together, the others
-    one by one (the driver submits up to ``capacity`` = every job before it polls)."""
+    """The submitted jobs run from the first poll on: the lockstep ones together (in one or
+    two calls), the others one by one (the driver submits up to ``capacity`` = every job
+    before it polls). With ``threads`` >= 2 the calls run on a thread of their own (the
+    physics releases the GIL, the driver's polls are short) and a pool of ``threads``
+    processes writes the runs; with 1 everything runs in the poll, in this thread."""
 
     def __init__(self, out_root: Path, plots: bool, n_jobs: int, threads: int = 1) -> None:
         self.out_root, self.plots = out_root, plots
@@ -34,23 +92,53 @@ class LockstepExecutor:
         self.threads = max(1, threads)
         self._queue: deque[tuple[int, Job]] = deque()
         self._ready: list[tuple[int, dict[str, Any]]] = []
+        # the stepping thread's: calls and normal-path runs not started; its results
+        # (futures of the runs being written, rows) go through _done to the polling thread
+        self._calls: deque[list[tuple[int, Job]]] = deque()
+        self._alone: list[tuple[int, Job]] = []
+        self._lock = threading.Lock()
+        self._done: list[tuple[Any, int, Job, float]] = []  # (future or row, index, job, wall)
+        self._writing: dict[Any, tuple[int, Job, float]] = {}  # future -> (index, job, wall)
+        self._running: list[int] = []  # the indices of the call being stepped
+        self._aborted = False
+        self._stepper: threading.Thread | None = None
+        self._error: BaseException | None = None
+        self._pool: Any = None
+        if self.threads > 1:  # the writers' forkserver imports while the first call steps
+            from avic.batch.executors import start_forkserver, worker_preload
+
+            start_forkserver(worker_preload((), plots))
 
     def submit(self, index: int, job: Job) -> None:
         self._queue.append((index, job))
 
     def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
-        if self._ready:
-            out, self._ready = self._ready, []
-            return out
-        if not self._queue:
-            return []
-        jobs = list(self._queue)
-        self._queue.clear()
-        return self._run(jobs)
+        if self._queue:
+            self._plan()
+            if self.threads > 1:
+                self._stepper = threading.Thread(target=self._step_all, daemon=True,
+                                                 name="lockstep")  # fmt: skip
+                self._stepper.start()
+            else:
+                self._step_all()
+        self._take()
+        stepping = self._stepper is not None and self._stepper.is_alive()
+        if self._writing:
+            self._collect(0.0 if self._ready else timeout)
+        elif stepping and not self._ready:
+            self._stepper.join(timeout)  # type: ignore[union-attr]  # stepping: not None
+        self._take()
+        if self._error is not None:  # the stepping thread's own failure: the driver's
+            err, self._error = self._error, None
+            raise err
+        out, self._ready = self._ready, []
+        return out
 
-    def _run(self, jobs: list[tuple[int, Job]]) -> list[tuple[int, dict[str, Any]]]:
+    def _plan(self) -> None:
         from avic.envs.arm.lockstep import refusal
 
+        jobs = list(self._queue)
+        self._queue.clear()
         together: list[tuple[int, Job]] = []
         alone: list[tuple[int, Job, str]] = []
         for i, job in jobs:
@@ -59,18 +147,58 @@ class LockstepExecutor:
                 alone.append((i, job, why))
             else:
                 together.append((i, job))
-        out: list[tuple[int, dict[str, Any]]] = []
-        if together:
-            out += self._lockstep(together)
-        if alone:
-            reasons = sorted({why for _, _, why in alone})
-            print(f"compare: lockstep: {len(alone)} run{'s' * (len(alone) != 1)} on the normal "
-                  f"path ({'; '.join(reasons)})", file=sys.stderr)  # fmt: skip
-            out += [(i, run_job(job, self.out_root, self.plots)) for i, job, _ in alone]
-        return out
+        with self._lock:
+            if together:
+                self._calls.extend(split(together) if self.threads > 1 else [together])
+            if alone:
+                reasons = sorted({why for _, _, why in alone})
+                print(f"compare: lockstep: {len(alone)} run{'s' * (len(alone) != 1)} on the "
+                      f"normal path ({'; '.join(reasons)})", file=sys.stderr)  # fmt: skip
+                self._alone += [(i, job) for i, job, _ in alone]
 
-    def _lockstep(self, jobs: list[tuple[int, Job]]) -> list[tuple[int, dict[str, Any]]]:
-        from avic import runner
+    def _step_all(self) -> None:
+        """The lockstep calls in turn, then the normal-path runs (on the stepping thread)."""
+        try:
+            while True:
+                with self._lock:
+                    call = self._calls.popleft() if self._calls else None
+                    self._running = [] if call is None else [i for i, _ in call]
+                if call is None:
+                    break
+                self._lockstep(call)
+                with self._lock:
+                    self._running = []
+            with self._lock:
+                alone, self._alone = self._alone, []
+            for i, job in alone:
+                self._put(self._run_alone(job), i, job, 0.0)
+        except BaseException as e:  # reported by the next poll
+            self._error = e
+
+    def _put(self, res: Any, i: int, job: Job, wall: float) -> None:
+        with self._lock:
+            self._done.append((res, i, job, wall))
+
+    def _take(self) -> None:
+        """What the stepping thread finished: rows to return, futures to wait for."""
+        with self._lock:
+            done, self._done = self._done, []
+        for res, i, job, wall in done:
+            if isinstance(res, dict):
+                self._ready.append((i, res))
+            else:
+                self._writing[res] = (i, job, wall)
+
+    def _run_alone(self, job: Job) -> Any:
+        pool = self._writer_pool(2)
+        if pool is not None:
+            from avic.batch.executors import _pool_job
+
+            with contextlib.suppress(Exception):  # a broken pool: this process runs it
+                return pool.submit(_pool_job, job, self.out_root, self.plots)
+        return run_job(job, self.out_root, self.plots)
+
+    def _lockstep(self, jobs: list[tuple[int, Job]]) -> None:
         from avic.envs.arm.lockstep import scene_key, simulate_lockstep
 
         scns = [job.scenario for _, job in jobs]
@@ -80,31 +208,88 @@ class LockstepExecutor:
         except Exception as e:  # one run the engine cannot start: every run on its own
             print(f"compare: lockstep: {type(e).__name__}: {' '.join(str(e).split())}; the "
                   f"{len(jobs)} runs go the normal path", file=sys.stderr)  # fmt: skip
-            return [(i, run_job(job, self.out_root, self.plots)) for i, job in jobs]
+            with self._lock:
+                self._alone += jobs
+            return
+        if self._aborted:
+            return
         wall = (time.perf_counter() - t0) / len(jobs)
         n_scenes = len({scene_key(s) for s in scns})
         print(f"compare: lockstep: {len(jobs)} run{'s' * (len(jobs) != 1)} in {n_scenes} "
               f"scene{'s' * (n_scenes != 1)} stepped together", file=sys.stderr)  # fmt: skip
-        out = []
+        pool = self._writer_pool(len(jobs))
         for (i, job), tr in zip(jobs, traces, strict=True):
-            run_dir = run_dir_of(job, self.out_root)
+            res: Any = None
+            if pool is not None:
+                with contextlib.suppress(Exception):  # a broken pool: this process writes
+                    res = pool.submit(_pool_write, job, tr, wall, self.out_root, self.plots)
+            if res is None:
+                res = write_result(job, tr, wall, self.out_root, self.plots)
+            self._put(res, i, job, wall)
+
+    def _writer_pool(self, n_runs: int) -> Any:
+        """The worker processes that write the runs (``-j`` >= 2), made at the first use."""
+        if self.threads < 2 or (self._pool is None and n_runs < 2):
+            return None
+        if self._pool is None:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            from avic.batch.executors import _worker_init, worker_preload
+
+            ctx = mp.get_context("forkserver")  # started by __init__ (or the compare) with
+            ctx.set_forkserver_preload(worker_preload((), self.plots))  # what writers need
+            self._pool = ProcessPoolExecutor(max_workers=self.threads, mp_context=ctx,
+                                             initializer=_worker_init)  # fmt: skip
+        return self._pool
+
+    def _collect(self, timeout: float) -> None:
+        """The rows of the runs written, waiting up to ``timeout`` s for the first."""
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        done, _ = wait(list(self._writing), timeout=timeout, return_when=FIRST_COMPLETED)
+        for fut in done:
+            i, job, wall = self._writing.pop(fut)
+            if fut.cancelled():
+                continue
             try:
-                res = runner.result_of(job.scenario, tr, wall)
-                runner.write_run(res, run_dir, plots=self.plots)
-                rel = run_dir.relative_to(self.out_root).as_posix()
-                out.append((i, row_from_record(runner.metrics_record(res), rel)))
-            except Exception as e:
-                out.append((i, failed_row(job, e, wall)))
-        return out
+                self._ready.append((i, fut.result()))
+            except Exception as e:  # the worker died (BrokenProcessPool)
+                self._ready.append((i, failed_row(job, e, wall)))
 
     def in_flight(self) -> list[int]:
-        return [i for i, _ in self._queue] + [i for i, _ in self._ready]
+        with self._lock:
+            pending = (self._running + [i for c in self._calls for i, _ in c]
+                       + [i for i, _ in self._alone] + [i for _, i, _, _ in self._done])  # fmt: skip
+        return ([i for i, _ in self._queue] + pending
+                + [i for i, _, _ in self._writing.values()] + [i for i, _ in self._ready])  # fmt: skip
 
     def cancel_pending(self) -> None:
-        pass  # the queued jobs run together at the next poll: they are the "running" ones
+        """The lockstep calls and normal-path runs not started are dropped (the running
+        call and the runs being written finish)."""
+        with self._lock:
+            self._calls.clear()
+            self._alone = []
 
     def abort(self) -> None:
+        self._aborted = True  # a running call writes nothing
         self._queue.clear()
+        self.cancel_pending()
+        for fut in self._writing:
+            fut.cancel()
+        self._writing.clear()
+        if self._pool is not None:
+            procs = list(getattr(self._pool, "_processes", {}).values())
+            for p in procs:
+                with contextlib.suppress(Exception):
+                    p.terminate()
+            self._pool.shutdown(wait=False, cancel_futures=True)
+            self._pool = None
 
     def close(self) -> None:
-        pass
+        if self._stepper is not None:
+            self._stepper.join()
+            self._take()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
