@@ -300,12 +300,16 @@ class ArmWorkload:
         self.replay_of(self.cases[label], full)
 
     def _floor_setup(self, case: dict[str, Any]) -> None:
-        """The floor probe's Pinocchio model, scratch arrays and a check: it ends in the
-        run's final state bit for bit (it writes the recorded controls)."""
+        """The floor probes' Pinocchio models, controller, scratch arrays and checks: they
+        end in the run's final state bit for bit (they write the recorded controls), the
+        floor's tool pose is the tool's, the controller probe's ê the run's."""
         import mujoco
         import numpy as np
         import pinocchio as pin
+        from avic.controllers import build
+        from avic.envs.arm.ik import DiffIK
         from avic.envs.arm.kinematics import ArmKinematics
+        from avic.envs.arm.run import arm_controller_config, simulate_arm
 
         kin = ArmKinematics(case["scn"].arm.robot)
         scene = case["scene"]
@@ -316,10 +320,6 @@ class ArmWorkload:
             1e-8 * np.eye(6), np.zeros(6), np.zeros(6), np.zeros(7), np.zeros(7),
             tuple(p0.tolist()), tuple(R0[:, 2].tolist()),
         )  # fmt: skip
-        from avic.controllers import build
-        from avic.envs.arm.ik import DiffIK
-        from avic.envs.arm.run import arm_controller_config, simulate_arm
-
         robot = case["scn"].arm.robot
         ik = DiffIK(ArmKinematics(robot))
         controller = build(arm_controller_config(case["scn"]))
@@ -346,15 +346,25 @@ class ArmWorkload:
             self.floor_of(case, law)
             diff = max(diff, float(np.max(np.abs(self._state(scene) - end))))
         case["floor_diff"] = diff
+        # the floor's own calls, one tick from the start: the tool pose at the start's q
+        # (its Pinocchio data set to another posture first, so that stale placements show)
+        pin.forwardKinematics(kin.model, kin.data, kin.q_home + 0.3)
+        self.floor_of(dict(case, ctrls=case["ctrls"][:1], nsteps=case["nsteps"][:1]))
+        H = kin.data.oMf[kin.fid_tool].homogeneous
+        # (to 1e-12: forwardKinematics and computeJointJacobians are two kinematics passes)
+        if not (np.allclose(H[:3, 3], p0, rtol=0, atol=1e-12)
+                and np.allclose(H[:3, :3], R0, rtol=0, atol=1e-12)):  # fmt: skip
+            raise RuntimeError("the floor probe's tool pose is not the tool's at its q")
         # the controller probe's ê against the run's (the same law on the same inputs)
         e_run, e_probe = case["ctl_io"][2], case["law_kit"][5]
         case["ctl_diff"] = max(abs(a - b) for a, b in zip(e_run, e_probe, strict=True))
 
     def floor_of(self, case: dict[str, Any], law: str = "") -> None:
         """The floor probe: the least a pure-Python tick of the law does, on the bare
-        replay. Per control tick: Pinocchio's tool Jacobian (kinematics and the one frame's
-        Jacobian in one call, ``computeFrameJacobian``) and tool pose at the measured q, the
-        position error in tool axes on floats, one damped solve (Gram matrix, damping,
+        replay. Per control tick: Pinocchio's kinematics and joint Jacobians, the tool
+        frame's Jacobian and its pose at the measured q (``computeFrameJacobian`` would be
+        one call for the Jacobian, but it leaves the placements stale: the pose would need
+        ``forwardKinematics`` besides, no cheaper), the position error in tool axes on floats, one damped solve (Gram matrix, damping,
         MuJoCo's Cholesky factor and solve, ``Jᵀx``), the new command ``q + dq``, then the
         recorded controls written and ``mj_step(nstep)`` as in the replay (so the physics
         is the replay's bit for bit: checked). No sensor, controller, surface, contact,
@@ -402,12 +412,14 @@ class ArmWorkload:
             if case.get("links_off"):
                 scene.set_link_collision(True)
             return
-        jac, place = pin.computeFrameJacobian, pin.updateFramePlacement
+        kinematics, jac, place = (pin.computeJointJacobians, pin.getFrameJacobian,
+                                  pin.updateFramePlacement)  # fmt: skip
         gram, fac, sol, jtx = (mujoco.mju_mulMatMatT, mujoco.mju_cholFactor,
                                mujoco.mju_cholSolve, mujoco.mju_mulMatTVec)  # fmt: skip
         add = np.add
         for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
-            J = jac(pm, pd, q, fid, local)
+            kinematics(pm, pd, q)
+            J = jac(pm, pd, fid, local)
             (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = place(
                 pm, pd, fid
             ).homogeneous.tolist()
@@ -692,7 +704,7 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
         figs[f"floor_ratio_{label}"] = figure(
             fr, f"floor_ratio_{label}",
             "bare/floor probe thread-CPU per round, measured only: the least pure-Python tick "
-            "of the law (Pinocchio Jacobian + tool pose, one damped solve, the command; "
+            "of the law (Pinocchio kinematics, tool Jacobian and pose, one damped solve, the command; "
             f"ArmWorkload.floor_of), the ceiling of bare_ratio_{label} ({same}); wall "
             f"{_med([r['bare_wall'] / r['floor_wall'] for r in rs]):.3f}",
             [r["load"] for r in rs],
