@@ -177,6 +177,17 @@ def _rss_pss_kb(pid: int) -> tuple[int, int]:
         return 0, 0
 
 
+def _is_helper(pid: int) -> bool:
+    """Whether a process of the tree is multiprocessing's fork server or resource tracker
+    (by its command line; a process gone counts as one: it did no job)."""
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as f:
+            cmd = f.read()
+    except OSError:
+        return True
+    return b"forkserver" in cmd or b"resource_tracker" in cmd
+
+
 def run_tree(args: list[str], cwd: Path, memory: bool = False,
              env: dict[str, str] | None = None) -> dict[str, Any]:  # fmt: skip
     """Run ``args`` and follow its process tree every :data:`SAMPLE_EVERY` s: its wall time
@@ -186,13 +197,14 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False,
     with tempfile.TemporaryFile() as err:
         proc = subprocess.Popen(args, cwd=cwd, stdout=subprocess.DEVNULL, stderr=err, env=env)
         cpu: dict[int, float] = {}
-        depth_of: dict[int, int] = {}
+        helper: dict[int, bool] = {}  # the fork server, the resource tracker: not workers
         peak_rss = peak_pss = 0
         while proc.poll() is None:
             rss = pss = 0
-            for p, depth in _tree(proc.pid):
+            for p, _depth in _tree(proc.pid):
                 cpu[p] = max(cpu.get(p, 0.0), _cpu_s(p))
-                depth_of[p] = depth
+                if p not in helper:
+                    helper[p] = _is_helper(p)
                 if memory:
                     r, q = _rss_pss_kb(p)
                     rss, pss = rss + r, pss + q
@@ -203,7 +215,8 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False,
         text = err.read().decode(errors="replace")
     if proc.returncode != 0:
         raise RuntimeError(f"{' '.join(args[-8:])} failed ({proc.returncode}): {text[-800:]}")
-    workers = [c for p, c in cpu.items() if depth_of[p] == 2]  # the fork server's children
+    # the workers: forked from the driver or from its fork server
+    workers = [c for p, c in cpu.items() if p != proc.pid and not helper.get(p, True)]
     return {"wall": wall, "cpu": sum(cpu.values()), "rss_mb": peak_rss / 1024.0,
             "pss_mb": peak_pss / 1024.0, "cpu_driver": cpu.get(proc.pid, 0.0),
             "cpu_worker_max": max(workers, default=0.0)}  # fmt: skip

@@ -7,6 +7,7 @@ the module. Interrupts are real SIGINTs to a `compare` subprocess.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import re
@@ -348,6 +349,33 @@ def test_local_pool_equals_in_process(reference: Path, suite4: Path, tmp_path: P
     strip = re.compile(r", [0-9.]+ s\.")  # the wall time in the summary's first lines
     assert strip.sub("", (tmp_path / "summary.md").read_text()) == strip.sub(
         "", (reference / "summary.md").read_text())  # fmt: skip
+
+
+@pytest.mark.parametrize("start", ["fork", "forkserver"])
+def test_cli_pool_writes_what_in_process_does(
+    start: str, reference: Path, suite4: Path, tmp_path: Path
+) -> None:
+    """The console script's -j 2 forks its workers from the driver (once the simulation
+    modules are imported; AVIC_POOL_START=forkserver: from the fork server) and writes,
+    byte for byte, what -j 1 does; its last line is printed although it ends without the
+    interpreter's teardown (exit status 0)."""
+    from avic.batch.executors import POOL_START_ENV, TIMELINE_ENV
+
+    out, timeline = tmp_path / "out", tmp_path / "timeline.jsonl"
+    env = {**os.environ, TIMELINE_ENV: str(timeline), POOL_START_ENV: start}
+    proc = subprocess.run(_cli("--suite", str(suite4), "--out", str(out), "-j", "2", "--quiet"),
+                          env=env, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.startswith("compare: 4 of 4 runs: 4 ok")
+    assert _table(out) == _table(reference)
+    assert _run_files(out) == _run_files(reference)
+    events = [json.loads(ln) for ln in timeline.read_text().splitlines()]
+    driver = {e["pid"] for e in events if e["kind"] == "driver"}
+    workers = {(e["pid"], e["ppid"]) for e in events if e["kind"] in ("job", "plot")}
+    assert len(driver) == 1
+    assert workers
+    assert not {p for p, _ in workers} & driver
+    assert ({pp for _, pp in workers} == driver) == (start == "fork")
 
 
 def test_plots_of_a_non_drawing_executor_go_to_a_pool(

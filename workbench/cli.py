@@ -529,7 +529,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             old[sig] = signal.signal(sig, _on_interrupt)
     interrupted = False
     try:
-        return func(args)
+        rc = func(args)
+        if argv is None and getattr(args, "exit_now", False):
+            exit_now(rc)
+        return rc
     except AvicError as e:
         print(f"{name}: error: {' '.join(str(e).split())}", file=sys.stderr)
         return e.exit_code
@@ -558,6 +561,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not (interrupted and argv is None):
             for sig, handler in old.items():
                 signal.signal(sig, handler)  # type: ignore[arg-type]
+
+
+def exit_now(rc: int) -> None:
+    """End the console script at once with ``rc``: stdout and stderr flushed, no interpreter
+    shutdown. A command sets ``args.exit_now`` when it has nothing left to clean up (every
+    file of its own closed and renamed): tearing down MuJoCo, Pinocchio and matplotlib
+    costs 0.3-1.5 s here (``avic compare``, docs/batch.md; not after Ray, whose exit
+    hooks stop its processes)."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            if stream is not None:
+                stream.flush()
+    os._exit(rc)
 
 
 def _on_interrupt_ignore() -> None:

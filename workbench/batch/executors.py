@@ -48,6 +48,30 @@ def start_forkserver(preload: list[str]) -> None:
     forkserver.ensure_running()
 
 
+def start_pool(workers: int, levels: Iterable[str], plots: bool) -> LocalPool:
+    """A local pool of ``workers`` processes forked from this process now (the caller has
+    checked :func:`fork_is_safe`): the simulation modules of ``levels`` are imported here
+    first (the driver needs most of them to check the suite anyway), then the workers are
+    forked and import, each on its own core while this process goes on, what it does not
+    need (the trace format, matplotlib with ``plots``). ``out_root``/``plots`` are set
+    when the compare starts (:func:`avic.batch.driver.run_suite` ``pool``)."""
+    import importlib
+
+    preload = worker_preload(levels, plots)
+    later = tuple(m for m in preload if m in _WORKER_ONLY)
+    for name in preload:
+        if name not in later:
+            importlib.import_module(name)
+    pool = LocalPool(workers, Path(), False, fork=True, imports=later)
+    pool.start()
+    return pool
+
+
+_WORKER_ONLY = ("pyarrow.parquet", *PLOT_PRELOAD)
+"""Imported by a forked worker itself (pyarrow starts native threads when imported, and the
+driver of a pool needs neither)."""
+
+
 # ----------------------------------------------------------------------------------------
 # the timeline (scripts/bench_batch.py --only timeline)
 
@@ -55,13 +79,13 @@ TIMELINE_ENV = "AVIC_BATCH_TIMELINE"
 
 
 def timeline_event(kind: str, name: str, start: float, end: float, cpu: float) -> None:
-    """With ``AVIC_BATCH_TIMELINE=FILE`` in the environment: append one JSON line (pid, kind,
-    name, wall start and end [s since the epoch], CPU [s]) to FILE; else nothing."""
+    """With ``AVIC_BATCH_TIMELINE=FILE`` in the environment: append one JSON line (pid, ppid,
+    kind, name, wall start and end [s since the epoch], CPU [s]) to FILE; else nothing."""
     path = os.environ.get(TIMELINE_ENV)
     if not path:
         return
-    line = json.dumps({"pid": os.getpid(), "kind": kind, "name": name, "start": start,
-                       "end": end, "cpu": cpu})  # fmt: skip
+    line = json.dumps({"pid": os.getpid(), "ppid": os.getppid(), "kind": kind, "name": name,
+                       "start": start, "end": end, "cpu": cpu})  # fmt: skip
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.write(fd, (line + "\n").encode())  # one short append: whole lines, any writer
@@ -176,10 +200,21 @@ def _on_sigterm(signum: int, frame: FrameType | None) -> None:
     os._exit(128 + signum)
 
 
-def _worker_init() -> None:
+def _worker_init(imports: tuple[str, ...] = ()) -> None:
+    """A pool worker's start: SIGINT ignored (the parent's), SIGTERM aborts the running job,
+    one BLAS thread, then ``imports`` (what a worker forked from the driver still needs:
+    the trace format and the plots, imported here while the driver checks the suite)."""
+    import importlib
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, _on_sigterm)
     _one_blas_thread()
+    for name in imports:
+        importlib.import_module(name)
+
+
+def _ready() -> None:
+    """A no-op task: submitting it makes the pool start its workers now."""
 
 
 def _one_blas_thread() -> Any:
@@ -214,21 +249,55 @@ def _pool_plot(plot: OverlayPlot, out_root: Path) -> Path:
         _IN_JOB = False
 
 
+POOL_START_ENV = "AVIC_POOL_START"
+"""``forkserver`` in the environment: never fork the workers from the driver (docs/batch.md)."""
+
+
+def fork_is_safe() -> bool:
+    """Whether this process may fork pool workers from itself: Linux's ``fork`` start
+    method, only the main Python thread, neither Ray nor pyarrow imported (their native
+    thread pools), and not disabled by ``AVIC_POOL_START=forkserver``. The native threads
+    left then are the BLAS libraries' own pools (OpenBLAS re-initialises them in a forked
+    child) and none holds a lock the workers need."""
+    import multiprocessing as mp
+    import sys
+    import threading
+
+    return (sys.platform == "linux" and "fork" in mp.get_all_start_methods()
+            and os.environ.get(POOL_START_ENV, "") != "forkserver"
+            and threading.active_count() == 1
+            and not any(m in sys.modules for m in ("ray", "pyarrow")))  # fmt: skip
+
+
 class LocalPool:
-    """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes (forkserver:
-    safe when the parent has threads; ``avic.batch`` is preloaded once)."""
+    """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes.
+
+    Started by the forkserver (safe when the parent has threads; ``preload`` imported once
+    there), or with ``fork=True`` forked from this process as it is (:func:`fork_is_safe`:
+    the driver has imported the simulation modules to check the suite, its workers start
+    with them, in milliseconds, and import only ``imports`` of their own). ``start()``
+    launches the workers now rather than at the first job. ``out_root`` and ``plots`` may
+    be set after construction (a pool started before the compare's folder is known)."""
 
     def __init__(self, workers: int, out_root: Path, plots: bool,
-                 preload: list[str] | None = None) -> None:  # fmt: skip
+                 preload: list[str] | None = None, *, fork: bool = False,
+                 imports: tuple[str, ...] = ()) -> None:  # fmt: skip
         import multiprocessing as mp
         from concurrent.futures import ProcessPoolExecutor
 
-        ctx = mp.get_context("forkserver")
-        ctx.set_forkserver_preload(WORKER_PRELOAD if preload is None else preload)
+        if fork:
+            ctx: Any = mp.get_context("fork")
+        else:
+            ctx = mp.get_context("forkserver")
+            ctx.set_forkserver_preload(WORKER_PRELOAD if preload is None else preload)
+        self.forked = fork
+        self.workers = workers
         self.capacity = workers + 1  # one queued: no worker waits while the parent writes
         self.out_root, self.plots = out_root, plots
         self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                         initializer=_worker_init)  # fmt: skip
+                                         initializer=_worker_init,
+                                         initargs=(tuple(imports),))  # fmt: skip
+        self.closed = False
         self._futures: dict[Any, int] = {}
         self._jobs: dict[int, Job] = {}
         self._plot_futures: dict[Any, int] = {}
@@ -243,6 +312,20 @@ class LocalPool:
             fut: Future[Any] = Future()
             fut.set_exception(e)
             return fut
+
+    def start(self) -> None:
+        """Start the workers now (a fork start method forks them all at the first task);
+        SIGINT is ignored while they are forked, so that none inherits Python's handler
+        before its initializer ignores it."""
+        try:
+            old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except ValueError:  # not the main thread
+            self._submit(_ready)
+            return
+        try:
+            self._submit(_ready)
+        finally:
+            signal.signal(signal.SIGINT, old)
 
     def submit(self, index: int, job: Job) -> None:
         self._jobs[index] = job
@@ -295,7 +378,8 @@ class LocalPool:
                 self._plot_futures.pop(fut)
 
     def abort(self) -> None:
-        procs = list(getattr(self._pool, "_processes", {}).values())
+        self.closed = True
+        procs = list((getattr(self._pool, "_processes", None) or {}).values())
         for fut in [*self._futures, *self._plot_futures]:
             fut.cancel()
         for p in procs:
@@ -309,6 +393,7 @@ class LocalPool:
         self._plot_futures.clear()
 
     def close(self) -> None:
+        self.closed = True
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
