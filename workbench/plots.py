@@ -38,9 +38,15 @@ DPI = 110
 FORCE, SCHEDULE, TANGENTIAL, PATH, INSET = "force", "schedule", "tangential", "path", "inset"
 
 
+PNG_OPTIONS: dict[str, Any] = {"dpi": DPI, "format": "png",
+                               "pil_kwargs": {"compress_level": 3}}  # fmt: skip
+"""``savefig`` options of every PNG: zlib level 3 instead of 6 takes 10 % off a figure's
+cost (its encoding) for files 2.5 % larger."""
+
+
 def save_figure(fig: Figure, path: Path) -> None:
     """Write a PNG atomically and close the figure."""
-    write_with(path, lambda tmp: fig.savefig(tmp, dpi=DPI, format="png"))
+    write_with(path, lambda tmp: fig.savefig(tmp, **PNG_OPTIONS))
     plt.close(fig)
 
 
@@ -272,7 +278,18 @@ def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
     """Normal force against time, one curve per controller (``traces``: name -> trace;
     controller kinds get their paper names and colours), the raw desired force dashed; an
     inset where curves overlap; the k_e / f_d schedule below where it changes; on the arm
-    the tangential force (when the trace has ``f_contact``) and the tool path beside it."""
+    the tangential force (when the trace has ``f_contact``) and the tool path beside it.
+
+    The titles sit at a fixed height (``axes.titley`` = 1, their ``pad`` above the axes):
+    no panel has anything above it, which is where matplotlib's automatic placement would
+    move a title, and that placement measured every panel's decorations at each draw, 15 %
+    of the figure's cost (the PNG is the same byte for byte; docs/batch.md)."""
+    with matplotlib.rc_context({"axes.titley": 1.0}):
+        return _force_figure(traces, title, use, desired_label)
+
+
+def _force_figure(traces: Mapping[str, Trace], title: str, use: str,
+                  desired_label: str) -> Figure:  # fmt: skip
     first = next(iter(traces.values()))
     k_changes, fd_steps, switches = _schedule_changes(first)
     has_schedule = k_changes or fd_steps

@@ -308,13 +308,13 @@ def draw_overlay_png(plot: OverlayPlot, traces: Mapping[str, bytes]) -> bytes:
 
     import matplotlib.pyplot as plt
     from avic import runner
-    from avic.plots import DPI, force_figure, trace_from_columns
+    from avic.plots import PNG_OPTIONS, force_figure, trace_from_columns
 
     tr = {ctl: trace_from_columns(runner.read_trace_columns(io.BytesIO(traces[ctl])))
           for ctl, _ in plot.runs}  # fmt: skip
     fig = force_figure(tr, plot.title())
     buf = io.BytesIO()
-    fig.savefig(buf, dpi=DPI, format="png")
+    fig.savefig(buf, **PNG_OPTIONS)
     plt.close(fig)
     return buf.getvalue()
 
