@@ -459,10 +459,19 @@ def _preflight_arm(scn: Scenario) -> None:
         _GEOMETRY_OK.add(key)
 
 
+@functools.lru_cache(maxsize=256)
+def _loop_mass(cfg: ImpedanceConfig, k_e: float, dt: float, bandwidth: float) -> float:
+    """``loop_mass`` remembered (2.4 ms of bisection over ``np.roots`` each; the 48 jobs of
+    the arm paper suite have 8 distinct ones)."""
+    from avic.envs.arm.run import loop_mass
+
+    return loop_mass(cfg, k_e, dt, bandwidth)
+
+
 def _arm_controller(scn: Scenario) -> ControllerConfig:
     """The controller the arm loop builds (its period, its σ model, the mass rule), with
     every refusal naming the user's field."""
-    from avic.envs.arm.run import POLE_STEP_LIMIT, fastest_pole, loop_mass
+    from avic.envs.arm.run import POLE_STEP_LIMIT, fastest_pole
 
     arm = scn.arm
     dt = arm.control_dt
@@ -477,7 +486,7 @@ def _arm_controller(scn: Scenario) -> ControllerConfig:
     values = scn.stiffness.values
     i_max = max(range(len(values)), key=lambda i: values[i])
     k_e_max = float(values[i_max])
-    m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
+    m_need = _loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
     if m_need <= cfg.m:
         return cfg
     if arm.mass_rule == "keep":
@@ -528,7 +537,13 @@ def _arm_geometry(key: str, scn: Scenario) -> None:
     from avic import robot_assets as ra
     from avic.envs.arm.ik import DiffIK
     from avic.envs.arm.kinematics import ArmKinematics
-    from avic.envs.arm.run import SurfaceEstimate, _start_posture, build_scene
+    from avic.envs.arm.run import (
+        SurfaceEstimate,
+        _checkin_scene,
+        _start_posture,
+        build_scene,
+        scene_key,
+    )
 
     arm = scn.arm
     try:
@@ -585,3 +600,7 @@ def _arm_geometry(key: str, scn: Scenario) -> None:
                     "smaller surface.size or move arm.surface_center away from the base",
                     field="surface.size",
                 )
+    # the scene checked is the one a run of this scenario compiles: the runs of this process
+    # take it (ArmEnv.reset starts every run as on a new scene; a pool forked from here
+    # inherits it) instead of compiling it again
+    _checkin_scene(scene_key(scn), scene)

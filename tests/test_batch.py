@@ -408,6 +408,25 @@ def test_submission_order_interleaves_the_last_groups_only() -> None:
     assert batch.submission_order([], g, 2) == []
 
 
+@pytest.mark.parametrize("name", ["arm-sinusoid", "arm-plane"])
+def test_the_scene_the_suite_check_compiled_runs_as_a_new_one(name: str) -> None:
+    """The arm check (preflight) leaves the scene it compiled to the runs of its process
+    (and of a pool forked from it): the run takes it, compiles none, and gives the trace of
+    a run on a new scene bit for bit (same code, same inputs)."""
+    from avic.envs import scenario as S
+    from avic.envs.arm import run as arm_run
+
+    scn = arm_scenarios()[name].replace(duration=0.4)
+    S._GEOMETRY_OK.clear()
+    S._arm_geometry.cache_clear()
+    arm_run._SCENES.clear()
+    S.preflight(scn)
+    (checked,) = arm_run._SCENES[arm_run.scene_key(scn)]
+    trace = runner.run(scn, check=False).trace
+    assert arm_run._SCENES[arm_run.scene_key(scn)] == [checked]  # taken and given back
+    assert trace.equals(arm_run.simulate_arm(scn, scene=arm_run.build_scene(scn)))
+
+
 # the Ray executor: tests/test_ray_cluster.py (a real two-node cluster, no shared storage)
 
 

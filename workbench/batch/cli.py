@@ -225,25 +225,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
     where the suite has them), OUT/plots/<scenario>.png and OUT/report.html (tables and
     figures in one file). Ctrl-C stops cleanly; --resume
     continues. Exit status 0, 1 if a run failed, 130 after Ctrl-C."""
-    started: list[Any] = []  # the local pool _compare forks early, if any
-    try:
-        return _compare(args, started)
-    finally:
-        for pool in started:  # run_suite has closed it, unless a user mistake came first
-            if not pool.closed:
-                pool.abort()
-
-
-def _compare(args: argparse.Namespace, started: list[Any]) -> int:
     from avic.batch.executors import fork_is_safe
 
     kind = args.executor or ("ray" if args.address else "local")
-    n_workers = args.jobs or available_cpus()
-    fork = kind == "local" and n_workers > 1 and fork_is_safe()
-    if kind in ("local", "lockstep") and n_workers > 1 and not fork:
+    many = (args.jobs or available_cpus()) > 1
+    if many and (kind == "lockstep" or (kind == "local" and not fork_is_safe())):
         # the pool's fork server imports what the workers need while this process imports
         # and checks the suite (the levels: --level, a built-in suite's, else both); the
-        # lockstep executor's pool draws only the plots
+        # lockstep executor's pool draws only the plots. (Else the local pool's workers are
+        # forked from this process once it has checked the suite: LocalPool, fork=True.)
         from avic.batch.executors import start_forkserver, worker_preload
 
         builtin = {PAPER_SUITE: {"1d"}, PAPER_RAW_SUITE: {"arm"}}
@@ -272,13 +262,6 @@ def _compare(args: argparse.Namespace, started: list[Any]) -> int:
         raise AvicError("--address needs --executor ray")
     if args.jobs is not None and args.jobs < 1:
         raise AvicError(f"-j {args.jobs}: expected a positive number")
-    if fork:
-        # the workers forked now, with what this process has imported to resolve the suite
-        # and the simulation modules; they import the rest while the suite is checked
-        from avic.batch.executors import start_pool
-
-        levels = set(suite.levels) or {s.level for s in suite.scenarios}
-        started.append(start_pool(n_workers, levels, args.plots or args.run_plots))
     jobs = make_jobs(suite)
     from avic.batch.driver import job_identity
 
@@ -297,8 +280,7 @@ def _compare(args: argparse.Namespace, started: list[Any]) -> int:
         timeline_event("driver", "prepare", now - _since_start(), now, time.process_time())
     res = run_suite(jobs, out, workers=args.jobs, executor=executor, address=args.address,
                     resume=args.resume, plots=args.plots, run_plots=args.run_plots,
-                    quiet=args.quiet, suite_name=suite.name, identity=identity,
-                    pool=started[0] if started else None)  # fmt: skip
+                    quiet=args.quiet, suite_name=suite.name, identity=identity)  # fmt: skip
     if res.interrupted:
         print(f"compare: interrupted: {len(res.rows)} of {plural(res.total, 'run')} finished "
               f"(in {out / RESULTS_CSV}); run again with --resume to continue", file=sys.stderr)  # fmt: skip

@@ -19,6 +19,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from avic.batch.executors import (
+    WORKER_ONLY,
     DrawsPlots,
     Executor,
     InProcess,
@@ -26,6 +27,7 @@ from avic.batch.executors import (
     RayExecutor,
     _one_blas_thread,
     available_cpus,
+    fork_is_safe,
     timed,
     worker_preload,
 )
@@ -133,7 +135,6 @@ def run_suite(
     quiet: bool = True,
     suite_name: str = "",
     identity: str = "",
-    pool: LocalPool | None = None,
 ) -> BatchResult:
     """Run jobs and write ``results.csv`` (after every finished job), then ``summary.md`` and
     ``plots/`` (unless interrupted).
@@ -159,22 +160,7 @@ def run_suite(
         quiet: no progress bar (it is also off when stderr is not a terminal).
         identity: what the folder's marker records as the compare's identity (the CLI's
             digest of the job keys); default: computed from ``jobs``.
-        pool: a local pool started beforehand (``avic compare`` forks its workers before
-            it checks the suite, :func:`~avic.batch.executors.start_pool`): the local
-            executor's with more than one job to run; closed here whatever happens.
     """
-    try:
-        return _run_suite(jobs, out, workers=workers, executor=executor, address=address,
-                          resume=resume, plots=plots, run_plots=run_plots, quiet=quiet,
-                          suite_name=suite_name, identity=identity, pool=pool)  # fmt: skip
-    finally:
-        if pool is not None and not pool.closed:  # not used: a 1-job suite, all resumed
-            pool.abort()
-
-
-def _run_suite(jobs: Sequence[Job], out: Path, *, workers: int | None, executor: str,
-               address: str | None, resume: bool, plots: bool, run_plots: bool, quiet: bool,
-               suite_name: str, identity: str, pool: LocalPool | None) -> BatchResult:  # fmt: skip
     from avic import runner
     from filelock import Timeout
 
@@ -196,8 +182,7 @@ def _run_suite(jobs: Sequence[Job], out: Path, *, workers: int | None, executor:
     try:
         return _run_locked(jobs, out, workers=workers, executor=executor, address=address,
                            resume=resume, plots=plots, run_plots=run_plots, quiet=quiet,
-                           suite_name=suite_name, identity=identity or job_identity(jobs),
-                           pool=pool)  # fmt: skip
+                           suite_name=suite_name, identity=identity or job_identity(jobs))  # fmt: skip
     finally:
         lock.release()
 
@@ -211,7 +196,7 @@ def job_identity(jobs: Sequence[Job]) -> str:
 
 def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor: str,
                 address: str | None, resume: bool, plots: bool, run_plots: bool, quiet: bool,
-                suite_name: str, identity: str, pool: LocalPool | None = None) -> BatchResult:  # fmt: skip
+                suite_name: str, identity: str) -> BatchResult:  # fmt: skip
     from avic import __version__
     from avic.core.errors import OutputError
     from avic.core.io import ensure_writable_dir
@@ -260,7 +245,7 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
     aborted: list[int] = []
     levels = {jobs[i].scenario.level for i in todo}
     ex = (_executor(executor, workers, out, run_plots, address, len(todo),
-                    worker_preload(levels, plots or run_plots), pool) if todo else None)  # fmt: skip
+                    worker_preload(levels, plots or run_plots)) if todo else None)  # fmt: skip
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
     plotter = _Plots(jobs, out, ex if plots else None,
                      _plot_pool(ex, workers, out, jobs) if plots else None)  # fmt: skip
@@ -510,11 +495,7 @@ class _Plots:
 
 
 def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: str | None,
-              n_jobs: int, preload: list[str] | None = None,
-              pool: LocalPool | None = None) -> Executor:  # fmt: skip
-    if kind == "local" and pool is not None and n_jobs > 1:  # started by avic compare
-        pool.out_root, pool.plots = out, plots
-        return pool
+              n_jobs: int, preload: list[str] | None = None) -> Executor:  # fmt: skip
     if kind == "ray":
         return RayExecutor(workers, out, plots, address)
     if kind == "lockstep":  # the arm runs stepped together (avic.batch.lockstep)
@@ -522,7 +503,21 @@ def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: s
 
         return LockstepExecutor(out, plots, n_jobs, workers or 1)
     n = min(workers or available_cpus(), n_jobs)
-    return InProcess(out, plots) if n <= 1 else LocalPool(n, out, plots, preload)
+    if n <= 1:
+        return InProcess(out, plots)
+    if not fork_is_safe():
+        return LocalPool(n, out, plots, preload)
+    # forked from this process, which has imported the simulation modules (and compiled
+    # the scenes) to check the suite: the workers import only what it does not need
+    import importlib
+
+    later = tuple(m for m in preload or () if m in WORKER_ONLY)
+    for name in preload or ():
+        if name not in later:
+            importlib.import_module(name)
+    pool = LocalPool(n, out, plots, fork=True, imports=later)
+    pool.start()  # now, outside the driver's SIGINT handler
+    return pool
 
 
 class _NoBar:

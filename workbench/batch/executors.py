@@ -48,28 +48,9 @@ def start_forkserver(preload: list[str]) -> None:
     forkserver.ensure_running()
 
 
-def start_pool(workers: int, levels: Iterable[str], plots: bool) -> LocalPool:
-    """A local pool of ``workers`` processes forked from this process now (the caller has
-    checked :func:`fork_is_safe`): the simulation modules of ``levels`` are imported here
-    first (the driver needs most of them to check the suite anyway), then the workers are
-    forked and import, each on its own core while this process goes on, what it does not
-    need (the trace format, matplotlib with ``plots``). ``out_root``/``plots`` are set
-    when the compare starts (:func:`avic.batch.driver.run_suite` ``pool``)."""
-    import importlib
-
-    preload = worker_preload(levels, plots)
-    later = tuple(m for m in preload if m in _WORKER_ONLY)
-    for name in preload:
-        if name not in later:
-            importlib.import_module(name)
-    pool = LocalPool(workers, Path(), False, fork=True, imports=later)
-    pool.start()
-    return pool
-
-
-_WORKER_ONLY = ("pyarrow.parquet", *PLOT_PRELOAD)
-"""Imported by a forked worker itself (pyarrow starts native threads when imported, and the
-driver of a pool needs neither)."""
+WORKER_ONLY = ("pyarrow.parquet", *PLOT_PRELOAD)
+"""Of :func:`worker_preload`, what a worker forked from the driver imports itself (pyarrow
+starts native threads when imported; the driver of a pool needs neither)."""
 
 
 # ----------------------------------------------------------------------------------------
@@ -274,10 +255,9 @@ class LocalPool:
 
     Started by the forkserver (safe when the parent has threads; ``preload`` imported once
     there), or with ``fork=True`` forked from this process as it is (:func:`fork_is_safe`:
-    the driver has imported the simulation modules to check the suite, its workers start
-    with them, in milliseconds, and import only ``imports`` of their own). ``start()``
-    launches the workers now rather than at the first job. ``out_root`` and ``plots`` may
-    be set after construction (a pool started before the compare's folder is known)."""
+    the driver has imported the simulation modules and compiled the scenes to check the
+    suite; its workers start with them, in milliseconds, and import only ``imports``
+    themselves). ``start()`` launches the workers now rather than at the first job."""
 
     def __init__(self, workers: int, out_root: Path, plots: bool,
                  preload: list[str] | None = None, *, fork: bool = False,
