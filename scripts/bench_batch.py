@@ -178,7 +178,7 @@ def _rss_pss_kb(pid: int) -> tuple[int, int]:
 
 
 def _is_helper(pid: int) -> bool:
-    """Whether a process of the tree is multiprocessing's fork server or resource tracker
+    """Whether a child of the driver is multiprocessing's fork server or resource tracker
     (by its command line; a process gone counts as one: it did no job)."""
     try:
         with open(f"/proc/{pid}/cmdline", "rb") as f:
@@ -201,10 +201,11 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False,
         peak_rss = peak_pss = 0
         while proc.poll() is None:
             rss = pss = 0
-            for p, _depth in _tree(proc.pid):
+            for p, depth in _tree(proc.pid):
                 cpu[p] = max(cpu.get(p, 0.0), _cpu_s(p))
                 if p not in helper:
-                    helper[p] = _is_helper(p)
+                    # (the fork server's children name it in their command line too)
+                    helper[p] = depth == 1 and _is_helper(p)
                 if memory:
                     r, q = _rss_pss_kb(p)
                     rss, pss = rss + r, pss + q
