@@ -713,6 +713,7 @@ class _IKRows:
         self.sh_damp = self.dls.damping**2 * np.diag(winv2)
         self.lim_p, self.lim_w, self.g = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
         self.ew = np.zeros((n, 2, 3))
+        self.J, self.H = np.zeros((n, 6, kin.model.nv)), np.zeros((n, 4, 4))
         self.rhs = np.zeros((n, 2, 5, 1))
         self.mats = np.zeros((n, 2, 5, 5))
 
@@ -728,7 +729,11 @@ class _IKRows:
             cjj(pm, pdata, qk)
             add_j(gfj(pm, pdata, fid, _LOCAL))
             add_h(ufp(pm, pdata, fid).homogeneous)
-        return np.array(Js)[:, :5], np.array(Hl)
+        n = len(Js)
+        J, H = self.J[:n], self.H[:n]  # (a concatenate into a buffer: 1.6x np.array's speed)
+        np.concatenate(Js, out=J.reshape(6 * n, -1))
+        np.concatenate(Hl, out=H.reshape(4 * n, 4))
+        return J[:, :5], H
 
     def advance(self, q0: Arr, A: Arr, H: Arr, P: Arr, Z: Arr) -> Arr:
         """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands
