@@ -569,6 +569,9 @@ class _FilterRows:
         self.e_dot: Any = np.zeros(len(filters))
 
 
+_SIGMA_ROWS_MIN = 3  # fewest rows of one rate-source class evaluated as rows
+
+
 class ImpedanceBatch:
     """N :class:`~avic.controllers.impedance.ImpedanceController` s on (N,) rows.
 
@@ -634,9 +637,11 @@ class ImpedanceBatch:
         self._var = [j for j, s in enumerate(const) if s is None]
         self._var_rates = [self._rates[j] for j in self._var]
         # the other rows' σ in one call where their sources' class offers rows(sources)
-        # (AnfisRate: one model); else one call per row
+        # (AnfisRate: one model) and there are a few (one numpy evaluation costs about two
+        # scalar calls); else one call per row
         kinds = {type(rt) for rt in self._var_rates}
-        rows_of = getattr(kinds.pop(), "rows", None) if len(kinds) == 1 else None
+        few = len(self._var_rates) < _SIGMA_ROWS_MIN
+        rows_of = getattr(kinds.pop(), "rows", None) if len(kinds) == 1 and not few else None
         self._var_rows = rows_of(self._var_rates) if rows_of is not None else None
         self.reset(np.zeros(len(ctl)))
 

@@ -26,7 +26,8 @@ reason). The load average is printed beside them.
 
 ``--profile`` prints instead the thread CPU per run and tick of each station of the lockstep
 tick (``LockstepProfile``) at N = 4 (one run per scene), 8 (the plane scene), 24 (the
-complex scene) and 48 (the suite).
+complex scene) and 48 (the suite); with ``--baseline FILE`` the stations at N = 48 of this
+version and the baseline's side by side (medians of 6 alternating calls).
 
 ``--baseline FILE`` times another version of ``envs/arm/lockstep.py`` (e.g. ``git show
 REV:envs/arm/lockstep.py > /tmp/old.py``) in the same rounds, between the single runs, the
@@ -215,6 +216,36 @@ SECTIONS = [("lockstep", _section)]
 """(name, function(opts) -> {figure: record}) for scripts/benchmark.py."""
 
 
+def print_profile_ab(duration: float | None, baseline: str, calls: int = 6) -> None:
+    """The stations at N = 48 of this version and ``baseline``'s (another version of
+    envs/arm/lockstep.py), medians of ``calls`` alternating calls each, in this process."""
+    import sys
+
+    from avic.envs.arm.lockstep import LockstepProfile, simulate_lockstep
+
+    base = _load_baseline(baseline)
+    base_profile = sys.modules["avic.envs.arm._lockstep_baseline"].LockstepProfile
+    runs = [s for g in _groups(duration or 1.0) for s in g]
+    simulate_lockstep(runs[:2])
+    base(runs[:2])
+    res: dict[str, list[dict[str, float]]] = {"baseline": [], "this": []}
+    for i in range(calls):
+        for name in ("this", "baseline") if i % 2 else ("baseline", "this"):
+            prof = LockstepProfile() if name == "this" else base_profile()
+            (simulate_lockstep if name == "this" else base)(runs, profile=prof)
+            us = prof.per_run_tick_us()
+            us["setup+finish"] = (prof.setup + prof.finish) / max(1, prof.ticks * prof.runs) * 1e6
+            res[name].append(us)
+    print(f"lockstep stations at N = {len(runs)} [µs per run and tick], medians of {calls} "
+          f"alternating calls, thread CPU, load average "
+          f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}")  # fmt: skip
+    print(f"{'station':>14} {'baseline':>9} {'this':>9}")
+    for k in res["this"][0]:
+        b = statistics.median(r[k] for r in res["baseline"])
+        a = statistics.median(r[k] for r in res["this"])
+        print(f"{k:>14} {b:9.2f} {a:9.2f}")
+
+
 def print_profile(duration: float | None) -> None:
     """The stations of the lockstep tick [µs per run and tick] at a few batch sizes."""
     from avic.envs.arm.lockstep import LockstepProfile, simulate_lockstep
@@ -259,6 +290,9 @@ def main() -> None:
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):  # one core: no BLAS pool in the batched solves
+        if a.profile and a.baseline:
+            print_profile_ab(a.duration, a.baseline)
+            return
         if a.profile:
             print_profile(a.duration)
             return

@@ -205,3 +205,13 @@ def test_anfis_rows_equal_the_per_run_sources_to_rounding() -> None:
     # sources of two models: no rows evaluator (the batch calls them one by one)
     other = AnfisRate(load_model("builtin"), 0.0, 0.5)
     assert AnfisRate.rows([rates[0], other]) is None
+
+
+def test_a_batch_evaluates_its_anfis_rows_at_once_from_three_on() -> None:
+    cfg = _configs()[-1]  # PID-P-ANFIS-AVIC
+    three = stack([build(cfg) for _ in range(3)])[0]
+    two = stack([build(cfg) for _ in range(2)])[0]
+    assert isinstance(three, ImpedanceBatch)
+    assert isinstance(two, ImpedanceBatch)
+    assert three._var_rows is not None  # one numpy evaluation of the ANFIS every T
+    assert two._var_rows is None  # two scalar calls cost less
