@@ -30,9 +30,10 @@ from typing import Any
 from avic.batch.jobs import failed_row, row_from_record, run_dir_of, run_job
 from avic.batch.suite import Job
 
-SPLIT_MIN = 16
-"""Fewest runs stepped in two calls (fewer: the second call's fixed cost per tick is not
-paid back by writing the first half early)."""
+SPLIT_MIN = 32
+"""Fewest runs stepped in two calls (fewer: the two calls' fixed cost per tick, paid on
+half the runs each, is not paid back by writing the first half early; estimated from the
+paper suite's phases: 48 runs gain ~0.7 s of 5, 24 runs lose ~0.1 s)."""
 
 
 def write_result(job: Job, trace: Any, wall: float, out_root: Path, plots: bool) -> dict[str, Any]:
