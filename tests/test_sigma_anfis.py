@@ -298,6 +298,16 @@ def test_closing_blocks_cover_only_large_closing_errors():
     assert blocks[1][:3, 4:].all()  # its mirror image
     assert blocks[-1].sum() == 1  # the smallest: Δf = −2, Δr = +100
     assert blocks[-1][0, 6]
+    # approach side only: the 9 blocks with Δf > 0 and Δr < 0, the same ones in order
+    approach = closing_blocks(cfg.replace(block_sides="approach"))
+    assert len(approach) == 9
+    for a, b in zip(approach, blocks[::2], strict=True):
+        np.testing.assert_array_equal(a, b)
+        i, j = np.nonzero(a)
+        assert np.all(df_c[i] > 0.0)
+        assert np.all(dr_c[j] < 0.0)
+    assert approach[-1].sum() == 1
+    assert approach[-1][6, 0]  # Δf = 2, Δr = −100
 
 
 def test_validation_of_the_fixed_rate_is_no_worse_and_never_better(tmp_path):
@@ -324,3 +334,67 @@ def test_validation_of_the_fixed_rate_is_no_worse_and_never_better(tmp_path):
     assert VALIDATION_SEED not in (cfg.family_seed, 12345, 777)
     train = {r.label for r in training_runs(cfg.replace(n_runs=24))}
     assert not train & {r.label for r in validation_runs(cfg)}
+
+
+def test_count_objective_ranks_runs_no_worse_then_better_then_cost():
+    # keys worked out by hand from the no-worse rule (1 % or 5 mN) on two runs
+    from avic.sigma_training import RunCost, _improves, search_key
+
+    cfg = SigmaDataConfig(objective="count")
+    base = [RunCost(1.0, 0.200, 0.050, []), RunCost(2.0, 0.100, 0.020, [])]
+    assert search_key(base, base, cfg) == (2.0, 0.0, -3.0)
+    # run 0's overshoot 10 mN lower (better), run 1's ss 6 mN higher (worse): 1 no worse
+    trade = [RunCost(0.2, 0.190, 0.050, []), RunCost(0.3, 0.100, 0.026, [])]
+    assert search_key(trade, base, cfg) == (1.0, 1.0, pytest.approx(-0.5))
+    # both within 4 mN (no worse), run 1's ss 6 mN lower (better): 2 no worse, 1 better
+    safe = [RunCost(1.5, 0.204, 0.054, []), RunCost(2.5, 0.100, 0.014, [])]
+    assert search_key(safe, base, cfg) == (2.0, 1.0, -4.0)
+    # the summed cost decides only between equal counts: safe beats trade (lower J) and base
+    assert _improves(search_key(safe, base, cfg), search_key(base, base, cfg))
+    assert not _improves(search_key(trade, base, cfg), search_key(base, base, cfg))
+    assert _improves((2.0, 1.0, -2.9), (2.0, 1.0, -3.0))
+    assert not _improves((2.0, 1.0, -3.0), (2.0, 1.0, -3.0))  # equal: kept, not replaced
+    # the cost objective: J alone, so the trade wins there
+    cost = cfg.replace(objective="cost")
+    assert _improves(search_key(trade, base, cost), search_key(base, base, cost))
+    # a diverged run is never no worse
+    inf = float("inf")
+    assert search_key([RunCost(inf, inf, inf, []), base[1]], base, cfg)[0] == 1.0
+
+
+def test_search_without_moves_keeps_the_fixed_rate_and_blocks_alone_set_only_blocks():
+    # no blocks and no single cells: nothing to try, the table stays σ_start everywhere
+    still = generate(QUICK.replace(cell_moves=False))
+    assert np.all(still.table == QUICK.sigma_start)
+    assert still.cost_best == pytest.approx(still.cost_start, rel=1e-12)
+    assert still.evaluations == 2  # the reference runs and the recording
+    # blocks alone: every accepted move is a whole closing block, so the approach-side
+    # quadrant (Δf > 0, Δr < 0) is the only place the table may differ from σ_start
+    from avic.sigma_training import closing_blocks
+
+    cfg = QUICK.replace(cell_moves=False, block_moves=True, block_sides="approach")
+    blocks = generate(cfg)
+    assert 2 + len(closing_blocks(cfg)) <= blocks.evaluations  # every block tried
+    assert blocks.evaluations <= 2 + len(closing_blocks(cfg)) * len(cfg.sigma_grid)
+    outside = ~np.logical_or.reduce(closing_blocks(cfg))
+    assert np.all(blocks.table[outside] == cfg.sigma_start)
+
+
+def test_validation_score_ranks_a_do_nothing_model_below_one_that_improves():
+    # 24 runs: a model equal to fixed σ on every run (24 no worse, 0 better) against one
+    # worse on 6 runs and better on the other 18 (3/4: the held-out target's share)
+    from avic.sigma_training import Comparison, Validation
+
+    same = Comparison("same", 0.2, 0.2, 0.05, 0.05)
+    worse = Comparison("worse", 0.2, 0.1, 0.05, 0.08)  # ss 30 mN worse
+    better = Comparison("better", 0.2, 0.1, 0.05, 0.05)  # overshoot halved
+    trends = {"k_d overshoot rises": (0, 6)}
+    idle = Validation([same] * 22 + [better] * 2, trends)
+    useful = Validation([worse] * 6 + [better] * 18, trends)
+    assert (idle.n_no_worse, idle.n_better) == (24, 2)
+    assert (useful.n_no_worse, useful.n_better) == (18, 18)
+    assert useful.score() > idle.score()
+    assert useful.score()[0]
+    assert not Validation([worse] * 7 + [better] * 17, trends).score()[0]  # 17 < 18
+    # among models that both improve enough, more runs no worse wins
+    assert Validation([worse] * 5 + [better] * 19, trends).score() > useful.score()

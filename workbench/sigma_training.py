@@ -14,6 +14,9 @@ project's own 1-D model, with no rule written by hand:
        J = Σ_runs [ IAE / duration + w_o · overshoot + w_ss · ss_error ]        [N]
 
    (metrics of docs/metrics.md on the raw f_d). Cells no run visits keep σ = 0.01.
+   Options: closing-error blocks before the cells (``block_moves``, ``block_sides``),
+   no single cells (``cell_moves``), and the ``objective``: the summed J under the guard
+   (shipped) or the count of runs no worse / better than fixed σ first (:func:`search_key`).
 2. **Samples.** With the best table, the runs are repeated and every adaptation instant
    gives a sample (Δf, Δr, σ_table). Δr is the backward difference of Δf over T,
    Δr(t) = (Δf(t) − Δf(t − T)) / T [N/s], as the controller computes it.
@@ -119,6 +122,22 @@ class SigmaDataConfig(Config):
     )
     block_moves: bool = param(
         False, doc="try the closing-error blocks (closing_blocks) before the single cells"
+    )
+    block_sides: str = param(
+        "both",
+        choices=("both", "approach"),
+        doc='closing-error blocks of both signs, or only "approach" ones (Δf > 0 closing: '
+        "the measured force rising towards f_d, the paper's initial control phase)",
+    )
+    cell_moves: bool = param(
+        True, doc="try every visited cell alone (after the blocks, if block_moves)"
+    )
+    objective: str = param(
+        "cost",
+        choices=("cost", "count"),
+        doc='what the search minimises: "cost" the summed J (under the guard); "count" '
+        "lexicographically: most runs no worse than fixed σ, then most runs better (the "
+        "validation verdict's rule, avic.metrics.no_worse), then the summed J",
     )
     overshoot_weight: float = param(2.0, lo=0.0, doc="w_o")
     ss_weight: float = param(10.0, lo=0.0, doc="w_ss")
@@ -428,13 +447,14 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
         base = ev.per_run(table, record=True)  # the fixed rate σ_start: the guard's reference
         cost0 = sum(r.j for r in base)
         samples = [s for r in base for s in r.samples]
-        best = cost0
         for _ in range(cfg.sweeps):
             visits = _visits(samples, cfg.n_cells)
             # block moves first (a whole region at once), then every visited cell, in order
             moves: list[np.ndarray | tuple[int, int]] = []
             moves += closing_blocks(cfg) if cfg.block_moves else []
-            moves += [(int(i), int(j)) for i, j in zip(*np.nonzero(visits), strict=True)]
+            if cfg.cell_moves:
+                moves += [(int(i), int(j)) for i, j in zip(*np.nonzero(visits), strict=True)]
+            best_key = search_key(base, base, cfg)
             for where in moves:
                 for s in cfg.sigma_grid:
                     if np.all(table[where] == s):
@@ -442,9 +462,11 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
                     trial = table.copy()
                     trial[where] = s
                     res = ev.per_run(trial)
-                    c = sum(r.j for r in res)
-                    if c < best - 1e-12 and (not cfg.guard or _guarded(res, base, cfg.guard_tol)):
-                        best, table = c, trial
+                    key = search_key(res, base, cfg)
+                    if _improves(key, best_key) and (
+                        not cfg.guard or _guarded(res, base, cfg.guard_tol)
+                    ):
+                        best_key, table = key, trial
             best, samples = ev(table, record=True)
         visits = _visits(samples, cfg.n_cells)
     finally:
@@ -481,8 +503,35 @@ def closing_blocks(cfg: SigmaDataConfig) -> list[np.ndarray]:
         for j in cols:
             pos = (row >= i) & (col <= j)  # Δf > 0 and falling: f_e rising towards f_d
             neg = (row <= df_c.size - 1 - i) & (col >= dr_c.size - 1 - j)  # the mirror image
-            out += [pos, neg]
+            out += [pos] if cfg.block_sides == "approach" else [pos, neg]
     return out
+
+
+def search_key(res: list[RunCost], base: list[RunCost], cfg: SigmaDataConfig) -> tuple[float, ...]:
+    """What the search maximises for a table whose runs scored ``res`` (``base``: the fixed
+    rate σ_start). ``objective`` "cost": (−J,). "count": (runs no worse than fixed σ, runs
+    better, −J), compared lexicographically: the validation verdict's rule applied to the
+    training runs (overshoot and the ss error over ``ss_window``, tolerance of
+    :func:`avic.metrics.no_worse`), so a table that trades one run's steady state for a
+    lower total is refused, and among tables that keep every run no worse the one that
+    improves the most runs wins before the one with the lowest summed cost."""
+    j = -sum(r.j for r in res)
+    if cfg.objective == "cost":
+        return (j,)
+    nw = [M.no_worse(r.overshoot, b.overshoot) and M.no_worse(r.ss_error, b.ss_error)
+          for r, b in zip(res, base, strict=True)]  # fmt: skip
+    better = [ok and (M.clearly_better(r.overshoot, b.overshoot)
+                      or M.clearly_better(r.ss_error, b.ss_error))
+              for ok, r, b in zip(nw, res, base, strict=True)]  # fmt: skip
+    return (float(sum(nw)), float(sum(better)), j)
+
+
+def _improves(key: tuple[float, ...], best: tuple[float, ...]) -> bool:
+    """Lexicographically larger, the last entry (−J) by more than 1e-12 N."""
+    head, best_head = key[:-1], best[:-1]
+    if head != best_head:
+        return head > best_head
+    return key[-1] > best[-1] + 1e-12
 
 
 def _guarded(res: list[RunCost], base: list[RunCost], tol: float) -> bool:
@@ -551,9 +600,14 @@ class Validation:
     def n_better(self) -> int:
         return sum(r.better() for r in self.rows)
 
-    def score(self) -> tuple[int, int, int]:
-        """What selection maximises, in order: runs no worse, runs better, trends held."""
-        return self.n_no_worse, self.n_better, sum(h for h, _ in self.trends.values())
+    def score(self, better_share: float = 0.75) -> tuple[bool, int, int, int]:
+        """What selection maximises, in order: whether the model is better than fixed σ on
+        at least ``better_share`` of the runs (the held-out target's "better on at least
+        three quarters"), runs no worse, runs better, trends held. Without the first entry
+        a model that is nearly fixed σ would win (it is no worse everywhere and better
+        nowhere: measured, 24 of 24 no worse and 2 better, docs/anfis-training.md)."""
+        return (self.n_better >= better_share * len(self.rows), self.n_no_worse,
+                self.n_better, sum(h for h, _ in self.trends.values()))  # fmt: skip
 
 
 def validation_runs(cfg: SigmaDataConfig, n_runs: int = 24) -> list[TrainingRun]:
