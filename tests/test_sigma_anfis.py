@@ -398,3 +398,7 @@ def test_validation_score_ranks_a_do_nothing_model_below_one_that_improves():
     assert not Validation([worse] * 7 + [better] * 17, trends).score()[0]  # 17 < 18
     # among models that both improve enough, more runs no worse wins
     assert Validation([worse] * 5 + [better] * 19, trends).score() > useful.score()
+    from avic.sigma_training import validation_markdown
+
+    assert "first test: **not met**" in validation_markdown(idle)[2]
+    assert "first test: met" in validation_markdown(useful)[2]

@@ -153,7 +153,9 @@ def paper_tables_markdown(
         out += [f"## {table}: {tc[0].label} — maximum overshoot [N]{heading_suffix}", ""]
         if any(c.controller == "pid_p_anfis_avic" for c in tc):
             out += [f"Held out: every {table} run is held out from the σ ANFIS's training "
-                    "(no training run is a paper case; in-sample: none).", ""]  # fmt: skip
+                    "(no training run is a paper case); the paper-loop model's options were "
+                    "chosen partly on these tables in an earlier session (docs/"
+                    "anfis-training.md, section 4).", ""]  # fmt: skip
         head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
         out += [head, "|---|---|---|---|---|---|---|---|---|"]
         rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
@@ -428,7 +430,10 @@ HELD_OUT_NOTE = (
     "**Held out.** Every cell of Tables 2–7 is held out from the σ ANFIS's training: its "
     "data come from random scenario families (surfaces, force profiles, stiffnesses and "
     "jumps, gains around Table 1, sensor noise; `avic train-anfis`, "
-    "docs/anfis-training.md), none of which is a paper case. No table is in-sample."
+    "docs/anfis-training.md), none of which is a paper case. But the shipped paper-loop "
+    "model's options were chosen in an earlier session among six variants partly by this "
+    "table, so its verdict is partly in-sample; every later variant was judged on a "
+    "validation family only and none replaced it (docs/anfis-training.md, section 4)."
 )
 
 

@@ -667,7 +667,9 @@ def validation_markdown(val: Validation) -> list[str]:
         "",
         f"PID-P-ANFIS-AVIC against fixed σ on {len(val.rows)} random 2 s runs with the "
         f"family's sensor noise: **{val.n_no_worse} no worse, {val.n_better} better** "
-        "(overshoot and ss error, tolerance 1 % or 5 mN). Figure 12 trends with the paper's "
+        "(overshoot and ss error, tolerance 1 % or 5 mN; better on at least three quarters, "
+        f"the selection rule's first test: {'met' if val.score()[0] else '**not met**'}). "
+        "Figure 12 trends with the paper's "
         "gain values on validation runs: "
         + ", ".join(f"{k} on {h} of {n}" for k, (h, n) in val.trends.items())
         + ".",
