@@ -225,8 +225,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
     where the suite has them), OUT/plots/<scenario>.png and OUT/report.html (tables and
     figures in one file). Ctrl-C stops cleanly; --resume
     continues. Exit status 0, 1 if a run failed, 130 after Ctrl-C."""
+    import os
+
     from avic.batch.executors import fork_is_safe
 
+    # a compare renders nothing with MuJoCo: no OpenGL binding imported with it (glfw,
+    # cffi: 0.05 s of every process's start-up); a user's own choice stays
+    os.environ.setdefault("MUJOCO_GL", "disable")
     kind = args.executor or ("ray" if args.address else "local")
     many = (args.jobs or available_cpus()) > 1
     if many and (kind == "lockstep" or (kind == "local" and not fork_is_safe())):
@@ -270,7 +275,6 @@ def cmd_compare(args: argparse.Namespace) -> int:
     _check_compare_out(out, identity, resume=args.resume, force=args.force)
     if executor == "ray" and args.address:
         check_ray_address(args.address)
-    import os
     import time
 
     from avic.batch.executors import timeline_event

@@ -508,13 +508,15 @@ def _executor(kind: str, workers: int | None, out: Path, plots: bool, address: s
     if not fork_is_safe():
         return LocalPool(n, out, plots, preload)
     # forked from this process, which has imported the simulation modules (and compiled
-    # the scenes) to check the suite: the workers import only what it does not need
+    # the scenes) to check the suite, and imports the plots' here, once for every worker
     import importlib
 
     later = tuple(m for m in preload or () if m in WORKER_ONLY)
     for name in preload or ():
         if name not in later:
             importlib.import_module(name)
+    if not fork_is_safe():  # an import started a thread after all
+        return LocalPool(n, out, plots, preload)
     pool = LocalPool(n, out, plots, fork=True, imports=later)
     pool.start()  # now, outside the driver's SIGINT handler
     return pool

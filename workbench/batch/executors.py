@@ -48,9 +48,11 @@ def start_forkserver(preload: list[str]) -> None:
     forkserver.ensure_running()
 
 
-WORKER_ONLY = ("pyarrow.parquet", *PLOT_PRELOAD)
-"""Of :func:`worker_preload`, what a worker forked from the driver imports itself (pyarrow
-starts native threads when imported; the driver of a pool needs neither)."""
+WORKER_ONLY = ("pyarrow.parquet",)
+"""Of :func:`worker_preload`, what a worker forked from the driver imports itself: pyarrow
+starts native threads when imported (jemalloc's), which a fork must not copy. The rest,
+matplotlib included (no thread), the driver imports before it forks: once for all workers,
+their pages shared."""
 
 
 # ----------------------------------------------------------------------------------------
