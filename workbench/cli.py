@@ -530,7 +530,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     interrupted = False
     try:
         rc = func(args)
-        if argv is None and getattr(args, "exit_now", False):
+        # (not under a tracer or profiler: coverage and cProfile write their data at exit)
+        if argv is None and getattr(args, "exit_now", False) and not (
+                sys.gettrace() or sys.getprofile()):  # fmt: skip
             exit_now(rc)
         return rc
     except AvicError as e:
