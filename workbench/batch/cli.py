@@ -282,9 +282,17 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if os.environ.get("AVIC_BATCH_TIMELINE"):  # start-up: imports, the suite and its checks
         now = time.time()
         timeline_event("driver", "prepare", now - _since_start(), now, time.process_time())
-    res = run_suite(jobs, out, workers=args.jobs, executor=executor, address=args.address,
-                    resume=args.resume, plots=args.plots, run_plots=args.run_plots,
-                    quiet=args.quiet, suite_name=suite.name, identity=identity)  # fmt: skip
+    import gc
+
+    # what is held now (the modules, the suite) lives to the end: full collections during
+    # the runs and plots in this process skip it (one cost 0.24 s; docs/batch.md)
+    gc.freeze()
+    try:
+        res = run_suite(jobs, out, workers=args.jobs, executor=executor, address=args.address,
+                        resume=args.resume, plots=args.plots, run_plots=args.run_plots,
+                        quiet=args.quiet, suite_name=suite.name, identity=identity)  # fmt: skip
+    finally:
+        gc.unfreeze()
     if res.interrupted:
         print(f"compare: interrupted: {len(res.rows)} of {plural(res.total, 'run')} finished "
               f"(in {out / RESULTS_CSV}); run again with --resume to continue", file=sys.stderr)  # fmt: skip

@@ -280,6 +280,7 @@ class LocalPool:
                                          initializer=_worker_init,
                                          initargs=(tuple(imports),))  # fmt: skip
         self.closed = False
+        self._frozen = False
         self._futures: dict[Any, int] = {}
         self._jobs: dict[int, Job] = {}
         self._plot_futures: dict[Any, int] = {}
@@ -296,9 +297,19 @@ class LocalPool:
             return fut
 
     def start(self) -> None:
-        """Start the workers now (a fork start method forks them all at the first task);
-        SIGINT is ignored while they are forked, so that none inherits Python's handler
-        before its initializer ignores it."""
+        """Start the workers now (a fork start method forks them all at the first task).
+
+        Forked: SIGINT is ignored while they are forked, so that none inherits Python's
+        handler before its initializer ignores it; and the objects this process holds are
+        frozen first (``gc.freeze``, undone at :meth:`close`): the workers' collections
+        then never walk the ~10⁵ inherited objects (a full collection cost 0.24 s), nor
+        write to their pages (copy-on-write), as Python's documentation advises before a
+        fork."""
+        if self.forked:
+            import gc
+
+            gc.freeze()
+            self._frozen = True
         try:
             old = signal.signal(signal.SIGINT, signal.SIG_IGN)
         except ValueError:  # not the main thread
@@ -308,6 +319,13 @@ class LocalPool:
             self._submit(_ready)
         finally:
             signal.signal(signal.SIGINT, old)
+
+    def _unfreeze(self) -> None:
+        if self._frozen:
+            import gc
+
+            gc.unfreeze()
+            self._frozen = False
 
     def submit(self, index: int, job: Job) -> None:
         self._jobs[index] = job
@@ -373,10 +391,12 @@ class LocalPool:
         self._pool.shutdown(wait=False, cancel_futures=True)
         self._futures.clear()
         self._plot_futures.clear()
+        self._unfreeze()
 
     def close(self) -> None:
         self.closed = True
         self._pool.shutdown(wait=True, cancel_futures=True)
+        self._unfreeze()
 
 
 def _ray_plot(plot: OverlayPlot, traces: dict[str, bytes]) -> bytes:
