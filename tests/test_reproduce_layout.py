@@ -178,8 +178,9 @@ def test_table_logic_marks_suspects_na_and_sine_only_rows() -> None:
     # the ANFIS column is there: its runs are held out from its training
     assert md[2] == (
         "Held out: every Table 2 run is held out from the σ ANFIS's training (no training "
-        "run is a paper case); the paper-loop model's options were chosen partly on these "
-        "tables in an earlier session (docs/anfis-training.md, section 4)."
+        "run is a paper case); the 1-D model's options were chosen partly on the 1-D tables "
+        "in an earlier session, the arm model's on arm validation runs only "
+        "(docs/anfis-training.md)."
     )
     assert md[3] == ""
     rows = {ln.split(" | ")[1]: ln for ln in md if ln.startswith("| plane |")}

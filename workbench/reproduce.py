@@ -153,9 +153,9 @@ def paper_tables_markdown(
         out += [f"## {table}: {tc[0].label} — maximum overshoot [N]{heading_suffix}", ""]
         if any(c.controller == "pid_p_anfis_avic" for c in tc):
             out += [f"Held out: every {table} run is held out from the σ ANFIS's training "
-                    "(no training run is a paper case); the paper-loop model's options were "
-                    "chosen partly on these tables in an earlier session (docs/"
-                    "anfis-training.md, section 4).", ""]  # fmt: skip
+                    "(no training run is a paper case); the 1-D model's options were chosen "
+                    "partly on the 1-D tables in an earlier session, the arm model's on arm "
+                    "validation runs only (docs/anfis-training.md).", ""]  # fmt: skip
         head = "| case | controller | constant f_d: ours | paper | sinusoidal f_d: ours | paper | settling (const) [s] | ss error (sine) [N] | why it differs |"
         out += [head, "|---|---|---|---|---|---|---|---|---|"]
         rows = sorted({c.row for c in tc}, key=lambda r: (r != "", r))
@@ -430,10 +430,10 @@ HELD_OUT_NOTE = (
     "**Held out.** Every cell of Tables 2–7 is held out from the σ ANFIS's training: its "
     "data come from random scenario families (surfaces, force profiles, stiffnesses and "
     "jumps, gains around Table 1, sensor noise; `avic train-anfis`, "
-    "docs/anfis-training.md), none of which is a paper case. But the shipped paper-loop "
-    "model's options were chosen in an earlier session among six variants partly by this "
-    "table, so its verdict is partly in-sample; every later variant was judged on a "
-    "validation family only and none replaced it (docs/anfis-training.md, section 4)."
+    "docs/anfis-training.md), none of which is a paper case. But the 1-D (paper-loop) "
+    "model's options were chosen in an earlier session among six variants partly by the "
+    "1-D table, so its 1-D verdict is partly in-sample; every later 1-D variant, and the "
+    "arm model, was judged on validation families only (docs/anfis-training.md, section 4)."
 )
 
 
