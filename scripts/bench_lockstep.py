@@ -9,10 +9,12 @@ Workload: the arm paper suite (48 runs, 4 scenes; ``avic compare --level arm``),
 (``time.thread_time``: the CPU time of this thread, which the other jobs on the shared
 machine disturb far less than wall time), interleaved:
 
-* single: 2 runs of each scene through ``simulate_arm`` (what ``avic compare`` runs per
-  job: scene build, reset, loop), one before the lockstep and one after it (so that the
-  load of the round is centred on both alike); the suite's single-run CPU time is
-  estimated as the scene's per-run mean times its number of runs;
+* single: every one of the 48 runs through ``simulate_arm`` (what ``avic compare`` runs per
+  job: scene build, reset, loop), half of each scene's runs (every other one, alternating
+  every round) before the lockstep and the other half after it (so that the load of the
+  round is centred on both alike); the suite's single-run CPU time is their sum (measured,
+  not estimated: the runs of a scene differ by controller and force profile, the
+  PID-P-ANFIS-AVIC ones by ~10 µs a tick);
 * lockstep: all 48 runs through one ``simulate_lockstep`` (one scene build per scene, 48
   resets, the batched loop: one physics batch per scene), ``nthread = 1``.
 
@@ -39,6 +41,7 @@ over this version's (the before/after of a change, measured in one run).
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import statistics
 import time
@@ -62,6 +65,9 @@ def _groups(duration: float | None) -> list[list[Any]]:
 
 
 def _cpu(fn: Any) -> tuple[float, Any]:
+    """CPU time of this thread for ``fn()`` [s], and its result; the garbage of earlier
+    calls collected first (outside the timing): each timed call starts from a clean heap."""
+    gc.collect()
     t0 = time.thread_time()
     out = fn()
     return time.thread_time() - t0, out
@@ -99,10 +105,12 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
     ratio, rtf_l, rtf_s, n1, dev = [], [], [], [], []
     ratio_b, gain = [], []
     all_runs = [s for g in groups for s in g]
-    simulate_lockstep(groups[0][:2])  # warm-up: imports, first compile
+    # warm-up: imports, every scene compiled and its caches filled, on both paths
+    simulate_lockstep([g[0] for g in groups])
     if base is not None:
-        base(groups[0][:2])
-    simulate_arm(groups[0][0])
+        base([g[0] for g in groups])
+    for g in groups:
+        simulate_arm(g[0])
     for r in range(rounds):
         sim_s = sum(s.duration for g in groups for s in g)
         worst = 0.0
@@ -110,15 +118,15 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
         locks: dict[tuple[str, str], Any] = {}
         singles = singles_d
 
-        def single(half: int, singles: dict = singles_d) -> list[float]:
-            """Run ``half`` (0, 1) of each scene: its CPU time per simulated second."""
-            per = []
+        def single(half: int, singles: dict = singles_d) -> float:
+            """Run every other run of each scene from ``half`` (0, 1): their CPU time [s]."""
+            total = 0.0
             for g in groups:
-                s = g[half]
-                c, tr = _cpu(lambda s=s: simulate_arm(s))
-                per.append(c / s.duration)
-                singles[s.name, s.controller.KIND] = tr
-            return per
+                for s in g[half::2]:
+                    c, tr = _cpu(lambda s=s: simulate_arm(s))
+                    total += c
+                    singles[s.name, s.controller.KIND] = tr
+            return total
 
         def lock(locks: dict = locks) -> float:
             every = [s for g in groups for s in g]
@@ -127,9 +135,9 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
                 locks[s.name, s.controller.KIND] = tr
             return c
 
-        # the single runs around the others (one run of each scene before, one after: the
-        # load the round saw is centred on the lockstep's); the suite's single-run CPU time
-        # is each scene's mean per simulated second times its simulated seconds
+        # the single runs around the others (half of each scene's runs before, the other
+        # half after: the load the round saw is centred on the lockstep's); the suite's
+        # single-run CPU time is the sum over all of its runs
         first, out = r % 2, {}
         before = single(first)
         runs = {"lock": lock}
@@ -139,10 +147,9 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
             if name in runs:
                 out[name] = runs[name]()
         after = single(1 - first)
-        cpu_single = sum(
-            (a + b) / 2.0 * sum(s.duration for s in g)
-            for a, b, g in zip(before, after, groups, strict=True)
-        )
+        cpu_single = before + after
+        if len(singles) != n_total:
+            raise RuntimeError(f"{len(singles)} single runs for {n_total} runs")
         cpu_lock = out["lock"]
         if base is not None:
             ratio_b.append(cpu_single / out["base"])
@@ -203,7 +210,7 @@ def _section(opts: Any) -> dict[str, Any]:
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
-        figs = bench_lockstep(opts.quick, 1 if opts.quick else 3)
+        figs = bench_lockstep(opts.quick, 1 if opts.quick else 5)
     note = f"{figs['runs']} arm paper runs, scenes {figs['scenes']}, thread CPU, interleaved"
     out = {}
     for key in TARGETS:
