@@ -129,6 +129,13 @@ def test_held_out_markdown_counts_and_marks() -> None:
     assert md[12].startswith("Short of the target by: Table 2 plane (constant): overshoot "
                              "1.000 → 1.200 N. The measured causes")  # fmt: skip
     assert "ss error" not in md[12].split(". ")[0]
+    # on the arm the paper loop's measured cause is not claimed for the arm's cells
+    arm = R.held_out_markdown(rows, " (arm)", level="arm")
+    assert arm[:12] == md[:12]
+    assert arm[12].startswith("Short of the target by: Table 2 plane (constant): overshoot "
+                              "1.000 → 1.200 N. Their causes on the arm level are not "
+                              "measured yet")  # fmt: skip
+    assert "residual oscillation" not in arm[12]
     assert md[-1] == ""
     assert R.held_out_markdown(rows)[0] == (
         "## Held out: PID-P-ANFIS-AVIC against PID-P-AVIC with fixed σ = 0.01 (Tables 2–7)"
@@ -293,3 +300,24 @@ def test_fig12_gap0_text_says_whether_the_k_d_trend_holds_from_contact() -> None
     assert "k_d → more overshoot holds: 0.050 / 0.060 / 0.070 N for k_d = 0.6 / 0.8 / 1" in text
     assert "does **not** hold" in " ".join(R._fig12_gap0_text(rows([0.07, 0.06, 0.05])))
     assert R._fig12_gap0_text(_fig12([0.3, 0.2, 0.1], [0.5, 0.4, 0.3], [0.1, 0.2, 0.3])) == []
+
+
+def test_compare_summary_passes_each_level_to_the_paper_tables(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    # the arm's held-out verdict must not claim the paper loop's measured causes: the
+    # summary tells paper_tables_markdown which level its cells ran on
+    from avic.batch import summary as S
+
+    seen: list[tuple[str, str]] = []
+
+    def tables(cells, controllers, *, heading_suffix="", notes=None, level="1d"):  # type: ignore[no-untyped-def]
+        seen.append((heading_suffix, level))
+        return []
+
+    monkeypatch.setattr(S, "paper_cells", lambda rows, level: ([], {}))
+    monkeypatch.setattr(R, "paper_tables_markdown", tables)
+    rows = [{"scenario": "plane-constant", "level": lvl, "controller": "pid_p_avic",
+             "status": "ok"} for lvl in ("1d", "arm")]  # fmt: skip
+    S.summary_markdown(rows)
+    assert seen == [(" (1d)", "1d"), (" (arm)", "arm")]

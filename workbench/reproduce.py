@@ -128,6 +128,7 @@ def paper_tables_markdown(
     *,
     heading_suffix: str = "",
     notes: Mapping[tuple[str, str, str], str] | None = None,
+    level: str = "1d",
 ) -> list[str]:
     """Markdown of Tables 2-7 in the paper's layout: ours beside the paper's overshoot for
     constant and sinusoidal force (the layout of ``avic reproduce``'s report), a "why it
@@ -140,6 +141,8 @@ def paper_tables_markdown(
         heading_suffix: appended to each table heading (e.g. the level).
         notes: (case, force_kind, controller) -> text that replaces ours (``failed``) or is
             appended to it.
+        level: the level the cells ran on ("1d", "arm"): the held-out verdict names the
+            measured causes of its shortfall only where they were measured (the 1-D level).
     """
     notes = notes or {}
     if controllers is None:
@@ -203,7 +206,7 @@ def paper_tables_markdown(
                 )
         out.append("")
         out += table_definitions(tc, na_settling=any_na, suspect=any_suspect)
-    out += held_out_markdown(held_out_rows(cells), heading_suffix)
+    out += held_out_markdown(held_out_rows(cells), heading_suffix, level=level)
     return out
 
 
@@ -479,8 +482,10 @@ def held_out_rows(cells: Sequence[CellResult]) -> list[HeldOutRow]:
     return out
 
 
-def held_out_markdown(rows: Sequence[HeldOutRow], heading_suffix: str = "") -> list[str]:
-    """The held-out comparison table and its verdict."""
+def held_out_markdown(rows: Sequence[HeldOutRow], heading_suffix: str = "", *,
+                      level: str = "1d") -> list[str]:  # fmt: skip
+    """The held-out comparison table and its verdict; ``level`` ("1d", "arm") says which
+    causes of a shortfall the verdict may name (those measured on that level)."""
     if not rows:
         return []
     n_ok = sum(r.no_worse() for r in rows)
@@ -511,11 +516,18 @@ def held_out_markdown(rows: Sequence[HeldOutRow], heading_suffix: str = "") -> l
         "",
     ]
     worse = [_shortfall(r) for r in rows if not r.no_worse()]
-    if worse:
+    if worse and level == "1d":
         out += [
             "Short of the target by: " + "; ".join(worse) + ". The measured causes are in "
             "docs/anfis-training.md, section 4 (the ss error of the last 0.2 s samples a "
             "residual oscillation there; the RMS error over the last second falls).",
+            "",
+        ]
+    elif worse:  # measured on the paper loop only: not claimed for another level's cells
+        out += [
+            "Short of the target by: " + "; ".join(worse) + f". Their causes on the {level} "
+            "level are not measured yet (docs/anfis-training.md, section 4, has the paper "
+            "loop's).",
             "",
         ]
     return out

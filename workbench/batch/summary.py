@@ -194,7 +194,9 @@ def summary_markdown(
             suffix = f" ({level})" if len(levels) > 1 or level != "1d" else ""
             from avic.reproduce import paper_tables_markdown
 
-            lines += paper_tables_markdown(cells, controllers, heading_suffix=suffix, notes=notes)
+            lines += paper_tables_markdown(
+                cells, controllers, heading_suffix=suffix, notes=notes, level=level
+            )
     if other:
         lines += ["## Other scenarios", "", *generic_table_markdown(other)]
     failed = [r for r in rows if r["status"] == "failed"]
