@@ -459,19 +459,10 @@ def _preflight_arm(scn: Scenario) -> None:
         _GEOMETRY_OK.add(key)
 
 
-@functools.lru_cache(maxsize=256)
-def _loop_mass(cfg: ImpedanceConfig, k_e: float, dt: float, bandwidth: float) -> float:
-    """``loop_mass`` remembered (2.4 ms of bisection over ``np.roots`` each; the 48 jobs of
-    the arm paper suite have 8 distinct ones)."""
-    from avic.envs.arm.run import loop_mass
-
-    return loop_mass(cfg, k_e, dt, bandwidth)
-
-
 def _arm_controller(scn: Scenario) -> ControllerConfig:
     """The controller the arm loop builds (its period, its σ model, the mass rule), with
     every refusal naming the user's field."""
-    from avic.envs.arm.run import POLE_STEP_LIMIT, fastest_pole
+    from avic.envs.arm.run import POLE_STEP_LIMIT, fastest_pole, loop_mass
 
     arm = scn.arm
     dt = arm.control_dt
@@ -486,7 +477,7 @@ def _arm_controller(scn: Scenario) -> ControllerConfig:
     values = scn.stiffness.values
     i_max = max(range(len(values)), key=lambda i: values[i])
     k_e_max = float(values[i_max])
-    m_need = _loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
+    m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
     if m_need <= cfg.m:
         return cfg
     if arm.mass_rule == "keep":

@@ -518,12 +518,9 @@ def search_key(res: list[RunCost], base: list[RunCost], cfg: SigmaDataConfig) ->
     j = -sum(r.j for r in res)
     if cfg.objective == "cost":
         return (j,)
-    nw = [M.no_worse(r.overshoot, b.overshoot) and M.no_worse(r.ss_error, b.ss_error)
-          for r, b in zip(res, base, strict=True)]  # fmt: skip
-    better = [ok and (M.clearly_better(r.overshoot, b.overshoot)
-                      or M.clearly_better(r.ss_error, b.ss_error))
-              for ok, r, b in zip(nw, res, base, strict=True)]  # fmt: skip
-    return (float(sum(nw)), float(sum(better)), j)
+    runs = [Comparison("", b.overshoot, r.overshoot, b.ss_error, r.ss_error)
+            for r, b in zip(res, base, strict=True)]  # fmt: skip
+    return (float(sum(c.no_worse() for c in runs)), float(sum(c.better() for c in runs)), j)
 
 
 def _improves(key: tuple[float, ...], best: tuple[float, ...]) -> bool:

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import math
 import operator
 import time
@@ -60,11 +61,13 @@ def fastest_pole(cfg: ImpedanceConfig, k_e: float, m: float | None = None) -> fl
     return float(np.max(np.abs(roots)))
 
 
+@functools.lru_cache(maxsize=256)  # 2.4 ms of bisection; the suite check and the runs ask
 def loop_mass(cfg: ImpedanceConfig, k_e: float, dt: float, bandwidth: float = math.inf) -> float:
     """Smallest impedance mass m >= cfg.m [kg] whose fastest contact pole is resolved by the
     loop period ``dt`` [s] (|s| dt <= POLE_STEP_LIMIT) and slower than ``bandwidth``
     [rad/s], what the arm's position servo can follow. The slow dynamics,
-    −(k + k_e k_p)/(b + k_e k_d), do not depend on m."""
+    −(k + k_e k_p)/(b + k_e k_d), do not depend on m. Remembered per arguments (the frozen
+    config is the key): the suite's checks and the runs ask for the same few."""
     limit = min(POLE_STEP_LIMIT / dt, bandwidth)
     if fastest_pole(cfg, k_e) <= limit:
         return cfg.m
