@@ -252,6 +252,36 @@ def fork_is_safe() -> bool:
             and not any(m in sys.modules for m in ("ray", "pyarrow")))  # fmt: skip
 
 
+def process_pool(workers: int, preload: list[str] | None = None, *, fork: bool = False,
+                 imports: tuple[str, ...] = ()) -> Any:  # fmt: skip
+    """A ``ProcessPoolExecutor`` of ``workers`` pool workers (:func:`_worker_init`), forked
+    from this process as it is (``fork``, then ``imports`` imported in each worker) or
+    started by the forkserver with ``preload`` (default ``WORKER_PRELOAD``) imported there."""
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    if fork:
+        ctx: Any = mp.get_context("fork")
+    else:
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(WORKER_PRELOAD if preload is None else preload)
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init,
+                               initargs=(tuple(imports),))  # fmt: skip
+
+
+def terminate_pool(pool: Any) -> None:
+    """Stop a ``ProcessPoolExecutor`` at once: its worker processes terminated and waited
+    for (10 s each), the pool shut down without waiting for its queued work."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(timeout=10)
+    pool.shutdown(wait=False, cancel_futures=True)
+
+
 class LocalPool:
     """``concurrent.futures.ProcessPoolExecutor`` with ``workers`` processes.
 
@@ -264,21 +294,11 @@ class LocalPool:
     def __init__(self, workers: int, out_root: Path, plots: bool,
                  preload: list[str] | None = None, *, fork: bool = False,
                  imports: tuple[str, ...] = ()) -> None:  # fmt: skip
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        if fork:
-            ctx: Any = mp.get_context("fork")
-        else:
-            ctx = mp.get_context("forkserver")
-            ctx.set_forkserver_preload(WORKER_PRELOAD if preload is None else preload)
         self.forked = fork
         self.workers = workers
         self.capacity = workers + 1  # one queued: no worker waits while the parent writes
         self.out_root, self.plots = out_root, plots
-        self._pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
-                                         initializer=_worker_init,
-                                         initargs=(tuple(imports),))  # fmt: skip
+        self._pool = process_pool(workers, preload, fork=fork, imports=imports)
         self.closed = False
         self._frozen = False
         self._futures: dict[Any, int] = {}
@@ -379,16 +399,9 @@ class LocalPool:
 
     def abort(self) -> None:
         self.closed = True
-        procs = list((getattr(self._pool, "_processes", None) or {}).values())
         for fut in [*self._futures, *self._plot_futures]:
             fut.cancel()
-        for p in procs:
-            with contextlib.suppress(Exception):
-                p.terminate()
-        for p in procs:
-            with contextlib.suppress(Exception):
-                p.join(timeout=10)
-        self._pool.shutdown(wait=False, cancel_futures=True)
+        terminate_pool(self._pool)
         self._futures.clear()
         self._plot_futures.clear()
         self._unfreeze()

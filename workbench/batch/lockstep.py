@@ -233,15 +233,10 @@ class LockstepExecutor:
         if self.threads < 2 or (self._pool is None and n_runs < 2):
             return None
         if self._pool is None:
-            import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor
+            from avic.batch.executors import process_pool, worker_preload
 
-            from avic.batch.executors import _worker_init, worker_preload
-
-            ctx = mp.get_context("forkserver")  # started by __init__ (or the compare) with
-            ctx.set_forkserver_preload(worker_preload((), self.plots))  # what writers need
-            self._pool = ProcessPoolExecutor(max_workers=self.threads, mp_context=ctx,
-                                             initializer=_worker_init)  # fmt: skip
+            # the forkserver started by __init__ (or the compare) with what writers need
+            self._pool = process_pool(self.threads, worker_preload((), self.plots))
         return self._pool
 
     def _collect(self, timeout: float) -> None:
@@ -280,11 +275,9 @@ class LockstepExecutor:
             fut.cancel()
         self._writing.clear()
         if self._pool is not None:
-            procs = list(getattr(self._pool, "_processes", {}).values())
-            for p in procs:
-                with contextlib.suppress(Exception):
-                    p.terminate()
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            from avic.batch.executors import terminate_pool
+
+            terminate_pool(self._pool)
             self._pool = None
 
     def close(self) -> None:
