@@ -61,14 +61,16 @@ their pages shared."""
 TIMELINE_ENV = "AVIC_BATCH_TIMELINE"
 
 
-def timeline_event(kind: str, name: str, start: float, end: float, cpu: float) -> None:
+def timeline_event(kind: str, name: str, start: float, end: float, cpu: float,
+                   faults: int = 0) -> None:  # fmt: skip
     """With ``AVIC_BATCH_TIMELINE=FILE`` in the environment: append one JSON line (pid, ppid,
-    kind, name, wall start and end [s since the epoch], CPU [s]) to FILE; else nothing."""
+    kind, name, wall start and end [s since the epoch], CPU [s], the process's minor page
+    faults meanwhile) to FILE; else nothing."""
     path = os.environ.get(TIMELINE_ENV)
     if not path:
         return
     line = json.dumps({"pid": os.getpid(), "ppid": os.getppid(), "kind": kind, "name": name,
-                       "start": start, "end": end, "cpu": cpu})  # fmt: skip
+                       "start": start, "end": end, "cpu": cpu, "faults": faults})  # fmt: skip
     fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
     try:
         os.write(fd, (line + "\n").encode())  # one short append: whole lines, any writer
@@ -83,11 +85,15 @@ def timed(kind: str, name: str) -> Iterator[None]:
     if not os.environ.get(TIMELINE_ENV):
         yield
         return
+    import resource
+
     t0, c0 = time.time(), time.thread_time()
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
     try:
         yield
     finally:
-        timeline_event(kind, name, t0, time.time(), time.thread_time() - c0)
+        faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+        timeline_event(kind, name, t0, time.time(), time.thread_time() - c0, faults)
 
 
 # ----------------------------------------------------------------------------------------
