@@ -108,6 +108,35 @@ def test_arm_figure_has_tangential_force_when_traced_and_the_tool_path() -> None
     assert ax_t.get_lines()[0].get_ydata() == pytest.approx(np.full(n, 5.0))
 
 
+@pytest.mark.parametrize("arm", [False, True])
+def test_kept_figure_draws_the_same_png_as_a_new_one(tmp_path: Path, arm: bool) -> None:
+    """``force_png`` draws on a figure it keeps per layout, cleared between calls: after
+    figures with an inset, a stiffness schedule, a tool raster and wider forces, each PNG is
+    byte for byte what a new figure gives (a clear() that left a curve, a legend, an inset,
+    the old limits or the raster's aspect behind would change the pixels)."""
+    n = T.size
+    kw: dict[str, np.ndarray] = {}
+    raster: dict[str, np.ndarray] = {}
+    if arm:
+        line = np.column_stack([0.35 + 0.2 * T, 0.001 * np.sin(T), np.zeros(n)])
+        kw = {"p_tool": line, "p_ref": line, "n_est": np.tile([0.0, 0.0, 1.0], (n, 1)),
+              "f_contact": np.column_stack([3.0 * np.ones(n), np.zeros(n), np.ones(n)])}  # fmt: skip
+        square = np.column_stack([0.4 + 0.05 * np.sin(9 * T), 0.05 * np.cos(7 * T), np.zeros(n)])
+        raster = {**kw, "p_tool": square, "p_ref": square}
+    k = np.where(T < 0.7, 1e4, 2e4)
+    f = _step_response(T, 0.05)
+    figures = [
+        ({"aic": _trace(f, **kw), "avic": _trace(1.001 * f, **kw)}, "overlap: an inset"),
+        ({"aic": _trace(50.0 * f, k_e=k, **raster)}, "wide forces, k_e steps, a raster"),
+        ({"aic": _trace(f, **kw), "pid_p_avic": _trace(0.5 * f, **kw)}, "apart"),
+        ({"aic": _trace(f, k_e=k, **kw)}, "k_e steps"),
+    ]
+    for traces, title in figures + figures[::-1]:
+        png = tmp_path / "new.png"
+        P.save_figure(P.force_figure(traces, title), png)
+        assert P.force_png(traces, title) == png.read_bytes(), title
+
+
 def _text_boxes(fig) -> list[tuple[object, object]]:  # (axes, bbox in display units)
     """Every visible, non-empty text of every top-level axes (title, labels, tick labels)."""
     renderer = fig.canvas.get_renderer()

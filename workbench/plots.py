@@ -44,9 +44,17 @@ PNG_OPTIONS: dict[str, Any] = {"dpi": DPI, "format": "png",
 cost (its encoding) for files 2.5 % larger."""
 
 
+FIGURE_RC: dict[Any, Any] = {"axes.titley": 1.0}
+"""rcParams of the force figures, while they are built and saved. The titles sit at a fixed
+height (``axes.titley`` = 1, their ``pad`` above the axes): no panel has anything above
+it, which is where matplotlib's automatic placement would move a title, and that placement
+measured every panel's decorations at each draw, 15 % of the figure's cost."""
+
+
 def save_figure(fig: Figure, path: Path) -> None:
-    """Write a PNG atomically and close the figure."""
-    write_with(path, lambda tmp: fig.savefig(tmp, **PNG_OPTIONS))
+    """Write a PNG atomically (``FIGURE_RC``) and close the figure."""
+    with matplotlib.rc_context(FIGURE_RC):
+        write_with(path, lambda tmp: fig.savefig(tmp, **PNG_OPTIONS))
     plt.close(fig)
 
 
@@ -226,14 +234,16 @@ def _mark_breakpoints(ax: Axes, panel: Axes, breakpoints: Sequence[float]) -> No
                 transform=ax.get_xaxis_transform())  # fmt: skip
 
 
-def _schedule_panel(ax: Axes, tr: Trace, k_changes: bool, fd_steps: bool) -> None:
+def _schedule_panel(ax: Axes, twin: Axes | None, tr: Trace, k_changes: bool,
+                    fd_steps: bool) -> None:  # fmt: skip
+    """The k_e and/or f_d schedule on ``ax``; f_d on ``twin`` (its second y axis) when both."""
     ax.set_label(SCHEDULE)
     if k_changes:
         ax.step(tr.t, np.asarray(tr.k_e) / 1e3, where="post", color="0.2", lw=1.2)
         ax.set_ylabel("k_e [kN/m]")
         ax.set_title("environment stiffness schedule", fontsize=8, loc="left", pad=2)
     if fd_steps:
-        target = ax.twinx() if k_changes else ax
+        target = twin if k_changes and twin is not None else ax
         target.plot(tr.t, tr.fd_raw, "--", color=DESIRED_COLOUR, lw=1.0)
         target.set_ylabel("f_d [N]")
         if not k_changes:
@@ -280,50 +290,146 @@ def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
     inset where curves overlap; the k_e / f_d schedule below where it changes; on the arm
     the tangential force (when the trace has ``f_contact``) and the tool path beside it.
 
-    The titles sit at a fixed height (``axes.titley`` = 1, their ``pad`` above the axes):
-    no panel has anything above it, which is where matplotlib's automatic placement would
-    move a title, and that placement measured every panel's decorations at each draw, 15 %
-    of the figure's cost (the PNG is the same byte for byte; docs/batch.md)."""
-    with matplotlib.rc_context({"axes.titley": 1.0}):
-        return _force_figure(traces, title, use, desired_label)
+    A new figure (pyplot's); save it with :func:`save_figure` (``FIGURE_RC``)."""
+    with matplotlib.rc_context(FIGURE_RC):
+        layout = _layout_of(traces)
+        panels = _new_panels(layout, plt.figure(figsize=_figure_size(layout)))
+        _draw_force(panels, layout, traces, title, use, desired_label)
+        return panels.fig
 
 
-def _force_figure(traces: Mapping[str, Trace], title: str, use: str,
-                  desired_label: str) -> Figure:  # fmt: skip
+def force_png(traces: Mapping[str, Trace], title: str, use: str = "f_true") -> bytes:
+    """:func:`force_figure` as PNG bytes, drawn on a figure of the same layout that this
+    process keeps from one call to the next (its panels, their ticks and the renderer;
+    the curves, insets, legends and limits are removed and drawn anew): 18 % cheaper than
+    building a new figure each time (the 12 arm figures, a kept figure per layout: 3.28 →
+    2.70 s; docs/batch.md), and the same bytes as :func:`force_figure` saved with :func:`save_figure` (tested)."""
+    import io
+
+    with matplotlib.rc_context(FIGURE_RC):
+        layout = _layout_of(traces)
+        panels = _KEPT.get(layout)
+        if panels is None:
+            from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+            fig = Figure(figsize=_figure_size(layout))
+            FigureCanvasAgg(fig)
+            panels = _KEPT[layout] = _new_panels(layout, fig)
+        else:
+            panels.clear()
+        try:
+            _draw_force(panels, layout, traces, title, use, "desired f_d")
+            buf = io.BytesIO()
+            panels.fig.savefig(buf, **PNG_OPTIONS)
+        except BaseException:
+            del _KEPT[layout]  # half drawn: the next figure of this layout starts anew
+            raise
+        return buf.getvalue()
+
+
+@dataclasses.dataclass(frozen=True)
+class _Layout:
+    """What decides a force figure's panels (and so its size)."""
+
+    arm: bool
+    k_changes: bool  # the schedule panel shows k_e ...
+    fd_steps: bool  # ... and/or f_d (both: f_d on a second y axis)
+    tangential: bool  # the arm's tangential-force panel
+
+    @property
+    def schedule(self) -> bool:
+        return self.k_changes or self.fd_steps
+
+    @property
+    def twin(self) -> bool:
+        return self.k_changes and self.fd_steps
+
+
+def _layout_of(traces: Mapping[str, Trace]) -> _Layout:
     first = next(iter(traces.values()))
-    k_changes, fd_steps, switches = _schedule_changes(first)
-    has_schedule = k_changes or fd_steps
+    k_idx, fd_idx = _switch_indices(first)
     arm = any(tr.p_tool is not None for tr in traces.values())
-    tang = {n: _tangential(tr) for n, tr in traces.items()} if arm else {}
-    has_tang = any(v is not None for v in tang.values())
-    twin = k_changes and fd_steps  # the schedule panel's second y axis, on its right
-    if arm:
-        w, h = 12.5, 5.4 if has_schedule else 4.8
-        fig = plt.figure(figsize=(w, h))
-        # fixed margins [in] (no layout engine: constrained layout laid the figure out twice
-        # per savefig, half its cost); tests/test_report.py checks that nothing is clipped
-        # or overlaps
+    tang = arm and any(getattr(tr, "f_contact", None) is not None for tr in traces.values())
+    return _Layout(arm, bool(k_idx), bool(fd_idx), tang)
+
+
+def _figure_size(layout: _Layout) -> tuple[float, float]:
+    if layout.arm:
+        return 12.5, 5.4 if layout.schedule else 4.8
+    return 7.5, 5.4 if layout.schedule else 4.3
+
+
+@dataclasses.dataclass
+class _Panels:
+    """A force figure's axes: the force, the schedule (and its second y axis), the
+    tangential force, the tool path."""
+
+    fig: Figure
+    ax: Axes
+    ax_s: Axes | None
+    ax_s2: Axes | None
+    ax_t: Axes | None
+    ax_p: Axes | None
+
+    def clear(self) -> None:
+        """Remove what :func:`_draw_force` drew: every curve, marker, inset and legend; the
+        limits back to autoscaling from the data, the aspect to free."""
+        for a in (self.ax, self.ax_s, self.ax_s2, self.ax_t, self.ax_p):
+            if a is None:
+                continue
+            for child in list(a.child_axes):
+                child.remove()
+            for art in [*a.lines, *a.patches, *a.collections, *a.texts, *a.artists,
+                        *a.images]:  # fmt: skip
+                art.remove()
+            if a.legend_ is not None:
+                a.legend_.remove()
+            a.relim()  # no data: the next curves set the limits
+            a.set_autoscale_on(True)
+            a.set_aspect("auto", adjustable="box")
+
+
+_KEPT: dict[_Layout, _Panels] = {}
+"""The figures :func:`force_png` draws on, one per layout, kept for the process's life."""
+
+
+def _new_panels(layout: _Layout, fig: Figure) -> _Panels:
+    """The axes of a ``layout`` figure, with fixed margins [in] (no layout engine:
+    constrained layout laid the figure out twice per savefig, half its cost;
+    tests/test_report.py checks that nothing is clipped or overlaps)."""
+    w, h = _figure_size(layout)
+    sched, twin = layout.schedule, layout.twin
+    if layout.arm:
         outer = fig.add_gridspec(1, 2, width_ratios=(1.7, 1.0),
                                  **_margins(w, h, left=0.75, right=0.2, top=0.4, bottom=0.55,
                                             gap_w=0.85 + 0.55 * twin, n_w=2))  # fmt: skip
-        left = outer[0, 0].subgridspec(2 if has_schedule else 1, 1,
-                                       height_ratios=(3, 1.1) if has_schedule else (1,),
+        left = outer[0, 0].subgridspec(2 if sched else 1, 1,
+                                       height_ratios=(3, 1.1) if sched else (1,),
                                        hspace=_gap(0.3, h - 0.95, 2))  # fmt: skip
-        right = outer[0, 1].subgridspec(2 if has_tang else 1, 1, hspace=_gap(0.85, h - 0.95, 2))
+        right = outer[0, 1].subgridspec(2 if layout.tangential else 1, 1,
+                                        hspace=_gap(0.85, h - 0.95, 2))  # fmt: skip
         ax = fig.add_subplot(left[0, 0])
-        ax_s = fig.add_subplot(left[1, 0], sharex=ax) if has_schedule else None
-        ax_t = fig.add_subplot(right[0, 0]) if has_tang else None
-        ax_p = fig.add_subplot(right[1, 0] if has_tang else right[0, 0])
+        ax_s = fig.add_subplot(left[1, 0], sharex=ax) if sched else None
+        ax_t = fig.add_subplot(right[0, 0]) if layout.tangential else None
+        ax_p = fig.add_subplot(right[1, 0] if layout.tangential else right[0, 0])
     else:
-        w, h = 7.5, 5.4 if has_schedule else 4.3
-        fig = plt.figure(figsize=(w, h))
-        gs = fig.add_gridspec(2 if has_schedule else 1, 1,
-                              height_ratios=(3, 1.1) if has_schedule else (1,),
+        gs = fig.add_gridspec(2 if sched else 1, 1, height_ratios=(3, 1.1) if sched else (1,),
                               **_margins(w, h, left=0.75, right=0.2 + 0.55 * twin, top=0.4,
                                          bottom=0.55, gap_h=0.3, n_h=2))  # fmt: skip
         ax = fig.add_subplot(gs[0, 0])
-        ax_s = fig.add_subplot(gs[1, 0], sharex=ax) if has_schedule else None
+        ax_s = fig.add_subplot(gs[1, 0], sharex=ax) if sched else None
         ax_t = ax_p = None
+    ax_s2 = ax_s.twinx() if ax_s is not None and twin else None  # f_d beside k_e
+    return _Panels(fig, ax, ax_s, ax_s2, ax_t, ax_p)
+
+
+def _draw_force(panels: _Panels, layout: _Layout, traces: Mapping[str, Trace], title: str,
+                use: str, desired_label: str) -> None:  # fmt: skip
+    first = next(iter(traces.values()))
+    _, _, switches = _schedule_changes(first)
+    arm = layout.arm
+    tang = {n: _tangential(tr) for n, tr in traces.items()} if layout.tangential else {}
+    ax, ax_s, ax_t, ax_p = panels.ax, panels.ax_s, panels.ax_t, panels.ax_p
     ax.set_label(FORCE)
     ax.plot(first.t, first.fd_raw, "--", color=DESIRED_COLOUR, lw=1.0, label=desired_label)
     lines: dict[str, tuple[np.ndarray, np.ndarray, str]] = {}
@@ -340,7 +446,7 @@ def _force_figure(traces: Mapping[str, Trace], title: str, use: str,
         ax.set_xlabel("t [s]")
     else:
         ax.tick_params(labelbottom=False)
-        _schedule_panel(ax_s, first, k_changes, fd_steps)
+        _schedule_panel(ax_s, panels.ax_s2, first, layout.k_changes, layout.fd_steps)
         ax_s.set_xlabel("t [s]")
         _mark_breakpoints(ax, ax_s, switches)
     y0, y1 = ax.get_ylim()
@@ -388,13 +494,17 @@ def _force_figure(traces: Mapping[str, Trace], title: str, use: str,
         ax_p.grid(alpha=0.3)
         if ref_drawn:
             ax_p.legend(fontsize=7, loc="best")
-    return fig
 
 
 def plot_force_overlay(traces: Mapping[str, Trace], title: str, path: Path,
                        use: str = "f_true") -> Path:  # fmt: skip
-    """Write :func:`force_figure` as a PNG; return its path."""
-    save_figure(force_figure(traces, title, use), path)
+    """Write :func:`force_figure` as a PNG (drawn by :func:`force_png`); return its path."""
+    data = force_png(traces, title, use)
+
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(data)
+
+    write_with(path, write)
     return path
 
 

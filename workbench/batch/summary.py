@@ -308,17 +308,12 @@ def draw_overlay_png(plot: OverlayPlot, traces: Mapping[str, bytes]) -> bytes:
     for a worker that cannot see the compare folder: the bytes :func:`draw_overlay` writes."""
     import io
 
-    import matplotlib.pyplot as plt
     from avic import runner
-    from avic.plots import PNG_OPTIONS, force_figure, trace_from_columns
+    from avic.plots import force_png, trace_from_columns
 
     tr = {ctl: trace_from_columns(runner.read_trace_columns(io.BytesIO(traces[ctl])))
           for ctl, _ in plot.runs}  # fmt: skip
-    fig = force_figure(tr, plot.title())
-    buf = io.BytesIO()
-    fig.savefig(buf, **PNG_OPTIONS)
-    plt.close(fig)
-    return buf.getvalue()
+    return force_png(tr, plot.title())
 
 
 def write_overlay_plots(rows: Sequence[Mapping[str, Any]], out: Path) -> list[Path]:
