@@ -44,11 +44,15 @@ PNG_OPTIONS: dict[str, Any] = {"dpi": DPI, "format": "png",
 cost (its encoding) for files 2.5 % larger."""
 
 
-FIGURE_RC: dict[Any, Any] = {"axes.titley": 1.0}
+FIGURE_RC: dict[Any, Any] = {"axes.titley": 1.0, "text.hinting": "no_hinting"}
 """rcParams of the force figures, while they are built and saved. The titles sit at a fixed
 height (``axes.titley`` = 1, their ``pad`` above the axes): no panel has anything above
 it, which is where matplotlib's automatic placement would move a title, and that placement
-measured every panel's decorations at each draw, 15 % of the figure's cost."""
+measured every panel's decorations at each draw, 15 % of the figure's cost. The glyphs are
+rendered without FreeType's hinting (``text.hinting``; matplotlib's default is its
+auto-hinter, which fits each glyph's outline to the pixel grid): 6-9 % of a figure (the 12
+arm figures 3.00 -> 2.74 s and 2.70 -> 2.54 s), for text that reads the same at this
+resolution (docs/batch.md)."""
 
 
 def save_figure(fig: Figure, path: Path) -> None:
