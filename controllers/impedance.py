@@ -255,8 +255,6 @@ class ImpedanceController:
         self._T = c.T
         self._filter = ImpedanceFilter(c.m, c.b, c.k, c.dt)
         self._ntd = NTD(c.ntd.r, c.ntd.h, c.T) if c.ntd.enabled else None
-        self._adapt_b = c.ADAPT_DAMPING
-        self._adapt_k = c.ADAPT_STIFFNESS
         self._kp, self._ki, self._kd = c.k_p, c.k_i, c.k_d
         self._vmax = c.max_rate
         self._vmax_on = c.max_rate > 0.0

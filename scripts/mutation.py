@@ -80,6 +80,7 @@ MODULES: dict[str, list[str]] = {
         "tests/test_controllers_1d.py",
         "tests/test_controller_batch.py",
         "tests/test_fastpaths.py",
+        "tests/test_oned.py",  # the fused 1-D loop against the stepped one, cap and records
     ],
     "controllers/ntd.py": [  # the NTD also on rows (the lockstep's batch)
         "tests/test_ntd.py",

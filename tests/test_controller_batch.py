@@ -27,6 +27,10 @@ def _configs(T: float = 0.005) -> list:
             if ntd is not None:
                 cfg = cfg.replace(ntd=cfg.ntd.replace(enabled=ntd))
             out.append(cfg)
+        # the NTD's own r and h per row (not Table 1's), on and off
+        slow = out[-3].ntd.replace(r=900.0, h=0.02)
+        out.append(out[-3].replace(ntd=slow))
+        out.append(out[-3].replace(ntd=slow.replace(enabled=False)))
     return out
 
 
@@ -59,7 +63,12 @@ def _closed_loop(
             for g in groups:
                 rb[g.rows] = g.record()
             capped += sum(bool(c._capped) for c in single)
+            # a NaN where the scalar record has one (none today), nowhere else: a NaN
+            # must not hide a difference (Python's max and np.nanmax both skip it)
+            np.testing.assert_array_equal(np.isnan(rb), np.isnan(rs))
             d_rec = max(d_rec, float(np.nanmax(np.abs(rs - rb) / (1.0 + np.abs(rs)))))
+        assert np.isfinite(es).all()
+        assert np.isfinite(eb).all()
         d_e = max(d_e, float(np.max(np.abs(es - eb) / (1.0 + np.abs(es)))))
         dist = 0.1 * np.sin(i * 0.37 + np.arange(N))
         fe_s = np.maximum(0.0, 1e4 * (es + 0.002 * np.sin(i * 0.003))) + dist
@@ -79,6 +88,12 @@ def test_batch_equals_the_scalar_controllers_for_every_kind(monkeypatch) -> None
     assert capped > 0  # the speed cap and its anti-windup were exercised
     assert d_e <= RTOL
     assert d_rec <= RTOL
+
+
+def test_a_batch_refuses_rows_of_different_periods() -> None:
+    a, b = (build(CONFIG_KINDS["avic"](dt=0.001, T=T)) for T in (0.005, 0.01))
+    with pytest.raises(ValueError, match=r"^the rows of an ImpedanceBatch share T / dt$"):
+        ImpedanceBatch([a, b], [0, 1])
 
 
 def test_rows_with_another_adaptation_period_form_their_own_batch() -> None:
@@ -113,7 +128,7 @@ class _Override(ImpedanceController):
 
 
 def test_controllers_without_batch_support_are_stepped_one_by_one() -> None:
-    cfg = _configs()[9]  # pid_p_avic
+    cfg = _configs()[15]  # pid_p_avic (five configs per kind)
     ctls = [_Plugin(), build(cfg), _Override(cfg), build(cfg), _Plugin()]
     groups = stack(ctls)
     kinds = {tuple(g.rows.tolist()): type(g) for g in groups}

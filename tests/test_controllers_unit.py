@@ -34,6 +34,7 @@ from avic.controllers import (
 )
 from avic.controllers.anfis_rate import load_model
 from avic.controllers.filter import ImpedanceFilter
+from avic.core.config import deferring
 from avic.core.errors import ConfigError, ModelFileError
 
 LAMBDA = 1e-8  # EQUATIONS.md section 3
@@ -226,6 +227,48 @@ def test_speed_cap_limits_the_motion_and_holds_integral_and_adaptation(sign: flo
     assert abs(free.e + 0.01) > 10 * abs(ctl.e + 0.01)  # the cap did something
     assert free.integral == pytest.approx(sign * 20.0 * 40 * cfg.dt, rel=1e-12)
     assert free.gamma_b != 0.0
+
+
+def test_adaptation_resumes_once_the_cap_releases() -> None:
+    # 100 steps of Δf = 20 N from rest: k_p Δf = 80 N on m = 1 kg reaches the 0.05 m/s cap
+    # within a few steps, so every period holds a capped step and Γ stays frozen. Then
+    # Δf = 1 N: u = 4 N and the filter slows below the cap, the periods run free again
+    # and the law moves Γ again: Γ(t) = Γ(t − T) − σ g Δf(t − T) / (b or k) < 0 for Δf > 0
+    # (later the growing compensation drives it back to the cap: both phases are counted)
+    vmax = 0.05
+    cfg = PIDPAVICConfig(sigma=0.05, T=0.001, dt=1e-4, max_rate=vmax, k_d=0.0,
+                         ntd=NTDConfig(enabled=False))  # fmt: skip
+    ctl = build(cfg)
+    ctl.reset(e0=0.0)
+    capped = 0
+    for _ in range(100):
+        integral = ctl.integral
+        ctl.step(20.0, 0.0)
+        capped += ctl.integral == integral
+    assert capped > 90
+    assert (ctl.gamma_b, ctl.gamma_k) == (0.0, 0.0)
+    free = 0
+    for _ in range(300):
+        integral = ctl.integral
+        ctl.step(20.0, 19.0)
+        free += ctl.integral != integral and abs(ctl.e_dot) < 0.999 * vmax
+    assert 50 < free < 250  # both free and capped steps in this phase
+    assert ctl.gamma_b < 0.0
+    assert ctl.gamma_k < 0.0
+
+
+def test_the_period_check_is_the_scenarios_while_deferred() -> None:
+    # T = 1.5 dt is not a whole number of loop periods: refused on its own; inside a
+    # scenario being built (avic.scenario) the check is left to the level's loop period
+    with pytest.raises(ConfigError, match="whole multiple of dt") as err:
+        PIDPAVICConfig(T=0.0015, dt=0.001)
+    assert err.value.field == "T"
+    with deferring("loop_period"):
+        assert PIDPAVICConfig(T=0.0015, dt=0.001).T == 0.0015
+    with deferring("another_check"), pytest.raises(ConfigError, match="whole multiple"):
+        PIDPAVICConfig(T=0.0015, dt=0.001)
+    cfg = PIDPAVICConfig(sigma=0.05)
+    assert build(cfg).config is cfg  # the controller keeps the config it was built from
 
 
 def test_a_cap_never_reached_changes_nothing() -> None:

@@ -23,6 +23,7 @@ from avic.envs.arm.kinematics import ArmKinematics
 from avic.envs.arm.run import LoopProfile, build_scene, simulate_arm
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig
 from avic.envs.oned import simulate
+from avic.geometry.profiles import ForceProfile
 from avic.geometry.surfaces import (
     ComplexSurface,
     FreeformSurface,
@@ -236,17 +237,34 @@ def test_fused_1d_loop_is_bitwise_the_controller_step() -> None:
             assert getattr(c1, attr) == getattr(c2, attr), attr
         for attr in ("integral", "u", "delta_f", "_fe_prev", "_fe_dot", "e", "e_dot"):
             assert getattr(c1, attr) == pytest.approx(getattr(c2, attr), rel=1e-12, abs=1e-12)
-    cfg = cases[0].config.replace(duration=0.5)
-    for kw in ({"max_rate": 0.005}, {"max_rate": 0.02, "derivative_cutoff": 30.0}):
+    # the speed cap binding on the approach, in contact and on the retreat after f_d drops
+    # to 0 N at 0.3 s (each phase checked below, so that the case cannot go vacuous)
+    cfg = cases[0].config.replace(
+        duration=0.5, record_every=1, force=ForceProfile(offset=(20.0, 0.0), times=(0.3,))
+    )
+    for kw in ({"max_rate": 0.05}, {"max_rate": 0.1, "derivative_cutoff": 30.0}):
         a = simulate(cfg, build(PIDPAVICConfig(dt=cfg.dt, **kw)), fused=True)
         b = simulate(cfg, build(PIDPAVICConfig(dt=cfg.dt, **kw)), fused=False)
+        speed = np.diff(b.e_hat) / cfg.dt  # [m/s]
+        vmax = kw["max_rate"] * (1.0 - 1e-9)
+        assert b.contact.mean() > 0.2, kw
+        assert (speed > vmax).mean() > 0.1, kw  # capped towards the surface
+        assert (speed < -vmax).mean() > 0.05, kw  # and away from it
+        assert (np.abs(speed) < 0.5 * vmax).mean() > 0.2, kw  # and free in between
         assert a.allclose(b), kw
-    # a diverging run stops at the same step with the same reason
-    wild = PIDPAVICConfig(dt=cfg.dt, sigma=5.0, allow_unstable=True)
-    a = simulate(cfg, build(wild), fused=True)
-    b = simulate(cfg, build(wild), fused=False)
-    assert a.allclose(b)
+    # a diverging run (σ = 5 is far past the Routh bound) stops at the same step with the
+    # same reason, and leaves the controller in the same state
+    wild = PIDPAVICConfig(dt=cfg.dt, sigma=5.0, k_p=50.0, allow_unstable=True)
+    c1, c2 = build(wild), build(wild)
+    a = simulate(cfg, c1, fused=True)
+    b = simulate(cfg, c2, fused=False)
+    assert b.stop_reason.startswith("diverged at t = "), b.stop_reason
+    assert 0 < len(b) < round(cfg.duration / cfg.dt)
+    assert a.allclose(b)  # the stop reason included
     assert len(a) == len(b)
+    assert (c1._tick, c1._first, c1._capped) == (c2._tick, c2._first, c2._capped)
+    for attr in ("integral", "u", "e", "e_dot"):
+        assert getattr(c1, attr) == pytest.approx(getattr(c2, attr), rel=1e-12), attr
 
 
 @pytest.mark.parametrize(
