@@ -106,6 +106,20 @@ class TrainConfig(Config):
         "at every corner of the input box, so the output stays in [lo, hi] on the whole box "
         "(fit_consequents(bounds=...)); None: unconstrained",
     )
+    consequent_pins: tuple[tuple[float, ...], ...] = param(
+        (),
+        doc="points (x_1, ..., x_d, y) where the returned snapshot's output must equal y: "
+        "equality constraints of the final consequent refit (fit_consequents(pins=...); "
+        "needs consequent_bounds)",
+    )
+
+    def check(self) -> None:
+        if self.consequent_pins and self.consequent_bounds is None:
+            raise ConfigError("pins are constraints of the bounded refit: set "
+                              "consequent_bounds too", field="consequent_pins")  # fmt: skip
+        if len({len(p) for p in self.consequent_pins}) > 1:
+            raise ConfigError("every pin needs the same length (n_inputs + 1)",
+                              field="consequent_pins")  # fmt: skip
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -309,6 +323,7 @@ def fit_consequents(
     ridge: float = 0.0,
     solver: str = "normal",
     bounds: tuple[float, float] | None = None,
+    pins: tuple[ArrayLike, ArrayLike] | None = None,
 ) -> Anfis:
     """The model with consequents fitted by least squares, premise unchanged.
 
@@ -318,12 +333,24 @@ def fit_consequents(
     in [lo, hi] on its whole box, outside which its weight is 0; the output, a convex
     combination of the f_j (w̄ ≥ 0, Σ w̄ = 1), is then in [lo, hi] *by construction* for
     every input inside the ranges, whatever the MFs (:func:`bounded_consequents`).
+
+    ``pins=(X_pin, y_pin)`` (``(k, d)``, ``(k,)``; needs ``bounds``): in addition the output
+    equals y_pin at the points X_pin, equality constraints of the same quadratic programme
+    (the output is linear in the consequents for a fixed premise). The pins must be
+    reachable inside the bounds (e.g. one value inside them: the constant model meets it).
     """
     X = model._check_X(X)
     y = _check_y(y, X.shape[0])
     A = design_matrix(model.firing_strengths(X), X)
+    if pins is not None and bounds is None:
+        raise ConfigError("pins need bounds (they are constraints of the bounded fit)",
+                          field="pins")  # fmt: skip
     if bounds is not None:
-        theta = bounded_consequents(A, y, rule_boxes(model), bounds, ridge)
+        eq = None
+        if pins is not None:
+            Xp = model._check_X(pins[0])
+            eq = (design_matrix(model.firing_strengths(Xp), Xp), _check_y(pins[1], Xp.shape[0]))
+        theta = bounded_consequents(A, y, rule_boxes(model), bounds, ridge, eq)
     else:
         theta = solve_consequents(A, y, ridge, solver)
     return model.with_consequents(theta.reshape(model.n_rules, model.n_inputs + 1))
@@ -358,10 +385,12 @@ def bounded_consequents(
     boxes: FloatArray,
     bounds: tuple[float, float],
     ridge: float = 0.0,
+    eq: tuple[FloatArray, FloatArray] | None = None,
 ) -> FloatArray:
     """min ‖Aθ − y‖² + ridge‖θ‖² subject to lo ≤ [c, 1]·θ_j ≤ hi for every rule j and
     corner c of its box (``boxes``: ``(n_rules, n_corners, d)``); a convex QP solved by
-    SciPy's SLSQP from the feasible start θ_j = [0, …, 0, mid]."""
+    SciPy's SLSQP from the feasible start θ_j = [0, …, 0, mid]. ``eq = (P, v)``: also
+    P θ = v (rows of the design matrix at pinned points and their values)."""
     import scipy.optimize
 
     lo, hi = float(bounds[0]), float(bounds[1])
@@ -386,6 +415,8 @@ def bounded_consequents(
         over = max(float(np.max(v - hi)), float(np.max(lo - v)), 0.0)
         return theta if over == 0.0 else theta0 + (half / (half + over)) * (theta - theta0)
 
+    if eq is not None:
+        return _pinned_consequents(H, g, G, (lo, hi), eq, scale, q)
     try:  # warm start: the unconstrained solution, pulled inside
         start = pull_inside(scipy.linalg.solve(H + 1e-12 * np.eye(k), g, assume_a="pos"))
     except (np.linalg.LinAlgError, ValueError):
@@ -403,6 +434,66 @@ def bounded_consequents(
     )
     # SLSQP meets the constraints to round-off: pull the corner values inside exactly
     return pull_inside(np.asarray(res.x, dtype=float))
+
+
+def _pinned_consequents(H: FloatArray, g: FloatArray, G: FloatArray, bounds: tuple[float, float],
+                        eq: tuple[FloatArray, FloatArray], scale: float,
+                        q: int) -> FloatArray:  # fmt: skip
+    """The bounded QP of :func:`bounded_consequents` with P θ = v as well, solved on the
+    affine set of the pins: θ = θ_a + N z, N a basis of the null space of P (SVD; pinned
+    points close together give nearly dependent rows, which SLSQP refuses as
+    "incompatible"), θ_a a pinned model inside the bounds (the constant model if one meets
+    the pins, else the least-norm solution). Only the bound constraints remain, for z."""
+    import scipy.optimize
+
+    lo, hi = bounds
+    P, v = eq
+    k = H.shape[0]
+    # the constant model at the pins' mean value meets them when they share one value
+    # (Σ w̄ = 1): every rule's row [0, …, 0, c], q parameters per rule
+    theta_a = np.zeros(k)
+    const = float(np.mean(v))
+    theta_a[q - 1 :: q] = const
+    if not np.allclose(P @ theta_a, v, rtol=0.0, atol=1e-12 * max(1.0, abs(const))):
+        theta_a = np.asarray(np.linalg.lstsq(P, v, rcond=None)[0], dtype=float)
+    va = G @ theta_a
+    if np.any(va < lo - 1e-12) or np.any(va > hi + 1e-12):
+        raise ConfigError(f"the pinned values are not reachable inside the bounds {bounds!r}",
+                          field="pins")  # fmt: skip
+    _, sv, Vt = np.linalg.svd(P, full_matrices=True)
+    rank = int(np.sum(sv > sv[0] * 1e-10)) if sv.size else 0
+    N = Vt[rank:].T  # (k, k − rank)
+    Hz = N.T @ H @ N
+    gz = N.T @ (g - H @ theta_a)
+    Gz = G @ N
+
+    def pull_inside(z: FloatArray) -> FloatArray:
+        # shrink towards θ_a (z = 0), which is inside, until every corner is in bounds
+        d = Gz @ z
+        lam = 1.0
+        up, dn = va + d > hi, va + d < lo
+        if np.any(up):
+            lam = min(lam, float(np.min((hi - va[up]) / d[up])))
+        if np.any(dn):
+            lam = min(lam, float(np.min((lo - va[dn]) / d[dn])))
+        return z * max(lam, 0.0)
+
+    try:
+        z0 = pull_inside(scipy.linalg.solve(Hz + 1e-12 * np.eye(Hz.shape[0]), gz, assume_a="pos"))
+    except (np.linalg.LinAlgError, ValueError):
+        z0 = np.zeros(N.shape[1])
+    res = scipy.optimize.minimize(
+        lambda z: (0.5 * z @ Hz @ z - gz @ z) / scale,
+        z0,
+        jac=lambda z: (Hz @ z - gz) / scale,
+        method="SLSQP",
+        constraints=[
+            {"type": "ineq", "fun": lambda z: va + Gz @ z - lo, "jac": lambda z: Gz},
+            {"type": "ineq", "fun": lambda z: hi - va - Gz @ z, "jac": lambda z: -Gz},
+        ],
+        options={"maxiter": 500, "ftol": 1e-12},
+    )
+    return theta_a + N @ pull_inside(np.asarray(res.x, dtype=float))
 
 
 class StepSizeRule:
@@ -583,7 +674,12 @@ def _train(
         rule.update(train_err)
     assert best is not None  # epochs >= 1
     if config.consequent_bounds is not None:
-        best = fit_consequents(best, X, y, ridge=config.ridge, bounds=config.consequent_bounds)
+        pins = None
+        if config.consequent_pins:
+            P = np.asarray(config.consequent_pins, dtype=float)  # (k, d + 1)
+            pins = (P[:, :-1], P[:, -1])
+        best = fit_consequents(best, X, y, ridge=config.ridge, bounds=config.consequent_bounds,
+                               pins=pins)  # fmt: skip
     history = TrainHistory(
         train_rmse=tuple(train_err),
         val_rmse=tuple(val_err) if has_val else None,

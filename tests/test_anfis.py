@@ -784,3 +784,39 @@ def test_bounded_consequents_keep_the_output_in_bounds_on_the_whole_box() -> Non
     # through train(): the returned snapshot carries the bound
     model, _ = train(init, X, y, TrainConfig(epochs=3, consequent_bounds=(0.0, 1.0)))
     assert model.predict(G, clip=False).max() <= 1.0 + 1e-12
+
+
+def test_pinned_consequents_meet_the_pins_and_the_bounds() -> None:
+    # the step target of the test above, pinned to 0.5 on a small box around the origin:
+    # the unpinned bounded fit is near 1 at x1 = 0.2 (past the step at 0.1), the pinned one
+    # must be 0.5 on the whole pinned box (to the solver's tolerance) and stay in bounds
+    rng = _rng(41)
+    X = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(-5, 5, 400)])
+    y = (X[:, 0] > 0.1).astype(float)
+    init = Anfis.grid([(-1, 1), (-5, 5)], (5, 5), ("gaussian", "triangular"))
+    f, r = np.meshgrid(np.linspace(-0.3, 0.3, 7), np.linspace(-1.0, 1.0, 7))
+    P = np.column_stack([f.ravel(), r.ravel()])
+    free = fit_consequents(init, X, y, bounds=(0.0, 1.0))
+    assert abs(free.predict(np.array([[0.3, 0.0]]), clip=False)[0] - 0.5) > 0.2  # unpinned
+    pinned = fit_consequents(init, X, y, bounds=(0.0, 1.0), pins=(P, np.full(len(P), 0.5)))
+    np.testing.assert_allclose(pinned.predict(P, clip=False), 0.5, atol=1e-9)
+    F, R = np.meshgrid(np.linspace(-1, 1, 101), np.linspace(-5, 5, 101))
+    G = np.column_stack([F.ravel(), R.ravel()])
+    out = pinned.predict(G, clip=False)
+    assert out.min() >= -1e-12
+    assert out.max() <= 1.0 + 1e-12
+    # away from the pins it still fits the step: far from the constant 0.5
+    far = np.abs(X[:, 0]) > 0.6
+    assert np.mean((pinned.predict(X[far]) - y[far]) ** 2) < 0.5 * np.mean((0.5 - y[far]) ** 2)
+    # through train(): the returned snapshot is pinned
+    pins = tuple((float(a), float(b), 0.5) for a, b in P)
+    model, _ = train(init, X, y, TrainConfig(epochs=2, consequent_bounds=(0.0, 1.0),
+                                             consequent_pins=pins))  # fmt: skip
+    np.testing.assert_allclose(model.predict(P, clip=False), 0.5, atol=1e-9)
+    # pins are constraints of the bounded fit, and must be reachable inside the bounds
+    with pytest.raises(ConfigError, match="bounds"):
+        fit_consequents(init, X, y, pins=(P, np.full(len(P), 0.5)))
+    with pytest.raises(ConfigError, match="consequent_bounds"):
+        TrainConfig(consequent_pins=pins)
+    with pytest.raises(ConfigError, match="not reachable"):
+        fit_consequents(init, X, y, bounds=(0.0, 1.0), pins=(P, np.full(len(P), 2.0)))

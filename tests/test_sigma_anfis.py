@@ -402,3 +402,62 @@ def test_validation_score_ranks_a_do_nothing_model_below_one_that_improves():
 
     assert "first test: **not met**" in validation_markdown(idle)[2]
     assert "first test: met" in validation_markdown(useful)[2]
+
+
+def test_steady_region_is_sigma_start_in_the_search_the_targets_and_the_model():
+    # the steady-state region |Δf| <= 0.05 N, |Δr| <= 5 N/s: a table of 0.2 everywhere
+    # gives σ_start inside it and 0.2 just outside (on either input)
+    cfg = SigmaDataConfig(steady_box=(0.05, 5.0))
+    from avic.sigma_training import steady_pins, steady_region
+
+    table = np.full(cfg.n_cells, 0.2)
+    rate = TableRate(table, *cfg.centres(), steady=steady_region(cfg))
+    assert rate(0.0, 0.0) == cfg.sigma_start
+    assert rate(-0.05, 5.0) == cfg.sigma_start
+    assert rate(0.051, 0.0) == 0.2
+    assert rate(0.0, -5.1) == 0.2
+    assert steady_region(SigmaDataConfig()) is None  # off by default (the shipped model)
+    assert steady_pins(SigmaDataConfig(), 9) == ()
+    pins = steady_pins(cfg, 3)
+    assert len(pins) == 9
+    assert {p[2] for p in pins} == {cfg.sigma_start}
+    assert max(abs(p[0]) for p in pins) == 0.05
+    assert max(abs(p[1]) for p in pins) == 5.0
+    # the pipeline: every sample inside the region has the target σ_start, and the fitted
+    # model is σ_start on the whole region (pinned on a 9 × 9 grid; checked on a finer one)
+    quick = QUICK.replace(steady_box=(0.05, 5.0), sigma_grid=(0.0, 0.01, 0.2))
+    data = generate(quick)
+    inside = (np.abs(data.X_clean[:, 0]) <= 0.05) & (np.abs(data.X_clean[:, 1]) <= 5.0)
+    assert inside.any()
+    assert np.all(data.y[inside] == quick.sigma_start)
+    sm = fit_sigma_model(data, quick, SigmaModelConfig(epochs=3, n_mfs=5))
+    f, r = np.meshgrid(np.linspace(-0.05, 0.05, 21), np.linspace(-5.0, 5.0, 21))
+    out = sm.model.predict(np.column_stack([f.ravel(), r.ravel()]), clip=False)
+    np.testing.assert_allclose(out, quick.sigma_start, atol=2e-4)  # between the pins: smooth
+    lo, hi = sigma_box_extremes(sm.model)
+    assert lo >= -1e-12
+    assert hi <= SigmaModelConfig().sigma_max + 1e-12
+
+
+def test_validation_with_several_noise_realisations_judges_each_one(tmp_path):
+    from avic.anfis import Anfis
+    from avic.sigma_training import noise_variant, validate, validation_runs
+
+    cfg = SigmaDataConfig()
+    run = validation_runs(cfg, 1)[0]
+    assert noise_variant(run, 0) is run
+    other = noise_variant(run, 1)
+    assert other.noise_seed != run.noise_seed
+    assert other.one == run.one  # the same scenario, another noise realisation
+    model = Anfis.grid(ranges=[cfg.df_range, cfg.dr_range], n_mfs=2, mf="gaussian",
+                       output_bounds=(0.0, 0.25))  # fmt: skip
+    model = model.with_consequents(np.tile([0.0, 0.0, 0.03], (4, 1)))  # σ = 0.03 everywhere
+    model.save(tmp_path / "m.json")
+    val = validate(str(tmp_path / "m.json"), cfg.replace(workers=1), n_runs=2, trend_runs=1,
+                   noise_seeds=2)  # fmt: skip
+    assert len(val.rows) == 4  # 2 runs × 2 realisations, each a row
+    assert all(n == 2 for _, n in val.trends.values())
+    # the two realisations of one run are different runs (the fixed-σ ss error differs)
+    assert val.rows[0].label != val.rows[1].label
+    assert val.rows[0].ss_fixed != val.rows[1].ss_fixed
+    assert val.rows[0].overshoot_fixed == pytest.approx(val.rows[1].overshoot_fixed, abs=0.05)

@@ -306,6 +306,7 @@ def cmd_train_anfis(args: argparse.Namespace) -> int:
     study of the paper's Figure 5), write the model, a report and rule surfaces.
     Deterministic: the same options give the same model file."""
     from avic.sigma_training import (
+        VALIDATION_SIZE,
         SigmaDataConfig,
         SigmaModelConfig,
         arm_sigma_data,
@@ -325,14 +326,14 @@ def cmd_train_anfis(args: argparse.Namespace) -> int:
     counts = () if args.no_study else (3, 5, 7, 9)
     rep = write_training(out, data_cfg, model_cfg, counts, plots=not args.no_plots,
                          install=args.install, builtin="builtin-arm" if args.loop == "arm" else "builtin",
-                         validation=(2, 1) if args.quick else (24, 6))  # fmt: skip
+                         validation=(2, 1) if args.quick else VALIDATION_SIZE)  # fmt: skip
     sm = rep.models[model_cfg.n_mfs]
     print(f"wrote {out / 'sigma_anfis.json'} ({model_cfg.n_mfs} x {model_cfg.n_mfs} rules, "
           f"validation MAE {sm.mae_val:.4f}) and {out / 'report.md'} in {rep.wall:.1f} s")  # fmt: skip
     if rep.validation is not None:
         v = rep.validation
         print(f"validation family: no worse than fixed σ on {v.n_no_worse} of {len(v.rows)} "
-              f"runs, better on {v.n_better}")  # fmt: skip
+              f"runs × noise realisations, better on {v.n_better}")  # fmt: skip
     if args.install:
         print(f"installed it as the built-in model for the {args.loop} loop")
     return 0

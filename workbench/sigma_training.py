@@ -139,6 +139,15 @@ class SigmaDataConfig(Config):
         "lexicographically: most runs no worse than fixed σ, then most runs better (the "
         "validation verdict's rule, avic.metrics.no_worse), then the summed J",
     )
+    steady_box: tuple[float, float] = param(
+        (0.0, 0.0),
+        lo=0.0,
+        unit="N, N/s",
+        doc="(a_f, a_r): the steady-state region |Δf| <= a_f and |Δr| <= a_r, where σ is "
+        "σ_start by construction: the search's table rate returns it there, the samples "
+        "there get it as target and the ANFIS is pinned to it (SigmaModelConfig.pin_grid); "
+        "(0, 0): no such region (the shipped paper-loop model)",
+    )
     overshoot_weight: float = param(2.0, lo=0.0, doc="w_o")
     ss_weight: float = param(10.0, lo=0.0, doc="w_ss")
     df_range: tuple[float, float] = param((-2.0, 2.0), unit="N", doc="Δf input range")
@@ -214,10 +223,13 @@ def initial_model(data_cfg: SigmaDataConfig, n_mfs: int, kinds: tuple[str, str],
 
 
 class TableRate:
-    """σ(Δf, Δr) = table[nearest Δf centre, nearest Δr centre]; records visits."""
+    """σ(Δf, Δr) = table[nearest Δf centre, nearest Δr centre]; records visits. With
+    ``steady`` = (a_f, a_r, σ_0): σ_0 wherever |Δf| <= a_f and |Δr| <= a_r."""
 
-    def __init__(self, table: np.ndarray, df_c: np.ndarray, dr_c: np.ndarray, record: bool = False):
+    def __init__(self, table: np.ndarray, df_c: np.ndarray, dr_c: np.ndarray, record: bool = False,
+                 steady: tuple[float, float, float] | None = None):  # fmt: skip
         self.table = table  # (n_df, n_dr)
+        self.steady = steady
         self._df_mid = ((df_c[1:] + df_c[:-1]) / 2.0).tolist()  # cell edges
         self._dr_mid = ((dr_c[1:] + dr_c[:-1]) / 2.0).tolist()
         self.record = record
@@ -234,6 +246,9 @@ class TableRate:
         i, j = self.cell(delta_f, delta_r)
         if self.record:
             self.samples.append((delta_f, delta_r, i, j))
+        st = self.steady
+        if st is not None and abs(delta_f) <= st[0] and abs(delta_r) <= st[1]:
+            return st[2]
         return float(self.table[i, j])
 
 
@@ -387,7 +402,7 @@ def _cost_one(args: tuple[SigmaDataConfig, TrainingRun, np.ndarray, bool]) -> Ru
     cfg, run, table, record = args
     one = run.one
     df_c, dr_c = cfg.centres()
-    rate = TableRate(table, df_c, dr_c, record=record)
+    rate = TableRate(table, df_c, dr_c, record=record, steady=steady_region(cfg))
     ctl = NoisySensorController(run_controller_config(cfg, run), rate, cfg.sensor_noise,
                                 cfg.sensor_tau, run.noise_seed)  # fmt: skip
     tr = simulate(one, ctl)
@@ -478,6 +493,9 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
     samples = samples + fill * cfg.fill_samples
     X_clean = np.array([(s[0], s[1]) for s in samples])  # (n, 2)
     y = np.array([table[s[2], s[3]] for s in samples])  # (n,)
+    st = steady_region(cfg)
+    if st is not None:  # the steady-state region's target is σ_start, as the search ran it
+        y[(np.abs(X_clean[:, 0]) <= st[0]) & (np.abs(X_clean[:, 1]) <= st[1])] = st[2]
     rng = np.random.default_rng(cfg.seed)
     spans = np.array([cfg.df_range[1] - cfg.df_range[0], cfg.dr_range[1] - cfg.dr_range[0]])
     lo = np.array([cfg.df_range[0], cfg.dr_range[0]])
@@ -485,6 +503,22 @@ def generate(cfg: SigmaDataConfig) -> SigmaData:
     X = np.clip(X_clean + rng.normal(0.0, 1.0, X_clean.shape) * cfg.noise_share * spans, lo, hi)
     return SigmaData(X, y, X_clean, table, visits, cost0, best, ev.evaluations,
                      time.perf_counter() - t0)  # fmt: skip
+
+
+def steady_region(cfg: SigmaDataConfig) -> tuple[float, float, float] | None:
+    """(a_f [N], a_r [N/s], σ_start) of the steady-state region, or None if it is off."""
+    a_f, a_r = cfg.steady_box
+    return (a_f, a_r, cfg.sigma_start) if a_f > 0.0 and a_r > 0.0 else None
+
+
+def steady_pins(cfg: SigmaDataConfig, n: int) -> tuple[tuple[float, float, float], ...]:
+    """n × n points over the steady-state region, each with the value σ_start: the ANFIS's
+    equality constraints (``TrainConfig.consequent_pins``); () if the region is off."""
+    st = steady_region(cfg)
+    if st is None:
+        return ()
+    f, r = np.linspace(-st[0], st[0], n), np.linspace(-st[1], st[1], n)
+    return tuple((float(a), float(b), st[2]) for a in f for b in r)
 
 
 def closing_blocks(cfg: SigmaDataConfig) -> list[np.ndarray]:
@@ -555,6 +589,11 @@ VALIDATION_SEED = 2
 weights, ...) are chosen on it, never on the paper's tables (the held-out test) and never on
 the seeds the tests judge the shipped model on (12345, 777)."""
 
+VALIDATION_SIZE = (48, 6, 4)
+"""(runs, trend runs, noise realisations) of the validation verdict: 48 runs × 4 sensor-noise
+realisations = 192 comparisons, the trends on 6 × 4 sweeps (docs/anfis-training.md: with 24
+runs × 1 the count moved by about ±2 between models that differ by less)."""
+
 FIG12_GAINS = (("k_p", (3.5, 4.0, 4.5)), ("k_d", (0.6, 0.8, 1.0)))
 """The gain sweeps of the paper's Figure 12, repeated on validation runs."""
 
@@ -621,34 +660,67 @@ def _run_metrics(cfg: SigmaDataConfig, run: TrainingRun, ctl_cfg: PIDPAVICConfig
 
 
 def validate(model_path: str, cfg: SigmaDataConfig, n_runs: int = 24,
-             trend_runs: int = 6) -> Validation:  # fmt: skip
+             trend_runs: int = 6, noise_seeds: int = 1) -> Validation:  # fmt: skip
     """Judge a σ model file on the validation family, with the family's sensor noise:
     per run, PID-P-ANFIS-AVIC against PID-P-AVIC with σ = ``sigma_start`` (same gains), and
     the Figure 12 trends (a larger k_p overshoots less and settles sooner, a larger k_d
-    overshoots more) with the Figure 12 gain values on the first ``trend_runs`` runs."""
-    from avic.controllers.anfis_rate import PIDPANFISAVICConfig
+    overshoots more) with the Figure 12 gain values on the first ``trend_runs`` runs.
 
-    def configs(run: TrainingRun, **gains: float) -> tuple[PIDPAVICConfig, PIDPAVICConfig]:
-        base = run_controller_config(cfg, run).replace(**gains)
-        fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(PIDPAVICConfig)}
-        return (base.replace(sigma=cfg.sigma_start),
-                PIDPANFISAVICConfig(**fields, model=model_path))  # fmt: skip
-
+    ``noise_seeds``: each run (and each trend sweep) is repeated with that many sensor-noise
+    realisations (:func:`noise_variant`; the first is the run's own), each one a row of the
+    verdict: one realisation per run moves the count by about ±2 of 24 between models that
+    differ by less, so a variant could not be told from noise. The runs go to
+    ``cfg.workers`` processes (the result does not depend on it)."""
     runs = validation_runs(cfg, n_runs)
+    pairs = [noise_variant(run, s) for run in runs for s in range(noise_seeds)]
+    jobs: list[_Job] = [(model_path, cfg, run, None, None) for run in pairs]
+    sweeps = [noise_variant(run, s) for run in runs[:trend_runs] for s in range(noise_seeds)]
+    jobs += [(model_path, cfg, run, g, v) for run in sweeps for g, vals in FIG12_GAINS
+             for v in vals]  # fmt: skip
+    if cfg.workers > 1:
+        with concurrent.futures.ProcessPoolExecutor(cfg.workers) as pool:
+            out = list(pool.map(_validation_job, jobs, chunksize=4))
+    else:
+        out = [_validation_job(j) for j in jobs]
     rows = []
-    for run in runs:
-        fixed, anfis = (_run_metrics(cfg, run, c) for c in configs(run))
-        rows.append(Comparison(run.label, fixed.overshoot, anfis.overshoot, fixed.ss_error,
-                               anfis.ss_error))  # fmt: skip
+    for run, (f, a) in zip(pairs, out[: len(pairs)], strict=True):
+        assert f is not None  # a pair's job runs both controllers (_validation_job)
+        rows.append(Comparison(run.label, f.overshoot, a.overshoot, f.ss_error, a.ss_error))
     held = {"k_p overshoot falls": 0, "k_p settling falls": 0, "k_d overshoot rises": 0}
-    for run in runs[:trend_runs]:
-        series = {g: [_run_metrics(cfg, run, configs(run, **{g: v})[1]) for v in vals]
-                  for g, vals in FIG12_GAINS}  # fmt: skip
+    it = iter(out[len(pairs) :])
+    for _ in sweeps:
+        series = {g: [next(it)[1] for _ in vals] for g, vals in FIG12_GAINS}
         held["k_p overshoot falls"] += _monotone([m.overshoot for m in series["k_p"]], -1, 0.005)
         held["k_p settling falls"] += _monotone([m.settling_time for m in series["k_p"]], -1, 0.01)
         held["k_d overshoot rises"] += _monotone([m.overshoot for m in series["k_d"]], 1, 0.005)
-    n_t = min(trend_runs, len(runs))
-    return Validation(rows, {k: (v, n_t) for k, v in held.items()})
+    return Validation(rows, {k: (v, len(sweeps)) for k, v in held.items()})
+
+
+def noise_variant(run: TrainingRun, k: int) -> TrainingRun:
+    """The run with its k-th sensor-noise realisation (k = 0: the run itself)."""
+    if k == 0:
+        return run
+    return dataclasses.replace(run, label=f"{run.label} [noise {k}]",
+                               noise_seed=run.noise_seed + 1_000_003 * k)  # fmt: skip
+
+
+_Job = tuple[str, "SigmaDataConfig", TrainingRun, str | None, float | None]
+
+
+def _validation_job(args: _Job) -> tuple[M.Metrics | None, M.Metrics]:
+    """One validation run: (fixed σ, ANFIS) metrics, or (None, ANFIS) for a gain sweep's
+    point (``gain`` set to ``value``)."""
+    from avic.controllers.anfis_rate import PIDPANFISAVICConfig
+
+    model_path, cfg, run, gain, value = args
+    base = run_controller_config(cfg, run)
+    if gain is not None:
+        base = base.replace(**{gain: value})
+    fields = {f.name: getattr(base, f.name) for f in dataclasses.fields(PIDPAVICConfig)}
+    anfis = _run_metrics(cfg, run, PIDPANFISAVICConfig(**fields, model=model_path))
+    if gain is not None:
+        return None, anfis
+    return _run_metrics(cfg, run, base.replace(sigma=cfg.sigma_start)), anfis
 
 
 def _monotone(v: list[float], direction: int, tol: float) -> bool:
@@ -662,8 +734,8 @@ def validation_markdown(val: Validation) -> list[str]:
         f"## Validation family (family_seed {VALIDATION_SEED}; the pipeline's options are "
         "chosen here, not on the paper's tables)",
         "",
-        f"PID-P-ANFIS-AVIC against fixed σ on {len(val.rows)} random 2 s runs with the "
-        f"family's sensor noise: **{val.n_no_worse} no worse, {val.n_better} better** "
+        f"PID-P-ANFIS-AVIC against fixed σ on {len(val.rows)} random 2 s runs (runs × "
+        "sensor-noise realisations) with the family's sensor noise: **{val.n_no_worse} no worse, {val.n_better} better** "
         "(overshoot and ss error, tolerance 1 % or 5 mN; better on at least three quarters, "
         f"the selection rule's first test: {'met' if val.score()[0] else '**not met**'}). "
         "Figure 12 trends with the paper's "
@@ -740,6 +812,11 @@ class SigmaModelConfig(Config):
         "constraint), so σ does on the whole input box; about half the Routh bound",
     )  # fmt: skip
     bounded: bool = param(True, doc="fit the consequents under the bound (else: only a clip)")
+    pin_grid: int = param(
+        9, lo=2, hi=51,
+        doc="points per input of the grid over the data's steady-state region "
+        "(SigmaDataConfig.steady_box) where the output is pinned to σ_start",
+    )  # fmt: skip
     seed: int = param(0, lo=0, doc="seed of the train/validation split")
 
 
@@ -766,7 +843,8 @@ def fit_sigma_model(
     # step in units of each input's span: Δf [N] and Δr [N/s] differ by two orders
     tc = TrainConfig(epochs=cfg.epochs, ridge=cfg.ridge, seed=cfg.seed, step_units="span",
                      select="validation" if n_val else "train",
-                     consequent_bounds=(0.0, cfg.sigma_max) if cfg.bounded else None)  # fmt: skip
+                     consequent_bounds=(0.0, cfg.sigma_max) if cfg.bounded else None,
+                     consequent_pins=steady_pins(data_cfg, cfg.pin_grid) if cfg.bounded else ())  # fmt: skip
     if n_val:
         model, hist = train(init, data.X[it], data.y[it], tc, X_val=data.X[iv], y_val=data.y[iv])
     else:
@@ -956,11 +1034,11 @@ def plot_rule_surfaces(rep: TrainingReport, data_cfg: SigmaDataConfig, out_dir: 
 def write_training(out_dir: Path, data_cfg: SigmaDataConfig, model_cfg: SigmaModelConfig,
                    mf_counts: tuple[int, ...] = (3, 5, 7, 9), plots: bool = True,
                    install: bool = False, builtin: str = "builtin",
-                   validation: tuple[int, int] | None = (24, 6)) -> TrainingReport:  # fmt: skip
+                   validation: tuple[int, ...] | None = VALIDATION_SIZE) -> TrainingReport:  # fmt: skip
     """Run the pipeline; write the model, the report and the rule surfaces into out_dir.
 
-    ``validation``: (runs, trend runs) of the validation family the model is judged on
-    (:func:`validate`; the report's last section), or None. With ``install`` the model also
+    ``validation``: (runs, trend runs[, noise realisations]) of the validation family the
+    model is judged on (:func:`validate`; the report's last section), or None. With ``install`` the model also
     replaces the shipped one named ``builtin``.
     """
     rep = run_training(data_cfg, model_cfg, mf_counts)
