@@ -443,3 +443,48 @@ def test_contact_list_is_a_live_view() -> None:
     assert max(seen) > 0
     mujoco.mj_resetData(scene.model, scene.data)
     assert held.geom.shape == (0, 2)
+
+
+def test_row_reader_reads_the_tick_row_as_it_moves() -> None:
+    """The row a tick reads in one ``take`` is the arrays it stands for, one after the
+    other (ROW_* offsets), after steps move them; where the parts do not allow a flat view
+    (a strided part), the concatenation is read instead."""
+    scene = build_scene(ARM["arm-sinusoid"])  # a height field: its proxy among the bodies
+    model, data = scene.model, scene.data
+    take, idx, n_bodies = arm_run.scene_row_reader(scene)
+    assert arm_run.scene_row_reader(scene)[0] is take  # once per scene
+    bodies = sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms})
+    assert n_bodies == len(bodies)
+    rng = np.random.default_rng(0)
+    out = np.empty(len(idx))
+    for _ in range(3):
+        data.qpos[:7] += 0.05 * rng.standard_normal(7)
+        data.ctrl[:7] = data.qpos[:7]
+        mujoco.mj_step(model, data, 3)
+        take(idx, None, out)
+        sd = data.sensordata
+        f, tau = (
+            sd[scene.adr_force : scene.adr_force + 3],
+            sd[scene.adr_torque : scene.adr_torque + 3],
+        )
+        np.testing.assert_array_equal(
+            out[arm_run.ROW_R : arm_run.ROW_F], data.site_xmat[scene.site_ft]
+        )
+        np.testing.assert_array_equal(out[arm_run.ROW_F : arm_run.ROW_TAU], f)
+        np.testing.assert_array_equal(out[arm_run.ROW_TAU : arm_run.ROW_TIP], tau)
+        np.testing.assert_array_equal(
+            out[arm_run.ROW_TIP : arm_run.ROW_Q], data.site_xpos[scene.site_tool]
+        )
+        np.testing.assert_array_equal(out[arm_run.ROW_Q : arm_run.ROW_FC], data.qpos[:7])
+        for k, b in enumerate(bodies):
+            o = arm_run.ROW_FC + 3 * k
+            np.testing.assert_array_equal(out[o : o + 3], data.cfrc_ext[b, 3:6])
+    assert len(idx) == arm_run.ROW_FC + 3 * len(bodies)
+    # a part that is not contiguous: read through the concatenation
+    parts = (data.qpos[:7:2], data.site_xpos[scene.site_tool])
+    take2, idx2 = arm_run.row_reader(parts)
+    got = np.empty(len(idx2))
+    take2(idx2, None, got)
+    np.testing.assert_array_equal(
+        got, np.concatenate([data.qpos[:7:2], data.site_xpos[scene.site_tool]])
+    )

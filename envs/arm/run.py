@@ -28,6 +28,7 @@ import functools
 import math
 import operator
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import ClassVar, Literal, cast
 
@@ -36,7 +37,7 @@ import numpy as np
 from avic.controllers import ControllerConfig, ImpedanceConfig, build, check_period
 from avic.core.errors import ConfigError, SimulationError
 from avic.core.trace import Trace
-from avic.envs.arm.contact import contact_force_total
+from avic.envs.arm.contact import contact_force_total, contact_force_world
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
 from avic.envs.arm.ik import DiffIK
 from avic.envs.arm.kinematics import ArmKinematics
@@ -519,6 +520,59 @@ def _sensor_config(scene: ArmScene, cfg: FTSensorConfig, seed: int) -> FTSensorC
     return out
 
 
+ROW_R, ROW_F, ROW_TAU, ROW_TIP, ROW_Q, ROW_FC = 0, 9, 12, 15, 18, 25
+"""Offsets in the row a tick reads from MuJoCo (:attr:`ArmEnv._read`): the sensor site's
+orientation (9, row-major), the ideal force and torque readings (3 each), the tool tip (3),
+q (7), then ``cfrc_ext[b, 3:6]`` of each surface body (3 each)."""
+
+
+def row_reader(parts: tuple[np.ndarray, ...]) -> tuple[Callable[..., np.ndarray], np.ndarray]:
+    """``(take, idx)``: ``take(idx, None, out)`` writes the current values of ``parts``
+    (float64 views of one ``MjData``'s arrays) one after the other into ``out`` (n,), in
+    one call. ``take`` is that of a flat view starting at the lowest of the parts
+    (MuJoCo's arrays do not move while the data lives; ``idx`` reads exactly the parts'
+    elements: checked here), or, where the parts do not allow it (not contiguous, not 8-byte
+    apart), of their concatenation made per call."""
+    addr = [p.__array_interface__["data"][0] for p in parts]
+    lo = min(addr)
+    ok = all(p.dtype == np.float64 and p.ndim == 1 and p.flags.c_contiguous for p in parts)
+    if ok and all((a - lo) % 8 == 0 for a in addr):
+        span = max(a + p.nbytes for a, p in zip(addr, parts, strict=True)) - lo
+        base = np.lib.stride_tricks.as_strided(parts[addr.index(lo)], shape=(span // 8,),
+                                               strides=(8,), writeable=False)  # fmt: skip
+        idx = np.concatenate([(a - lo) // 8 + np.arange(p.size)
+                              for a, p in zip(addr, parts, strict=True)])  # fmt: skip
+        take: Callable[..., np.ndarray] = base.take
+    else:
+        idx = np.arange(sum(p.size for p in parts))
+
+        def take(idx: np.ndarray, axis: None = None, out: np.ndarray | None = None) -> np.ndarray:
+            return np.concatenate([np.ravel(p) for p in parts]).take(idx, axis, out)
+
+    got = np.empty(len(idx))
+    take(idx, None, got)
+    if not np.array_equal(got, np.concatenate([np.ravel(p) for p in parts]), equal_nan=True):
+        raise RuntimeError("row_reader: the view does not read the parts")
+    return take, idx
+
+
+def scene_row_reader(scene: ArmScene) -> tuple[Callable[..., np.ndarray], np.ndarray, int]:
+    """:func:`row_reader` of what a tick of ``scene`` reads (ROW_*), built once per scene,
+    and the number of surface bodies."""
+    got = scene.cache.get("row_reader")
+    if got is None:
+        model, data = scene.model, scene.data
+        sd = data.sensordata
+        bodies = sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms})
+        take, idx = row_reader((
+            data.site_xmat[scene.site_ft], sd[scene.adr_force : scene.adr_force + 3],
+            sd[scene.adr_torque : scene.adr_torque + 3], data.site_xpos[scene.site_tool],
+            data.qpos[:7], *(data.cfrc_ext[b, 3:6] for b in bodies),
+        ))  # fmt: skip
+        got = scene.cache["row_reader"] = (take, idx, len(bodies))
+    return got
+
+
 class ArmEnv:
     """The arm as an environment: ``reset(scn, seed) -> Obs``, ``step(action) -> Obs``
     (:mod:`avic.envs.env`; the tick of the module docstring, split at the controller).
@@ -652,7 +706,7 @@ class ArmEnv:
         # what every tick needs, unpacked in one go (plain floats: docs/performance.md)
         sd = data.sensordata
         self._c = (
-            model, data, ik, self.sensor.update_values, self.sensor_faults, truth.height_normal_at,
+            model, data, ik, self.sensor.update_row, self.sensor_faults, truth.height_normal_at,
             scene.adr_force, scene.adr_torque, sd,
             data.site_xmat[scene.site_ft], data.site_xpos[scene.site_tool],  # views: current
             data.qpos[:7], data.qvel[:7], scene.tool_geom, frozenset(scene.surface_geoms),
@@ -662,6 +716,11 @@ class ArmEnv:
         self._sensor_timeout = arm.sensor_timeout
         self._ext_rows = tuple(data.cfrc_ext[b] for b in
                                sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms}))  # fmt: skip
+        # what a tick reads from MuJoCo, one row of floats (ROW_* offsets): the sensor's
+        # orientation, its force and torque readings, the tool tip, q, the contact force on
+        # each surface body (cfrc_ext[3:6])
+        self._take, self._idx, _ = scene_row_reader(scene)
+        self._vbuf = np.empty(len(self._idx))
         self._proxy = scene.proxy
         self._mount = scene.mount
         self._t_fresh = 0.0  # time of the last fresh, finite sensor sample [s]
@@ -693,8 +752,8 @@ class ArmEnv:
         floats: ``_rec`` (what the trace records, in :class:`_Rows`' order, without ê and
         the controller's fields) and ``_head`` (the rest; :meth:`_obs_now` makes the
         :class:`Obs` of them when a caller asks)."""
-        (model, data, _ik, update, sensor_faults, truth_hn, a_f, a_t, sd, xmat_ft, xpos_tool,
-         qpos7, qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
+        (model, data, _ik, update, sensor_faults, truth_hn, _a_f, _a_t, _sd, _xmat_ft, _xpos,
+         _qpos7, qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
          force_limit, sensor) = self._c  # fmt: skip
         proxy = self._proxy
         clock = self._clock
@@ -721,19 +780,21 @@ class ArmEnv:
         shift_now = self._shift_now
         # 1. sensor -> measured normal force along the estimate's normal
         c0 = clock()
-        sdl = sd.tolist()
-        R = xmat_ft.tolist()
-        w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
+        self._take(self._idx, None, self._vbuf)
+        v = self._vbuf.tolist()  # R (9), f, τ, tool tip, q (7), contact force (ROW_*)
+        w = update(t, v)
         fresh = True
         if sensor_faults is not None:
             w = sensor_faults.apply_values(t, w)
             fresh = sensor_faults.fresh
+        self._v, self._w = v, w
+        R = v
         w0, w1, w2, w3, w4, w5 = w
         fwx = R[0] * w0 + R[1] * w1 + R[2] * w2  # R_ws @ w[:3]
         fwy = R[3] * w0 + R[4] * w1 + R[5] * w2
         fwz = R[6] * w0 + R[7] * w1 + R[8] * w2
         c1 = clock()
-        ptx, pty, ptz = xpos_tool.tolist()
+        ptx, pty, ptz = v[ROW_TIP : ROW_TIP + 3]
         h, nx, ny, nz = truth_hn(ptx, pty)
         if proxy is not None and proxy.normal_world is not None:  # the normal at the contact
             nx, ny, nz = proxy.normal_world
@@ -766,9 +827,14 @@ class ArmEnv:
         self._f_true = f_true
         self._rec = (
             f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, in_contact,
-            *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez, fwx, fwy, fwz,
+            *v[ROW_Q : ROW_Q + 7], ptx, pty, ptz, nex, ney, nez, fwx, fwy, fwz,
             R[0] * w3 + R[1] * w4 + R[2] * w5, R[3] * w3 + R[4] * w4 + R[5] * w5,
             R[6] * w3 + R[7] * w4 + R[8] * w5, t - self._t_fresh, fcx, fcy, fcz,
+        )  # fmt: skip
+        # what the trace records of this tick besides v and w (_Rows' order)
+        self._tail = (
+            f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, in_contact, nex, ney,
+            nez, t - self._t_fresh, fcx, fcy, fcz,
         )  # fmt: skip
         self._head = (
             t, f_d, k_e, z_tool0 - ptz, (pex - ptx) * nex + (pey - pty) * ney + (zest - ptz) * nez,
@@ -968,7 +1034,7 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
                                dt_record=dt * every))  # fmt: skip
     fd_mode = "field" if "fd_smooth" in fields else "attr" if hasattr(controller, "fd_smooth") else "raw"  # fmt: skip
     rec = _Rows(trace, fields, fd_mode, every, env.t_ctl, env.fd_all, env.ke_all, env.tip_all,
-                env.n_s_all, env.z_tool0)  # fmt: skip
+                env.n_s_all, env.z_tool0, len(env._vbuf))  # fmt: skip
     get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))
     obs_every = max(1, round(0.1 / (dt * every)))
     loop = _loop_lean if _LEAN else _loop_env
@@ -1034,7 +1100,9 @@ def _loop_env(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_c
         c4 = clock()
         t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            rows_ext(row)
+            rec.raw[len(rows) // rec.width] = env._vbuf
+            rows_ext(env._w)
+            rows_ext(env._tail)
             rows_app(e_hat)
             rows_ext(get_ctl(controller))
             j += 1
@@ -1058,24 +1126,37 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     :meth:`ArmEnv._sense` inlined on local variables, without the observation's tuples (only
     the recorded row), the station marks only when ``prof``. The same operations on the
     same numbers in the same order: the trace is :func:`_loop_env`'s bit for bit
-    (``tests/test_fastpaths.py``); stops, the guard and the retract go through the env."""
-    (model, data, _ik, update, sensor_faults, truth_hn, a_f, a_t, sd, xmat_ft, xpos_tool,
-     qpos7, _qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
+    (``tests/test_fastpaths.py``); stops, the guard's exact part and the retract go
+    through the env."""
+    (model, data, _ik, update, sensor_faults, truth_hn, _a_f, _a_t, _sd, _xmat_ft, _xpos_tool,
+     _qpos7, _qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
      _fl, sensor) = env._c  # fmt: skip
-    (_ik, ik_step, _q7, ctrl7, ff, force_limit, sensor_timeout, _m, _d, n_sub, qpos, warn, dt,
+    (_ik, ik_step, qpos7, ctrl7, ff, force_limit, sensor_timeout, _m, _d, n_sub, _qpos, warn, dt,
      _clock, phys) = env._s  # fmt: skip
     clock = time.perf_counter
     n = env.n
-    proxy, mount, ext_rows, inputs = env._proxy, env._mount, env._ext_rows, env._inputs
+    proxy, mount, inputs = env._proxy, env._mount, env._inputs
+    take, idx, n_ext = scene_row_reader(env.scene)  # the row read from MuJoCo (ROW_*)
+    vbuf = env._vbuf  # where a tick that is not recorded reads it
+    raw_rows = rec.raw_rows  # where a recorded one does
     contacts = data.contact  # a live view: its length follows ncon
     shifting, faults, shift_adr = env._shifting, env.faults, env.shift_adr
     ctl_step = controller.step
     rows = rec.rows
-    rows_ext, rows_app = rows.extend, rows.append
+    rows_ext = rows.extend
     chunk = _CHUNK * rec.width
+    jb = 0  # rows buffered in rec
     isfinite, sqrt = math.isfinite, math.sqrt
+    # the guard's pre-check (ArmEnv._guard: its exact part only when a pair needs it)
+    g_W, g_b, _pairs, g_x = env._guard_pre
+    g_dot = g_W.dot
+    nonzero = np.count_nonzero
+    guard_every = env._guard_every
     # tick 0 as ArmEnv.reset sensed it
-    rrow = env._rec  # the recorded values of the current tick (ArmEnv._rec)
+    rec.raw[0] = vbuf
+    w0, w1, w2, w3, w4, w5 = env._w  # the sensor's output
+    (f_meas, _f_true, x_e, x_ref, in_contact, nex, ney, nez, age, fcx, fcy,
+     fcz) = env._tail  # fmt: skip
     f_true, t_fresh, k_prev, shift_now = env._f_true, env._t_fresh, env._k_prev, env._shift_now
     f_d = env._head[1]
     row_in = env._row
@@ -1091,7 +1172,6 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     for i in range(n):
         t = i * dt
         # 3. controller (a NaN reading is never passed on: the last finite one is held)
-        f_meas = rrow[0]
         if isfinite(f_meas):
             f_last_good = f_meas
         if prof:
@@ -1101,14 +1181,17 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             c4 = clock()
             t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            rows_ext(rrow)
-            rows_app(e_hat)
+            rows_ext((w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref, in_contact, nex, ney,
+                      nez, age, fcx, fcy, fcz, e_hat))  # fmt: skip
             rows_ext(get_ctl(controller))
             j += 1
+            jb += 1
             if len(rows) >= chunk:
                 rec.flush()
+                jb = 0
             if observer is not None and j - last_obs >= obs_every:
                 rec.flush()
+                jb = 0
                 observer.update(trace, last_obs, j)
                 last_obs = j
             if prof:
@@ -1148,19 +1231,25 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             ).stop_reason
             break
         if i >= guard_next:  # the collision guard (ArmEnv's docstring)
-            env.tick = i
-            env._guard(t)
-            guard_next = env._guard_next
+            if nonzero(g_dot(g_x) < g_b):  # a pair the pre-check cannot place far: measure
+                env.tick = i
+                env._guard(t)
+            elif env.clearance > GUARD_MARGIN:  # every pair beyond the margin (its cap)
+                env.clearance = GUARD_MARGIN
+            guard_next = i + guard_every
         # 5. physics
         phys(model, data, nstep=n_sub)
-        bad = not isfinite(qpos[0]) or any(warn.tolist())
+        i1 = i + 1
+        row = raw_rows[jb] if i1 % every == 0 else vbuf
+        take(idx, None, row)
+        v = row.tolist()  # R (9), f, τ, tool tip, q (7), contact force (ROW_*)
+        bad = not isfinite(v[ROW_Q]) or any(warn.tolist())
         if prof:
             t_phys += clock() - c5
         if bad:
             env.tick = i
             stop = env._stop(_diverged(data, t)).stop_reason
             break
-        i1 = i + 1
         if i1 >= n:
             break
         # 1-2 of tick i + 1 (ArmEnv._sense)
@@ -1183,21 +1272,19 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         # 1. sensor -> measured normal force along the estimate's normal
         if prof:
             c0 = clock()
-        sdl = sd.tolist()
-        R = xmat_ft.tolist()
-        w = update(t, sdl[a_f : a_f + 3], sdl[a_t : a_t + 3], R)
+        w = update(t, v)
         fresh = True
         if sensor_faults is not None:
             w = sensor_faults.apply_values(t, w)
             fresh = sensor_faults.fresh
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = v[:9]
         w0, w1, w2, w3, w4, w5 = w
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = R
         fwx = r0 * w0 + r1 * w1 + r2 * w2  # R_ws @ w[:3]
         fwy = r3 * w0 + r4 * w1 + r5 * w2
         fwz = r6 * w0 + r7 * w1 + r8 * w2
         if prof:
             c1 = clock()
-        ptx, pty, ptz = xpos_tool.tolist()
+        ptx, pty = v[ROW_TIP], v[ROW_TIP + 1]
         h, nx, ny, nz = truth_hn(ptx, pty)
         if proxy is not None and proxy.normal_world is not None:  # the normal at the contact
             nx, ny, nz = proxy.normal_world
@@ -1208,23 +1295,36 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         f_meas = -(fwx * nex + fwy * ney + fwz * nez) / sqrt(nex * nex + ney * ney + nez * nez)
         if isfinite(f_meas) and fresh:
             t_fresh = sensor.last_sample_time
-        # 2. ground truth
+        # 2. ground truth: contact_force_total on the row read
         if prof:
             c2 = clock()
-        fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms, ext_rows,
-                                                   cbuf, contacts)  # fmt: skip
+        n_con = data.ncon
+        if not n_con:
+            fcx = fcy = fcz = 0.0
+        else:
+            for g1, g2 in contacts.geom.tolist():
+                if not ((g1 == tool_geom and g2 in surf_geoms)
+                        or (g2 == tool_geom and g1 in surf_geoms)):  # fmt: skip
+                    fcx, fcy, fcz, n_con = contact_force_world(model, data, tool_geom, surf_geoms, cbuf)  # fmt: skip
+                    break
+            else:  # only tool-surface contacts: their sum is cfrc_ext of the surface bodies
+                if n_ext == 1:
+                    fcx, fcy, fcz = v[ROW_FC], v[ROW_FC + 1], v[ROW_FC + 2]
+                else:
+                    fcx = fcy = fcz = 0.0
+                    for o in range(ROW_FC, ROW_FC + 3 * n_ext, 3):
+                        fcx += v[o]
+                        fcy += v[o + 1]
+                        fcz += v[o + 2]
         f_true = -(fcx * nx + fcy * ny + fcz * nz) / sqrt(nx * nx + ny * ny + nz * nz)
         if prof:
             c3 = clock()
             t_sens += c1 - c0
             t_surf += c2 - c1
             t_cont += c3 - c2
-        rrow = (
-            f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, bool(n_con and f_true > 0.0),
-            *qpos7.tolist(), ptx, pty, ptz, nex, ney, nez, fwx, fwy, fwz,
-            r0 * w3 + r1 * w4 + r2 * w5, r3 * w3 + r4 * w4 + r5 * w5, r6 * w3 + r7 * w4 + r8 * w5,
-            t - t_fresh, fcx, fcy, fcz,
-        )  # fmt: skip
+        x_e, x_ref = z_tool0 - h - shift_now, z_tool0 - zest
+        in_contact = bool(n_con and f_true > 0.0)
+        age = t - t_fresh
     if stop:
         ticks = i + 1
     else:
@@ -1233,6 +1333,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         env._done = True
         env._end()
     env._t_fresh = t_fresh
+    env._guard_next = guard_next
     env.t_phys, env.t_sens, env.t_surf, env.t_cont, env.t_ik = t_phys, t_sens, t_surf, t_cont, t_ik
     return stop, ticks, t_ctl, t_rec, last_obs
 
@@ -1251,26 +1352,30 @@ _CHUNK = 256  # recorded rows buffered before they are written to the trace arra
 
 
 class _Rows:
-    """Recorded rows, buffered in one flat list of floats (``width`` a row: no container per
-    row for the garbage collector to traverse) and written to the preallocated trace in
-    chunks.
+    """Recorded rows, buffered and written to the preallocated trace in chunks of
+    ``_CHUNK``.
 
-    A row is ``(f_meas, f_true, x_e, x_ref, contact, q0..q6, p_tool (3), n_est (3),
-    f_sensor (3), tau_sensor (3), sensor_age, f_contact (3), e_hat, controller fields...)``
-    (:attr:`ArmEnv._rec` with ê and the controller's fields appended); the
-    columns known before the run (t, f_d, k_e) and those that follow from others (x from
-    p_tool, p_ref from the path targets and ê, fd_smooth from the controller field) are
-    filled vectorised at each flush, with the same arithmetic as the loop.
+    Row j of a chunk is what its tick read from MuJoCo (:attr:`ArmEnv._vbuf`, ROW_*) in
+    ``raw[j]`` (the lean loop reads it into that row directly) and ``width`` floats in one
+    flat list (no container per row for the garbage collector to traverse): the sensor's
+    output (:attr:`ArmEnv._w`, 6), ``(f_meas, f_true, x_e, x_ref, contact, n_est (3),
+    sensor_age, f_contact (3))`` (:attr:`ArmEnv._tail`), ê and the controller's fields.
+    The columns known before the run (t, f_d, k_e) and those that follow from others (q
+    and p_tool from the row read, f_sensor and tau_sensor the sensor's output in world
+    axes, x from p_tool, p_ref from the path targets and ê, fd_smooth from the controller
+    field) are filled vectorised at each flush, with the same arithmetic as the loop.
     """
 
     def __init__(self, trace: Trace, fields: tuple[str, ...], fd_mode: str, every: int,
                  t_ctl: np.ndarray, fd_all: np.ndarray, ke_all: np.ndarray,
-                 p_s_all: np.ndarray, n_s_all: np.ndarray, z_tool0: float) -> None:  # fmt: skip
+                 p_s_all: np.ndarray, n_s_all: np.ndarray, z_tool0: float, n_v: int) -> None:  # fmt: skip
         self.trace, self.fields, self.fd_mode, self.every = trace, fields, fd_mode, every
         self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
         self.p_s_all, self.n_s_all, self.z_tool0 = p_s_all, n_s_all, z_tool0
-        self.rows: list[float] = []  # the buffered rows, flat
-        self.width = 29 + len(fields) + (fd_mode == "attr")  # floats per row
+        self.raw = np.empty((_CHUNK, n_v))  # the rows read from MuJoCo
+        self.raw_rows = list(self.raw)  # (views)
+        self.rows: list[float] = []  # the rest of the buffered rows, flat
+        self.width = 19 + len(fields) + (fd_mode == "attr")  # floats per row in ``rows``
         self.j = 0  # rows written to the trace
 
     def flush(self) -> int:
@@ -1283,27 +1388,32 @@ class _Rows:
         tr = self.trace
         j0 = self.j
         j1 = j0 + R.shape[0]
+        V = self.raw[: j1 - j0]
         tick = self.every * np.arange(j0, j1)
-        e_hat = R[:, 28]
-        tr.f_meas[j0:j1] = R[:, 0]
-        tr.f_true[j0:j1] = R[:, 1]
-        tr.x_e[j0:j1] = R[:, 2]
-        tr.x_ref[j0:j1] = R[:, 3]
+        e_hat = R[:, 18]
+        tr.f_meas[j0:j1] = R[:, 6]
+        tr.f_true[j0:j1] = R[:, 7]
+        tr.x_e[j0:j1] = R[:, 8]
+        tr.x_ref[j0:j1] = R[:, 9]
         tr.e_hat[j0:j1] = e_hat
-        tr.contact[j0:j1] = R[:, 4] != 0.0
-        _arm(tr.q)[j0:j1] = R[:, 5:12]
-        _arm(tr.p_tool)[j0:j1] = R[:, 12:15]
-        _arm(tr.n_est)[j0:j1] = R[:, 15:18]
-        _arm(tr.f_sensor)[j0:j1] = R[:, 18:21]
-        _arm(tr.tau_sensor)[j0:j1] = R[:, 21:24]
-        _arm(tr.sensor_age)[j0:j1] = R[:, 24]
-        _arm(tr.f_contact)[j0:j1] = R[:, 25:28]
+        tr.contact[j0:j1] = R[:, 10] != 0.0
+        _arm(tr.q)[j0:j1] = V[:, ROW_Q : ROW_Q + 7]
+        _arm(tr.p_tool)[j0:j1] = V[:, ROW_TIP : ROW_TIP + 3]
+        _arm(tr.n_est)[j0:j1] = R[:, 11:14]
+        _arm(tr.sensor_age)[j0:j1] = R[:, 14]
+        _arm(tr.f_contact)[j0:j1] = R[:, 15:18]
+        # the sensor's output in world axes, R w (the loop's sums, in its order)
+        r = [V[:, ROW_R + k] for k in range(9)]
+        w = [R[:, k] for k in range(6)]
+        for dst, (w0, w1, w2) in ((_arm(tr.f_sensor), w[:3]), (_arm(tr.tau_sensor), w[3:])):
+            for k in range(3):
+                dst[j0:j1, k] = r[3 * k] * w0 + r[3 * k + 1] * w1 + r[3 * k + 2] * w2
         for k, name in enumerate(self.fields):
-            tr.controller[name][j0:j1] = R[:, 29 + k]
+            tr.controller[name][j0:j1] = R[:, 19 + k]
         tr.t[j0:j1] = self.t_ctl[tick]
         tr.fd_raw[j0:j1] = self.fd_all[tick]
         tr.k_e[j0:j1] = self.ke_all[tick]
-        tr.x[j0:j1] = self.z_tool0 - R[:, 14]
+        tr.x[j0:j1] = self.z_tool0 - V[:, ROW_TIP + 2]
         _arm(tr.p_ref)[j0:j1] = self.p_s_all[tick + 1] - e_hat[:, None] * self.n_s_all[tick + 1]
         if self.fd_mode == "field":
             tr.fd_smooth[j0:j1] = tr.controller["fd_smooth"][j0:j1]

@@ -236,7 +236,7 @@ class FTSensor:
         self, t: float, f_sensor: Sequence[float], tau_sensor: Sequence[float],
         R_world_sensor: Sequence[float],
     ) -> list[float]:  # fmt: skip
-        """:meth:`update` on plain floats, for the control loop (~2 µs instead of ~6 µs).
+        """:meth:`update` on plain floats (~2 µs instead of ~6 µs).
 
         Args:
             t: simulation time [s] (a float).
@@ -246,6 +246,19 @@ class FTSensor:
         Returns:
             The measured wrench ``[fx, fy, fz, tx, ty, tz]`` as a list; it is the sensor's
             held output itself: do not modify it.
+        """
+        R, f, tau = R_world_sensor, f_sensor, tau_sensor
+        return self.update_row(t, [R[0], R[1], R[2], R[3], R[4], R[5], R[6], R[7], R[8],
+                                   f[0], f[1], f[2], tau[0], tau[1], tau[2]])  # fmt: skip
+
+    def update_row(self, t: float, v: Sequence[float]) -> list[float]:
+        """:meth:`update_values` on one row of floats, for the control loop: ``v[0:9]`` the
+        sensor orientation (row-major, ``site_xmat``), ``v[9:12]`` the ideal force [N],
+        ``v[12:15]`` the ideal torque [N·m] (more entries after them are not read).
+
+        Returns:
+            The measured wrench ``[fx, fy, fz, tx, ty, tz]``, the held output itself (do not
+            modify it).
         """
         if self._t0 is None:
             self._t0 = t
@@ -258,21 +271,20 @@ class FTSensor:
         if n_new <= 0:
             return self._out
         # gravity compensation (as _compensated_values) and bias, inlined: the hot path
-        R = R_world_sensor
+        r0, r1, r2, r3, r4, r5, r6, r7, r8, f0, f1, f2, t0, t1, t2 = v[:15]
         gx, gy, gz = self._gravity
         m = self._mass
-        wx = m * (R[0] * gx + R[3] * gy + R[6] * gz)
-        wy = m * (R[1] * gx + R[4] * gy + R[7] * gz)
-        wz = m * (R[2] * gx + R[5] * gy + R[8] * gz)
+        wx = m * (r0 * gx + r3 * gy + r6 * gz)
+        wy = m * (r1 * gx + r4 * gy + r7 * gz)
+        wz = m * (r2 * gx + r5 * gy + r8 * gz)
         cx, cy, cz = self._com
         b0, b1, b2, b3, b4, b5 = self._bias
-        f, tau = f_sensor, tau_sensor
-        x0 = f[0] + wx + b0
-        x1 = f[1] + wy + b1
-        x2 = f[2] + wz + b2
-        x3 = tau[0] + cy * wz - cz * wy + b3
-        x4 = tau[1] + cz * wx - cx * wz + b4
-        x5 = tau[2] + cx * wy - cy * wx + b5
+        x0 = f0 + wx + b0
+        x1 = f1 + wy + b1
+        x2 = f2 + wz + b2
+        x3 = t0 + cy * wz - cz * wy + b3
+        x4 = t1 + cz * wx - cx * wz + b4
+        x5 = t2 + cx * wy - cy * wx + b5
         if self._direct:  # keep = 1: what the loop below does, without the ring and filter
             if self._noisy:  # the rows of the n_new samples: the newest one is added
                 j = self._noise_j + 6 * n_new
