@@ -141,9 +141,11 @@ class FTSensor:
     def reset(self) -> None:
         """Forget all samples and restart the noise stream from ``seed``."""
         self._rng = np.random.default_rng(self.config.seed)
-        # the noise rows of the current block, flat (6 floats a row: one list, not 1024, so
-        # the garbage collector has nothing to traverse), and the offset of the next unused row
-        self._noise: list[float] = []
+        # the noise rows of the current block (rows, 6), as numpy: a row is made floats when
+        # a sample uses it (a 200 Hz loop on a 1 kHz sensor skips four rows of five); the
+        # rows in it and the index of the next unused one
+        self._noise: NDArray[np.float64] = np.zeros((0, 6))
+        self._noise_n = 0
         self._noise_j = 0
         self._t0: float | None = None
         self._k = -1  # index of the last processed sample
@@ -287,15 +289,13 @@ class FTSensor:
         x5 = t2 + cx * wy - cy * wx + b5
         if self._direct:  # keep = 1: what the loop below does, without the ring and filter
             if self._noisy:  # the rows of the n_new samples: the newest one is added
-                j = self._noise_j + 6 * n_new
-                e = self._noise
-                if j <= len(e):
+                j = self._noise_j + n_new
+                if j <= self._noise_n:
                     self._noise_j = j
-                    j -= 6
+                    e0, e1, e2, e3, e4, e5 = self._noise[j - 1].tolist()
                 else:
-                    e, j = self._take_noise(n_new)
-                x = [x0 + e[j], x1 + e[j + 1], x2 + e[j + 2], x3 + e[j + 3], x4 + e[j + 4],
-                     x5 + e[j + 5]]  # fmt: skip
+                    e0, e1, e2, e3, e4, e5 = self._take_noise(n_new)
+                x = [x0 + e0, x1 + e1, x2 + e2, x3 + e3, x4 + e4, x5 + e5]
             else:
                 x = [x0, x1, x2, x3, x4, x5]
             self._y = self._out = self._line[0] = x
@@ -317,9 +317,9 @@ class FTSensor:
         noisy = self._noisy
         for _ in range(n_new):
             if noisy:
-                e, j = self._take_noise(1)
-                xn = [x[0] + e[j], x[1] + e[j + 1], x[2] + e[j + 2], x[3] + e[j + 3],
-                      x[4] + e[j + 4], x[5] + e[j + 5]]  # fmt: skip
+                e = self._take_noise(1)
+                xn = [x[0] + e[0], x[1] + e[1], x[2] + e[2], x[3] + e[3], x[4] + e[4],
+                      x[5] + e[5]]  # fmt: skip
             else:
                 xn = x
             if first:  # the filter and the delay line start full of the first sample
@@ -342,39 +342,40 @@ class FTSensor:
 
     # ------------------------------------------------------------------ helpers
 
-    def _take_noise(self, n: int) -> tuple[list[float], int]:
-        """Consume the noise rows of ``n`` >= 1 samples; return the flat block and the
-        offset of the last one (the k-th sample always gets row k of the stream)."""
-        j = self._noise_j + 6 * n
-        if j <= len(self._noise):
+    def _take_noise(self, n: int) -> list[float]:
+        """Consume the noise rows of ``n`` >= 1 samples; return the last one, 6 floats (the
+        k-th sample always gets row k of the stream)."""
+        j = self._noise_j + n
+        if j <= self._noise_n:
             self._noise_j = j
-            return self._noise, j - 6
+            return self._noise[j - 1].tolist()
         self._skip_noise(n - 1)
         j = self._noise_j
-        if j >= len(self._noise):  # the block is used up: the next one
-            self._noise = self._new_block()
+        if j >= self._noise_n:  # the block is used up: the next one
+            self._new_block()
             j = 0
-        self._noise_j = j + 6
-        return self._noise, j
+        self._noise_j = j + 1
+        return self._noise[j].tolist()
 
-    def _new_block(self) -> list[float]:
-        """The next ``_NOISE_BLOCK`` rows of the stream, flat."""
-        return (self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std).ravel().tolist()
+    def _new_block(self) -> None:
+        """The next ``_NOISE_BLOCK`` rows of the stream as the current block."""
+        self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std
+        self._noise_n = _NOISE_BLOCK
 
     def _skip_noise(self, n: int) -> None:
         """Consume ``n`` noise rows, so sample k always gets the k-th row of the stream."""
         if not self._noisy:
             return
-        left = (len(self._noise) - self._noise_j) // 6
+        left = self._noise_n - self._noise_j
         if n <= left:
-            self._noise_j += 6 * n
+            self._noise_j += n
             return
         n -= left
         full, rest = divmod(n, _NOISE_BLOCK)
         for _ in range(full):
             self._rng.standard_normal((_NOISE_BLOCK, 6))
-        self._noise = self._new_block()
-        self._noise_j = 6 * rest
+        self._new_block()
+        self._noise_j = rest
 
 
 def normal_force(f_world: ArrayLike, n_world: ArrayLike) -> float:
