@@ -284,13 +284,13 @@ class LeanDLS:
             A scratch buffer (n,), overwritten by the next call.
         """
         mujoco.mju_mulMatMatT(self._Gp, Jp, Jp)
-        np.add(self._Gp_G, self._shift, out=self._blocks)  # diag(G - t² W⁻², G + d² W⁻², G)
+        np.add(self._Gp_G, self._shift, self._blocks)  # diag(G - t² W⁻², G + d² W⁻², G)
         self._rhs_p_head[:] = self._zeros + e_hat  # [0; ê]; b follows in place
         m = self.m
         if mujoco.mju_cholFactor(self._M, _MINDIAG) != 3 * m:  # near a singularity
             return self.solve(Jp[:m], e_hat, Jp[m].copy())
         mujoco.mju_cholSolve(self._x, self._M, self._rhs_p)
-        np.subtract(self._x_e, self._x_post, out=self._u1_head)
+        np.subtract(self._x_e, self._x_post, self._u1_head)
         mujoco.mju_mulMatTVec(self._dq, Jp, self._u1)
         return self._dq
 
@@ -569,8 +569,8 @@ class DiffIK:
             if not ratio <= 1.0:
                 dq /= ratio
         qn = rows[1 - a]
-        np.add(q0, dq, out=qn)
-        _clip(qn, lo, hi, out=qn)
+        np.add(q0, dq, qn)
+        _clip(qn, lo, hi, qn)
         self._q_prev = qc
         self._qd_dt = dt
         self._qdot = None
@@ -580,7 +580,7 @@ class DiffIK:
             sv = self._servo
             if sv[0] != dt or sv[1] is not ff:
                 sv = self._servo = self._servo_matrices(dt, ff)
-            mujoco.mju_mulMatVec(ctrl, sv[2 + a], self._QQ_flat)
+            sv[2 + a].dot(self._QQ_flat, ctrl)
 
     def _period_constants(self, dt: float) -> tuple:
         """``(dt, max_speed dt, max_angular_speed dt, gain, dq_max, min(dq_max), c q_home,
