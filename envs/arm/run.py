@@ -30,7 +30,7 @@ import operator
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import ClassVar, Literal, cast
+from typing import Any, ClassVar, Literal, cast
 
 import mujoco
 import numpy as np
@@ -719,7 +719,7 @@ class ArmEnv:
         # what a tick reads from MuJoCo, one row of floats (ROW_* offsets): the sensor's
         # orientation, its force and torque readings, the tool tip, q, the contact force on
         # each surface body (cfrc_ext[3:6])
-        self._take, self._idx, _ = scene_row_reader(scene)
+        self._take, self._idx, self._n_ext = scene_row_reader(scene)
         self._vbuf = np.empty(len(self._idx))
         self._proxy = scene.proxy
         self._mount = scene.mount
@@ -825,7 +825,7 @@ class ArmEnv:
         if done:
             self._end()
         self._f_true = f_true
-        self._rec = (
+        self._rec: tuple[Any, ...] = (
             f_meas, f_true, z_tool0 - h - shift_now, z_tool0 - zest, in_contact,
             *v[ROW_Q : ROW_Q + 7], ptx, pty, ptz, nex, ney, nez, fwx, fwy, fwz,
             R[0] * w3 + R[1] * w4 + R[2] * w5, R[3] * w3 + R[4] * w4 + R[5] * w5,
@@ -1136,7 +1136,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     clock = time.perf_counter
     n = env.n
     proxy, mount, inputs = env._proxy, env._mount, env._inputs
-    take, idx, n_ext = scene_row_reader(env.scene)  # the row read from MuJoCo (ROW_*)
+    take, idx, n_ext = env._take, env._idx, env._n_ext  # the row read from MuJoCo (ROW_*)
     vbuf = env._vbuf  # where a tick that is not recorded reads it
     raw_rows = rec.raw_rows  # where a recorded one does
     contacts = data.contact  # a live view: its length follows ncon
