@@ -234,3 +234,16 @@ def check_period(controller: object, dt: float, *, where: str) -> None:
             f"{dt:g} s; build it with dt = {dt:g}",
             field="controller.dt",
         )
+
+
+def scenario_error(e: Exception, dt_name: str) -> ConfigError:
+    """A controller config's own error with the scenario's field name: ``dt`` becomes
+    ``dt_name`` (the level's loop period, e.g. ``"arm.control_dt"``), another field ``f``
+    becomes ``controller.f``, an error that is not a ConfigError (a σ model that cannot
+    be read) is ``controller.model``'s."""
+    if isinstance(e, ConfigError):
+        f = e.field or ""
+        if f == "dt":
+            return ConfigError(str(e)[len(f) + 2 :], field=dt_name)
+        return e.within("controller") if f else ConfigError(str(e), field="controller")
+    return ConfigError(str(e), field="controller.model")

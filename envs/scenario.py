@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, cast
 
 from avic.controllers import ControllerConfig, PIDPAVICConfig, registry
-from avic.controllers.impedance import ImpedanceConfig, _AdaptiveConfig
+from avic.controllers.registry import scenario_error
 from avic.core import __version__
 from avic.core.config import Config, deferring, did_you_mean, param, to_dict
 from avic.core.errors import AvicError, ConfigError
@@ -372,23 +372,13 @@ def _length_rules(scn: Scenario, period: float, dt: float, dt_name: str, every: 
         )
 
 
-def _controller_error(e: Exception, dt_name: str) -> ConfigError:
-    """A controller's own error with the user's field name."""
-    if isinstance(e, ConfigError):
-        f = e.field or ""
-        if f == "dt":
-            return ConfigError(str(e)[len(f) + 2 :], field=dt_name)
-        return e.within("controller") if f else ConfigError(str(e), field="controller")
-    return ConfigError(str(e), field="controller.model")
-
-
 def _build_controller(cfg: ControllerConfig, dt_name: str) -> None:
     from avic.controllers import build
 
     try:
         build(cfg)
     except (AvicError, OSError, ValueError, ArithmeticError) as e:
-        raise _controller_error(e, dt_name) from None
+        raise scenario_error(e, dt_name) from None
 
 
 def _preflight_1d(scn: Scenario) -> None:
@@ -400,7 +390,7 @@ def _preflight_1d(scn: Scenario) -> None:
     try:
         cfg = scn.controller.replace(dt=o.dt)
     except AvicError as e:
-        raise _controller_error(e, "oned.dt") from None
+        raise scenario_error(e, "oned.dt") from None
     names = {"dt": "oned.dt", "servo": "oned.servo", "record_every": "oned.record_every"}
     try:
         oned_config(scn)
@@ -449,7 +439,9 @@ def _preflight_arm(scn: Scenario) -> None:
             f"{2 * arm.physics_dt:g} s",
             field="arm.mount.contact_timeconst",
         )
-    cfg = _arm_controller(scn)
+    from avic.envs.arm.run import arm_controller_config
+
+    cfg = arm_controller_config(scn)  # the run's own derivation, refusals named for the user
     _build_controller(cfg, "arm.control_dt")
     key = _geometry_key(scn)
     if key not in _GEOMETRY_OK:  # lru_cache on (key, scn) would miss for every controller
@@ -457,51 +449,6 @@ def _preflight_arm(scn: Scenario) -> None:
         if len(_GEOMETRY_OK) >= 64:
             _GEOMETRY_OK.clear()
         _GEOMETRY_OK.add(key)
-
-
-def _arm_controller(scn: Scenario) -> ControllerConfig:
-    """The controller the arm loop builds (its period, its σ model, the mass rule), with
-    every refusal naming the user's field."""
-    from avic.envs.arm.run import POLE_STEP_LIMIT, fastest_pole, loop_mass
-
-    arm = scn.arm
-    dt = arm.control_dt
-    try:
-        cfg = scn.controller.replace(dt=dt)
-    except AvicError as e:
-        raise _controller_error(e, "arm.control_dt") from None
-    if getattr(cfg, "model", None) == "builtin":
-        cfg = cfg.replace(model="builtin-arm")
-    if not isinstance(cfg, ImpedanceConfig):
-        return cfg  # the mass rule needs the impedance family's m, b, k_p, k_d
-    values = scn.stiffness.values
-    i_max = max(range(len(values)), key=lambda i: values[i])
-    k_e_max = float(values[i_max])
-    m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
-    if m_need <= cfg.m:
-        return cfg
-    if arm.mass_rule == "keep":
-        raise ConfigError(
-            f"m = {cfg.m:g} kg is too small for arm.control_dt = {dt:g} s with k_e up to "
-            f"{k_e_max:g} N/m (stiffness.values[{i_max}]; fastest contact pole "
-            f"{fastest_pole(cfg, k_e_max):.4g} rad/s, above min({POLE_STEP_LIMIT} / "
-            f"control_dt, arm.servo_bandwidth)); use m >= {m_need:.4g} kg or "
-            "arm.mass_rule = 'auto'",
-            field="controller.m",
-        )
-    try:
-        return cfg.replace(m=m_need)
-    except ConfigError as e:
-        if e.field == "sigma" and isinstance(cfg, _AdaptiveConfig):
-            bnd = cfg.replace(m=m_need, allow_unstable=True).bounds(cfg.k_e_design)
-            raise ConfigError(
-                f"{cfg.sigma:g} is outside the Routh-Hurwitz bounds {bnd} of the arm's loop: "
-                f"with k_e up to {k_e_max:g} N/m (stiffness.values[{i_max}]) the mass rule "
-                f"raises m to {m_need:.4g} kg (docs/arm.md); lower controller.sigma or "
-                f"stiffness.values[{i_max}], or set controller.allow_unstable = true",
-                field="controller.sigma",
-            ) from None
-        raise e.within("controller") from None
 
 
 def _geometry_key(scn: Scenario) -> str:

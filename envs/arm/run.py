@@ -35,7 +35,9 @@ from typing import Any, ClassVar, Literal, cast
 import mujoco
 import numpy as np
 from avic.controllers import ControllerConfig, ImpedanceConfig, build, check_period
-from avic.core.errors import ConfigError, SimulationError
+from avic.controllers.impedance import _AdaptiveConfig
+from avic.controllers.registry import scenario_error
+from avic.core.errors import AvicError, ConfigError, SimulationError
 from avic.core.trace import Trace
 from avic.envs.arm.contact import contact_force_total, contact_force_world
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
@@ -407,26 +409,46 @@ def arm_controller_config(scn) -> ControllerConfig:  # scn: avic.scenario.Scenar
 
 
 def _arm_controller_config(scn) -> ControllerConfig:
+    """The controller the arm loop builds (its period, its σ model, the mass rule), with
+    every refusal naming the user's field (the scenario's preflight calls it too)."""
     arm = scn.arm
     dt = arm.control_dt
-    k_e_max = float(max(scn.stiffness.values))
-    cfg = scn.controller.replace(dt=dt)
-    if getattr(cfg, "model", None) == "builtin":  # the built-in σ model of the arm's loop
+    try:
+        cfg = scn.controller.replace(dt=dt)
+    except AvicError as e:
+        raise scenario_error(e, "arm.control_dt") from None
+    if getattr(cfg, "model", None) == "builtin":
         cfg = cfg.replace(model="builtin-arm")
     if not isinstance(cfg, ImpedanceConfig):
-        return cfg
+        return cfg  # the mass rule needs the impedance family's m, b, k_p, k_d
+    values = scn.stiffness.values
+    i_max = max(range(len(values)), key=lambda i: values[i])
+    k_e_max = float(values[i_max])
     m_need = loop_mass(cfg, k_e_max, dt, arm.servo_bandwidth)
-    if m_need > cfg.m:
-        if arm.mass_rule == "keep":
+    if m_need <= cfg.m:
+        return cfg
+    if arm.mass_rule == "keep":
+        raise ConfigError(
+            f"m = {cfg.m:g} kg is too small for arm.control_dt = {dt:g} s with k_e up to "
+            f"{k_e_max:g} N/m (stiffness.values[{i_max}]; fastest contact pole "
+            f"{fastest_pole(cfg, k_e_max):.4g} rad/s, above min({POLE_STEP_LIMIT} / "
+            f"control_dt, arm.servo_bandwidth)); use m >= {m_need:.4g} kg or "
+            "arm.mass_rule = 'auto'",
+            field="controller.m",
+        )
+    try:
+        return cfg.replace(m=m_need)
+    except ConfigError as e:
+        if e.field == "sigma" and isinstance(cfg, _AdaptiveConfig):
+            bnd = cfg.replace(m=m_need, allow_unstable=True).bounds(cfg.k_e_design)
             raise ConfigError(
-                f"m = {cfg.m:g} kg is too small for control_dt = {dt:g} s with k_e up to "
-                f"{k_e_max:g} N/m (fastest contact pole {fastest_pole(cfg, k_e_max):.4g} rad/s, "
-                f"above min({POLE_STEP_LIMIT} / control_dt, servo_bandwidth)); use "
-                f"m >= {m_need:.4g} kg or mass_rule = 'auto'",
-                field="controller.m",
-            )
-        cfg = cfg.replace(m=m_need)
-    return cfg
+                f"{cfg.sigma:g} is outside the Routh-Hurwitz bounds {bnd} of the arm's loop: "
+                f"with k_e up to {k_e_max:g} N/m (stiffness.values[{i_max}]) the mass rule "
+                f"raises m to {m_need:.4g} kg (docs/arm.md); lower controller.sigma or "
+                f"stiffness.values[{i_max}], or set controller.allow_unstable = true",
+                field="controller.sigma",
+            ) from None
+        raise e.within("controller") from None
 
 
 @dataclass(frozen=True)
