@@ -421,8 +421,10 @@ def test_ik_rows_equal_diffik_including_near_singular_postures() -> None:
     Q = rng.uniform(kin.q_lower + 0.1, kin.q_upper - 0.1, (n, 7))
     Q[:16, 3] = kin.q_upper[3] - 0.02 - rng.uniform(0.0, 0.05, 16)  # elbow stretched
     Q[16:32, 5] = rng.uniform(-0.01, 0.05, 16)  # wrist
-    for dt in (0.001, 0.02):
+    for dt, fast in ((0.001, True), (0.02, True), (0.02, False)):
         rows = _IKRows(ik, dt, n)
+        assert rows.fast_pin  # this Pinocchio: one computeFrameJacobian per run
+        rows.fast_pin = fast  # (False: the three calls of the single run)
         A, H = rows.kinematics(Q)
         P = H[:, :3, 3] + rng.normal(0.0, 0.003, (n, 3))
         Z = H[:, :3, 2] + rng.normal(0.0, 0.03, (n, 3))

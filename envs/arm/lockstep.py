@@ -698,7 +698,15 @@ class _IKRows:
         kin, cfg = ik.kin, ik.cfg
         if cfg.heading != "free" or cfg.use_measured:
             raise ConfigError("lockstep IK: heading = free, use_measured = false only", field="ik")
-        self.pm, self.pdata, self.fid = kin.model, kin.data, kin.fid_tool
+        self.pm, self.fid = kin.model, kin.fid_tool
+        # Pinocchio's pass per run: one computeFrameJacobian (LOCAL); its backward pass
+        # leaves the world placement of the frame in data.iMf[0] (a live reference: no
+        # updateFramePlacement, no second forward pass), checked here against
+        # computeJointJacobians + getFrameJacobian + updateFramePlacement (the single run's
+        # three calls); a Pinocchio that does otherwise gets those three calls
+        self.pdata = kin.model.createData()
+        self._oMf = self.pdata.iMf[0]
+        self.fast_pin = self._check_fast_pin(kin.q_home)
         self.dq_max = cfg.velocity_scale * np.asarray(kin.model.velocityLimit, float) * dt
         self.min_dq = float(np.min(self.dq_max))
         self.c_post = cfg.posture_gain * dt
@@ -717,18 +725,39 @@ class _IKRows:
         self.rhs = np.zeros((n, 2, 5, 1))
         self.mats = np.zeros((n, 2, 5, 5))
 
+    def _check_fast_pin(self, q: Arr) -> bool:
+        """Whether ``computeFrameJacobian`` (LOCAL) gives the Jacobian and, in ``iMf[0]``,
+        the placement of the three-call pass at ``q`` (to rounding: other products)."""
+        pm, fid = self.pm, self.fid
+        ref = pm.createData()
+        q = np.asarray(q, dtype=float) + 0.1  # away from the home posture's zeros
+        pin.computeJointJacobians(pm, ref, q)
+        J0 = pin.getFrameJacobian(pm, ref, fid, _LOCAL)
+        H0 = pin.updateFramePlacement(pm, ref, fid).homogeneous
+        J1 = pin.computeFrameJacobian(pm, self.pdata, q, fid, _LOCAL)
+        H1 = self._oMf.homogeneous
+        return bool(np.allclose(J1, J0, rtol=0.0, atol=1e-12)
+                    and np.allclose(H1, H0, rtol=0.0, atol=1e-12))  # fmt: skip
+
     def kinematics(self, q: Arr) -> tuple[Arr, Arr]:
         """One Pinocchio pass per row of ``q`` (N, 7): the tool-frame (LOCAL) Jacobians' task
         rows (N, 5, 7) and the tool placements (N, 4, 4)."""
         pm, pdata, fid = self.pm, self.pdata, self.fid
-        cjj, gfj, ufp = pin.computeJointJacobians, pin.getFrameJacobian, pin.updateFramePlacement
         Js: list[Arr] = []
         Hl: list[Arr] = []
         add_j, add_h = Js.append, Hl.append
-        for qk in q:
-            cjj(pm, pdata, qk)
-            add_j(gfj(pm, pdata, fid, _LOCAL))
-            add_h(ufp(pm, pdata, fid).homogeneous)
+        if self.fast_pin:
+            cfj, oMf = pin.computeFrameJacobian, self._oMf
+            for qk in q:
+                add_j(cfj(pm, pdata, qk, fid, _LOCAL))
+                add_h(oMf.homogeneous)
+        else:
+            cjj, gfj = pin.computeJointJacobians, pin.getFrameJacobian
+            ufp = pin.updateFramePlacement
+            for qk in q:
+                cjj(pm, pdata, qk)
+                add_j(gfj(pm, pdata, fid, _LOCAL))
+                add_h(ufp(pm, pdata, fid).homogeneous)
         n = len(Js)
         J, H = self.J[:n], self.H[:n]  # (a concatenate into a buffer: 1.6x np.array's speed)
         np.concatenate(Js, out=J.reshape(6 * n, -1))
