@@ -577,7 +577,7 @@ class _Lockstep:
                 sec["stops"] += c - c_last
                 c_last = c
             # -- 4. targets on the estimated surface, IK ----------------------------------
-            A, H = ikr.kinematics(q_cmd)  # Pinocchio per run
+            J, H = ikr.kinematics(q_cmd)  # Pinocchio per run
             if profile is not None:
                 c = clock()
                 sec["pinocchio"] += c - c_last
@@ -585,7 +585,7 @@ class _Lockstep:
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
             P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
             Z = Z_chunk[ic]
-            q_new = ikr.advance(q_cmd, A, H, P, Z)
+            q_new = ikr.advance(q_cmd, J, H, P, Z)
             qd = q_new - q_cmd
             qd /= dt
             u = ff * qd
@@ -720,10 +720,13 @@ class _IKRows:
         self.sh_test = -(self.dls.threshold**2) * np.diag(winv2)
         self.sh_damp = self.dls.damping**2 * np.diag(winv2)
         self.lim_p, self.lim_w, self.g = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
+        nv = kin.model.nv
         self.ew = np.zeros((n, 2, 3))
-        self.J, self.H = np.zeros((n, 6, kin.model.nv)), np.zeros((n, 4, 4))
+        self.J, self.H = np.zeros((n, 6, nv)), np.zeros((n, 4, 4))
+        self.Jt, self.Gp = np.zeros((n, nv, 6)), np.zeros((n, 6, 6))
         self.rhs = np.zeros((n, 2, 5, 1))
-        self.mats = np.zeros((n, 2, 5, 5))
+        self.mats, self.test = np.zeros((n, 2, 5, 5)), np.zeros((n, 5, 5))
+        self.u1 = np.ones((n, 6))
 
     def _check_fast_pin(self, q: Arr) -> bool:
         """Whether ``computeFrameJacobian`` (LOCAL) gives the Jacobian and, in ``iMf[0]``,
@@ -740,8 +743,9 @@ class _IKRows:
                     and np.allclose(H1, H0, rtol=0.0, atol=1e-12))  # fmt: skip
 
     def kinematics(self, q: Arr) -> tuple[Arr, Arr]:
-        """One Pinocchio pass per row of ``q`` (N, 7): the tool-frame (LOCAL) Jacobians' task
-        rows (N, 5, 7) and the tool placements (N, 4, 4)."""
+        """One Pinocchio pass per row of ``q`` (N, 7): the tool-frame (LOCAL) Jacobians
+        (N, 6, 7) (rows 0-4 the task; buffers, :meth:`advance` writes row 5) and the tool
+        placements (N, 4, 4)."""
         pm, pdata, fid = self.pm, self.pdata, self.fid
         Js: list[Arr] = []
         Hl: list[Arr] = []
@@ -762,82 +766,92 @@ class _IKRows:
         J, H = self.J[:n], self.H[:n]  # (a concatenate into a buffer: 1.6x np.array's speed)
         np.concatenate(Js, out=J.reshape(6 * n, -1))
         np.concatenate(Hl, out=H.reshape(4 * n, 4))
-        return J[:, :5], H
+        return J, H
 
-    def advance(self, q0: Arr, A: Arr, H: Arr, P: Arr, Z: Arr) -> Arr:
-        """:meth:`avic.envs.arm.ik.DiffIK._advance_free` on rows: the new joint commands
-        (N, 7) from the commands ``q0`` (N, 7), the task Jacobians ``A`` (N, 5, 7) and tool
-        placements ``H`` (N, 4, 4) at ``q0``, the targets ``P`` (N, 3) [m] and unit tool axes
-        ``Z`` (N, 3)."""
-        lim_p, lim_w, g = self.lim_p, self.lim_w, self.g
-        c_qhome, c_post, sh_test, sh_damp = self.c_qhome, self.c_post, self.sh_test, self.sh_damp
-        dls, dq_max, min_dq, lo, hi = self.dls, self.dq_max, self.min_dq, self.lo, self.hi
+    def advance(self, q0: Arr, J: Arr, H: Arr, P: Arr, Z: Arr) -> Arr:
+        """:meth:`avic.envs.arm.ik.DiffIK.step_fast` (free heading) on rows: the new joint
+        commands (N, 7) from the commands ``q0`` (N, 7), the tool-frame Jacobians ``J``
+        (N, 6, 7) of :meth:`kinematics` (rows 0-4 the task; row 5, about the tool axis, is
+        overwritten with the posture step, as the single run's ``LeanDLS.solve_rows``) and
+        tool placements ``H`` (N, 4, 4) at ``q0``, the targets ``P`` (N, 3) [m] and unit
+        tool axes ``Z`` (N, 3)."""
+        n = len(q0)
+        lim_p, lim_w, g, sh_test, sh_damp = self.lim_p, self.lim_w, self.g, self.sh_test, self.sh_damp
         R = H[:, :3, :3]
         # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
-        e_p = P - H[:, :3, 3]
-        n_p = np.sqrt(np.einsum("ni,ni->n", e_p, e_p))
+        ew = self.ew[:n]  # (n, 2, 3): e_p, w
+        e_p, w = ew[:, 0], ew[:, 1]
+        np.subtract(P, H[:, :3, 3], out=e_p)
+        n_p = np.sqrt(np.vecdot(e_p, e_p))
         if _any(n_p > lim_p):
             e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
         # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
         zt = R[:, :, 2]
         ax = zt[:, _YZX] * Z[:, _ZXY]
         ax -= zt[:, _ZXY] * Z[:, _YZX]
-        s = np.sqrt(np.einsum("ni,ni->n", ax, ax))
-        c = np.einsum("ni,ni->n", zt, Z)
+        s = np.sqrt(np.vecdot(ax, ax))
+        c = np.vecdot(zt, Z)
         small = s < 1e-12
         if _any(small):  # aligned (no tilt) or antiparallel (pi about the tool x axis)
             kw = np.arctan2(s, c) / np.where(small, 1.0, s)
-            w = ax * kw[:, None]
+            np.multiply(ax, kw[:, None], out=w)
             flip = small & ~(c > 0.0)
             w[small] = 0.0
             w[flip] = math.pi * R[flip, :, 0]
         else:
-            w = ax * (np.arctan2(s, c) / s)[:, None]
-        n_w = np.sqrt(np.einsum("ni,ni->n", w, w))
+            np.multiply(ax, (np.arctan2(s, c) / s)[:, None], out=w)
+        n_w = np.sqrt(np.vecdot(w, w))
         if _any(n_w > lim_w):
             w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
+        # LeanDLS.solve_rows on rows: with Jp = [A; dq_postᵀ] (J, its row 5 the posture step
+        # c (q_home - q0)), one Gram matrix Jp Jpᵀ (n, 6, 6) gives G = A Aᵀ and A dq_post;
+        # x_e = (G + d² W⁻²)⁻¹ ê, x_post = G⁻¹ A dq_post where G − t² W⁻² is positive
+        # definite (the smallest singular value above t), and one product Jpᵀ [x_e − x_post; 1]
+        # gives Aᵀ (x_e − x_post) + dq_post
+        np.multiply(q0, -self.c_post, out=J[:, 5])
+        J[:, 5] += self.c_qhome
+        Jt = self.Jt[:n]
+        np.copyto(Jt, J.transpose(0, 2, 1))  # (n, 7, 6): a contiguous operand (3x matmul speed)
+        Gp = np.matmul(J, Jt, out=self.Gp[:n])  # (n, 6, 6)
+        G = Gp[:, :5, :5]
+        # contiguous operands: numpy's linalg and ufuncs on strided 4-D views cost 1.5-3x
+        mats, rhs, test = self.mats[:n], self.rhs[:n], self.test[:n]
+        np.add(G, sh_damp, out=mats[:, 0])  # (n, 2, 5, 5): G + d² W⁻², G
+        mats[:, 1] = G
+        np.add(G, sh_test, out=test)  # G − t² W⁻²
         # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
-        # solve), into the right-hand side of the first solve
-        ew = self.ew
-        ew[:, 0] = e_p
-        ew[:, 1] = w
-        rhs, mats = self.rhs, self.mats
-        e = rhs[:, 0, :, 0]  # (N, 5) view
-        et = np.matmul(ew, R)  # (N, 2, 3): R^T e_p, R^T w
-        e[:, :3] = et[:, 0]
-        e[:, 3:] = et[:, 1, :2]
-        e *= g
-        dq_post = c_qhome + q0 * (-c_post)  # (N, 7)
-        # LeanDLS.solve on rows: A^T ((G + d² W⁻²)⁻¹ e − G⁻¹ A dq_post) + dq_post, G = A Aᵀ,
-        # where G − t² W⁻² is positive definite (the smallest singular value above t)
-        G = mats[:, 1]
-        np.matmul(A, A.transpose(0, 2, 1), out=G)
-        np.add(G, sh_damp, out=mats[:, 0])
-        np.matmul(A, dq_post[:, :, None], out=rhs[:, 1])
-        ok = _pos_def(G + sh_test)
-        all_ok = _any(ok) == len(ok)
+        # solve), times the gain: the right-hand side of the first solve
+        et = np.matmul(ew, R)  # (n, 2, 3): R^T e_p, R^T w
+        e = rhs[:, 0, :, 0]  # (n, 5) view
+        np.multiply(et[:, 0], g, out=e[:, :3])
+        np.multiply(et[:, 1, :2], g, out=e[:, 3:])
+        rhs[:, 1, :, 0] = Gp[:, :5, 5]
+        ok = _pos_def(test)
+        all_ok = _any(ok) == n
+        u1 = self.u1[:n]  # (n, 6): [x_e - x_post; 1]
         if all_ok:
             x = np.linalg.solve(mats, rhs)
+            np.subtract(x[:, 0, :, 0], x[:, 1, :, 0], out=u1[:, :5])
         else:
-            x = np.zeros((len(q0), 2, 5, 1))
+            u1[:, :5] = 0.0
             if _any(ok):
-                x[ok] = np.linalg.solve(mats[ok], rhs[ok])
-        u = x[:, 0] - x[:, 1]  # (N, 5, 1)
-        dq = np.matmul(A.transpose(0, 2, 1), u)[:, :, 0]
-        dq += dq_post
+                x = np.linalg.solve(mats[ok], rhs[ok])
+                u1[ok, :5] = x[:, 0, :, 0] - x[:, 1, :, 0]
+        dq = np.matmul(Jt, u1[:, :, None])[:, :, 0]  # (n, 7)
         if not all_ok:
+            dls = self.dls
             for k in np.flatnonzero(~ok).tolist():  # near a singularity: LeanDLS itself
-                dq[k] = dls.solve(np.ascontiguousarray(A[k]), e[k].tolist(), dq_post[k].copy())
+                dq[k] = dls.solve(np.ascontiguousarray(J[k, :5]), e[k].tolist(), J[k, 5].copy())
         # joint speed limits (uniform scaling by the largest |dq_i| / dq_max_i above 1), then
         # the joint limits; a row whose |dq| are all below min(dq_max) has a ratio <= 1
         a = np.abs(dq)
-        if a.max() > min_dq:
-            ratio = (a / dq_max).max(axis=1)
+        if _any(a > self.min_dq):
+            ratio = np.maximum.reduce(a / self.dq_max, axis=1)
             scale = ~(ratio <= 1.0)
             if _any(scale):
                 dq[scale] /= ratio[scale, None]
-        q = q0 + dq
-        return _uclip(q, lo, hi, out=q)
+        dq += q0
+        return _uclip(dq, self.lo, self.hi, out=dq)
 
 
 _any = np.count_nonzero  # the number of true rows: a test "any" 4x faster than .any()
