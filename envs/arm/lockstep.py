@@ -830,12 +830,12 @@ class _IKRows:
         all_ok = _any(ok) == n
         u1 = self.u1[:n]  # (n, 6): [x_e - x_post; 1]
         if all_ok:
-            x = np.linalg.solve(mats, rhs)
+            x = _solve(mats, rhs)
             np.subtract(x[:, 0, :, 0], x[:, 1, :, 0], out=u1[:, :5])
         else:
             u1[:, :5] = 0.0
             if _any(ok):
-                x = np.linalg.solve(mats[ok], rhs[ok])
+                x = _solve(mats[ok], rhs[ok])
                 u1[ok, :5] = x[:, 0, :, 0] - x[:, 1, :, 0]
         dq = np.matmul(Jt, u1[:, :, None])[:, :, 0]  # (n, 7)
         if not all_ok:
@@ -865,6 +865,10 @@ _uclip = (getattr(np, "_core", None) or np.core).umath.clip  # the ufunc, as avi
 def _pos_def(M: Arr) -> NDArray[np.bool_]:
     """Rows of (N, m, m) symmetric matrices that are positive definite (a Cholesky
     factorisation succeeds, as ``mju_cholFactor`` in :class:`LeanDLS`)."""
+    if _CHOL is not None:  # numpy's gufunc: a failed row's factor is NaN (no exception)
+        with np.errstate(invalid="ignore"):
+            L = _CHOL(M)
+        return ~np.isnan(L[:, 0, 0])
     try:
         np.linalg.cholesky(M)
         return np.ones(M.shape[0], dtype=bool)
@@ -877,6 +881,21 @@ def _pos_def(M: Arr) -> NDArray[np.bool_]:
             except np.linalg.LinAlgError:
                 pass
         return out
+
+
+def _solve(a: Arr, b: Arr) -> Arr:
+    """``numpy.linalg.solve`` of stacked systems (the gufunc itself where numpy has it: its
+    wrapper's checks cost more than the 48 solves' share of a tick)."""
+    if _SOLVE is not None:
+        return _SOLVE(a, b)
+    return np.linalg.solve(a, b)
+
+
+# numpy's linalg gufuncs (private; the wrappers are the fallback): the Cholesky test of every
+# row in one call without the wrapper's exception, and the solve without its checks
+_ULA = getattr(np.linalg, "_umath_linalg", None)
+_CHOL = getattr(_ULA, "cholesky_lo", None)
+_SOLVE = getattr(_ULA, "solve", None)
 
 
 def _getter(g: Any, names: tuple[str, ...]) -> Any:
