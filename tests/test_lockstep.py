@@ -59,6 +59,8 @@ def runs():
     ff = _paper("sinusoid-constant", "pid_p_avic", 0.8)  # another kind: each run's own proxy
     scns.append(ff.replace(name="freeform", surface=FreeformSurface()))
     scns.append(_paper("slope-sine", "avic", 0.6))  # shorter: ends while the others go on
+    est = _paper("slope-constant", "aic", 0.8)  # the plane estimate on a slope: n̂ is not n
+    scns.append(est.replace(name="plane-estimate", arm=est.arm.replace(estimate="plane")))
     return scns, simulate_lockstep(scns), [simulate_arm(s) for s in scns]
 
 
@@ -225,7 +227,8 @@ def test_surfaces_on_rows_equal_the_scalar_lookups() -> None:
         surfs = [make_surface(cfg, (0.45, -0.05)), make_surface(cfg, (0.5, 0.1))]
         rows = _Surfaces([surfs[k % 2] for k in range(6)])
         x, y = rng.uniform(0.3, 0.7, 6), rng.uniform(-0.25, 0.25, 6)
-        h, n = rows.at(x, y)
+        n = np.zeros((6, 3))
+        h = rows.at(np.stack([x, y, rng.uniform(0.0, 0.2, 6)], axis=1), n)  # (z unused)
         for k in range(6):
             want = surfs[k % 2].height_normal_at(float(x[k]), float(y[k]))
             np.testing.assert_allclose([h[k], *n[k]], want, rtol=0, atol=ATOL_KERNEL,
@@ -234,7 +237,7 @@ def test_surfaces_on_rows_equal_the_scalar_lookups() -> None:
     bad = _Surfaces([make_surface(cfgs[2], (0.5, 0.0))])
     assert bad.rows is not None
     bad.rows.PH[:] = 0.0
-    hb, _ = bad.at(np.array([0.52]), np.array([0.0]))
+    hb = bad.at(np.array([[0.52, 0.0, 0.1]]), np.zeros((1, 3)))
     assert abs(hb[0] - make_surface(cfgs[2], (0.5, 0.0)).height_normal_at(0.52, 0.0)[0]) > 1e-4
 
 

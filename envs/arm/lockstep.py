@@ -271,10 +271,17 @@ class _Lockstep:
         # what the tick reads from the physics, (N, ...): live views of a single batch, or
         # gathered from the segments after every step (concatenated: their rows in order)
         one = len(segs) == 1 and len(segs[0].bodies) == 1
+        # the vectors of the normal-force dot products, (N, 4, 3): the sensor's force in world
+        # axes, the true contact force, the true normal, the estimate's normal (one product
+        # and two sums give FW·NE, FC·NT, NT·NT, NE·NE)
+        xs = np.zeros((N, 4, 3))
+        FW, NT = xs[:, 0], xs[:, 2]
         if one:
-            F, TAU, R, PT, FC, NC, Q7 = segs[0].views()
+            F, TAU, R, PT, FC_live, NC, Q7 = segs[0].views()
+            FC = xs[:, 1]
         else:
-            F, TAU, PT, FC, Q7 = (np.zeros((N, w)) for w in (3, 3, 3, 3, 7))
+            F, TAU, PT, Q7 = (np.zeros((N, w)) for w in (3, 3, 3, 7))
+            FC = xs[:, 1]
             R = np.zeros((N, 9))
             NC = np.zeros(N, dtype=np.int64)
             outs = (F, TAU, R, PT, FC, NC, Q7)
@@ -285,6 +292,9 @@ class _Lockstep:
                     np.concatenate([p[j] for p in parts], out=out)
 
             gather()
+        Rm = R.reshape(N, 3, 3)  # R_world_sensor per run (a view of R: live)
+        if not np.shares_memory(Rm, R):
+            raise ValueError("lockstep: the sensor rotations are not a view")
         surfaces = _Surfaces([sc.surface for sc in self.scenes])
         # the height-field proxies: the wave family's on rows, any other kind's each run's
         # own ContactProxy (correct, slower)
@@ -301,11 +311,14 @@ class _Lockstep:
         mass = np.array([float(c.tool_mass or 0.0) for c in cfgs])
         grav = np.array([tuple(float(v) for v in c.gravity) for c in cfgs])  # (N, 3)
         com = np.array([tuple(float(v) for v in (c.tool_com or (0.0, 0.0, 0.0))) for c in cfgs])
+        com_yzx, com_zxy = com[:, _YZX], com[:, _ZXY]  # c × W = c_yzx W_zxy - c_zxy W_yzx
+        mass_c = mass[:, None]
         bias_f = np.array([tuple(float(v) for v in c.bias_force) for c in cfgs])
         bias_t = np.array([tuple(float(v) for v in c.bias_torque) for c in cfgs])
         up = np.array([0.0, 0.0, 1.0])
         period = 1.0 / cfgs[0].rate_hz
         plane_est = np.array([e.est.kind == "plane" for e in envs])
+        plane_idx = np.flatnonzero(plane_est)
         any_plane = bool(plane_est.any())
         offset = np.array([e.est.offset for e in envs])
         zest_plane = np.array([e.est.z_plane - e.est.offset * 1.0 for e in envs])
@@ -446,22 +459,18 @@ class _Lockstep:
                 for k in np.flatnonzero(changed & active).tolist():
                     set_stiffness(models[k], mounts[k], float(k_e[k]))
                 ke_prev = np.where(active, k_e, ke_prev)
-            Rm = R.reshape(N, 3, 3)  # R_world_sensor per run
             RmT = np.ascontiguousarray(Rm.transpose(0, 2, 1))  # R x as the scalar sums
             if simple:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
                     W = np.einsum("nji,nj->ni", Rm, grav)  # m Rᵀg, sensor axes
-                    W *= mass[:, None]
+                    W *= mass_c
                     w_f = F + W
                     if any_bias_f:  # (+ 0.0 changes nothing)
                         w_f += bias_f
-                    w_t = np.empty((N, 3))  # τ + c × W + bias, the scalar's order
-                    np.multiply(com[:, 1], W[:, 2], out=w_t[:, 0])
-                    np.multiply(com[:, 2], W[:, 0], out=w_t[:, 1])
-                    np.multiply(com[:, 0], W[:, 1], out=w_t[:, 2])
+                    w_t = com_yzx * W[:, _ZXY]  # τ + c × W + bias, the scalar's order
                     w_t += TAU
-                    w_t -= com[:, _ZXY] * W[:, _YZX]
+                    w_t -= com_zxy * W[:, _YZX]
                     if any_bias_t:
                         w_t += bias_t
                     k_last = k_now
@@ -472,12 +481,12 @@ class _Lockstep:
                                zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)])  # fmt: skip
                 w_f, w_t = ws[:, :3], ws[:, 3:]
                 sample_t = np.array([s.last_sample_time for s in sens])
-            FW = np.einsum("nji,nj->ni", RmT, w_f)  # the sensor's force in world axes
+            np.einsum("nji,nj->ni", RmT, w_f, out=FW)  # the sensor's force in world axes
             if profile is not None:
                 c = clock()
                 sec["sensor"] += c - c_last
                 c_last = c
-            h, NT = surfaces.at(PT[:, 0], PT[:, 1])  # the true height and normal under the tool
+            h = surfaces.at(PT, NT)  # the true height and normal under the tool
             if prox is not None and prox.normal is not None:  # the normal at the contact
                 NT[prox_rows] = prox.normal
             if own_segs:
@@ -485,17 +494,25 @@ class _Lockstep:
                     for k, px in zip(sg.rows.tolist(), sg.proxy_list, strict=True):
                         if px.normal_world is not None:
                             NT[k] = px.normal_world
-            NE = NT  # the estimate's normal and height
-            zest = h - offset * NT[:, 2]
+            zest = h - offset * NT[:, 2]  # the estimate's height and normal
+            if one:
+                np.copyto(FC, FC_live)
             if any_plane:
-                NE = np.where(plane_est[:, None], up, NT)
+                NE = xs[:, 3]
+                np.copyto(NE, NT)
+                NE[plane_idx] = up
                 zest = np.where(plane_est, zest_plane, zest)
-            n_true = np.sqrt(_dot3(NT, NT))
-            n_est = np.sqrt(_dot3(NE, NE)) if any_plane else n_true
-            f_meas = -_dot3(FW, NE) / n_est
+                p = xs * xs[:, _DOT_PAIRS]  # FW·NE, FC·NT, NT·NT, NE·NE (the scalar sums)
+            else:
+                NE = NT
+                p = xs[:, :3] * NT[:, None]  # FW·NT, FC·NT, NT·NT
+            dots = p[..., 0] + p[..., 1]
+            dots += p[..., 2]
+            # f_meas = -FW·NE / |NE|, f_true = -FC·NT / |NT|
+            f2 = -dots[:, :2] / np.sqrt(dots[:, 3:1:-1] if any_plane else dots[:, 2:])
+            f_meas, f_true = f2[:, 0], f2[:, 1]
             valid = np.isfinite(f_meas)
             t_fresh = np.where(valid & active, sample_t, t_fresh)
-            f_true = -_dot3(FC, NT) / n_true
             if i in end_ticks:  # runs shorter than the longest: done
                 active &= ~(n_each <= i)
                 ids = np.flatnonzero(active)
@@ -858,6 +875,7 @@ _any = np.count_nonzero  # the number of true rows: a test "any" 4x faster than 
 _CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
+_DOT_PAIRS = np.array([3, 2, 2, 3])  # the partners of (FW, FC, NT, NE) in the dot products
 _ZXY = np.array([2, 0, 1])
 _uclip = (getattr(np, "_core", None) or np.core).umath.clip  # the ufunc, as avic.envs.arm.ik
 
@@ -1217,31 +1235,32 @@ class _Surfaces:
         self.calls = [s.height_normal_at for s in surfaces]
         if all(tm is not None for tm in terms):
             self.rows = _WaveRows([tm for tm in terms if tm is not None])
-            self.cx = np.array([s.center_xy[0] for s in surfaces])
-            self.cy = np.array([s.center_xy[1] for s in surfaces])
+            self.cxy = np.array([s.center_xy for s in surfaces], dtype=float)  # (n, 2)
             self.c = np.array([math.cos(s.yaw) for s in surfaces])
             self.s = np.array([math.sin(s.yaw) for s in surfaces])
+            self.cs = np.stack([self.c, self.s], axis=1)  # (n, 2)
             self.z0 = np.array([float(s.config.z0) for s in surfaces])
 
-    def at(self, x: Arr, y: Arr) -> tuple[Arr, Arr]:
-        """Height (n,) [m] and unit outward normal (n, 3) under world (x, y) (n,) [m]."""
+    def at(self, p: Arr, n: Arr) -> Arr:
+        """Height (n,) [m] under the world points ``p`` (n, 3) [m] (their x and y); the unit
+        outward normals into ``n`` (n, 3)."""
         wr = self.rows
         if wr is None:
-            hn = np.array([f(a, b) for f, a, b in zip(self.calls, x.tolist(), y.tolist(),
-                                                      strict=True)])  # fmt: skip
-            return hn[:, 0], hn[:, 1:]
-        c, s = self.c, self.s
-        u = c * (x - self.cx)
-        u += s * (y - self.cy)
+            hn = np.array([f(a, b) for f, (a, b, _) in zip(self.calls, p.tolist(), strict=True)])
+            n[:] = hn[:, 1:]
+            return hn[:, 0]
+        d = p[:, :2] - self.cxy  # (n, 2): x - c_x, y - c_y
+        u = self.c * d[:, 0]
+        u += self.s * d[:, 1]
         f, fu = wr.at(u)
-        gx, gy = c * fu, s * fu  # c f_u - s f_v, s f_u + c f_v with f_v = 0
-        inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
-        n = np.empty((len(x), 3))
-        np.multiply(gx, inv, out=n[:, 0])
-        np.multiply(gy, inv, out=n[:, 1])
-        np.negative(n[:, :2], out=n[:, :2])
+        g = self.cs * fu[:, None]  # (n, 2): c f_u - s f_v, s f_u + c f_v with f_v = 0
+        g2 = g * g
+        den = 1.0 + g2[:, 0]
+        den += g2[:, 1]
+        inv = 1.0 / np.sqrt(den)
+        np.multiply(g, -inv[:, None], out=n[:, :2])  # -(g inv), exactly
         n[:, 2] = inv
-        return self.z0 + f, n
+        return self.z0 + f
 
 
 class _ProxyRows:
