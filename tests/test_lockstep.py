@@ -251,6 +251,7 @@ class _FakeSeg:
         self.Rb = np.tile(np.eye(3).reshape(9), (n, 1))
         self.time = np.zeros(n)
         self.pos, self.quat = np.zeros((n, 3)), np.zeros((n, 4))
+        self.fixed_parent = False  # True: Rb must not change after _ProxyRows is built
 
     def p_tool_geom(self):
         return self.C
@@ -276,11 +277,18 @@ class _Pose:
         self.time = 0.0
 
 
-def test_proxies_on_rows_equal_each_runs_contact_proxy() -> None:
+@pytest.mark.parametrize("fixed", [False, True])
+def test_proxies_on_rows_equal_each_runs_contact_proxy(fixed: bool) -> None:
     """_ProxyRows.update against ContactProxy.update (the single run's), step by step: two
-    scenes (sinusoid, complex on a slope) with moving, tilted surface bodies and tools that
-    sweep along and across the waves, one run stopped half way."""
+    scenes (sinusoid, complex on a slope) with moving surface bodies, tilting (or, with
+    ``fixed``, tilted once and read once by the rows, as a slide mount) and tools that sweep
+    along and across the waves, one run stopped half way."""
     from avic.envs.arm.lockstep import _ProxyRows
+
+    def rot(step: int, k: int) -> np.ndarray:
+        th = 0.05 + 0.01 * k if fixed else 0.02 * np.sin(0.1 * step + k)
+        return np.array([[np.cos(th), 0.0, np.sin(th)], [0.0, 1.0, 0.0],
+                         [-np.sin(th), 0.0, np.cos(th)]])  # fmt: skip
 
     segs, singles = [], []
     for name in ("sinusoid-constant", "complex-sine"):
@@ -290,11 +298,14 @@ def test_proxies_on_rows_equal_each_runs_contact_proxy() -> None:
         for p in px:
             p.reset()
         segs.append(_FakeSeg(px, list(range(3 * len(segs), 3 * len(segs) + 3))))
+        segs[-1].fixed_parent = fixed
+        segs[-1].Rb[:] = [rot(0, k).reshape(9) for k in range(3)]
         singles.append([copy.copy(sc.proxy) for _ in range(3)])
     for row in singles:
         for p in row:
             p.reset()
     rows = _ProxyRows(segs)
+    assert rows.fixed == fixed
     rng = np.random.default_rng(7)
     live = np.ones(6, dtype=bool)
     for step in range(60):
@@ -302,9 +313,7 @@ def test_proxies_on_rows_equal_each_runs_contact_proxy() -> None:
             live[4] = False  # a stopped run is no longer moved
         for sg in segs:
             for k in range(3):
-                th = 0.02 * np.sin(0.1 * step + k)
-                R = np.array([[np.cos(th), 0.0, np.sin(th)], [0.0, 1.0, 0.0],
-                              [-np.sin(th), 0.0, np.cos(th)]])  # fmt: skip
+                R = rot(step, k)
                 sg.Rb[k] = R.reshape(9)
                 sg.B[k] = [0.5, 0.0, 0.3 + 1e-4 * np.sin(0.3 * step)]
                 sg.C[k] = sg.B[k] + R @ [0.002 * step - 0.05 + 0.01 * k, 0.001 * step * k,

@@ -54,6 +54,7 @@ from avic.envs.arm.run import (
     GUARD_PERIOD,
     ArmEnv,
     ArmScene,
+    _fixed_orientation,
     _truncate,
     arm_controller_config,
     build_scene,
@@ -971,6 +972,9 @@ class _Segment:
             extra = {"body_pos": self.body_pos, "body_quat": self.body_quat}
             p0 = sc.proxy
             self._pb, self._pp, self._pg = p0.body_id, p0.parent_id, p0.tool_geom
+            # the surface body turns only if a joint of it or an ancestor does: its
+            # rotation is then the same bits at every step (read once by _ProxyRows)
+            self.fixed_parent = _fixed_orientation(sc.model, p0.parent_id, p0.body_id)
         # stand-ins of each run's MjModel for set_stiffness and ContactProxy.update: the rows
         # of the expanded fields
         self.model_rows = [
@@ -996,6 +1000,9 @@ class _Segment:
         self.gxpos, self.gxmat = batch.bind("geom_xpos"), batch.bind("geom_xmat")
         self.bxpos, self.bxmat = batch.bind("xpos"), batch.bind("xmat")
         self.time = batch.bind("time")
+        if self.proxy_list:  # the proxies' inputs (live views of the bound fields)
+            self._pg_view = self.gxpos[:, self._pg]
+            self._pp_view, self._rp_view = self.bxpos[:, self._pp], self.bxmat[:, self._pp]
         self.prox_views = (
             [_TimeRow(self.gxpos[k], self.bxpos[k], self.bxmat[k], self.time, k) for k in range(n)]
             if self.proxy_list else []
@@ -1026,13 +1033,13 @@ class _Segment:
 
     # -- the contact proxies' inputs and outputs (_ProxyRows), or each run's own ------------
     def p_tool_geom(self) -> Arr:
-        return self.gxpos[:, self._pg]
+        return self._pg_view
 
     def p_parent(self) -> Arr:
-        return self.bxpos[:, self._pp]
+        return self._pp_view
 
     def R_parent(self) -> Arr:
-        return self.bxmat[:, self._pp]
+        return self._rp_view
 
     def set_proxy(self, pos: Arr, quat: Arr) -> None:
         self.body_pos[:, self._pb] = pos
@@ -1298,23 +1305,35 @@ class _ProxyRows:
         self.pos, self.quat = np.zeros((n, 3)), np.zeros((n, 4))
         self.nl = np.zeros((n, 3))  # the local normal (n_u, n_v = 0, n_w)
         if not self.one:
-            self.bufs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 9)), np.zeros(n))
+            self.bufs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 9)))
+        # surface bodies that cannot turn (slide mounts): their rotations read once, now
+        self.fixed = all(getattr(sg, "fixed_parent", False) for sg in segs)
+        self.Rt: Arr | None = None
+        if self.fixed:
+            self.Rt = np.concatenate([sg.R_parent() for sg in segs]).reshape(n, 3, 3)
+            self.RtT = np.ascontiguousarray(self.Rt.transpose(0, 2, 1))
 
-    def _inputs(self) -> tuple[Arr, Arr, Arr, Arr]:
+    def _inputs(self) -> tuple[Arr, Arr, Arr | None]:
+        """The tool sphere centres, the surface bodies' positions and (unless fixed) their
+        rotations, (n, 3), (n, 3), (n, 9)."""
         if self.one:
             sg = self.segs[0]
-            return sg.p_tool_geom(), sg.p_parent(), sg.R_parent(), sg.time
-        parts = [(sg.p_tool_geom(), sg.p_parent(), sg.R_parent(), sg.time) for sg in self.segs]
-        for j, buf in enumerate(self.bufs):
-            np.concatenate([p[j] for p in parts], out=buf)
-        return self.bufs
+            return sg.p_tool_geom(), sg.p_parent(), None if self.fixed else sg.R_parent()
+        segs, (C, B, Rb) = self.segs, self.bufs
+        np.concatenate([sg.p_tool_geom() for sg in segs], out=C)
+        np.concatenate([sg.p_parent() for sg in segs], out=B)
+        if self.fixed:
+            return C, B, None
+        np.concatenate([sg.R_parent() for sg in segs], out=Rb)
+        return C, B, Rb
 
     def update(self, live: NDArray[np.bool_]) -> None:
         """Move the proxies of the rows ``live`` (n,) (the others are not stepped: their
         values are computed and ignored)."""
-        C, B, Rb, _time = self._inputs()  # tool sphere centres, surface bodies' poses
+        C, B, Rb = self._inputs()  # tool sphere centres, surface bodies' poses
         n = self.n
-        Rt = Rb.reshape(n, 3, 3)
+        Rt = self.Rt if Rb is None else Rb.reshape(n, 3, 3)
+        assert Rt is not None
         # R^T (c - p_body): the sphere centre in the body frame (the scalar code's sums)
         c = np.einsum("nji,nj->ni", Rt, C - B)
         if self.first:  # no last position: no extrapolation, the foot starts under c
@@ -1378,7 +1397,8 @@ class _ProxyRows:
         nl = self.nl
         nl[:, 0] = nu
         nl[:, 2] = inv
-        self.normal = np.einsum("nji,nj->ni", np.ascontiguousarray(Rt.transpose(0, 2, 1)), nl)
+        RtT = self.RtT if Rb is None else np.ascontiguousarray(Rt.transpose(0, 2, 1))
+        self.normal = np.einsum("nji,nj->ni", RtT, nl)
         if self.one:
             self.segs[0].set_proxy(pos, quat)
             return
