@@ -14,8 +14,8 @@ per run, as the single-run loop would use them) into groups, each a
   ``step``) is stepped on its own, row by row (:class:`PerRun`): same result, no speed-up.
 
 A :class:`BatchController` has ``rows`` (indices into the engine's N), ``RECORD_FIELDS``,
-``reset(e0)``, ``step(f_d, f_e) -> ê`` on arrays of its rows, and ``record() -> (len(rows),
-len(RECORD_FIELDS))``.
+``reset(e0)``, ``step(f_d, f_e) -> ê`` on arrays of its rows, and ``record(out=None) ->
+(len(rows), len(RECORD_FIELDS))``.
 """
 
 from __future__ import annotations
@@ -44,8 +44,9 @@ class BatchController(Protocol):
         """One period: desired and measured normal forces [N] (n,) -> ê [m] (n,)."""
         ...
 
-    def record(self) -> Rows:
-        """The ``RECORD_FIELDS`` after the last step, (n, len(RECORD_FIELDS))."""
+    def record(self, out: Rows | None = None) -> Rows:
+        """The ``RECORD_FIELDS`` after the last step, (n, len(RECORD_FIELDS)) (written into
+        ``out`` if given, and returned)."""
         ...
 
 
@@ -68,10 +69,14 @@ class PerRun:
         return np.array([s(a, b) for s, a, b in zip(self._steps, f_d.tolist(), f_e.tolist(),
                                                    strict=True)])  # fmt: skip
 
-    def record(self) -> Rows:
+    def record(self, out: Rows | None = None) -> Rows:
         names = self.RECORD_FIELDS
-        return np.array([[float(getattr(c, k)) for k in names] for c in self.controllers],
-                        dtype=float).reshape(len(self.controllers), len(names))  # fmt: skip
+        a = np.array([[float(getattr(c, k)) for k in names] for c in self.controllers],
+                     dtype=float).reshape(len(self.controllers), len(names))  # fmt: skip
+        if out is None:
+            return a
+        out[:] = a
+        return out
 
 
 def stack(controllers: Sequence[Any]) -> list[BatchController]:

@@ -258,6 +258,10 @@ class ImpedanceController:
         self._kp, self._ki, self._kd = c.k_p, c.k_i, c.k_d
         self._vmax = c.max_rate
         self._vmax_on = c.max_rate > 0.0
+        # the speed cap's constants (impedance_step): ±vmax, ±vmax dt; every row capped
+        self._nvmax, self._vmax_dt = -c.max_rate, c.max_rate * c.dt
+        self._nvmax_dt = -self._vmax_dt
+        self._vmax_all = True
         self._g_b = c.law_gain / c.b if c.ADAPT_DAMPING else 0.0
         self._g_k = c.law_gain / c.k if c.ADAPT_STIFFNESS else 0.0
         self._b, self._k = c.b, c.k
@@ -537,15 +541,17 @@ def impedance_step(c: Any, f_d: Any, f_e: Any, ops: Ops = SCALAR) -> Any:
     e_new = flt.a11 * e + flt.a12 * v + flt.b1 * u
     v_new = flt.a21 * e + flt.a22 * v + flt.b2 * u
     if c._vmax_on:
-        vmax = c._vmax
-        vdt = vmax * c._dt
+        vmax, vdt = c._vmax, c._vmax_dt  # vmax dt
         de = e_new - e
-        cap = (vmax > 0.0) & ((v_new > vmax) | (v_new < -vmax) | (abs(de) > vdt))
+        # |v| > vmax: v > vmax or v < -vmax (NaN: neither)
+        cap = (abs(v_new) > vmax) | (abs(de) > vdt)
+        if c._vmax_all is not True:  # a batch with uncapped rows (vmax = 0)
+            cap = cap & c._vmax_all
         if ops.any(cap):
             # speed cap: the filter moves at most vmax; while it is capped the integral
             # and the adaptive law hold still (anti-windup by conditional integration)
-            v_new = ops.where(cap, ops.clip(v_new, -vmax, vmax), v_new)
-            e_new = ops.where(cap, e + ops.clip(de, -vdt, vdt), e_new)
+            v_new = ops.where(cap, ops.clip(v_new, c._nvmax, vmax), v_new)
+            e_new = ops.where(cap, e + ops.clip(de, c._nvmax_dt, vdt), e_new)
             c.integral = ops.where(cap, integral, c.integral)
             c._capped = c._capped | cap
     flt.e_dot = v_new
@@ -616,6 +622,10 @@ class ImpedanceBatch:
         )
         self._vmax = arr("_vmax")
         self._vmax_on = bool(np.any(self._vmax > 0.0))
+        self._nvmax, self._vmax_dt = -self._vmax, self._vmax * self._dt
+        self._nvmax_dt = -self._vmax_dt
+        pos = self._vmax > 0.0  # the capped rows
+        self._vmax_all: Any = True if pos.all() else pos
         self._g_b, self._g_k, self._b, self._k = arr("_g_b"), arr("_g_k"), arr("_b"), arr("_k")
         self._filter = _FilterRows([c._filter for c in ctl])
         on = np.array([c._ntd is not None for c in ctl])
@@ -677,9 +687,9 @@ class ImpedanceBatch:
     def delta_k(self) -> NDArray[np.float64]:
         return self._k * self.gamma_k / (self._filter.e + LAMBDA)
 
-    def record(self) -> NDArray[np.float64]:
-        n = len(self.controllers)
-        out = np.empty((n, len(self.RECORD_FIELDS)))
+    def record(self, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        if out is None:
+            out = np.empty((len(self.controllers), len(self.RECORD_FIELDS)))
         for j, name in enumerate(self.RECORD_FIELDS):
             out[:, j] = getattr(self, name)  # a float (the first steps) broadcasts
         return out

@@ -34,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import inspect
 import math
 import time
 from collections.abc import Sequence
@@ -381,6 +382,7 @@ class _Lockstep:
             names_all += [n for n in names if n not in names_all]
             getters.append((names, _getter(g, names)))
         self.col_of = {n: 29 + j for j, n in enumerate(names_all)}
+        rec_into = _into(getters[0][1]) if whole else None  # the group's fields into a block
         nf = len(names_all)
         cols_g = [
             np.array([self.col_of[n] - 29 for n in names], dtype=np.intp) for names, _ in getters
@@ -523,10 +525,8 @@ class _Lockstep:
                 c_last = c
             # -- 3. controllers (a NaN reading is never passed on) ------------------------
             f_good = np.where(valid, f_meas, f_good)
-            if whole:
+            if whole:  # (its recorded fields are read into the record's block below)
                 e_hat = groups[0].step(f_d, f_good)
-                if nf:
-                    ctl_rec = getters[0][1]()
             else:
                 e_hat = np.empty(N)
                 for g, (_, get), cg in zip(groups, getters, cols_g, strict=True):
@@ -555,7 +555,9 @@ class _Lockstep:
                 np.einsum("nji,nj->ni", RmT, w_t, out=block[:, 22:25])  # torque, world axes
                 block[:, 25] = t - t_fresh
                 block[:, 26:29] = FC
-                if nf:
+                if nf and rec_into is not None:
+                    rec_into(block[:, 29:])
+                elif nf:
                     block[:, 29:] = ctl_rec
                 due_buf[c_fill] = due
                 if chunk_all and _any(due) != N:
@@ -917,16 +919,37 @@ _CHOL = getattr(_ULA, "cholesky_lo", None)
 _SOLVE = getattr(_ULA, "solve", None)
 
 
+def _into(get: Any) -> Any:
+    """``out -> None``: a getter's result written into ``out`` (by the getter itself if it
+    takes ``out``: a plug-in's batch may not)."""
+    try:
+        takes_out = "out" in inspect.signature(get).parameters
+    except (TypeError, ValueError):
+        takes_out = False
+    if takes_out:
+        return get
+
+    def into(out: Arr) -> None:
+        out[:] = get()
+
+    return into
+
+
 def _getter(g: Any, names: tuple[str, ...]) -> Any:
-    """``() -> (len(rows), len(names))``: a group's recorded fields after its step."""
+    """``(out=None) -> (len(rows), len(names))``: a group's recorded fields after its step
+    (into ``out`` if given)."""
     if not isinstance(g, PerRun) or tuple(names) == tuple(g.RECORD_FIELDS):
         return g.record
     ctls = g.controllers
 
-    def get() -> Arr:
-        return np.array([[float(getattr(c, n)) for n in names] for c in ctls]).reshape(
+    def get(out: Arr | None = None) -> Arr:
+        a = np.array([[float(getattr(c, n)) for n in names] for c in ctls]).reshape(
             len(ctls), len(names)
         )
+        if out is None:
+            return a
+        out[:] = a
+        return out
 
     return get
 
