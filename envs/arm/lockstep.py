@@ -304,7 +304,11 @@ class _Lockstep:
         wave_segs = [sg for sg in prox_segs if _wave_terms(sg.proxy_list[0].surface) is not None]
         own_segs = [sg for sg in prox_segs if sg not in wave_segs]
         prox = _ProxyRows(wave_segs) if wave_segs else None
-        prox_rows = np.concatenate([sg.rows for sg in wave_segs]) if wave_segs else None
+        prox_rows: Any = np.concatenate([sg.rows for sg in wave_segs]) if wave_segs else None
+        if prox_rows is not None and np.array_equal(
+            prox_rows, np.arange(prox_rows[0], prox_rows[0] + len(prox_rows))
+        ):  # consecutive (the usual case): a slice, a view instead of a gather
+            prox_rows = slice(int(prox_rows[0]), int(prox_rows[0]) + len(prox_rows))
 
         # per-run constants as rows (the sensors' configs: FTSensor's compensation)
         sens = [e.sensor for e in envs]
@@ -543,17 +547,20 @@ class _Lockstep:
                 due = active & fin if i % int(every[0]) == 0 else None
             else:
                 due = active & (i % every == 0) & fin
+            age: Arr | None = None
             if due is not None and _any(due):
                 block = buf[c_fill]  # (N, W): the rows of tick i
-                block[:, 0], block[:, 1], block[:, 2], block[:, 3], block[:, 4] = (
-                    f_meas, f_true, z_tool0 - h, z_tool0 - zest, e_hat)  # fmt: skip
-                block[:, 5] = (NC > 0) & (f_true > 0.0)
+                block[:, :2] = f2  # f_meas, f_true
+                np.subtract(z_tool0, h, out=block[:, 2])
+                np.subtract(z_tool0, zest, out=block[:, 3])
+                block[:, 4] = e_hat
+                np.logical_and(NC > 0, f_true > 0.0, out=block[:, 5])
                 block[:, 6:13] = Q7
                 block[:, 13:16] = PT
                 block[:, 16:19] = NE
                 block[:, 19:22] = FW
                 np.einsum("nji,nj->ni", RmT, w_t, out=block[:, 22:25])  # torque, world axes
-                block[:, 25] = t - t_fresh
+                age = np.subtract(t, t_fresh, out=block[:, 25])
                 block[:, 26:29] = FC
                 if nf and rec_into is not None:
                     rec_into(block[:, 29:])
@@ -570,7 +577,9 @@ class _Lockstep:
                 sec["record"] += c - c_last
                 c_last = c
             # -- stops (the single run's order: ê, force limit, blind sensor, physics) -----
-            alarm = ~fin | (f_true > force_limit) | (t - t_fresh > timeout)
+            if age is None:
+                age = t - t_fresh
+            alarm = ~fin | (f_true > force_limit) | (age > timeout)
             alarm &= active
             if _any(alarm):
                 bad = active & ~fin
@@ -1036,6 +1045,7 @@ class _Segment:
         self.PT = xpos[:, sc.site_tool]
         bodies = sorted({int(sc.model.geom_bodyid[g]) for g in sc.surface_geoms})
         self.cfrc, self.bodies = cfrc, bodies
+        self._fc_view = cfrc[:, bodies[0], 3:] if len(bodies) == 1 else None  # live
         self.Q7 = self.qpos[:, :7]
         self.warn = batch.warning
         self._warn1 = self.warn[:, :, 1]  # the warning counters, (n, mjNWARNING)
@@ -1046,8 +1056,8 @@ class _Segment:
         batch.forward()  # the derived fields of each run's start (its reset's mj_forward)
 
     def _fc(self) -> Arr:
-        if len(self.bodies) == 1:
-            return self.cfrc[:, self.bodies[0], 3:]
+        if self._fc_view is not None:
+            return self._fc_view
         return self.cfrc[:, self.bodies, 3:].sum(axis=1)
 
     def views(self) -> tuple[Arr, ...]:
