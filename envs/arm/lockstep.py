@@ -341,7 +341,7 @@ class _Lockstep:
         # its sums), (_CHUNK, N, 3); a chunk at a time, not all n_max ticks at once (fresh
         # memory costs a page fault per 4 KiB, ~25 µs each on this kind of VM); new arrays
         # per chunk: a controller may keep the f_d row it was given
-        def fill_inputs(i0: int) -> tuple[Arr, Arr]:
+        def fill_inputs(i0: int) -> tuple[Arr, Arr, Arr]:
             inputs = np.empty((_CHUNK, N, 11))
             for k, e in enumerate(envs):
                 a, b = min(i0, e.n - 1), min(i0 + _CHUNK, e.n)  # a run past its end: its last
@@ -356,7 +356,8 @@ class _Lockstep:
             zp = inputs[:, :, 8:11]
             nz = zp[..., 0] * zp[..., 0] + zp[..., 1] * zp[..., 1]
             nz += zp[..., 2] * zp[..., 2]
-            return inputs, zp / np.sqrt(nz)[..., None]
+            Zc = zp / np.sqrt(nz)[..., None]
+            return inputs, Zc, np.stack([Zc[..., _ZXY], Zc[..., _YZX]], axis=1)  # (_CHUNK, 2, N, 3)
 
         # IK: one Pinocchio model (one robot per call), the rows of every run's DiffIK
         robots = {e.robot for e in envs}
@@ -457,7 +458,7 @@ class _Lockstep:
             ticks += 1
             ic = i % _CHUNK
             if ic == 0:
-                inputs, Z_chunk = fill_inputs(i)
+                inputs, Z_chunk, Zr_chunk = fill_inputs(i)
             # -- 1-2. sense tick i -------------------------------------------------------
             row = inputs[ic]
             f_d, k_e = row[:, 0], row[:, 1]
@@ -614,7 +615,7 @@ class _Lockstep:
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
             P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
             Z = Z_chunk[ic]
-            q_new = ikr.advance(q_cmd, J, H, P, Z)
+            q_new = ikr.advance(q_cmd, J, H, P, Z, Zr_chunk[ic])
             qd = q_new - q_cmd
             qd /= dt
             u = ff * qd
@@ -749,6 +750,8 @@ class _IKRows:
         self.sh_test = -(self.dls.threshold**2) * np.diag(winv2)
         self.sh_damp = self.dls.damping**2 * np.diag(winv2)
         self.lim_p, self.lim_w, self.g = cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain
+        # squared norms at most these have a norm below the limit (a margin far above rounding)
+        self.lim_p2, self.lim_w2 = (self.lim_p**2 * (1.0 - 1e-9), self.lim_w**2 * (1.0 - 1e-9))
         nv = kin.model.nv
         self.ew = np.zeros((n, 2, 3))
         self.J, self.H = np.zeros((n, 6, nv)), np.zeros((n, 4, 4))
@@ -797,13 +800,14 @@ class _IKRows:
         np.concatenate(Hl, out=H.reshape(4 * n, 4))
         return J, H
 
-    def advance(self, q0: Arr, J: Arr, H: Arr, P: Arr, Z: Arr) -> Arr:
+    def advance(self, q0: Arr, J: Arr, H: Arr, P: Arr, Z: Arr, Zr: Arr | None = None) -> Arr:
         """:meth:`avic.envs.arm.ik.DiffIK.step_fast` (free heading) on rows: the new joint
         commands (N, 7) from the commands ``q0`` (N, 7), the tool-frame Jacobians ``J``
         (N, 6, 7) of :meth:`kinematics` (rows 0-4 the task; row 5, about the tool axis, is
         overwritten with the posture step, as the single run's ``LeanDLS.solve_rows``) and
         tool placements ``H`` (N, 4, 4) at ``q0``, the targets ``P`` (N, 3) [m] and unit
-        tool axes ``Z`` (N, 3)."""
+        tool axes ``Z`` (N, 3) (``Zr``: their components permuted, ``(Z_zxy, Z_yzx)`` (2, N,
+        3), if known)."""
         n = len(q0)
         lim_p, lim_w, g, sh_test, sh_damp = self.lim_p, self.lim_w, self.g, self.sh_test, self.sh_damp
         R = H[:, :3, :3]
@@ -811,13 +815,17 @@ class _IKRows:
         ew = self.ew[:n]  # (n, 2, 3): e_p, w
         e_p, w = ew[:, 0], ew[:, 1]
         np.subtract(P, H[:, :3, 3], out=e_p)
-        n_p = np.sqrt(np.vecdot(e_p, e_p))
-        if _any(n_p > lim_p):
-            e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
+        n2 = np.vecdot(e_p, e_p)
+        if _any(n2 > self.lim_p2):  # (below: |e_p| < lim_p, no sqrt needed)
+            n_p = np.sqrt(n2)
+            if _any(n_p > lim_p):
+                e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
         # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
         zt = R[:, :, 2]
-        ax = zt[:, _YZX] * Z[:, _ZXY]
-        ax -= zt[:, _ZXY] * Z[:, _YZX]
+        if Zr is None:
+            Zr = np.stack([Z[:, _ZXY], Z[:, _YZX]])
+        ax = H[:, _YZX, 2] * Zr[0]
+        ax -= H[:, _ZXY, 2] * Zr[1]
         s = np.sqrt(np.vecdot(ax, ax))
         c = np.vecdot(zt, Z)
         small = s < 1e-12
@@ -829,9 +837,11 @@ class _IKRows:
             w[flip] = math.pi * R[flip, :, 0]
         else:
             np.multiply(ax, (np.arctan2(s, c) / s)[:, None], out=w)
-        n_w = np.sqrt(np.vecdot(w, w))
-        if _any(n_w > lim_w):
-            w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
+        n2 = np.vecdot(w, w)
+        if _any(n2 > self.lim_w2):
+            n_w = np.sqrt(n2)
+            if _any(n_w > lim_w):
+                w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
         # LeanDLS.solve_rows on rows: with Jp = [A; dq_postᵀ] (J, its row 5 the posture step
         # c (q_home - q0)), one Gram matrix Jp Jpᵀ (n, 6, 6) gives G = A Aᵀ and A dq_post;
         # x_e = (G + d² W⁻²)⁻¹ ê, x_post = G⁻¹ A dq_post where G − t² W⁻² is positive
@@ -842,11 +852,11 @@ class _IKRows:
         Jt = self.Jt[:n]
         np.copyto(Jt, J.transpose(0, 2, 1))  # (n, 7, 6): a contiguous operand (3x matmul speed)
         Gp = np.matmul(J, Jt, out=self.Gp[:n])  # (n, 6, 6)
-        G = Gp[:, :5, :5]
         # contiguous operands: numpy's linalg and ufuncs on strided 4-D views cost 1.5-3x
         mats, rhs, test = self.mats[:n], self.rhs[:n], self.test[:n]
-        np.add(G, sh_damp, out=mats[:, 0])  # (n, 2, 5, 5): G + d² W⁻², G
-        mats[:, 1] = G
+        G = mats[:, 1]  # (n, 2, 5, 5): G + d² W⁻², G (contiguous: the strided Gp once)
+        np.copyto(G, Gp[:, :5, :5])
+        np.add(G, sh_damp, out=mats[:, 0])
         np.add(G, sh_test, out=test)  # G − t² W⁻²
         # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
         # solve), times the gain: the right-hand side of the first solve
