@@ -809,7 +809,8 @@ class _IKRows:
         tool axes ``Z`` (N, 3) (``Zr``: their components permuted, ``(Z_zxy, Z_yzx)`` (2, N,
         3), if known)."""
         n = len(q0)
-        lim_p, lim_w, g, sh_test, sh_damp = self.lim_p, self.lim_w, self.g, self.sh_test, self.sh_damp
+        lim_p, lim_w, g = self.lim_p, self.lim_w, self.g
+        sh_test, sh_damp = self.sh_test, self.sh_damp
         R = H[:, :3, :3]
         # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
         ew = self.ew[:n]  # (n, 2, 3): e_p, w
@@ -927,8 +928,9 @@ def _solve(a: Arr, b: Arr) -> Arr:
     """``numpy.linalg.solve`` of stacked systems (the gufunc itself where numpy has it: its
     wrapper's checks cost more than the 48 solves' share of a tick)."""
     if _SOLVE is not None:
-        return _SOLVE(a, b)
-    return np.linalg.solve(a, b)
+        x: Arr = _SOLVE(a, b)
+        return x
+    return np.asarray(np.linalg.solve(a, b), dtype=np.float64)
 
 
 # numpy's linalg gufuncs (private; the wrappers are the fallback): the Cholesky test of every
