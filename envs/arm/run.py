@@ -580,7 +580,8 @@ def row_reader(parts: tuple[np.ndarray, ...]) -> tuple[Callable[..., np.ndarray]
 
 def scene_row_reader(scene: ArmScene) -> tuple[Callable[..., np.ndarray], np.ndarray, int]:
     """:func:`row_reader` of what a tick of ``scene`` reads (ROW_*), built once per scene,
-    and the number of surface bodies."""
+    and the number of surface bodies. Valid while the scene lives: MuJoCo's arrays do not
+    hold their ``MjData`` (the scene does; the reader is kept in its cache)."""
     got = scene.cache.get("row_reader")
     if got is None:
         model, data = scene.model, scene.data
