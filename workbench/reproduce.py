@@ -520,9 +520,9 @@ def held_out_markdown(rows: Sequence[HeldOutRow], heading_suffix: str = "", *,
         out += [
             "Short of the target by: " + "; ".join(worse) + ". The measured causes are in "
             "docs/anfis-training.md, section 4 (the shipped model's σ in the steady state is "
-            "0.05–0.10, about six times fixed σ's, because its targets near zero error are: "
-            "the ss error of the last 0.2 s samples a residual oscillation there; the RMS "
-            "error over the last second falls).",
+            "0.05–0.10, about six times fixed σ's: its training targets near zero error are "
+            "that large; the ss error of the last 0.2 s then samples a residual oscillation; "
+            "the RMS error over the last second falls).",
             "",
         ]
     elif worse:  # measured on the paper loop only: not claimed for another level's cells
