@@ -210,12 +210,36 @@ def _emptiest_box(
     return min(INSET_BOXES, key=hidden)
 
 
+class _InsetBox:
+    """An axes locator: ``bounds`` (x, y, w, h) in the axes fractions of ``parent``, what
+    ``Axes.inset_axes`` places an inset with (a kept inset is moved by a new one)."""
+
+    def __init__(self, bounds: tuple[float, float, float, float], parent: Axes) -> None:
+        self.bounds, self.parent = bounds, parent
+
+    def __call__(self, ax: Any, renderer: Any) -> Any:
+        from matplotlib.transforms import Bbox, TransformedBbox
+
+        fig = ax.get_figure(root=False)
+        assert fig is not None  # an inset lives in its parent's figure
+        return TransformedBbox(Bbox.from_bounds(*self.bounds),
+                               self.parent.transAxes - fig.transSubfigure)  # fmt: skip
+
+
 def _add_inset(ax: Axes, t: np.ndarray, fd: np.ndarray,
                lines: Mapping[str, tuple[np.ndarray, np.ndarray, str]],
-               group: Sequence[str], axis_range: float) -> Axes:  # fmt: skip
-    """A zoomed inset (lower right, where the force plots are empty) of the ``group``."""
+               group: Sequence[str], axis_range: float,
+               kept: Axes | None = None) -> Axes:  # fmt: skip
+    """A zoomed inset (lower right, where the force plots are empty) of the ``group``;
+    drawn into ``kept`` (an inset of ``ax`` that :meth:`_Panels.clear` emptied) if given."""
     t0, t1, y0, y1 = _inset_window(t, fd, [lines[g][1] for g in group], axis_range)
-    axins = ax.inset_axes(_emptiest_box(ax, [(t, fd)] + [(tt, y) for tt, y, _ in lines.values()]))
+    box = _emptiest_box(ax, [(t, fd)] + [(tt, y) for tt, y, _ in lines.values()])
+    if kept is None:
+        axins = ax.inset_axes(box)
+    else:
+        axins = kept
+        axins.set_axes_locator(_InsetBox(box, ax))
+        axins.set_visible(True)
     axins.set_label(INSET)
     axins.plot(t, fd, "--", color=DESIRED_COLOUR, lw=0.9)
     for name, (tt, y, colour) in lines.items():
@@ -305,9 +329,10 @@ def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
 def force_png(traces: Mapping[str, Trace], title: str, use: str = "f_true") -> bytes:
     """:func:`force_figure` as PNG bytes, drawn on a figure of the same layout that this
     process keeps from one call to the next (its panels, their ticks and the renderer;
-    the curves, insets, legends and limits are removed and drawn anew): 18 % cheaper than
-    building a new figure each time (the 12 arm figures, a kept figure per layout: 3.28 →
-    2.70 s; docs/batch.md), and the same bytes as :func:`force_figure` saved with :func:`save_figure` (tested)."""
+    the curves, legends and limits are removed and drawn anew, the inset moved): a quarter
+    cheaper than a new figure each time (the 12 arm figures 3.28 -> 2.70 s, the inset kept
+    too 3.10 -> 2.88 s; docs/batch.md), and the same bytes as :func:`force_figure` saved
+    with :func:`save_figure` (tested)."""
     import io
 
     with matplotlib.rc_context(FIGURE_RC):
@@ -374,15 +399,18 @@ class _Panels:
     ax_s2: Axes | None
     ax_t: Axes | None
     ax_p: Axes | None
+    inset: Axes | None = None  # the force panel's zoom, kept hidden when a figure has none
 
     def clear(self) -> None:
-        """Remove what :func:`_draw_force` drew: every curve, marker, inset and legend; the
-        limits back to autoscaling from the data, the aspect to free."""
-        for a in (self.ax, self.ax_s, self.ax_s2, self.ax_t, self.ax_p):
+        """Remove what :func:`_draw_force` drew: every curve, marker and legend, the inset's
+        too (hidden until the next figure needs one); the limits back to autoscaling from
+        the data, the aspect to free."""
+        for a in (self.ax, self.ax_s, self.ax_s2, self.ax_t, self.ax_p, self.inset):
             if a is None:
                 continue
             for child in list(a.child_axes):
-                child.remove()
+                if child is not self.inset:
+                    child.remove()
             for art in [*a.lines, *a.patches, *a.collections, *a.texts, *a.artists,
                         *a.images]:  # fmt: skip
                 art.remove()
@@ -391,6 +419,8 @@ class _Panels:
             a.relim()  # no data: the next curves set the limits
             a.set_autoscale_on(True)
             a.set_aspect("auto", adjustable="box")
+        if self.inset is not None:
+            self.inset.set_visible(False)
 
 
 _KEPT: dict[_Layout, _Panels] = {}
@@ -458,7 +488,8 @@ def _draw_force(panels: _Panels, layout: _Layout, traces: Mapping[str, Trace], t
         {n: (tr.t, lines[n][1], _first_contact_index(tr)) for n, tr in traces.items()}, y1 - y0
     )
     if groups:
-        _add_inset(ax, np.asarray(first.t), np.asarray(first.fd_raw), lines, groups[0], y1 - y0)
+        panels.inset = _add_inset(ax, np.asarray(first.t), np.asarray(first.fd_raw), lines,
+                                  groups[0], y1 - y0, panels.inset)  # fmt: skip
     # the insets sit low: the legend above them; without one where the curves leave room
     ax.legend(fontsize=8, loc="upper right" if groups else "best", framealpha=0.9)
     if ax_t is not None:
