@@ -41,7 +41,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -391,7 +391,6 @@ def bounded_consequents(
     corner c of its box (``boxes``: ``(n_rules, n_corners, d)``); a convex QP solved by
     SciPy's SLSQP from the feasible start θ_j = [0, …, 0, mid]. ``eq = (P, v)``: also
     P θ = v (rows of the design matrix at pinned points and their values)."""
-    import scipy.optimize
 
     lo, hi = float(bounds[0]), float(bounds[1])
     if not lo < hi:
@@ -417,10 +416,22 @@ def bounded_consequents(
 
     if eq is not None:
         return _pinned_consequents(H, g, G, (lo, hi), eq, scale, q)
+    return _box_qp(H, g, G, (lo, hi), scale, pull_inside, theta0)
+
+
+def _box_qp(H: FloatArray, g: FloatArray, G: FloatArray, bounds: tuple[Any, Any],
+            scale: float, pull_inside: Callable[[FloatArray], FloatArray],
+            fallback: FloatArray) -> FloatArray:  # fmt: skip
+    """min ½ xᵀHx − gᵀx subject to lo ≤ G x ≤ hi (``bounds``: floats or rows), by SciPy's
+    SLSQP from the unconstrained solution pulled inside (``fallback`` where H is singular);
+    SLSQP meets the constraints to round-off, so the result is pulled inside exactly."""
+    import scipy.optimize
+
+    lo, hi = bounds
     try:  # warm start: the unconstrained solution, pulled inside
-        start = pull_inside(scipy.linalg.solve(H + 1e-12 * np.eye(k), g, assume_a="pos"))
+        start = pull_inside(scipy.linalg.solve(H + 1e-12 * np.eye(H.shape[0]), g, assume_a="pos"))
     except (np.linalg.LinAlgError, ValueError):
-        start = theta0
+        start = fallback
     res = scipy.optimize.minimize(
         lambda t: (0.5 * t @ H @ t - g @ t) / scale,
         start,
@@ -432,7 +443,6 @@ def bounded_consequents(
         ],
         options={"maxiter": 500, "ftol": 1e-12},
     )
-    # SLSQP meets the constraints to round-off: pull the corner values inside exactly
     return pull_inside(np.asarray(res.x, dtype=float))
 
 
@@ -444,7 +454,6 @@ def _pinned_consequents(H: FloatArray, g: FloatArray, G: FloatArray, bounds: tup
     points close together give nearly dependent rows, which SLSQP refuses as
     "incompatible"), θ_a a pinned model inside the bounds (the constant model if one meets
     the pins, else the least-norm solution). Only the bound constraints remain, for z."""
-    import scipy.optimize
 
     lo, hi = bounds
     P, v = eq
@@ -478,22 +487,9 @@ def _pinned_consequents(H: FloatArray, g: FloatArray, G: FloatArray, bounds: tup
             lam = min(lam, float(np.min((lo - va[dn]) / d[dn])))
         return z * max(lam, 0.0)
 
-    try:
-        z0 = pull_inside(scipy.linalg.solve(Hz + 1e-12 * np.eye(Hz.shape[0]), gz, assume_a="pos"))
-    except (np.linalg.LinAlgError, ValueError):
-        z0 = np.zeros(N.shape[1])
-    res = scipy.optimize.minimize(
-        lambda z: (0.5 * z @ Hz @ z - gz @ z) / scale,
-        z0,
-        jac=lambda z: (Hz @ z - gz) / scale,
-        method="SLSQP",
-        constraints=[
-            {"type": "ineq", "fun": lambda z: va + Gz @ z - lo, "jac": lambda z: Gz},
-            {"type": "ineq", "fun": lambda z: hi - va - Gz @ z, "jac": lambda z: -Gz},
-        ],
-        options={"maxiter": 500, "ftol": 1e-12},
-    )
-    return theta_a + N @ pull_inside(np.asarray(res.x, dtype=float))
+    # the bounds on the corners' values va + Gz z as bounds on Gz z (rows)
+    z = _box_qp(Hz, gz, Gz, (lo - va, hi - va), scale, pull_inside, np.zeros(N.shape[1]))
+    return theta_a + N @ z
 
 
 class StepSizeRule:
