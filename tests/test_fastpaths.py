@@ -84,14 +84,19 @@ class _ContactCheck:
         # the loop's path: MuJoCo's own sum on the surface bodies (cfrc_ext); 1e-12: MuJoCo
         # sums the same contact forces in C, maybe in another order
         bodies = sorted({int(model.geom_bodyid[g]) for g in sc.surface_geoms})
+        fc = [x for b in bodies for x in data.cfrc_ext[b, 3:6].tolist()]
         *fw, count = contact_force_total(model, data, sc.tool_geom, frozenset(sc.surface_geoms),
-                                         tuple(data.cfrc_ext[b] for b in bodies), self.buf)  # fmt: skip
+                                         fc, self.buf)  # fmt: skip
         np.testing.assert_allclose(fw, ref.force_world, rtol=1e-12, atol=1e-12)
         assert count == ref.n_contacts
+        # the surface's force split over two bodies sums to the same (1e-12: one rounding)
+        two = [fc[0] - 1.0, fc[1] + 2.0, fc[2] - 3.0, 1.0, -2.0, 3.0] if len(fc) == 3 else fc
+        *f2, _ = contact_force_total(model, data, sc.tool_geom, frozenset(sc.surface_geoms),
+                                     two, self.buf)  # fmt: skip
+        np.testing.assert_allclose(f2, ref.force_world, rtol=1e-12, atol=1e-12)
         if ref.n_contacts:  # another contact (here: not with these geoms) is not in cfrc_ext's sum
             other = frozenset({-5})
-            *f0, n0 = contact_force_total(model, data, sc.tool_geom, other,
-                                          tuple(data.cfrc_ext[b] for b in bodies), self.buf)  # fmt: skip
+            *f0, n0 = contact_force_total(model, data, sc.tool_geom, other, fc, self.buf)
             assert (f0, n0) == ([0.0, 0.0, 0.0], 0)
         self.ncon.append(data.ncon)
 

@@ -15,8 +15,9 @@ ARM = arm_scenarios()
 KINDS = ["arm-plane", "arm-slope", "arm-sinusoid", "arm-complex", "arm-freeform"]  # every surface
 
 
-def _reference_guard(self: ArmEnv, t: float) -> None:
-    """The guard before the pre-check: every link against every surface geom."""
+def _reference_guard(self: ArmEnv, t: float, need: object = None) -> None:
+    """The guard before the pre-check: every link against every surface geom (the
+    pre-check's mask ``need`` ignored)."""
     scene = self.scene
     assert scene is not None
     near = arm_run.GUARD_MARGIN

@@ -8,6 +8,7 @@ normal force the trace records beside the measured one, and whether the tool tou
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import mujoco
@@ -156,7 +157,7 @@ def contact_force_total(
     data: mujoco.MjData,
     tool_geom_id: int,
     surface_geom_ids: frozenset[int] | set[int],
-    ext_rows: tuple[NDArray[np.float64], ...],
+    fc: Sequence[float],
     buf: NDArray[np.float64],
     contacts=None,  # mujoco's contact list view (data.contact), held: it follows ncon
 ) -> tuple[float, float, float, int]:
@@ -172,7 +173,8 @@ def contact_force_total(
     the surface bodies (nothing in this package sets it).
 
     Args:
-        ext_rows: ``data.cfrc_ext[b]`` (views) of the bodies holding the surface geoms.
+        fc: ``data.cfrc_ext[b, 3:6]`` of each body holding surface geoms, 3 floats a body
+            one after the other (the loop has them in the row it reads, ROW_FC on).
         buf: a scratch array of 6 floats for the fallback.
         contacts: ``data.contact`` taken once (a live view of the first ``ncon`` contacts;
             making it costs ~0.3 µs a call).
@@ -189,15 +191,13 @@ def contact_force_total(
             or (g2 == tool_geom_id and g1 in surface_geom_ids)
         ):
             return contact_force_world(model, data, tool_geom_id, surface_geom_ids, buf)
-    if len(ext_rows) == 1:
-        _, _, _, fx, fy, fz = ext_rows[0].tolist()
-        return fx, fy, fz, ncon
+    if len(fc) == 3:
+        return fc[0], fc[1], fc[2], ncon
     fx = fy = fz = 0.0
-    for row in ext_rows:
-        _, _, _, ax, ay, az = row.tolist()
-        fx += ax
-        fy += ay
-        fz += az
+    for o in range(0, len(fc), 3):
+        fx += fc[o]
+        fy += fc[o + 1]
+        fz += fc[o + 2]
     return fx, fy, fz, ncon
 
 

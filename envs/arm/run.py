@@ -39,7 +39,7 @@ from avic.controllers.impedance import _AdaptiveConfig
 from avic.controllers.registry import scenario_error
 from avic.core.errors import AvicError, ConfigError, SimulationError
 from avic.core.trace import Trace
-from avic.envs.arm.contact import contact_force_total, contact_force_world
+from avic.envs.arm.contact import contact_force_total
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
 from avic.envs.arm.ik import DiffIK
 from avic.envs.arm.kinematics import ArmKinematics
@@ -737,12 +737,10 @@ class ArmEnv:
             np.zeros(6), arm.force_limit, self.sensor,
         )  # fmt: skip
         self._sensor_timeout = arm.sensor_timeout
-        self._ext_rows = tuple(data.cfrc_ext[b] for b in
-                               sorted({int(model.geom_bodyid[g]) for g in scene.surface_geoms}))  # fmt: skip
         # what a tick reads from MuJoCo, one row of floats (ROW_* offsets): the sensor's
         # orientation, its force and torque readings, the tool tip, q, the contact force on
         # each surface body (cfrc_ext[3:6])
-        self._take, self._idx, self._n_ext = scene_row_reader(scene)
+        self._take, self._idx, _ = scene_row_reader(scene)
         self._vbuf = np.empty(len(self._idx))
         self._proxy = scene.proxy
         self._mount = scene.mount
@@ -834,7 +832,7 @@ class ArmEnv:
         # 2. ground truth
         c2 = clock()
         fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms,
-                                                   self._ext_rows, cbuf)  # fmt: skip
+                                                   v[ROW_FC:], cbuf)  # fmt: skip
         f_true = -(fcx * nx + fcy * ny + fcz * nz) / math.sqrt(nx * nx + ny * ny + nz * nz)
         in_contact = bool(n_con and f_true > 0.0)
         if self.profile is not None:
@@ -943,18 +941,20 @@ class ArmEnv:
         self._sense(i + 1)
         return None
 
-    def _guard(self, t: float) -> None:
+    def _guard(self, t: float, need: np.ndarray | None = None) -> None:
         """Measure the arm links' distance to the surface; turn their collisions on when one
         is nearer than GUARD_MARGIN. Positions as of the last step (one physics step old).
         Only the pairs the pre-check (:func:`guard_bounds`) cannot place beyond the margin
-        are measured: the others' capped distance is exactly the margin."""
+        are measured: the others' capped distance is exactly the margin (``need``: the
+        pre-check's (K,) mask when the caller has made it already)."""
         scene = self.scene
         assert scene is not None
         model, data = self.model, self.data
         dist = mujoco.mj_geomDistance
         near = GUARD_MARGIN
         W, b, pairs, xpos = self._guard_pre
-        need = W.dot(xpos) < b  # (K,): the pairs the pre-check cannot place beyond the margin
+        if need is None:  # (K,): the pairs the pre-check cannot place beyond the margin
+            need = W.dot(xpos) < b
         if np.count_nonzero(need):  # (cheaper than need.any())
             for k in need.nonzero()[0].tolist():
                 g, s = pairs[k]
@@ -1159,7 +1159,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     clock = time.perf_counter
     n = env.n
     proxy, mount, inputs = env._proxy, env._mount, env._inputs
-    take, idx, n_ext = env._take, env._idx, env._n_ext  # the row read from MuJoCo (ROW_*)
+    take, idx = env._take, env._idx  # the row read from MuJoCo (ROW_*)
     vbuf = env._vbuf  # where a tick that is not recorded reads it
     raw_rows = rec.raw_rows  # where a recorded one does
     contacts = data.contact  # a live view: its length follows ncon
@@ -1254,9 +1254,10 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             ).stop_reason
             break
         if i >= guard_next:  # the collision guard (ArmEnv's docstring)
-            if nonzero(g_dot(g_x) < g_b):  # a pair the pre-check cannot place far: measure
+            need = g_dot(g_x) < g_b
+            if nonzero(need):  # a pair the pre-check cannot place far: measure
                 env.tick = i
-                env._guard(t)
+                env._guard(t, need)
             elif env.clearance > GUARD_MARGIN:  # every pair beyond the margin (its cap)
                 env.clearance = GUARD_MARGIN
             guard_next = i + guard_every
@@ -1318,27 +1319,11 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         f_meas = -(fwx * nex + fwy * ney + fwz * nez) / sqrt(nex * nex + ney * ney + nez * nez)
         if isfinite(f_meas) and fresh:
             t_fresh = sensor.last_sample_time
-        # 2. ground truth: contact_force_total on the row read
+        # 2. ground truth
         if prof:
             c2 = clock()
-        n_con = data.ncon
-        if not n_con:
-            fcx = fcy = fcz = 0.0
-        else:
-            for g1, g2 in contacts.geom.tolist():
-                if not ((g1 == tool_geom and g2 in surf_geoms)
-                        or (g2 == tool_geom and g1 in surf_geoms)):  # fmt: skip
-                    fcx, fcy, fcz, n_con = contact_force_world(model, data, tool_geom, surf_geoms, cbuf)  # fmt: skip
-                    break
-            else:  # only tool-surface contacts: their sum is cfrc_ext of the surface bodies
-                if n_ext == 1:
-                    fcx, fcy, fcz = v[ROW_FC], v[ROW_FC + 1], v[ROW_FC + 2]
-                else:
-                    fcx = fcy = fcz = 0.0
-                    for o in range(ROW_FC, ROW_FC + 3 * n_ext, 3):
-                        fcx += v[o]
-                        fcy += v[o + 1]
-                        fcz += v[o + 2]
+        fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms,
+                                                   v[ROW_FC:], cbuf, contacts)  # fmt: skip
         f_true = -(fcx * nx + fcy * ny + fcz * nz) / sqrt(nx * nx + ny * ny + nz * nz)
         if prof:
             c3 = clock()
