@@ -211,6 +211,83 @@ def test_diffik_servo_command_is_servo_ctrl() -> None:
                                        rtol=0, atol=1e-12)  # fmt: skip
 
 
+def test_diffik_one_call_kinematics_equals_the_three_calls() -> None:
+    """step_fast with Pinocchio's one computeFrameJacobian and the placement read from its
+    view (kinematics.local_pass_pose) against the three-call pass it replaces
+    (computeJointJacobians, getFrameJacobian, updateFramePlacement), along a moving target
+    with a tilting axis."""
+    kin = ArmKinematics()
+    a, b = DiffIK(kin), DiffIK(ArmKinematics())
+    assert a._fast[-1] is not None  # this Pinocchio: the one-call pass
+    b._fast = (*b._fast[:-1], None)  # the three calls
+    p0, _ = kin.tool_pose(kin.q_home)
+    for k in range(300):
+        p = p0 + 0.08 * np.sin(0.02 * k + np.arange(3.0))
+        z = (0.3 * math.sin(0.03 * k), 0.1, -1.0)
+        a.step_fast(kin.q_home, *p.tolist(), *z, 0.005)
+        b.step_fast(kin.q_home, *p.tolist(), *z, 0.005)
+        # 1e-12: other products in Pinocchio (the same formulas), amplified by 300 steps
+        np.testing.assert_allclose(a.q_cmd, b.q_cmd, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.error, b.error, rtol=0, atol=1e-13)
+
+
+def test_diffik_skipped_clamps_are_the_clamps() -> None:
+    """step_fast clamps to the joint limits only when a joint can have reached one
+    (DiffIK._clip_free): against the same IK clamping every step, bit for bit (a skipped
+    clamp is the identity), on targets that drive joints into their limits and back, across
+    a period change and a reset; and the commands never leave the limits."""
+    kin = ArmKinematics()
+    a, b = DiffIK(kin), DiffIK(ArmKinematics())
+    b._clip_free = lambda q, dq_max: 0  # type: ignore[method-assign]  # clamp every step
+    lo, hi = a._lo, a._hi
+    p0, _ = kin.tool_pose(kin.q_home)
+    skipped = clamped = 0
+    for k in range(1500):
+        dt = 0.005 if k < 900 else 0.001
+        if k == 1200:
+            a.reset(kin.q_home + 0.02)
+            b.reset(kin.q_home + 0.02)
+        # far targets (the speed limits bind), swinging wide: joints run into their limits
+        p = p0 + np.array([0.6 * math.sin(0.004 * k), 0.7 * math.sin(0.003 * k + 1.0), 0.3])
+        z = (math.sin(0.005 * k), 0.2, -0.5)
+        noclip = a._noclip
+        a.step_fast(kin.q_home, *p.tolist(), *z, dt)
+        b.step_fast(kin.q_home, *p.tolist(), *z, dt)
+        skipped += noclip > 0
+        np.testing.assert_array_equal(a.q_cmd, b.q_cmd)
+        at_limit = bool(np.any((a.q_cmd == lo) | (a.q_cmd == hi)))
+        clamped += at_limit
+        assert np.all(a.q_cmd >= lo)
+        assert np.all(a.q_cmd <= hi)
+    assert skipped > 300  # both regimes taken
+    assert clamped > 50
+    # a command set from outside, or a longer period, renews the count: from far (a long
+    # count) to a posture a hair inside the upper limits, then a period 50× longer
+    for change in ("reset", "period"):
+        ik = DiffIK(ArmKinematics())
+        ik.reset(kin.q_home if change == "reset" else hi - 0.2)
+        for _ in range(5):
+            ik.step_fast(kin.q_home, *p0.tolist(), 0.0, 0.0, -1.0, 0.001)
+        assert ik._noclip > 20
+        if change == "reset":
+            ik.reset(hi - 1e-9)
+        for k in range(40):
+            target = p0 + np.array([0.0, 0.0, 0.3]) if change == "reset" else p0 + 2.0
+            ik.step_fast(kin.q_home, *target.tolist(), 1.0, 0.0, -1.0,
+                         0.001 if change == "reset" else 0.05)  # fmt: skip
+            assert np.all(ik.q_cmd >= lo), (change, k)
+            assert np.all(ik.q_cmd <= hi), (change, k)
+        assert np.any(ik.q_cmd == hi) or np.any(ik.q_cmd == lo), change  # a clamp acted
+    # the count by hand: joint 3 is 20.5 steps from its upper limit, the others far
+    ik = DiffIK(ArmKinematics())
+    dq_max = np.full(7, 0.01)
+    q = 0.5 * (lo + hi)
+    q[3] = hi[3] - 20.5 * 0.01
+    assert ik._clip_free(q, dq_max) == 19  # floor(20.5) - 1 (one step of margin)
+    q[3] = hi[3] - 12.5 * 0.01
+    assert ik._clip_free(q, dq_max) == -16  # near a limit: clamp 16 steps, then count
+
+
 @pytest.mark.parametrize("heading", ["free", "hold"])
 def test_diffik_fast_step_equals_step(heading: str) -> None:
     kin = ArmKinematics()

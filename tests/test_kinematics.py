@@ -18,7 +18,7 @@ from avic.envs.arm.ik import (
     frame_from_axis,
     tilt_error,
 )
-from avic.envs.arm.kinematics import ArmKinematics
+from avic.envs.arm.kinematics import ArmKinematics, local_pass_pose
 
 TOL = 1e-9
 CONFIGS = {
@@ -77,6 +77,31 @@ def test_frames_match_mujoco_sites(kin: ArmKinematics) -> None:
         p, R = kin.frame_pose(kin.q_home, kin.frame_id(name))
         np.testing.assert_allclose(p, data.site(name).xpos, atol=1e-12)
         np.testing.assert_allclose(R.ravel(), data.site(name).xmat, atol=1e-12)
+
+
+def test_one_call_pass_pose_is_mujocos_site_pose() -> None:
+    """local_pass_pose's view after one computeFrameJacobian (LOCAL) at random postures is
+    the tool tip's pose as MuJoCo computes it for the same q (the other library; as
+    test_pinocchio_matches_mujoco), and the Jacobian is the world-aligned one rotated into
+    the tool axes."""
+    kin = ArmKinematics()
+    model, data = ra.compile_scene()
+    sid = model.site(ra.SITE_TOOL).id
+    view = local_pass_pose(kin.model, kin.data, kin.fid_tool, kin.q_home)
+    assert view is not None  # this Pinocchio: the placement is where the view reads
+    rng = np.random.default_rng(11)
+    for _ in range(50):
+        q = kin.random_configuration(rng)
+        J = pin.computeFrameJacobian(kin.model, kin.data, q, kin.fid_tool, pin.LOCAL)
+        v = view.copy()
+        R, p = v[:9].reshape(3, 3, order="F"), v[9:]
+        data.qpos[:7] = q
+        mujoco.mj_kinematics(model, data)
+        np.testing.assert_allclose(p, data.site_xpos[sid], rtol=0, atol=TOL)
+        np.testing.assert_allclose(R.ravel(), data.site_xmat[sid], rtol=0, atol=TOL)
+        J_lwa = kin.tool_jacobian(q)  # [v; w] in world axes
+        np.testing.assert_allclose(J[:3], R.T @ J_lwa[:3], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J[3:], R.T @ J_lwa[3:], rtol=0, atol=1e-12)
 
 
 def test_jacobian_matches_finite_differences(kin: ArmKinematics) -> None:

@@ -44,7 +44,7 @@ import numpy as np
 import pinocchio as pin
 from avic.core.config import Config, param
 from avic.core.errors import ConfigError
-from avic.envs.arm.kinematics import ArmKinematics
+from avic.envs.arm.kinematics import ArmKinematics, local_pass_pose
 from numpy.lib.stride_tricks import as_strided
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import lapack
@@ -203,6 +203,7 @@ Cholesky (the normal equations square the condition number); below it, the SVD."
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 # np.clip's ufunc without the Python wrapper (np.clip costs ~4 µs on a 7-vector, this ~0.7)
 _clip = (getattr(np, "_core", None) or np.core).umath.clip
+_CLIP_NEAR = 16  # step_fast: steps clamped without a new _clip_free near a joint limit
 _LOCAL = pin.ReferenceFrame.LOCAL
 _MINDIAG = 1e-300  # a Cholesky pivot below this counts as "not positive definite"
 
@@ -291,7 +292,7 @@ class LeanDLS:
             return self.solve(Jp[:m], e_hat, Jp[m].copy())
         mujoco.mju_cholSolve(self._x, self._M, self._rhs_p)
         np.subtract(self._x_e, self._x_post, self._u1_head)
-        mujoco.mju_mulMatTVec(self._dq, Jp, self._u1)
+        self._u1.dot(Jp, self._dq)  # Jpᵀ [u; 1] (numpy's call: 0.38 µs, mju_mulMatTVec 0.61)
         return self._dq
 
     def solve(self, A_hat: Mat, e_hat: ArrayLike, dq_post: Vec) -> Vec:
@@ -393,10 +394,14 @@ class DiffIK:
         self._per_dt: tuple = (math.nan,)
         # what step_fast reads per call, in one tuple
         self._free = c.heading == "free"
+        # the tool frame's LOCAL Jacobian and placement in one Pinocchio call where this
+        # Pinocchio leaves the placement where local_pass_pose found it (else three calls)
+        pose = local_pass_pose(kin.model, kin.data, kin.fid_tool, kin.q_home)
         self._fast = (kin.model, kin.data, kin.fid_tool, self._dls.solve_rows, self._lo,
-                      self._hi, self._Qrow, c.use_measured)  # fmt: skip
+                      self._hi, self._Qrow, c.use_measured, pose)  # fmt: skip
         # per (dt, ff) of step_fast's servo command: (dt, ff, K for q_cmd in row 0, row 1)
         self._servo: tuple = (0.0, None, None, None)
+        self._noclip = 0  # step_fast's next steps that need no clamp (> 0; _clip_free)
         self.reset(kin.q_home)
 
     @property
@@ -498,6 +503,7 @@ class DiffIK:
         per_dt = self._per_dt
         if per_dt[0] != dt:  # the constants of this IK period
             per_dt = self._per_dt = self._period_constants(dt)
+            self._noclip = 0
         if not _unit:
             nz = math.sqrt(zx * zx + zy * zy + zz * zz)
             if not math.isfinite(nz) or nz < 1e-12:
@@ -505,24 +511,29 @@ class DiffIK:
                                   field="z_target")  # fmt: skip
             zx, zy, zz = zx / nz, zy / nz, zz / nz
         _, lim_p, lim_w, g, dq_max, dq_min, c_qhome, m_c = per_dt
-        model, data, fid, solve_rows, lo, hi, rows, measured = self._fast
+        model, data, fid, solve_rows, lo, hi, rows, measured, pose = self._fast
         # the new command goes into the other row of the command buffer, then is q_cmd
         a = self._par
         qc = rows[a]
         if self.q_cmd is not qc:  # set from outside (reset, step): into the buffer
             qc[:] = self.q_cmd
             self.q_cmd = qc
+            self._noclip = 0
         q0 = np.asarray(q, dtype=float) if measured else qc
         # one kinematics pass (joint Jacobians, tool placement), then the Jacobian in the tool
         # frame (LOCAL): rows 0-2 the tip velocity in tool axes, rows 3-4 the angular
         # velocity about the tool's x and y axes, B^T J_w: the 5-D task in tool axes (a
         # rotation of the world-axes task: the same step); row 5 (about the tool axis, free)
         # is overwritten with the posture step
-        pin.computeJointJacobians(model, data, q0)
-        J = pin.getFrameJacobian(model, data, fid, _LOCAL)
-        (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = pin.updateFramePlacement(
-            model, data, fid
-        ).homogeneous.tolist()
+        if pose is not None:  # one call: the placement is left in pose's view (local_pass_pose)
+            J = pin.computeFrameJacobian(model, data, q0, fid, _LOCAL)
+            r00, r10, r20, r01, r11, r21, r02, r12, r22, p0, p1, p2 = pose.tolist()
+        else:
+            pin.computeJointJacobians(model, data, q0)
+            J = pin.getFrameJacobian(model, data, fid, _LOCAL)
+            (r00, r01, r02, p0), (r10, r11, r12, p1), (r20, r21, r22, p2), _ = (
+                pin.updateFramePlacement(model, data, fid).homogeneous.tolist()
+            )
         # position error, limited to max_speed * dt
         ex, ey, ez = px - p0, py - p1, pz - p2
         n_p = math.sqrt(ex * ex + ey * ey + ez * ez)
@@ -570,7 +581,15 @@ class DiffIK:
                 dq /= ratio
         qn = rows[1 - a]
         np.add(q0, dq, qn)
-        _clip(qn, lo, hi, qn)
+        k = self._noclip
+        if k > 0:  # no joint can have reached its limit since the last clamp (_clip_free)
+            self._noclip = k - 1
+        else:
+            _clip(qn, lo, hi, qn)
+            if k < 0:
+                self._noclip = k + 1
+            elif not measured:
+                self._noclip = self._clip_free(qn, dq_max)
         self._q_prev = qc
         self._qd_dt = dt
         self._qdot = None
@@ -581,6 +600,19 @@ class DiffIK:
             if sv[0] != dt or sv[1] is not ff:
                 sv = self._servo = self._servo_matrices(dt, ff)
             sv[2 + a].dot(self._QQ_flat, ctrl)
+
+    def _clip_free(self, q: Vec, dq_max: Vec) -> int:
+        """How many of :meth:`step_fast`'s next commands need no clamp to the joint limits:
+        from the command ``q`` [rad] (7,) (clamped) each step moves joint i by at most
+        ``dq_max[i]`` (its speed limit; |dq| <= min(dq_max) or scaled to it), so a joint
+        ``d`` from its nearest limit cannot pass it within ``d / dq_max[i] - 1`` steps
+        (one step of margin for rounding): the clamp of those steps is the identity, and
+        skipping it gives the same bits. Near a limit (fewer than ``_CLIP_NEAR`` steps)
+        -``_CLIP_NEAR``: clamp that many steps before measuring again. The base posture is
+        the last command (``use_measured`` false: the measured q would be a jump)."""
+        room = np.minimum(q - self._lo, self._hi - q)  # (7,) [rad]
+        n = math.floor(float(np.min(room / dq_max))) - 1
+        return n if n >= _CLIP_NEAR else -_CLIP_NEAR
 
     def _period_constants(self, dt: float) -> tuple:
         """``(dt, max_speed dt, max_angular_speed dt, gain, dq_max, min(dq_max), c q_home,

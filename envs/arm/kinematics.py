@@ -48,6 +48,46 @@ Vec = NDArray[np.float64]
 Mat = NDArray[np.float64]
 
 _LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+_LOCAL = pin.ReferenceFrame.LOCAL
+
+
+def local_pass_pose(model: pin.Model, data: pin.Data, fid: int, q: ArrayLike) -> Vec | None:
+    """Where one ``pin.computeFrameJacobian(model, data, q, fid, LOCAL)`` leaves the frame's
+    world placement: a (12,) float view ``(R column-major (9), p (3))`` of ``data.iMf[0]``,
+    or None where this Pinocchio does otherwise.
+
+    The LOCAL Jacobian's backward pass ends with the frame's world placement in
+    ``data.iMf[0]`` (Pinocchio 3-4; ``oMf`` is not updated), and an ``SE3``'s rotation
+    (column-major) and translation are 12 consecutive doubles, so one ``tolist()`` of the
+    view reads the whole pose (0.14 µs against 0.67 µs for ``updateFramePlacement(...)
+    .homogeneous.tolist()``). Both are internals: checked here at ``q`` + 0.1 (away from
+    the zeros of a home posture) against ``computeJointJacobians`` + ``getFrameJacobian``
+    + ``updateFramePlacement`` to 1e-12 (other products, same formulas), the view against
+    ``iMf[0]``'s own rotation and translation exactly. The view is valid while ``data``
+    lives (the caller keeps it).
+    """
+    q1 = np.asarray(q, dtype=float) + 0.1
+    ref = model.createData()
+    pin.computeJointJacobians(model, ref, q1)
+    J0 = pin.getFrameJacobian(model, ref, fid, _LOCAL)
+    H0 = pin.updateFramePlacement(model, ref, fid).homogeneous
+    J1 = pin.computeFrameJacobian(model, data, q1, fid, _LOCAL)
+    M = data.iMf[0]
+    R = M.rotation
+    if R.dtype != np.float64 or R.strides != (8, 24):  # not a column-major 3×3 view
+        return None
+    view = np.lib.stride_tricks.as_strided(R, shape=(12,), strides=(8,), writeable=False)
+    v = view.copy()
+    if not (np.array_equal(v[:9], M.rotation.ravel(order="F"))
+            and np.array_equal(v[9:], M.translation)):  # fmt: skip
+        return None
+    H1 = np.eye(4)
+    H1[:3, :3] = v[:9].reshape(3, 3, order="F")
+    H1[:3, 3] = v[9:]
+    if not (np.allclose(J1, J0, rtol=0.0, atol=1e-12)
+            and np.allclose(H1, H0, rtol=0.0, atol=1e-12)):  # fmt: skip
+        return None
+    return view
 
 
 def _pin_inertia(b: BodyInertia) -> pin.Inertia:

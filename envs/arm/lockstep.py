@@ -49,6 +49,7 @@ from avic.controllers.batch import PerRun, stack
 from avic.core.errors import ConfigError
 from avic.core.trace import Trace
 from avic.envs.arm.ik import LeanDLS
+from avic.envs.arm.kinematics import local_pass_pose
 from avic.envs.arm.mount import set_stiffness
 from avic.envs.arm.run import (
     GUARD_MARGIN,
@@ -731,12 +732,12 @@ class _IKRows:
         self.pm, self.fid = kin.model, kin.fid_tool
         # Pinocchio's pass per run: one computeFrameJacobian (LOCAL); its backward pass
         # leaves the world placement of the frame in data.iMf[0] (a live reference: no
-        # updateFramePlacement, no second forward pass), checked here against
-        # computeJointJacobians + getFrameJacobian + updateFramePlacement (the single run's
-        # three calls); a Pinocchio that does otherwise gets those three calls
+        # updateFramePlacement, no second forward pass), checked by
+        # kinematics.local_pass_pose (as the single run's DiffIK.step_fast); a Pinocchio
+        # that does otherwise gets the three calls
         self.pdata = kin.model.createData()
         self._oMf = self.pdata.iMf[0]
-        self.fast_pin = self._check_fast_pin(kin.q_home)
+        self.fast_pin = local_pass_pose(kin.model, self.pdata, self.fid, kin.q_home) is not None
         self.dq_max = cfg.velocity_scale * np.asarray(kin.model.velocityLimit, float) * dt
         self.min_dq = float(np.min(self.dq_max))
         self.c_post = cfg.posture_gain * dt
@@ -759,20 +760,6 @@ class _IKRows:
         self.rhs = np.zeros((n, 2, 5, 1))
         self.mats, self.test = np.zeros((n, 2, 5, 5)), np.zeros((n, 5, 5))
         self.u1 = np.ones((n, 6))
-
-    def _check_fast_pin(self, q: Arr) -> bool:
-        """Whether ``computeFrameJacobian`` (LOCAL) gives the Jacobian and, in ``iMf[0]``,
-        the placement of the three-call pass at ``q`` (to rounding: other products)."""
-        pm, fid = self.pm, self.fid
-        ref = pm.createData()
-        q = np.asarray(q, dtype=float) + 0.1  # away from the home posture's zeros
-        pin.computeJointJacobians(pm, ref, q)
-        J0 = pin.getFrameJacobian(pm, ref, fid, _LOCAL)
-        H0 = pin.updateFramePlacement(pm, ref, fid).homogeneous
-        J1 = pin.computeFrameJacobian(pm, self.pdata, q, fid, _LOCAL)
-        H1 = self._oMf.homogeneous
-        return bool(np.allclose(J1, J0, rtol=0.0, atol=1e-12)
-                    and np.allclose(H1, H0, rtol=0.0, atol=1e-12))  # fmt: skip
 
     def kinematics(self, q: Arr) -> tuple[Arr, Arr]:
         """One Pinocchio pass per row of ``q`` (N, 7): the tool-frame (LOCAL) Jacobians
