@@ -60,6 +60,33 @@ def test_scalar_surface_equals_the_vectorised_one(cfg) -> None:
         np.testing.assert_allclose(fast[:, 1:], n, rtol=0, atol=1e-14)
 
 
+@pytest.mark.parametrize("cfg", [*SURFACES, PlaneSurface(z0=0.0), PlaneSurface(z0=-0.0),
+                                 SlopeSurface(angle=1e-3, z0=0.05)], ids=lambda c: c.KIND)  # fmt: skip
+def test_constant_height_normal_is_the_scalar_surface_everywhere(cfg) -> None:
+    """A level plane's constant (the loop's, instead of one call a tick) is the scalar fast
+    path's floats at every point, yaws and centres included; every other surface has none
+    (a slope of 0.001°, the waves, freeform, and the level plane at z0 = -0.0, whose height
+    is +0.0 or -0.0 by the point)."""
+    rng = np.random.default_rng(1)
+    for centre in ((0.5, 0.1), (-0.3, 2.0)):
+        surf = Surface(cfg, centre)
+        got = surf.constant_height_normal()
+        xy = rng.uniform(-3.0, 3.0, size=(2000, 2))
+        xy[:5] = [(0.0, 0.0), centre, (-0.0, -0.0), (1e-300, -1e-300), (1e6, -1e6)]
+        pts = [surf.height_normal_at(float(x), float(y)) for x, y in xy]
+        level = cfg.KIND == "plane" and math.copysign(1.0, cfg.z0) > 0.0
+        if not level:
+            assert got is None
+            if cfg.KIND == "plane":  # z0 = -0.0: the height's zero has both signs
+                assert len({repr(p) for p in pts}) == 2
+            continue
+        assert got is not None
+        # the same floats, signs of zero included (repr tells -0.0 from 0.0)
+        assert all(repr(p) == repr(got) for p in pts), next(p for p in pts if repr(p) != repr(got))
+    if cfg == PlaneSurface(z0=0.1):  # the level plane's own height and normal
+        assert Surface(cfg, (0.5, 0.1)).constant_height_normal() == (0.1, 0.0, 0.0, 1.0)
+
+
 class _ContactCheck:
     """An observer comparing the fast contact sum with contact_reading at each update."""
 
@@ -418,6 +445,18 @@ def _lean_cases():
     yield "blind-stop", plane.replace(arm=plane.arm.replace(faults=FaultConfig(nan=((0.25, 0.5),))))
     yield "force-stop", plane.replace(duration=0.8, arm=plane.arm.replace(force_limit=15.0))
     yield "stiffness", ARM["arm-stiffness-change"].replace(duration=1.2)
+    # the sensor's short path inline: a new noise block at sample 1024 (one sample a tick),
+    # ticks without a sample (a 500 Hz sensor), no noise; and the sensor's own update_row
+    # (a filter and a delay)
+    ms = plane.replace(duration=1.1, arm=plane.arm.replace(control_dt=0.001))
+    yield "1khz-noise-block", ms
+    yield "sensor-500hz", ms.replace(duration=0.3, arm=ms.arm.replace(
+        sensor=ms.arm.sensor.replace(rate_hz=500.0)))  # fmt: skip
+    yield "noiseless", plane.replace(arm=plane.arm.replace(sensor=plane.arm.sensor.replace(
+        noise_force_std=0.0, noise_torque_std=0.0)))  # fmt: skip
+    yield "filtered", plane.replace(arm=plane.arm.replace(sensor=plane.arm.sensor.replace(
+        filter_coefficient=0.4, delay_samples=2)))  # fmt: skip
+    yield "plane-z0-3cm", plane.replace(surface=plane.surface.replace(z0=0.03))
 
 
 @pytest.mark.parametrize(
@@ -426,7 +465,19 @@ def _lean_cases():
 def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
     """simulate_arm's fused loop against the loop over ArmEnv._tick: the same operations in
     the same order, so bit for bit: the trace, what the observer is given, the stop, the
-    profile's tick count, and the scene as the run leaves it."""
+    profile's tick count, the scene and the sensor as the run leaves them."""
+    sensors: list[FTSensor] = []
+
+    class Sensor(FTSensor):
+        def __init__(self, config) -> None:
+            super().__init__(config)
+            sensors.append(self)
+
+    monkeypatch.setattr(arm_run, "FTSensor", Sensor)
+
+    def sensor_state(s: FTSensor) -> tuple:
+        return (s._k, s._noise_j, s._noise_n, s._noise.tobytes(), s._out, s._y, s._line,
+                s._head, s._last_time, s.n_samples, s._rng.bit_generator.state)  # fmt: skip
 
     def run(lean: bool):
         monkeypatch.setattr(arm_run, "_LEAN", lean)
@@ -446,10 +497,17 @@ def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
         prof = LoopProfile()
         tr = simulate_arm(scn, observer=Obs(), scene=scene, profile=prof)
         state = (scene.data.qpos.copy(), scene.model.geom_contype.copy())
-        return tr, calls, prof.ticks, state
+        if lean and not tr.stop_reason:  # the env loop senses the end too (its last Obs)
+            take, idx, _ = arm_run.scene_row_reader(scene)
+            row = np.empty(len(idx))
+            take(idx, None, row)
+            n = round(scn.duration / scn.arm.control_dt)
+            sensors[-1].update_row(n * scn.arm.control_dt, row.tolist())
+        return tr, calls, prof.ticks, state, sensor_state(sensors[-1])
 
-    ref, ref_calls, ref_ticks, ref_state = run(False)
-    got, got_calls, got_ticks, got_state = run(True)
+    ref, ref_calls, ref_ticks, ref_state, ref_sensor = run(False)
+    got, got_calls, got_ticks, got_state, got_sensor = run(True)
+    assert repr(got_sensor) == repr(ref_sensor)  # (repr: NaN equal to NaN)
     assert _bitwise(got, ref)
     assert got_calls == ref_calls
     assert got_ticks == ref_ticks

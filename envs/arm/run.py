@@ -1150,7 +1150,10 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     the recorded row), the station marks only when ``prof``. The same operations on the
     same numbers in the same order: the trace is :func:`_loop_env`'s bit for bit
     (``tests/test_fastpaths.py``); stops, the guard's exact part and the retract go
-    through the env."""
+    through the env. Inline too: the sensor's short path (:meth:`FTSensor.update_row`
+    without filter, delay or faults, on its :meth:`~FTSensor.direct_state`, handed back at
+    the end) and a level plane's height and normal (``constant_height_normal``), the
+    normals' lengths where they are constant."""
     (model, data, _ik, update, sensor_faults, truth_hn, _a_f, _a_t, _sd, _xmat_ft, _xpos_tool,
      _qpos7, _qvel7, tool_geom, surf_geoms, plane_est, offset, zest_plane, z_tool0, cbuf,
      _fl, sensor) = env._c  # fmt: skip
@@ -1175,6 +1178,21 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     g_dot = g_W.dot
     nonzero = np.count_nonzero
     guard_every = env._guard_every
+    # the sensor's short path (no filter, no delay, no faults) inline on local variables:
+    # FTSensor.update_row's operations in its order, its state handed back at the end
+    s_inline = sensor.direct and sensor_faults is None
+    if s_inline:
+        (s_t0, s_period, s_k, (s_gx, s_gy, s_gz), s_m, (s_cx, s_cy, s_cz),
+         (s_b0, s_b1, s_b2, s_b3, s_b4, s_b5), s_noisy, s_noise, s_nj,
+         s_nn) = sensor.direct_state()  # fmt: skip
+    floor = math.floor
+    # a constant true surface (a level plane): its height and normal once; the normals'
+    # lengths once where the normal is constant
+    hn_const = env.truth.constant_height_normal() if proxy is None else None
+    zest = zest_plane  # (the estimate's height under the tool, a plane estimate's constant)
+    if hn_const is not None:
+        h, nx, ny, nz = hn_const
+        n_len = sqrt(nx * nx + ny * ny + nz * nz)
     # tick 0 as ArmEnv.reset sensed it
     rec.raw[0] = vbuf
     w0, w1, w2, w3, w4, w5 = env._w  # the sensor's output
@@ -1262,7 +1280,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
                 env.clearance = GUARD_MARGIN
             guard_next = i + guard_every
         # 5. physics
-        phys(model, data, nstep=n_sub)
+        phys(model, data, n_sub)
         i1 = i + 1
         row = raw_rows[jb] if i1 % every == 0 else vbuf
         take(idx, None, row)
@@ -1296,35 +1314,65 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         # 1. sensor -> measured normal force along the estimate's normal
         if prof:
             c0 = clock()
-        w = update(t, v)
-        fresh = True
-        if sensor_faults is not None:
-            w = sensor_faults.apply_values(t, w)
-            fresh = sensor_faults.fresh
-        r0, r1, r2, r3, r4, r5, r6, r7, r8 = v[:9]
-        w0, w1, w2, w3, w4, w5 = w
+        if s_inline:  # FTSensor.update_row's short path
+            r0, r1, r2, r3, r4, r5, r6, r7, r8, f0, f1, f2, u0, u1, u2 = v[:15]
+            k_now = floor((t - s_t0) / s_period + 1e-6)
+            n_new = k_now - s_k
+            if n_new > 0:  # (else the held output: w0..w5 as they are)
+                wx = s_m * (r0 * s_gx + r3 * s_gy + r6 * s_gz)
+                wy = s_m * (r1 * s_gx + r4 * s_gy + r7 * s_gz)
+                wz = s_m * (r2 * s_gx + r5 * s_gy + r8 * s_gz)
+                x0 = f0 + wx + s_b0
+                x1 = f1 + wy + s_b1
+                x2 = f2 + wz + s_b2
+                x3 = u0 + s_cy * wz - s_cz * wy + s_b3
+                x4 = u1 + s_cz * wx - s_cx * wz + s_b4
+                x5 = u2 + s_cx * wy - s_cy * wx + s_b5
+                if s_noisy:  # the rows of the n_new samples: the newest one is added
+                    s_j = s_nj + n_new
+                    if s_j <= s_nn:
+                        s_nj = s_j
+                        e0, e1, e2, e3, e4, e5 = s_noise[s_j - 1].tolist()
+                    else:
+                        e, s_noise, s_nj, s_nn = sensor.noise_rows(s_nj, n_new)
+                        e0, e1, e2, e3, e4, e5 = e
+                    w0, w1, w2, w3, w4, w5 = x0 + e0, x1 + e1, x2 + e2, x3 + e3, x4 + e4, x5 + e5
+                else:
+                    w0, w1, w2, w3, w4, w5 = x0, x1, x2, x3, x4, x5
+                s_k = k_now
+            fresh = True
+        else:
+            w = update(t, v)
+            fresh = True
+            if sensor_faults is not None:
+                w = sensor_faults.apply_values(t, w)
+                fresh = sensor_faults.fresh
+            r0, r1, r2, r3, r4, r5, r6, r7, r8 = v[:9]
+            w0, w1, w2, w3, w4, w5 = w
         fwx = r0 * w0 + r1 * w1 + r2 * w2  # R_ws @ w[:3]
         fwy = r3 * w0 + r4 * w1 + r5 * w2
         fwz = r6 * w0 + r7 * w1 + r8 * w2
         if prof:
             c1 = clock()
-        ptx, pty = v[ROW_TIP], v[ROW_TIP + 1]
-        h, nx, ny, nz = truth_hn(ptx, pty)
-        if proxy is not None and proxy.normal_world is not None:  # the normal at the contact
-            nx, ny, nz = proxy.normal_world
-        if plane_est:
-            nex, ney, nez, zest = 0.0, 0.0, 1.0, zest_plane
+        if hn_const is None:
+            ptx, pty = v[ROW_TIP], v[ROW_TIP + 1]
+            h, nx, ny, nz = truth_hn(ptx, pty)
+            if proxy is not None and proxy.normal_world is not None:  # the normal at the contact
+                nx, ny, nz = proxy.normal_world
+            n_len = sqrt(nx * nx + ny * ny + nz * nz)
+        if plane_est:  # n̂ = (0, 0, 1): the general form's products by 1 and its / 1 left out
+            f_meas = -(fwx * 0.0 + fwy * 0.0 + fwz)
         else:
             nex, ney, nez, zest = nx, ny, nz, h - offset * nz
-        f_meas = -(fwx * nex + fwy * ney + fwz * nez) / sqrt(nex * nex + ney * ney + nez * nez)
+            f_meas = -(fwx * nex + fwy * ney + fwz * nez) / n_len
         if isfinite(f_meas) and fresh:
-            t_fresh = sensor.last_sample_time
+            t_fresh = s_t0 + s_k * s_period if s_inline else sensor.last_sample_time
         # 2. ground truth
         if prof:
             c2 = clock()
         fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms,
                                                    v[ROW_FC:], cbuf, contacts)  # fmt: skip
-        f_true = -(fcx * nx + fcy * ny + fcz * nz) / sqrt(nx * nx + ny * ny + nz * nz)
+        f_true = -(fcx * nx + fcy * ny + fcz * nz) / n_len
         if prof:
             c3 = clock()
             t_sens += c1 - c0
@@ -1340,6 +1388,8 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         env.tick = n
         env._done = True
         env._end()
+    if s_inline:
+        sensor.set_direct_state(s_k, s_noise, s_nj, s_nn, [w0, w1, w2, w3, w4, w5])
     env._t_fresh = t_fresh
     env._guard_next = guard_next
     env.t_phys, env.t_sens, env.t_surf, env.t_cont, env.t_ik = t_phys, t_sens, t_surf, t_cont, t_ik

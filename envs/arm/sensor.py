@@ -36,6 +36,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from avic.core.config import Config, param
@@ -339,6 +340,43 @@ class FTSensor:
         self._k = k_now
         self._last_time = self._t0 + k_now * self._period
         return self._out
+
+    # ------------------------------------------------------------------ the loop's form
+
+    @property
+    def direct(self) -> bool:
+        """No filter and no delay: a sample's output is its own compensated reading plus
+        its noise row (:meth:`update_row`'s short path, the one a loop may run inline)."""
+        return self._direct
+
+    def direct_state(self) -> tuple[Any, ...]:
+        """What :meth:`update_row`'s short path reads, for a loop that runs it on local
+        variables (only when :attr:`direct`, after the first update): ``(t0, period, k,
+        (gx, gy, gz), m, (cx, cy, cz), bias (6), noisy, noise block, next row, rows)``.
+        The loop hands the state back with :meth:`set_direct_state` before anything else
+        uses the sensor."""
+        if not self._direct or self._t0 is None:
+            raise ValueError("direct_state: a direct sensor after its first update")
+        return (self._t0, self._period, self._k, self._gravity, self._mass, self._com,
+                tuple(self._bias), self._noisy, self._noise, self._noise_j, self._noise_n)  # fmt: skip
+
+    def set_direct_state(self, k: int, noise: NDArray[np.float64], noise_j: int, noise_n: int,
+                         out: list[float]) -> None:  # fmt: skip
+        """The state after a loop ran :meth:`update_row`'s short path inline: the index of
+        its last sample ``k``, the noise block and its next row and rows, the held output
+        ``out`` (6 floats; the sensor keeps the list)."""
+        self._k = k
+        self._noise, self._noise_j, self._noise_n = noise, noise_j, noise_n
+        self._y = self._out = self._line[0] = out
+        self._last_time = self._t0 + k * self._period if self._t0 is not None else math.nan
+
+    def noise_rows(self, noise_j: int, n: int) -> tuple[list[float], NDArray[np.float64], int, int]:
+        """The noise of ``n`` >= 1 new samples when the next unused row is ``noise_j``
+        (a loop's local copy): ``(the last one's row (6 floats), the block, its next unused
+        row, its rows)``, the stream as :meth:`update_row` consumes it."""
+        self._noise_j = noise_j
+        e = self._take_noise(n)
+        return e, self._noise, self._noise_j, self._noise_n
 
     # ------------------------------------------------------------------ helpers
 

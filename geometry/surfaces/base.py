@@ -264,6 +264,11 @@ class Surface(ABC):
         inv = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
         return self._z0 + f, -gx * inv, -gy * inv, inv
 
+    def constant_height_normal(self) -> tuple[float, float, float, float] | None:
+        """``(z, n_x, n_y, n_z)`` if :meth:`height_normal_at` gives these very floats at
+        every finite point (a level plane), else None (the default: it depends on the point)."""
+        return None
+
     def height(self, x: ArrayLike, y: ArrayLike) -> Array:
         """Surface height z [m] at world (x, y) [m] (the analytic, undeflected surface)."""
         u, v = self.to_local(x, y)
@@ -345,6 +350,15 @@ class LinearSurface(Surface):
         u = self._cos * (x - self.center_xy[0]) + self._sin * (y - self.center_xy[1])
         nx, ny, nz = self._n_const
         return self._z0 + self._t * u, nx, ny, nz
+
+    def constant_height_normal(self) -> tuple[float, float, float, float] | None:
+        # level (t = 0): z0 + 0·u is z0 for every finite u, but for z0 = -0.0 (+0.0 where
+        # 0·u is +0.0): then not constant bit for bit
+        z0 = self._z0
+        if self._t != 0.0 or (z0 == 0.0 and math.copysign(1.0, z0) < 0.0):
+            return None
+        nx, ny, nz = self._n_const
+        return z0, nx, ny, nz
 
     def _curvature_bounds(self) -> tuple[float, float]:
         return 0.0, 0.0
