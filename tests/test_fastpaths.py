@@ -518,6 +518,37 @@ def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
         assert got.stop_reason == ref.stop_reason
 
 
+def test_lean_loop_contact_fallback_is_the_env_loop(monkeypatch) -> None:
+    """With the stem taken for the tool, the sphere's contacts are "another contact": the
+    lean loop's inline contact sum must fall back to contact_force_total as the env loop
+    does (bit for bit), and the fallback sums the stem's contacts only (none: no force)."""
+    scn = ARM["arm-plane"].replace(duration=0.8)  # (the sphere touches at 0.52 s)
+
+    def run(lean: bool):
+        monkeypatch.setattr(arm_run, "_LEAN", lean)
+        scene = build_scene(scn)
+        scene.tool_geom = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_GEOM, "tool_stem")
+        ncon: list[int] = []
+
+        class Obs:
+            def start(self, info):
+                pass
+
+            def update(self, trace, i0, i1):
+                ncon.append(scene.data.ncon)
+
+            def finish(self, trace):
+                pass
+
+        return simulate_arm(scn, observer=Obs(), scene=scene), ncon
+
+    (ref, _), (got, ncon) = run(False), run(True)
+    assert _bitwise(got, ref)
+    assert max(ncon) > 0  # the sphere touched the surface ...
+    assert not np.any(got.f_true)  # ... and is not counted
+    assert not np.any(got.contact)
+
+
 def test_lean_loop_stops_on_a_non_finite_command_and_turns_the_guard_on(monkeypatch) -> None:
     """A controller that returns NaN stops both loops at the same tick; a guard margin wider
     than the arm's distance turns the links' collisions on in both."""

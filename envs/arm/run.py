@@ -1166,6 +1166,9 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     vbuf = env._vbuf  # where a tick that is not recorded reads it
     raw_rows = rec.raw_rows  # where a recorded one does
     contacts = data.contact  # a live view: its length follows ncon
+    # one surface body: contact_force_total's common case inline (every contact a
+    # tool-surface one: the body's cfrc_ext, in the row), the function otherwise
+    one_body = len(idx) == ROW_FC + 3
     shifting, faults, shift_adr = env._shifting, env.faults, env.shift_adr
     ctl_step = controller.step
     rows = rec.rows
@@ -1370,8 +1373,22 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         # 2. ground truth
         if prof:
             c2 = clock()
-        fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms,
-                                                   v[ROW_FC:], cbuf, contacts)  # fmt: skip
+        n_con = data.ncon
+        if not n_con:
+            fcx = fcy = fcz = 0.0
+        elif one_body:
+            for g1, g2 in contacts.geom.tolist():
+                if not ((g1 == tool_geom and g2 in surf_geoms)
+                        or (g2 == tool_geom and g1 in surf_geoms)):  # fmt: skip
+                    fcx, fcy, fcz, n_con = contact_force_total(
+                        model, data, tool_geom, surf_geoms, v[ROW_FC:], cbuf, contacts
+                    )
+                    break
+            else:
+                fcx, fcy, fcz = v[ROW_FC], v[ROW_FC + 1], v[ROW_FC + 2]
+        else:
+            fcx, fcy, fcz, n_con = contact_force_total(model, data, tool_geom, surf_geoms,
+                                                       v[ROW_FC:], cbuf, contacts)  # fmt: skip
         f_true = -(fcx * nx + fcy * ny + fcz * nz) / n_len
         if prof:
             c3 = clock()
