@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from avic.controllers import PIDPAVICConfig, build
 from avic.core.errors import SimulationError
+from avic.envs.arm.ik import DiffIK
 from avic.envs.arm.run import ArmEnv, arm_controller_config, build_scene, simulate_arm
 from avic.envs.env import NormalOffset, Obs, ToolTarget, make_obs
 from avic.envs.oned import OneDConfig, OneDEnv, ServoConfig, simulate
@@ -99,26 +100,50 @@ def arm_short():
     return scn, build_scene(scn)
 
 
-def test_arm_env_loop_is_the_hand_written_loop(arm_short) -> None:
+def test_arm_env_loop_is_the_hand_written_loop(arm_short, monkeypatch) -> None:
     scn, scene = arm_short
+    targets: list[tuple[float, float, float]] = []  # what the run gave its IK: p_ref's rows
+    step_fast = DiffIK.step_fast
+
+    def seeing(self, q, px, py, pz, *rest, **kw):
+        targets.append((px, py, pz))
+        return step_fast(self, q, px, py, pz, *rest, **kw)
+
+    monkeypatch.setattr(DiffIK, "step_fast", seeing)
     tr = simulate_arm(scn, scene=scene)
+    monkeypatch.setattr(DiffIK, "step_fast", step_fast)
+    assert np.array_equal(np.array(targets[-len(tr.t) :]), tr.p_ref)  # (before: the start posture)
     ctl = build(arm_controller_config(scn))
     env = ArmEnv(scene=scene)
     obs = env.reset(scn)
     ctl.reset(e0=env.e0)
     rows = []
     held = 0.0
+    fields = ctl.RECORD_FIELDS
     while not obs.done:
         held = obs.f_meas if math.isfinite(obs.f_meas) else held
         e_hat = ctl.step(obs.f_d, held)
-        rows.append((obs.t, obs.f_meas, obs.f_true, obs.x, obs.x_e, obs.x_ref, e_hat, *obs.q))
+        rows.append((obs.t, obs.f_d, obs.k_e, obs.f_meas, obs.f_true, obs.x, obs.x_e, obs.x_ref,
+                     e_hat, obs.in_contact, obs.sensor_age, *obs.q, *obs.p_tool, *obs.n_est,
+                     *obs.f_sensor, *obs.tau_sensor, *obs.f_contact,
+                     *(getattr(ctl, f) for f in fields)))  # fmt: skip
         obs = env.step(e_hat)
     assert obs.truncated
     assert env.tick == env.n == len(rows)
     r = np.array(rows)
-    for k, col in enumerate(("t", "f_meas", "f_true", "x", "x_e", "x_ref", "e_hat")):
+    cols = ("t", "fd_raw", "k_e", "f_meas", "f_true", "x", "x_e", "x_ref", "e_hat", "contact",
+            "sensor_age")  # fmt: skip
+    for k, col in enumerate(cols):
         assert np.array_equal(r[:, k], getattr(tr, col)), col  # the same calls in the same order
-    assert np.array_equal(r[:, 7:], tr.q)
+    k = len(cols)
+    for col, width in (("q", 7), ("p_tool", 3), ("n_est", 3), ("f_sensor", 3), ("tau_sensor", 3),
+                       ("f_contact", 3)):  # fmt: skip
+        assert np.array_equal(r[:, k : k + width], getattr(tr, col)), col
+        k += width
+    for name in fields:
+        assert np.array_equal(r[:, k], tr.controller[name]), name
+        k += 1
+    assert np.array_equal(tr.fd_smooth, tr.controller["fd_smooth"])
     assert tr.f_true.max() > 5.0  # it touched
 
 

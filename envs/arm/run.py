@@ -27,6 +27,7 @@ import dataclasses
 import functools
 import math
 import operator
+import struct
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -1100,9 +1101,7 @@ def _loop_env(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_c
     observer)``; the env's station times are in ``env.t_*``."""
     n = env.n
     clock = time.perf_counter if prof else _no_clock
-    rows = rec.rows
-    rows_ext, rows_app = rows.extend, rows.append
-    chunk = _CHUNK * rec.width
+    pack, cooked, rb = rec.pack, rec.cooked_bytes, rec.row_bytes
     ctl_step = controller.step
     env_tick = env._tick  # env.step without building the Obs: the loop reads the floats
     isfinite = math.isfinite
@@ -1123,13 +1122,11 @@ def _loop_env(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_c
         c4 = clock()
         t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            rec.raw[len(rows) // rec.width] = env._vbuf
-            rows_ext(env._w)
-            rows_ext(env._tail)
-            rows_app(e_hat)
-            rows_ext(get_ctl(controller))
+            rec.raw[rec.nb] = env._vbuf
+            pack(cooked, rb * rec.nb, *env._w, *env._tail, e_hat, *get_ctl(controller))
+            rec.nb += 1
             j += 1
-            if len(rows) >= chunk:
+            if rec.nb >= _CHUNK:
                 rec.flush()
             if observer is not None and j - last_obs >= obs_every:
                 rec.flush()
@@ -1171,9 +1168,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     one_body = len(idx) == ROW_FC + 3
     shifting, faults, shift_adr = env._shifting, env.faults, env.shift_adr
     ctl_step = controller.step
-    rows = rec.rows
-    rows_ext = rows.extend
-    chunk = _CHUNK * rec.width
+    pack, cooked, rb = rec.pack, rec.cooked_bytes, rec.row_bytes  # a recorded row, packed
     jb = 0  # rows buffered in rec
     isfinite, sqrt = math.isfinite, math.sqrt
     # the guard's pre-check (ArmEnv._guard: its exact part only when a pair needs it)
@@ -1202,9 +1197,10 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     (f_meas, _f_true, x_e, x_ref, in_contact, nex, ney, nez, age, fcx, fcy,
      fcz) = env._tail  # fmt: skip
     f_true, t_fresh, k_prev, shift_now = env._f_true, env._t_fresh, env._k_prev, env._shift_now
-    f_d = env._head[1]
-    row_in = env._row
+    f_d, k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = env._row
     blk, blk0, blk_end = env._blk, env._blk0, env._blk_end
+    # x_e and x_ref constant: a level plane, a plane estimate and no surface shift
+    xs_const = hn_const is not None and plane_est and not shifting
     guard_next = env._guard_next
     t_ctl = t_rec = t_phys = t_sens = t_surf = t_cont = t_ik = 0.0
     c0 = c1 = c2 = c3 = c4 = c5 = 0.0
@@ -1213,8 +1209,8 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     j = 0  # rows recorded
     stop = ""
     i = 0
+    t = 0 * dt  # (i dt: set for the next tick at its sensing)
     for i in range(n):
-        t = i * dt
         # 3. controller (a NaN reading is never passed on: the last finite one is held)
         if isfinite(f_meas):
             f_last_good = f_meas
@@ -1225,15 +1221,16 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             c4 = clock()
             t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            rows_ext((w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref, in_contact, nex, ney,
-                      nez, age, fcx, fcy, fcz, e_hat))  # fmt: skip
-            rows_ext(get_ctl(controller))
+            pack(cooked, rb * jb, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref, in_contact,
+                 nex, ney, nez, age, fcx, fcy, fcz, e_hat, *get_ctl(controller))  # fmt: skip
             j += 1
             jb += 1
-            if len(rows) >= chunk:
+            if jb >= _CHUNK:
+                rec.nb = jb
                 rec.flush()
                 jb = 0
             if observer is not None and j - last_obs >= obs_every:
+                rec.nb = jb
                 rec.flush()
                 jb = 0
                 observer.update(trace, last_obs, j)
@@ -1243,7 +1240,6 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
                 t_rec += c5 - c4
                 c4 = c5
         # 4. target for the next period: path point on the estimated surface, ê along −n̂
-        _f_d, _k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = row_in
         if type(e_hat) is not float:
             e_hat = normal_offset(e_hat)
             if e_hat is None:
@@ -1304,8 +1300,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             blk = b.ravel().tolist()
             blk0, blk_end = i1, i1 + b.shape[0]
         o = 11 * (i1 - blk0)
-        row_in = blk[o : o + 11]
-        f_d, k_e = row_in[0], row_in[1]
+        f_d, k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = blk[o : o + 11]
         if k_e != k_prev:
             set_stiffness(model, mount, k_e)
             k_prev = k_e
@@ -1395,8 +1390,9 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             t_sens += c1 - c0
             t_surf += c2 - c1
             t_cont += c3 - c2
-        x_e, x_ref = z_tool0 - h - shift_now, z_tool0 - zest
-        in_contact = bool(n_con and f_true > 0.0)
+        if not xs_const:
+            x_e, x_ref = z_tool0 - h - shift_now, z_tool0 - zest
+        in_contact = n_con > 0 and f_true > 0.0
         age = t - t_fresh
     if stop:
         ticks = i + 1
@@ -1405,6 +1401,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         env.tick = n
         env._done = True
         env._end()
+    rec.nb = jb
     if s_inline:
         sensor.set_direct_state(s_k, s_noise, s_nj, s_nn, [w0, w1, w2, w3, w4, w5])
     env._t_fresh = t_fresh
@@ -1431,9 +1428,9 @@ class _Rows:
     ``_CHUNK``.
 
     Row j of a chunk is what its tick read from MuJoCo (:attr:`ArmEnv._vbuf`, ROW_*) in
-    ``raw[j]`` (the lean loop reads it into that row directly) and ``width`` floats in one
-    flat list (no container per row for the garbage collector to traverse): the sensor's
-    output (:attr:`ArmEnv._w`, 6), ``(f_meas, f_true, x_e, x_ref, contact, n_est (3),
+    ``raw[j]`` (the lean loop reads it into that row directly) and ``width`` floats in
+    ``cooked[j]``, packed as C doubles by one call (:attr:`pack`: no Python float is kept,
+    nothing is converted at the flush): the sensor's output (:attr:`ArmEnv._w`, 6), ``(f_meas, f_true, x_e, x_ref, contact, n_est (3),
     sensor_age, f_contact (3))`` (:attr:`ArmEnv._tail`), ê and the controller's fields.
     The columns known before the run (t, f_d, k_e) and those that follow from others (q
     and p_tool from the row read, f_sensor and tau_sensor the sensor's output in world
@@ -1449,51 +1446,59 @@ class _Rows:
         self.p_s_all, self.n_s_all, self.z_tool0 = p_s_all, n_s_all, z_tool0
         self.raw = np.empty((_CHUNK, n_v))  # the rows read from MuJoCo
         self.raw_rows = list(self.raw)  # (views)
-        self.rows: list[float] = []  # the rest of the buffered rows, flat
-        self.width = 19 + len(fields) + (fd_mode == "attr")  # floats per row in ``rows``
+        self.width = 19 + len(fields) + (fd_mode == "attr")  # the other floats of a row
+        self.cooked = np.empty((_CHUNK, self.width))  # those, row j of the chunk at j width
+        self.cooked_bytes = memoryview(cast(Any, self.cooked)).cast("B")  # (its buffer: pack)
+        # ``pack(cooked_bytes, row_bytes * j, *floats)``: row j of ``cooked`` (C doubles)
+        self.pack = struct.Struct(f"{self.width}d").pack_into
+        self.row_bytes = 8 * self.width
+        self.nb = 0  # rows buffered
         self.j = 0  # rows written to the trace
 
     def flush(self) -> int:
         """Write the buffered rows to the trace; return the number of rows written so far."""
-        rows = self.rows
-        if not rows:
+        n = self.nb
+        if not n:
             return self.j
-        R = np.fromiter(rows, float, len(rows)).reshape(-1, self.width)  # (np.array: 1.5× slower)
-        rows.clear()
+        self.nb = 0
+        R = self.cooked[:n]
+        C = R.T.copy()  # (width, n): each field's column contiguous
         tr = self.trace
         j0 = self.j
-        j1 = j0 + R.shape[0]
-        V = self.raw[: j1 - j0]
-        tick = self.every * np.arange(j0, j1)
-        e_hat = R[:, 18]
-        tr.f_meas[j0:j1] = R[:, 6]
-        tr.f_true[j0:j1] = R[:, 7]
-        tr.x_e[j0:j1] = R[:, 8]
-        tr.x_ref[j0:j1] = R[:, 9]
+        j1 = j0 + n
+        V = self.raw[:n]
+        # the ticks of rows j0..j1 (tick = every j) and the next ones, as slices
+        e = self.every
+        tick, tick1 = slice(e * j0, e * j1, e), slice(e * j0 + 1, e * j1 + 1, e)
+        e_hat = C[18]
+        tr.f_meas[j0:j1] = C[6]
+        tr.f_true[j0:j1] = C[7]
+        tr.x_e[j0:j1] = C[8]
+        tr.x_ref[j0:j1] = C[9]
         tr.e_hat[j0:j1] = e_hat
-        tr.contact[j0:j1] = R[:, 10] != 0.0
+        tr.contact[j0:j1] = C[10] != 0.0
         _arm(tr.q)[j0:j1] = V[:, ROW_Q : ROW_Q + 7]
         _arm(tr.p_tool)[j0:j1] = V[:, ROW_TIP : ROW_TIP + 3]
         _arm(tr.n_est)[j0:j1] = R[:, 11:14]
-        _arm(tr.sensor_age)[j0:j1] = R[:, 14]
+        _arm(tr.sensor_age)[j0:j1] = C[14]
         _arm(tr.f_contact)[j0:j1] = R[:, 15:18]
-        # the sensor's output in world axes, R w (the loop's sums, in its order)
-        r = [V[:, ROW_R + k] for k in range(9)]
-        w = [R[:, k] for k in range(6)]
-        for dst, (w0, w1, w2) in ((_arm(tr.f_sensor), w[:3]), (_arm(tr.tau_sensor), w[3:])):
-            for k in range(3):
-                dst[j0:j1, k] = r[3 * k] * w0 + r[3 * k + 1] * w1 + r[3 * k + 2] * w2
+        # the sensor's output in world axes, R w: the loop's sums in its order,
+        # (r_k0 w_0 + r_k1 w_1) + r_k2 w_2 for each row k of R
+        Rm = V[:, ROW_R : ROW_R + 9].T.reshape(3, 3, n)  # (row k, column m, tick)
+        for dst, w in ((_arm(tr.f_sensor), C[0:3]), (_arm(tr.tau_sensor), C[3:6])):
+            P = Rm * w  # (3, 3, n): r_km w_m
+            dst[j0:j1] = (P[:, 0] + P[:, 1] + P[:, 2]).T
         for k, name in enumerate(self.fields):
-            tr.controller[name][j0:j1] = R[:, 19 + k]
+            tr.controller[name][j0:j1] = C[19 + k]
         tr.t[j0:j1] = self.t_ctl[tick]
         tr.fd_raw[j0:j1] = self.fd_all[tick]
         tr.k_e[j0:j1] = self.ke_all[tick]
         tr.x[j0:j1] = self.z_tool0 - V[:, ROW_TIP + 2]
-        _arm(tr.p_ref)[j0:j1] = self.p_s_all[tick + 1] - e_hat[:, None] * self.n_s_all[tick + 1]
+        _arm(tr.p_ref)[j0:j1] = self.p_s_all[tick1] - e_hat[:, None] * self.n_s_all[tick1]
         if self.fd_mode == "field":
             tr.fd_smooth[j0:j1] = tr.controller["fd_smooth"][j0:j1]
         elif self.fd_mode == "attr":
-            tr.fd_smooth[j0:j1] = R[:, -1]
+            tr.fd_smooth[j0:j1] = C[-1]
         else:
             tr.fd_smooth[j0:j1] = tr.fd_raw[j0:j1]
         self.j = j1
