@@ -139,6 +139,9 @@ def _check_compare_out(out: Path, identity: str, *, resume: bool, force: bool) -
     )
 
 
+BLAS_THREAD_VARS = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+"""Set to 1 by ``avic compare`` unless the user set them (its runs use one BLAS thread)."""
+
 RAY_CONNECT_TIMEOUT = 4.0  # [s] to open a TCP connection to the head
 RAY_PROBE_TIMEOUT = 20.0  # [s] for a probe process to connect with ray.init (both: < 30 s)
 _PROBE = """
@@ -232,6 +235,12 @@ def cmd_compare(args: argparse.Namespace) -> int:
     # a compare renders nothing with MuJoCo: no OpenGL binding imported with it (glfw,
     # cffi: 0.05 s of every process's start-up); a user's own choice stays
     os.environ.setdefault("MUJOCO_GL", "disable")
+    # one BLAS/OpenMP thread from the start, as the runs have (executors._one_blas_thread):
+    # numpy is not imported yet, so OpenBLAS starts no pool; with one, the suite's imports
+    # and checks spun a second thread (0.35 s of CPU, 0.08 s of wall) on the core the
+    # workers or other processes need. A user's own choice stays.
+    for var in BLAS_THREAD_VARS:
+        os.environ.setdefault(var, "1")
     kind = args.executor or ("ray" if args.address else "local")
     many = (args.jobs or available_cpus()) > 1
     if many and (kind == "lockstep" or (kind == "local" and not fork_is_safe())):
