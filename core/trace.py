@@ -10,6 +10,8 @@ The arm fields are ``None`` in the 1-D model.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import IO
 
 import numpy as np
 
@@ -136,3 +138,21 @@ class Trace:
                 elif not np.array_equal(x, y):
                     return False
         return True
+
+
+def read_trace_columns(path: Path | IO[bytes]) -> dict[str, np.ndarray]:
+    """Columns of a written trace file (``trace.parquet``, :func:`avic.runner.write_trace`),
+    or of its bytes in a file object (float columns as float64, whatever the file holds).
+
+    Here, not in :mod:`avic.runner`, so that a process that only draws plots reads traces
+    without importing the controllers and the simulators; one file read as one
+    ``ParquetFile`` (``pq.read_table`` would import ``pyarrow.dataset``: 0.05 s a process)."""
+    import pyarrow.parquet as pq
+
+    with pq.ParquetFile(path) as f:
+        t = f.read()
+    out = {}
+    for name in t.column_names:
+        a = t.column(name).to_numpy()
+        out[name] = a.astype(np.float64) if a.dtype == np.float32 else a
+    return out

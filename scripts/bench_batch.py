@@ -26,8 +26,9 @@ Figures:
   far less than the wall time; their difference is what the pool adds;
 * ``compare_arm_speedup_est`` (informational): ``-j 1``'s CPU time over the ``-j 2`` run's
   critical path counted in CPU time (the driver's CPU, all of it taken as serial, plus the
-  busiest worker's): what the ratio would be on an idle machine, an estimate for when the
-  load makes the wall ratio meaningless;
+  busiest worker's, or the workers' CPU over the 2 cores when that is more: the plot
+  worker runs beside the two job workers): what the ratio would be on an idle machine, an
+  estimate for when the load makes the wall ratio meaningless;
 * ``compare_arm_mem_mb``: peak memory of the whole process tree of ``avic compare --level
   arm -j 2`` (the driver, the fork server, the workers, the resource tracker): the peak of
   the summed PSS (proportional set size: each page shared by k processes counted 1/k in
@@ -220,7 +221,8 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False,
     workers = [c for p, c in cpu.items() if p != proc.pid and not helper.get(p, True)]
     return {"wall": wall, "cpu": sum(cpu.values()), "rss_mb": peak_rss / 1024.0,
             "pss_mb": peak_pss / 1024.0, "cpu_driver": cpu.get(proc.pid, 0.0),
-            "cpu_worker_max": max(workers, default=0.0)}  # fmt: skip
+            "cpu_worker_max": max(workers, default=0.0),
+            "cpu_workers": sum(workers)}  # fmt: skip
 
 
 # ----------------------------------------------------------------------------------------
@@ -269,8 +271,9 @@ def bench_compare(opts: Any = None) -> dict[str, Any]:
                     w[j] = res["wall"]
                     walls[v][j].append(w[j])
                     cpus[v][j].append(res["cpu"])
-                    if j == 2:
-                        critical[v].append(res["cpu_driver"] + res["cpu_worker_max"])
+                    if j == 2:  # the workers' share of 2 cores, or the busiest one
+                        share = max(res["cpu_worker_max"], res["cpu_workers"] / 2)
+                        critical[v].append(res["cpu_driver"] + share)
                 loads.append(load_average())
                 ratios[v].append(w[1] / w[2])
         what = "2 arm runs of 0.5 s (quick)" if quick else "48 arm runs, paper suite, plots on"
@@ -287,8 +290,9 @@ def bench_compare(opts: Any = None) -> dict[str, Any]:
             put("compare_arm_cpu_j2_s", cpus[v][2], "user + system CPU of the tree, -j 2")
             put("compare_arm_speedup_est",
                 [c1 / max(1e-9, c2) for c1, c2 in zip(cpus[v][1], critical[v], strict=True)],
-                "-j 1 CPU over (-j 2 driver CPU + busiest worker's CPU): the ratio on an idle "
-                "machine if CPU time were wall time (an estimate, not a measurement)")  # fmt: skip
+                "-j 1 CPU over (-j 2 driver CPU + the larger of the busiest worker's CPU and "
+                "the workers' CPU / 2): the ratio on an idle machine if CPU time were wall "
+                "time (an estimate, not a measurement)")  # fmt: skip
             put("compare_arm_speedup", ratios[v],
                 f"per-round -j1/-j2 wall, {rounds} rounds; meaningful at load < 2")  # fmt: skip
     return out

@@ -356,9 +356,10 @@ def test_cli_pool_writes_what_in_process_does(
     start: str, reference: Path, suite4: Path, tmp_path: Path
 ) -> None:
     """The console script's -j 2 forks its workers from the driver (once the simulation
-    modules are imported; AVIC_POOL_START=forkserver: from the fork server) and writes,
-    byte for byte, what -j 1 does; its last line is printed although it ends without the
-    interpreter's teardown (exit status 0)."""
+    modules are imported; AVIC_POOL_START=forkserver: from the fork server; forked, the
+    overlay plots are drawn by a pool of their own, from a fork server of the plot
+    modules) and writes, byte for byte, what -j 1 does; its last line is printed although
+    it ends without the interpreter's teardown (exit status 0)."""
     from avic.batch.executors import POOL_START_ENV, TIMELINE_ENV
 
     out, timeline = tmp_path / "out", tmp_path / "timeline.jsonl"
@@ -371,11 +372,16 @@ def test_cli_pool_writes_what_in_process_does(
     assert _run_files(out) == _run_files(reference)
     events = [json.loads(ln) for ln in timeline.read_text().splitlines()]
     driver = {e["pid"] for e in events if e["kind"] == "driver"}
-    workers = {(e["pid"], e["ppid"]) for e in events if e["kind"] in ("job", "plot")}
+    workers = {(e["pid"], e["ppid"]) for e in events if e["kind"] == "job"}
+    plotters = {(e["pid"], e["ppid"]) for e in events if e["kind"] == "plot"}
     assert len(driver) == 1
     assert workers
-    assert not {p for p, _ in workers} & driver
+    assert plotters
+    assert not {p for p, _ in workers | plotters} & driver
     assert ({pp for _, pp in workers} == driver) == (start == "fork")
+    if start == "fork":  # the plots apart: neither the job workers nor forked from the driver
+        assert not {p for p, _ in plotters} & {p for p, _ in workers}
+        assert not {pp for _, pp in plotters} & driver
 
 
 def test_plots_of_a_non_drawing_executor_go_to_a_pool(

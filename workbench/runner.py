@@ -28,7 +28,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
+from typing import Any
 
 import numpy as np
 from avic import __version__
@@ -50,6 +50,7 @@ from avic.core.io import (
     write_with,
 )
 from avic.core.trace import Trace
+from avic.core.trace import read_trace_columns as read_trace_columns  # (re-export)
 from avic.scenario import Scenario, dumps, oned_config
 
 
@@ -198,19 +199,6 @@ def write_trace(path: Path, trace: Trace) -> None:
         table, tmp, compression="zstd", use_dictionary=[k for k in cols if k not in split],
         use_byte_stream_split=split,
     ))  # fmt: skip
-
-
-def read_trace_columns(path: Path | IO[bytes]) -> dict[str, np.ndarray]:
-    """Columns of a written trace file, or of its bytes in a file object (float columns as
-    float64, whatever the file holds)."""
-    import pyarrow.parquet as pq
-
-    t = pq.read_table(path)
-    out = {}
-    for name in t.column_names:
-        a = t.column(name).to_numpy()
-        out[name] = a.astype(np.float64) if a.dtype == np.float32 else a
-    return out
 
 
 def ntd_on(scn: Scenario) -> bool | None:

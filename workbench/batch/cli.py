@@ -243,19 +243,22 @@ def cmd_compare(args: argparse.Namespace) -> int:
         os.environ.setdefault(var, "1")
     kind = args.executor or ("ray" if args.address else "local")
     many = (args.jobs or available_cpus()) > 1
-    if many and (kind == "lockstep" or (kind == "local" and not fork_is_safe())):
+    if many and kind in ("local", "lockstep"):
         # the pool's fork server imports what the workers need while this process imports
-        # and checks the suite (the levels: --level, a built-in suite's, else both); the
-        # lockstep executor's pool draws only the plots. (Else the local pool's workers are
-        # forked from this process once it has checked the suite: LocalPool, fork=True.)
-        from avic.batch.executors import start_forkserver, worker_preload
+        # and checks the suite (the levels: --level, a built-in suite's, else both). The
+        # lockstep executor's plot pool, and the plot pool beside a local pool forked from
+        # this process (which then imports no matplotlib before it forks: plots_apart),
+        # draw only the plots: their fork server imports only the plot modules, on the
+        # core this process leaves idle while it imports and checks.
+        from avic.batch.driver import plots_apart
+        from avic.batch.executors import PLOT_WORKER_PRELOAD, start_forkserver, worker_preload
 
         builtin = {PAPER_SUITE: {"1d"}, PAPER_RAW_SUITE: {"arm"}}
         levels = {args.level} if args.level else builtin.get(args.suite, {"1d", "arm"})
-        if kind == "local":
+        if kind == "local" and not fork_is_safe():
             start_forkserver(worker_preload(levels, args.plots or args.run_plots))
-        elif args.plots:
-            start_forkserver(worker_preload((), True))
+        elif args.plots and (kind == "lockstep" or plots_apart(kind, args.run_plots)):
+            start_forkserver(PLOT_WORKER_PRELOAD)
     try:
         suite = resolve_suite(args.suite)
         seeds = None

@@ -19,6 +19,7 @@ from types import FrameType
 from typing import TYPE_CHECKING, Any
 
 from avic.batch.executors import (
+    PLOT_WORKER_PRELOAD,
     WORKER_ONLY,
     DrawsPlots,
     Executor,
@@ -28,6 +29,7 @@ from avic.batch.executors import (
     _one_blas_thread,
     available_cpus,
     fork_is_safe,
+    start_forkserver,
     timed,
     worker_preload,
 )
@@ -51,6 +53,7 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
 
 
 TABLE_EVERY_JOB_MAX = 20  # beyond this many rows the table is rewritten at most once a second
+PLOT_WORKERS_APART = 1  # the plots beside a forked pool: one process, every figure kept
 
 # ----------------------------------------------------------------------------------------
 # the driver
@@ -244,11 +247,17 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
     interrupted = False
     aborted: list[int] = []
     levels = {jobs[i].scenario.level for i in todo}
+    # the overlay plots on a pool of their own beside a pool forked from here (plots_apart)
+    apart = plots and plots_apart(executor, run_plots) and min(workers or available_cpus(),
+                                                                len(todo)) > 1  # fmt: skip
+    if apart:  # (started by `avic compare` already: then this does nothing)
+        start_forkserver(PLOT_WORKER_PRELOAD)
     ex = (_executor(executor, workers, out, run_plots, address, len(todo),
-                    worker_preload(levels, plots or run_plots)) if todo else None)  # fmt: skip
+                    worker_preload(levels, (plots and not apart) or run_plots))
+          if todo else None)  # fmt: skip
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
-    plotter = _Plots(jobs, out, ex if plots else None,
-                     _plot_pool(ex, workers, out, jobs) if plots else None)  # fmt: skip
+    plotter = _Plots(jobs, out, ex if plots and not apart else None,
+                     _plot_pool(ex, workers, out, jobs, apart) if plots else None)  # fmt: skip
     if plotter.ex is not None and plotter.ex is ex:  # the last plots side by side
         todo = deque(submission_order(list(todo), plotter.group_of, _parallelism(ex)))
     bar = _progress(len(jobs) + (len(plotter.members) if plots else 0), resumed, quiet)
@@ -386,19 +395,31 @@ def _parallelism(ex: Executor | None) -> int:
     return 1
 
 
-def _plot_pool(ex: Executor | None, workers: int | None, out: Path,
-               jobs: Sequence[Job]) -> LocalPool | None:  # fmt: skip
+def plots_apart(executor: str, run_plots: bool) -> bool:
+    """Whether the overlay plots of a compare with more than one worker go to a pool of
+    their own, beside a local pool forked from this process (:func:`fork_is_safe`), rather
+    than to its workers: then this process imports no matplotlib before it forks (0.4 s
+    that nothing else ran beside), the plot pool's fork server imports it (and only the
+    plot modules) while this process imports and checks the suite, and one process draws
+    every plot on figures it keeps (docs/batch.md). Not with ``run_plots``: the workers
+    draw each run's PNGs then, so they import matplotlib anyway."""
+    return executor == "local" and not run_plots and fork_is_safe()
+
+
+def _plot_pool(ex: Executor | None, workers: int | None, out: Path, jobs: Sequence[Job],
+               apart: bool = False) -> LocalPool | None:  # fmt: skip
     """A local pool that draws only the overlay plots, for an executor that does not draw
     them (the lockstep one; every job resumed; one job left) when more than one worker is
     asked for and there is more than one plot: they are drawn side by side there, not one
-    after another in this process. None otherwise."""
-    if isinstance(ex, DrawsPlots):
+    after another in this process; with ``apart`` (:func:`plots_apart`) one worker beside
+    the local pool. None otherwise."""
+    if isinstance(ex, DrawsPlots) and not apart:
         return None
     n_plots = len({(j.scenario.name, j.scenario.level) for j in jobs})
     n = min(workers or available_cpus(), n_plots)
     if n <= 1:
         return None
-    return LocalPool(n, out, False, worker_preload((), True))
+    return LocalPool(PLOT_WORKERS_APART if apart else n, out, False, PLOT_WORKER_PRELOAD)
 
 
 class _Plots:

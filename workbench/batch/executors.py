@@ -29,6 +29,10 @@ WORKER_PRELOAD = ["avic.batch", "avic.runner", "avic.reproduce", "avic.envs.oned
                   "pyarrow.parquet"]  # fmt: skip
 ARM_PRELOAD = ["avic.envs.arm.run", "avic.robot_assets"]  # MuJoCo, Pinocchio, the arm loop
 PLOT_PRELOAD = ["avic.plots"]  # matplotlib (Agg)
+PLOT_WORKER_PRELOAD = ["avic.batch.summary", "avic.plots", "matplotlib.backends.backend_agg",
+                       "pyarrow.parquet"]  # fmt: skip
+"""What a process that only draws overlay plots needs (no controllers, no simulator: 0.5 s
+to import against 1.0 s with :data:`WORKER_PRELOAD`): the plot pool's fork server."""
 
 
 def worker_preload(levels: Iterable[str], plots: bool) -> list[str]:

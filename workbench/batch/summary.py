@@ -295,10 +295,10 @@ def overlay_plots(rows: Sequence[Mapping[str, Any]],
 
 def draw_overlay(plot: OverlayPlot, out: Path) -> Path:
     """Draw ``plot`` from the traces in compare folder ``out`` into ``plot.path(out)``."""
-    from avic import runner
+    from avic.core.trace import read_trace_columns
     from avic.plots import plot_force_overlay, trace_from_columns
 
-    traces = {ctl: trace_from_columns(runner.read_trace_columns(out / d / "trace.parquet"))
+    traces = {ctl: trace_from_columns(read_trace_columns(out / d / "trace.parquet"))
               for ctl, d in plot.runs}  # fmt: skip
     return plot_force_overlay(traces, plot.title(), plot.path(out))
 
@@ -308,10 +308,10 @@ def draw_overlay_png(plot: OverlayPlot, traces: Mapping[str, bytes]) -> bytes:
     for a worker that cannot see the compare folder: the bytes :func:`draw_overlay` writes."""
     import io
 
-    from avic import runner
+    from avic.core.trace import read_trace_columns
     from avic.plots import force_png, trace_from_columns
 
-    tr = {ctl: trace_from_columns(runner.read_trace_columns(io.BytesIO(traces[ctl])))
+    tr = {ctl: trace_from_columns(read_trace_columns(io.BytesIO(traces[ctl])))
           for ctl, _ in plot.runs}  # fmt: skip
     return force_png(tr, plot.title())
 
