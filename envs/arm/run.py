@@ -1058,7 +1058,7 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
                                dt_record=dt * every))  # fmt: skip
     fd_mode = "field" if "fd_smooth" in fields else "attr" if hasattr(controller, "fd_smooth") else "raw"  # fmt: skip
     rec = _Rows(trace, fields, fd_mode, every, env.t_ctl, env.fd_all, env.ke_all, env.tip_all,
-                env.n_s_all, env.z_tool0, len(env._vbuf))  # fmt: skip
+                env.n_s_all, env.z_tool0, len(env._vbuf), scene.cache)  # fmt: skip
     get_ctl = _getter(fields + (("fd_smooth",) if fd_mode == "attr" else ()))
     obs_every = max(1, round(0.1 / (dt * every)))
     loop = _loop_lean if _LEAN else _loop_env
@@ -1420,7 +1420,7 @@ def _getter(names: tuple[str, ...]):
     return lambda c: ()
 
 
-_CHUNK = 256  # recorded rows buffered before they are written to the trace arrays
+_CHUNK = 1024  # recorded rows buffered before they are written to the trace arrays
 
 
 class _Rows:
@@ -1440,18 +1440,19 @@ class _Rows:
 
     def __init__(self, trace: Trace, fields: tuple[str, ...], fd_mode: str, every: int,
                  t_ctl: np.ndarray, fd_all: np.ndarray, ke_all: np.ndarray,
-                 p_s_all: np.ndarray, n_s_all: np.ndarray, z_tool0: float, n_v: int) -> None:  # fmt: skip
+                 p_s_all: np.ndarray, n_s_all: np.ndarray, z_tool0: float, n_v: int,
+                 cache: dict | None = None) -> None:  # fmt: skip
         self.trace, self.fields, self.fd_mode, self.every = trace, fields, fd_mode, every
         self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
         self.p_s_all, self.n_s_all, self.z_tool0 = p_s_all, n_s_all, z_tool0
-        self.raw = np.empty((_CHUNK, n_v))  # the rows read from MuJoCo
-        self.raw_rows = list(self.raw)  # (views)
-        self.width = 19 + len(fields) + (fd_mode == "attr")  # the other floats of a row
-        self.cooked = np.empty((_CHUNK, self.width))  # those, row j of the chunk at j width
-        self.cooked_bytes = memoryview(cast(Any, self.cooked)).cast("B")  # (its buffer: pack)
-        # ``pack(cooked_bytes, row_bytes * j, *floats)``: row j of ``cooked`` (C doubles)
-        self.pack = struct.Struct(f"{self.width}d").pack_into
-        self.row_bytes = 8 * self.width
+        self.width = width = 19 + len(fields) + (fd_mode == "attr")  # the other floats a row
+        # raw: the rows read from MuJoCo (raw_rows: its rows' views); cooked: the other
+        # floats, row j at j width; ``pack(cooked_bytes, row_bytes * j, *floats)`` writes
+        # row j of ``cooked`` (C doubles, one call)
+        self.raw, self.raw_rows, self.cooked, self.cooked_bytes, self.pack = _row_buffers(
+            cache, n_v, width
+        )
+        self.row_bytes = 8 * width
         self.nb = 0  # rows buffered
         self.j = 0  # rows written to the trace
 
@@ -1503,6 +1504,22 @@ class _Rows:
             tr.fd_smooth[j0:j1] = tr.fd_raw[j0:j1]
         self.j = j1
         return j1
+
+
+def _row_buffers(
+    cache: dict | None, n_v: int, width: int
+) -> tuple[np.ndarray, list[np.ndarray], np.ndarray, memoryview, Callable[..., None]]:
+    """:class:`_Rows`' chunk buffers: ``(raw, its rows' views, cooked, cooked's bytes, pack)``,
+    made once per scene (``cache``, the scene's: a run holds its scene, so its buffers)."""
+    got = None if cache is None else cache.get(("rows", n_v, width))
+    if got is None:
+        raw = np.empty((_CHUNK, n_v))
+        cooked = np.empty((_CHUNK, width))
+        got = (raw, list(raw), cooked, memoryview(cast(Any, cooked)).cast("B"),
+               struct.Struct(f"{width}d").pack_into)  # fmt: skip
+        if cache is not None:
+            cache[("rows", n_v, width)] = got
+    return got
 
 
 def _arm(a: np.ndarray | None) -> np.ndarray:
