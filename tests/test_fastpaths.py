@@ -477,7 +477,7 @@ def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
 
     def sensor_state(s: FTSensor) -> tuple:
         return (s._k, s._noise_j, s._noise_n, s._noise.tobytes(), s._out, s._y, s._line,
-                s._head, s._last_time, s.n_samples, s._rng.bit_generator.state)  # fmt: skip
+                s._head, s._last_time, s.n_samples, s._block)  # fmt: skip
 
     def run(lean: bool):
         monkeypatch.setattr(arm_run, "_LEAN", lean)

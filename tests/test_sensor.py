@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from avic.core.config import from_dict
 from avic.core.errors import ConfigError
+from avic.envs.arm import sensor as sensor_mod
 from avic.envs.arm.contact import contact_normal_force
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig, normal_force
 from avic.envs.arm.wrench import (
@@ -274,6 +275,28 @@ def test_same_seed_same_samples_other_seed_different_reset_replays() -> None:
     assert not np.allclose(ra, run(FTSensor(cfg.replace(seed=6))))
     a.reset()
     assert np.array_equal(ra, run(a))
+
+
+@pytest.mark.parametrize("kept", [16, 2])
+def test_noise_rows_are_the_seeds_stream_in_every_block(kept: int, monkeypatch) -> None:
+    """Sample k gets row k of default_rng(seed).standard_normal((·, 6)) · std (what each
+    sensor drew for itself before the shared streams), through new blocks, skips over whole
+    blocks, the blocks past the kept ones (kept = 2: each sensor's own generator), and with
+    two sensors of one seed taking turns (the stream's blocks are shared)."""
+    monkeypatch.setattr(sensor_mod, "_STREAM_KEPT", kept)
+    monkeypatch.setattr(sensor_mod, "_STREAMS", {})
+    std = np.array([0.3, 0.3, 0.3, 0.01, 0.01, 0.01])
+    cfg = FTSensorConfig(tool_mass=0.0, tool_com=(0.0, 0.0, 0.0), noise_force_std=0.3,
+                         noise_torque_std=0.01, seed=11)  # fmt: skip
+    rows = np.random.default_rng(11).standard_normal((9 * 1024, 6)) * std
+    a, b = FTSensor(cfg), FTSensor(cfg)
+    v = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0] + [0.0] * 6  # R = I, no reading
+    ks = [0, 1, 2, 1023, 1024, 1025, 1500, 2047, 2048, 4700, 4701, 7000, 9 * 1024 - 1]
+    for k in ks:  # (k ms at 1 kHz: sample k)
+        for s in (a, b):
+            got = s.update_row(k * 1e-3, v)
+            assert got == rows[k].tolist(), k
+    assert a._block == b._block == (9 * 1024 - 1) // 1024
 
 
 def test_time_going_backwards_is_refused() -> None:

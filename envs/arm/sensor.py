@@ -34,6 +34,7 @@ Inertial forces of an accelerating tool are not compensated (as on a real sensor
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -141,7 +142,10 @@ class FTSensor:
 
     def reset(self) -> None:
         """Forget all samples and restart the noise stream from ``seed``."""
-        self._rng = np.random.default_rng(self.config.seed)
+        # the stream's blocks: shared by every sensor of this seed and std (_NoiseStream)
+        self._stream = _noise_stream(self.config.seed, self._std) if self._noisy else None
+        self._block = -1  # the index of the current block in the stream
+        self._own: list | None = None  # [generator, its next block] past the kept blocks
         # the noise rows of the current block (rows, 6), as numpy: a row is made floats when
         # a sample uses it (a 200 Hz loop on a 1 kHz sensor skips four rows of five); the
         # rows in it and the index of the next unused one
@@ -397,7 +401,19 @@ class FTSensor:
 
     def _new_block(self) -> None:
         """The next ``_NOISE_BLOCK`` rows of the stream as the current block."""
-        self._noise = self._rng.standard_normal((_NOISE_BLOCK, 6)) * self._std
+        stream = self._stream
+        assert stream is not None
+        b = self._block = self._block + 1
+        if b < _STREAM_KEPT:
+            self._noise = stream.block(b)
+        else:  # past the kept blocks: this sensor's own generator, from the state after them
+            if self._own is None:
+                self._own = [stream.after_kept(), _STREAM_KEPT]
+            rng, nxt = self._own
+            for _ in range(b - nxt):  # blocks passed over
+                rng.standard_normal((_NOISE_BLOCK, 6))
+            self._noise = rng.standard_normal((_NOISE_BLOCK, 6)) * self._std
+            self._own[1] = b + 1
         self._noise_n = _NOISE_BLOCK
 
     def _skip_noise(self, n: int) -> None:
@@ -410,10 +426,64 @@ class FTSensor:
             return
         n -= left
         full, rest = divmod(n, _NOISE_BLOCK)
-        for _ in range(full):
-            self._rng.standard_normal((_NOISE_BLOCK, 6))
+        self._block += full  # (blocks passed over)
         self._new_block()
         self._noise_j = rest
+
+
+class _NoiseStream:
+    """The noise rows of one sensor seed and standard deviation, block by block: block b is
+    the b-th ``standard_normal((_NOISE_BLOCK, 6))`` draw of ``default_rng(seed)`` times
+    ``std``, as a sensor made it for itself before (the same numbers); the first
+    ``_STREAM_KEPT`` blocks are kept for the next sensor of the stream (a run of the same
+    seed: a repeated scenario, a suite's controllers on one scenario), later ones are made
+    for each sensor from the generator's state after the kept ones."""
+
+    def __init__(self, seed: int, std: NDArray[np.float64]) -> None:
+        self.seed, self.std = seed, std
+        self._rng = np.random.default_rng(seed)
+        self._kept: list[NDArray[np.float64]] = []
+        self._after: Any = None  # the generator's state after the kept blocks
+        self._lock = threading.Lock()
+
+    def block(self, b: int) -> NDArray[np.float64]:
+        """Kept block ``b`` < ``_STREAM_KEPT`` (read-only)."""
+        kept = self._kept
+        if b < len(kept):
+            return kept[b]
+        with self._lock:  # (threads may share the stream: each block made once, in order)
+            while len(kept) <= b and len(kept) < _STREAM_KEPT:
+                blk = self._rng.standard_normal((_NOISE_BLOCK, 6)) * self.std
+                blk.setflags(write=False)
+                kept.append(blk)
+            if len(kept) == _STREAM_KEPT and self._after is None:
+                self._after = self._rng.bit_generator.state
+        if b < len(kept):
+            return kept[b]
+        raise IndexError(b)
+
+    def after_kept(self) -> np.random.Generator:
+        """A generator at the first block past the kept ones (a sensor's own)."""
+        self.block(_STREAM_KEPT - 1)
+        rng = np.random.default_rng(self.seed)
+        rng.bit_generator.state = self._after
+        return rng
+
+
+_STREAM_KEPT = 16  # blocks kept per stream (16.4 s of samples at 1 kHz, 786 kB)
+_STREAMS: dict[tuple, _NoiseStream] = {}
+_STREAMS_MAX = 8  # streams kept (oldest dropped first)
+
+
+def _noise_stream(seed: int, std: NDArray[np.float64]) -> _NoiseStream:
+    """The shared :class:`_NoiseStream` of ``seed`` and ``std`` (6,), made on first use."""
+    key = (seed, tuple(std.tolist()))
+    got = _STREAMS.get(key)
+    if got is None:
+        while len(_STREAMS) >= _STREAMS_MAX:
+            _STREAMS.pop(next(iter(_STREAMS)), None)
+        got = _STREAMS[key] = _NoiseStream(seed, std)
+    return got
 
 
 def normal_force(f_world: ArrayLike, n_world: ArrayLike) -> float:
