@@ -383,8 +383,12 @@ class DiffIK:
         self._tmp = np.zeros(nq)
         # step_fast's commands: the last and the new one in the two rows of one buffer, in
         # turn (row _par holds q_cmd), so that one product gives the servo command
-        self._QQ = np.zeros((2, nq))
-        self._QQ_flat = self._QQ.reshape(2 * nq)
+        # [row 0; row 1; 1] (2 nq + 1): the trailing 1 lets one product add a constant (the
+        # posture step's c q_home)
+        self._QQ1 = np.zeros(2 * nq + 1)
+        self._QQ1[-1] = 1.0
+        self._QQ_flat = self._QQ1[: 2 * nq]
+        self._QQ = self._QQ_flat.reshape(2, nq)
         self._Qrow = (self._QQ[0], self._QQ[1])
         self._par = 0
         self._q_prev: Vec = self._QQ[1]  # the command before q_cmd (step_fast's qdot_cmd)
@@ -510,7 +514,7 @@ class DiffIK:
                 raise ConfigError(f"must be a finite non-zero 3-vector, got {(zx, zy, zz)!r}",
                                   field="z_target")  # fmt: skip
             zx, zy, zz = zx / nz, zy / nz, zz / nz
-        _, lim_p, lim_w, g, dq_max, dq_min, c_qhome, m_c = per_dt
+        _, lim_p, lim_w, g, dq_max, dq_min, c_qhome, m_c, post = per_dt
         model, data, fid, solve_rows, lo, hi, rows, measured, pose = self._fast
         # the new command goes into the other row of the command buffer, then is q_cmd
         a = self._par
@@ -567,8 +571,13 @@ class DiffIK:
             g * (r00 * wx + r10 * wy + r20 * wz),
             g * (r01 * wx + r11 * wy + r21 * wz),
         )
-        # posture step c (q_home - q0), as c q_home - c q0 in one call, into row 5
-        mujoco.mju_addScl(J[5], c_qhome, q0, m_c)
+        # posture step c (q_home - q0), as c q_home - c q0 in one call, into row 5: from the
+        # command buffer, -c q_cmd + c q_home · 1 in one product (numpy's call: 0.3 µs against
+        # mju_addScl's 0.5)
+        if measured:
+            mujoco.mju_addScl(J[5], c_qhome, q0, m_c)
+        else:
+            post[a].dot(self._QQ1, J[5])
         dq = solve_rows(J, e)
         # scale to the joint speed limits (scale_to_speed), then clamp to the joint limits;
         # |dq| <= min(dq_max) (|dq|_2 first: one call) means every ratio <= 1
@@ -616,14 +625,23 @@ class DiffIK:
 
     def _period_constants(self, dt: float) -> tuple:
         """``(dt, max_speed dt, max_angular_speed dt, gain, dq_max, min(dq_max), c q_home,
-        -c)`` with ``c = posture_gain dt``, for :meth:`step_fast`."""
+        -c, (P_0, P_1))`` with ``c = posture_gain dt``, for :meth:`step_fast`; ``P_r`` (n,
+        2n + 1) gives the posture step ``c (q_home - q_cmd)`` from the command buffer with
+        ``q_cmd`` in its row r."""
         if not dt > 0.0:
             raise ConfigError(f"must be positive, got {dt!r}", field="dt")
         cfg = self.cfg
         c_post = cfg.posture_gain * dt
         dq_max = self._qdot_max * dt
+        c_qhome = c_post * self.kin.q_home
+        # P_r [row 0; row 1; 1] = c q_home - c q_cmd with q_cmd in row r (n, 2n + 1)
+        n = self.kin.nq
+        post = np.zeros((2, n, 2 * n + 1))
+        for r in (0, 1):
+            post[r, :, r * n : (r + 1) * n] = np.diag(np.full(n, -c_post))
+            post[r, :, -1] = c_qhome
         return (dt, cfg.max_speed * dt, cfg.max_angular_speed * dt, cfg.gain, dq_max,
-                float(np.min(dq_max)), c_post * self.kin.q_home, -c_post)  # fmt: skip
+                float(np.min(dq_max)), c_qhome, -c_post, (post[0], post[1]))  # fmt: skip
 
     def _servo_matrices(self, dt: float, ff: ArrayLike | None) -> tuple:
         """``(dt, ff, K0, K1)``: ``K_r [q_row0; q_row1] = (1 + f) q_cmd - f q_prev`` with
