@@ -3,7 +3,7 @@ suite, 48 arm runs, with its plots) on 1 and 2 local workers, and its memory.
 
 Usage::
 
-    python scripts/bench_batch.py [--quick] [--rounds N] [--before REV,...]
+    python scripts/bench_batch.py [--quick] [--rounds N] [--before REV,...] [--as-is]
                                    [--only compare|memory|phases|timeline]
 
 Prints every figure with its target, reached / NOT reached and the load average while it
@@ -40,6 +40,11 @@ Figures:
 * ``compare_phase_*`` (``--only phases``; informational): where the time of ``-j 1``
   goes, measured in this process: the checks of the suite (``make_jobs``), the runs, writing
   their files, the overlay plots, per phase in total.
+
+Bytecode: with ``PYTHONDONTWRITEBYTECODE`` set (as in the sessions on this machine) Python
+never writes ``__pycache__``, and every measured process would compile avic's modules from
+source (0.1 s of the serial start); the measured trees are compiled first, as ``pip
+install`` does (:func:`compile_bytecode`; ``--as-is`` measures without).
 
 ``--quick`` replaces the paper suite by two 0.5 s arm runs (a smoke run: the figures are
 then not comparable to the targets).
@@ -229,15 +234,44 @@ def run_tree(args: list[str], cwd: Path, memory: bool = False,
 # sections
 
 
+def compile_bytecode(folders: list[Path], opts: Any = None) -> None:
+    """Compile the ``.py`` files under ``folders`` to their ``__pycache__`` (ignored by git),
+    as ``pip install`` does for an installed package, unless ``opts.as_is``. The sessions
+    on this machine run with ``PYTHONDONTWRITEBYTECODE=1``, under which Python never writes
+    bytecode: every measured process compiled avic's ~70 modules from source, 0.1 s of the
+    compare's serial start-up that no installed copy pays (docs/batch.md). Reading bytecode
+    is allowed under that variable; a stale file is recompiled by Python (mtime check)."""
+    if getattr(opts, "as_is", False) or not os.environ.get("PYTHONDONTWRITEBYTECODE"):
+        return  # (without the variable the measured processes write it themselves)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+    subprocess.run([sys.executable, "-m", "compileall", "-q", *map(str, folders)], env=env,
+                   stdout=subprocess.DEVNULL, check=True)  # fmt: skip
+
+
+def package_folders(root: Path) -> list[Path]:
+    """The folders of a source tree that pyproject maps into ``avic``."""
+    import tomllib
+
+    mapping = tomllib.loads((root / "pyproject.toml").read_text())["tool"]["setuptools"][
+        "package-dir"
+    ]
+    return [root / f for f in dict.fromkeys(mapping.values())]
+
+
 def _versions(opts: Any, tmp: Path) -> list[tuple[str, dict[str, str]]]:
     """(label, environment) of the code measured: the current one ("") and each
     ``opts.before`` revision (its tree imported first through ``PYTHONPATH``, as
-    ``scripts/benchmark.py --before`` does)."""
+    ``scripts/benchmark.py --before`` does), each with its bytecode compiled
+    (:func:`compile_bytecode`)."""
+    compile_bytecode(package_folders(ROOT), opts)
     out: list[tuple[str, dict[str, str]]] = [("", dict(os.environ))]
     for rev in getattr(opts, "before", ()) or ():
         from benchmark import import_root  # scripts/ is on sys.path (this script's folder)
 
         root = import_root(rev, tmp)
+        # the subpackages are links into the archive's tree (compileall does not follow a
+        # linked folder), the top-level modules linked files in root/avic
+        compile_bytecode([root / "avic", *package_folders(tmp / f"src-{rev}")], opts)
         env = dict(os.environ)
         env["PYTHONPATH"] = os.pathsep.join(filter(None, [str(root), env.get("PYTHONPATH")]))
         out.append((rev, env))
@@ -305,6 +339,7 @@ def bench_compare_memory(opts: Any = None) -> dict[str, Any]:
     keys = ("compare_arm_mem_mb", "compare_arm_rss_sum_mb")
     if not Path("/proc/self/smaps_rollup").exists():
         return {k: fig(None, k, "needs Linux /proc") for k in keys}
+    compile_bytecode(package_folders(ROOT), opts)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         l0 = load_average()
@@ -448,6 +483,7 @@ def bench_timeline(opts: Any = None) -> dict[str, Any]:
     fig = _figure_of(opts)
     quick = bool(getattr(opts, "quick", False))
     out: dict[str, Any] = {}
+    compile_bytecode(package_folders(ROOT), opts)
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)
         for j in (1, 2):
@@ -507,15 +543,25 @@ def main(argv: list[str] | None = None) -> int:
         metavar="REV[,REV...]",
         help="also measure these git revisions in the same rounds (compare)",
     )
+    parser.add_argument("--as-is", action="store_true",
+                        help="measure without compiling the trees' bytecode first (under "
+                             "PYTHONDONTWRITEBYTECODE every process compiles avic from source)")  # fmt: skip
     parser.add_argument("--only", action="append",
                         choices=("compare", "memory", "phases", "timeline"),
                         help="run only these sections (repeatable)")  # fmt: skip
     args = parser.parse_args(argv)
     opts = argparse.Namespace(quick=args.quick, compare_rounds=max(1, args.rounds),
-                              before=tuple(r for r in args.before.split(",") if r))  # fmt: skip
+                              before=tuple(r for r in args.before.split(",") if r),
+                              as_is=args.as_is)  # fmt: skip
     sections = {"compare": bench_compare, "memory": bench_compare_memory, "phases": bench_phases,
                 "timeline": bench_timeline}  # fmt: skip
-    print(f"avic-sim batch benchmark: {os.cpu_count()} CPUs, load {load_average():.2f}")
+    unwritten = bool(os.environ.get("PYTHONDONTWRITEBYTECODE"))
+    cache = ("as is: every process compiles avic from source (PYTHONDONTWRITEBYTECODE)"
+             if unwritten and args.as_is else
+             "compiled first (PYTHONDONTWRITEBYTECODE is set: as installed)" if unwritten
+             else "as Python writes it")  # fmt: skip
+    print(f"avic-sim batch benchmark: {os.cpu_count()} CPUs, load {load_average():.2f}; "
+          f"bytecode {cache}")  # fmt: skip
     for name, fn in sections.items():
         if args.only and name not in args.only:
             continue
