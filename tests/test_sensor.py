@@ -299,6 +299,40 @@ def test_noise_rows_are_the_seeds_stream_in_every_block(kept: int, monkeypatch) 
     assert a._block == b._block == (9 * 1024 - 1) // 1024
 
 
+def test_compensation_without_the_zero_gravity_products_is_the_same_floats() -> None:
+    """With g = (0, 0, g_z) the sensor leaves out the weight's products with g_x and g_y;
+    against the full formula, written out here, on poses and readings full of exact zeros of
+    both signs (repr tells -0.0 from 0.0): the same six floats, for +0.0, nonzero and -0.0
+    biases (a bias of -0.0 keeps the full formula: a zero's sign would reach the output)."""
+    rng = np.random.default_rng(4)
+    picks = np.array([0.0, -0.0, 1.0, -1.0, 0.3, -0.7])
+    for gravity in ((0.0, 0.0, -9.81), (-0.0, 0.0, -9.81), (0.0, -0.0, 3.0)):
+        for bias in ((0.0,) * 6, (0.5, -0.2, 0.0, 0.01, 0.0, -0.03), (-0.0,) * 6):
+            for m, com in ((0.37, (0.0, -0.0, 0.04)), (0.0, (0.01, 0.02, -0.0))):
+                cfg = FTSensorConfig(tool_mass=m, tool_com=com, gravity=gravity,
+                                     bias_force=bias[:3], bias_torque=bias[3:])  # fmt: skip
+                s = FTSensor(cfg)
+                assert s._g_z == (bias[0] != 0.0 or math.copysign(1.0, bias[0]) > 0.0)
+                gx, gy, gz = gravity
+                cx, cy, cz = com
+                for k in range(400):
+                    v = rng.choice(picks, 15).tolist() if k % 2 else (
+                        np.where(rng.random(15) < 0.5, rng.choice(picks, 15), rng.normal(size=15))
+                    ).tolist()  # fmt: skip
+                    r0, r1, r2, r3, r4, r5, r6, r7, r8, f0, f1, f2, t0, t1, t2 = v
+                    wx = m * (r0 * gx + r3 * gy + r6 * gz)
+                    wy = m * (r1 * gx + r4 * gy + r7 * gz)
+                    wz = m * (r2 * gx + r5 * gy + r8 * gz)
+                    b0, b1, b2, b3, b4, b5 = bias
+                    want = [f0 + wx + b0, f1 + wy + b1, f2 + wz + b2,
+                            t0 + cy * wz - cz * wy + b3, t1 + cz * wx - cx * wz + b4,
+                            t2 + cx * wy - cy * wx + b5]  # fmt: skip
+                    got = s.update_row(k * 1e-3, v)
+                    assert repr(got) == repr(want), (v, got, want)
+    assert not FTSensor(FTSensorConfig(bias_torque=(0.0, -0.0, 0.0)))._g_z
+    assert not FTSensor(FTSensorConfig(gravity=(0.1, 0.0, -9.81)))._g_z
+
+
 def test_time_going_backwards_is_refused() -> None:
     s = FTSensor(FTSensorConfig())
     s.update(1.0, np.zeros(3), np.zeros(3), np.eye(3))

@@ -1181,8 +1181,8 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     s_inline = sensor.direct and sensor_faults is None
     if s_inline:
         (s_t0, s_period, s_k, (s_gx, s_gy, s_gz), s_m, (s_cx, s_cy, s_cz),
-         (s_b0, s_b1, s_b2, s_b3, s_b4, s_b5), s_noisy, s_noise, s_nj,
-         s_nn) = sensor.direct_state()  # fmt: skip
+         (s_b0, s_b1, s_b2, s_b3, s_b4, s_b5), s_noisy, s_noise, s_nj, s_nn,
+         s_gz_only) = sensor.direct_state()  # fmt: skip
     floor = math.floor
     # a constant true surface (a level plane): its height and normal once; the normals'
     # lengths once where the normal is constant
@@ -1317,9 +1317,14 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             k_now = floor((t - s_t0) / s_period + 1e-6)
             n_new = k_now - s_k
             if n_new > 0:  # (else the held output: w0..w5 as they are)
-                wx = s_m * (r0 * s_gx + r3 * s_gy + r6 * s_gz)
-                wy = s_m * (r1 * s_gx + r4 * s_gy + r7 * s_gz)
-                wz = s_m * (r2 * s_gx + r5 * s_gy + r8 * s_gz)
+                if s_gz_only:  # (FTSensor: the same floats)
+                    wx = s_m * (r6 * s_gz)
+                    wy = s_m * (r7 * s_gz)
+                    wz = s_m * (r8 * s_gz)
+                else:
+                    wx = s_m * (r0 * s_gx + r3 * s_gy + r6 * s_gz)
+                    wy = s_m * (r1 * s_gx + r4 * s_gy + r7 * s_gz)
+                    wz = s_m * (r2 * s_gx + r5 * s_gy + r8 * s_gz)
                 x0 = f0 + wx + s_b0
                 x1 = f1 + wy + s_b1
                 x2 = f2 + wz + s_b2

@@ -126,6 +126,12 @@ class FTSensor:
         self._com = tuple(float(v) for v in (config.tool_com or (0.0, 0.0, 0.0)))
         self._gravity = tuple(float(v) for v in config.gravity)
         self._bias = [float(v) for v in config.bias_force + config.bias_torque]
+        # gravity along z (g_x = g_y = 0) and no bias of -0.0: the weight's x and y products
+        # (r g_x + r' g_y) are zeros, and a zero's sign cannot reach the output (each
+        # component ends with + bias): the compensation leaves them out (the same floats)
+        gx, gy, _ = self._gravity
+        self._g_z = (gx == 0.0 and gy == 0.0
+                     and not any(b == 0.0 and math.copysign(1.0, b) < 0.0 for b in self._bias))  # fmt: skip
         self._std = np.array(
             [config.noise_force_std] * 3 + [config.noise_torque_std] * 3, dtype=float
         )
@@ -281,9 +287,14 @@ class FTSensor:
         r0, r1, r2, r3, r4, r5, r6, r7, r8, f0, f1, f2, t0, t1, t2 = v[:15]
         gx, gy, gz = self._gravity
         m = self._mass
-        wx = m * (r0 * gx + r3 * gy + r6 * gz)
-        wy = m * (r1 * gx + r4 * gy + r7 * gz)
-        wz = m * (r2 * gx + r5 * gy + r8 * gz)
+        if self._g_z:  # (see __init__)
+            wx = m * (r6 * gz)
+            wy = m * (r7 * gz)
+            wz = m * (r8 * gz)
+        else:
+            wx = m * (r0 * gx + r3 * gy + r6 * gz)
+            wy = m * (r1 * gx + r4 * gy + r7 * gz)
+            wz = m * (r2 * gx + r5 * gy + r8 * gz)
         cx, cy, cz = self._com
         b0, b1, b2, b3, b4, b5 = self._bias
         x0 = f0 + wx + b0
@@ -356,13 +367,15 @@ class FTSensor:
     def direct_state(self) -> tuple[Any, ...]:
         """What :meth:`update_row`'s short path reads, for a loop that runs it on local
         variables (only when :attr:`direct`, after the first update): ``(t0, period, k,
-        (gx, gy, gz), m, (cx, cy, cz), bias (6), noisy, noise block, next row, rows)``.
+        (gx, gy, gz), m, (cx, cy, cz), bias (6), noisy, noise block, next row, rows, gravity
+        along z)`` (the last: the compensation may leave out the weight's x and y products).
         The loop hands the state back with :meth:`set_direct_state` before anything else
         uses the sensor."""
         if not self._direct or self._t0 is None:
             raise ValueError("direct_state: a direct sensor after its first update")
         return (self._t0, self._period, self._k, self._gravity, self._mass, self._com,
-                tuple(self._bias), self._noisy, self._noise, self._noise_j, self._noise_n)  # fmt: skip
+                tuple(self._bias), self._noisy, self._noise, self._noise_j, self._noise_n,
+                self._g_z)  # fmt: skip
 
     def set_direct_state(self, k: int, noise: NDArray[np.float64], noise_j: int, noise_n: int,
                          out: list[float]) -> None:  # fmt: skip
