@@ -299,6 +299,34 @@ def test_noise_rows_are_the_seeds_stream_in_every_block(kept: int, monkeypatch) 
     assert a._block == b._block == (9 * 1024 - 1) // 1024
 
 
+def test_noise_streams_made_on_several_threads_are_each_seeds_own() -> None:
+    """Sensors of 40 seeds (more than the streams kept) made and sampled on four threads at
+    once: each sample is its seed's own row (the registry and each stream's blocks are
+    made under a lock)."""
+    import threading
+
+    std = np.array([0.2, 0.2, 0.2, 0.004, 0.004, 0.004])
+    v = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0] + [0.0] * 6
+    bad: list[int] = []
+
+    def work(seeds: range) -> None:
+        for seed in seeds:
+            cfg = FTSensorConfig(tool_mass=0.0, tool_com=(0.0, 0.0, 0.0), noise_force_std=0.2,
+                                 noise_torque_std=0.004, seed=seed)  # fmt: skip
+            rows = np.random.default_rng(seed).standard_normal((2 * 1024, 6)) * std
+            s = FTSensor(cfg)
+            for k in (0, 5, 1023, 1024, 2047):
+                if s.update_row(k * 1e-3, v) != rows[k].tolist():
+                    bad.append(seed)
+
+    threads = [threading.Thread(target=work, args=(range(t, 40, 4),)) for t in range(4)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+    assert bad == []
+
+
 def test_compensation_without_the_zero_gravity_products_is_the_same_floats() -> None:
     """With g = (0, 0, g_z) the sensor leaves out the weight's products with g_x and g_y;
     against the full formula, written out here, on poses and readings full of exact zeros of

@@ -486,6 +486,7 @@ class _NoiseStream:
 _STREAM_KEPT = 16  # blocks kept per stream (16.4 s of samples at 1 kHz, 786 kB)
 _STREAMS: dict[tuple, _NoiseStream] = {}
 _STREAMS_MAX = 8  # streams kept (oldest dropped first)
+_STREAMS_LOCK = threading.Lock()  # (sensors may be made on several threads)
 
 
 def _noise_stream(seed: int, std: NDArray[np.float64]) -> _NoiseStream:
@@ -493,9 +494,12 @@ def _noise_stream(seed: int, std: NDArray[np.float64]) -> _NoiseStream:
     key = (seed, tuple(std.tolist()))
     got = _STREAMS.get(key)
     if got is None:
-        while len(_STREAMS) >= _STREAMS_MAX:
-            _STREAMS.pop(next(iter(_STREAMS)), None)
-        got = _STREAMS[key] = _NoiseStream(seed, std)
+        with _STREAMS_LOCK:
+            got = _STREAMS.get(key)
+            if got is None:
+                while len(_STREAMS) >= _STREAMS_MAX:
+                    del _STREAMS[next(iter(_STREAMS))]
+                got = _STREAMS[key] = _NoiseStream(seed, std)
     return got
 
 
