@@ -257,7 +257,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
         levels = {args.level} if args.level else builtin.get(args.suite, {"1d", "arm"})
         if kind == "local" and not fork_is_safe():
             start_forkserver(worker_preload(levels, args.plots or args.run_plots))
-        elif args.plots and (kind == "lockstep" or plots_apart(kind, args.run_plots)):
+        elif args.plots and (kind == "lockstep" or (plots_apart(kind, args.run_plots)
+                                                    and not args.resume)):  # fmt: skip
+            # (--resume reads traces, which imports pyarrow: the pool's workers may then
+            # come from a fork server, which must import what they need; the driver
+            # decides once it has verified the runs)
             start_forkserver(PLOT_WORKER_PRELOAD)
     try:
         suite = resolve_suite(args.suite)
