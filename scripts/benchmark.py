@@ -81,8 +81,8 @@ ARM_RATES: tuple[tuple[str, float], ...] = (("200hz", 0.005), ("1khz", 0.001))
 
 FIGURE_KEYS = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "floor_ratio_200hz", "floor_ratio_1khz",
-    "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "floor_ctl_ratio_200hz",
+    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "bare_ratio_lean_200hz",
+    "bare_ratio_lean_1khz", "floor_ratio_200hz", "floor_ratio_1khz", "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "floor_ctl_ratio_200hz",
     "floor_ctl_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",
@@ -99,6 +99,8 @@ TARGETS: dict[str, tuple[str, str, float | None]] = {
     "bare_ratio_1khz": ("", ">=", 0.27),
     "bare_ratio_full_200hz": ("", ">=", 0.6),
     "bare_ratio_full_1khz": ("", ">=", 0.27),
+    "bare_ratio_lean_200hz": ("", "", None),
+    "bare_ratio_lean_1khz": ("", "", None),
     "floor_ratio_200hz": ("", "", None),
     "floor_ratio_1khz": ("", "", None),
     "floor_ik_ratio_200hz": ("", "", None),
@@ -241,6 +243,8 @@ class ArmWorkload:
         scene = case["scene"]
         model = scene.model
         real = mujoco.mj_step
+        arm = case["scn"].arm
+        n_sub = round(arm.control_dt / arm.physics_dt)
         start: list[Any] = []
         ctrls: list[Any] = []
         nsteps: list[int] = []
@@ -249,9 +253,15 @@ class ArmWorkload:
             if m is model:
                 if not start:
                     start.append(self._state(scene))
-                ctrls.append(d.ctrl.copy())
-                nsteps.append(int(nstep))
-            real(m, d, nstep=nstep)
+                if (nstep == 1 and nsteps and nsteps[-1] == n_sub - 1
+                        and np.array_equal(ctrls[-1], d.ctrl)):  # fmt: skip
+                    # a tick the loop steps in two calls (its last substep with the F/T
+                    # sensor, ArmEnv._split) is one call of bare MuJoCo (the same steps)
+                    nsteps[-1] += 1
+                else:
+                    ctrls.append(d.ctrl.copy())
+                    nsteps.append(int(nstep))
+            real(m, d, nstep)
 
         mujoco.mj_step = recording
         try:
@@ -278,9 +288,11 @@ class ArmWorkload:
             case["replay_full_diff"] = float(np.max(np.abs(self._state(scene) - end)))
         case["ticks"] = len(ctrls)
 
-    def replay_of(self, case: dict[str, Any], full: bool = False) -> None:
+    def replay_of(self, case: dict[str, Any], full: bool = False, lean: bool = False) -> None:
         """Bare MuJoCo: the recorded run again, controls and ``mj_step`` only, on the model
-        as the run had it (the arm's links out of collisions) or, ``full``, as compiled."""
+        as the run had it (the arm's links out of collisions) or, ``full``, as compiled.
+        ``lean``: each call's steps but its last with the F/T sensor's stage off (as the
+        loop steps a tick: ``ArmEnv._split``), the physics as lean as the loop's."""
         import mujoco
 
         scene = case["scene"]
@@ -290,14 +302,28 @@ class ArmWorkload:
         mujoco.mj_setState(m, d, case["start"], self.spec)
         ctrl = d.ctrl
         step = mujoco.mj_step
-        for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
-            ctrl[:] = c
-            step(m, d, k)
+        if lean:
+            opt = m.opt
+            f_on = opt.disableflags
+            f_off = f_on | int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+            for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
+                ctrl[:] = c
+                if k > 1:
+                    opt.disableflags = f_off
+                    step(m, d, k - 1)
+                    opt.disableflags = f_on
+                    step(m, d, 1)
+                else:
+                    step(m, d, k)
+        else:
+            for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
+                ctrl[:] = c
+                step(m, d, k)
         if case.get("links_off"):
             scene.set_link_collision(True)
 
-    def replay(self, label: str, full: bool = False) -> None:
-        self.replay_of(self.cases[label], full)
+    def replay(self, label: str, full: bool = False, lean: bool = False) -> None:
+        self.replay_of(self.cases[label], full, lean)
 
     def _floor_setup(self, case: dict[str, Any]) -> None:
         """The floor probes' Pinocchio models, controller, scratch arrays and checks: they
@@ -496,6 +522,10 @@ class ArmWorkload:
             full = (timed2(lambda label=label: self.replay(label, full=True))
                     if self.cases[label]["links_off"] else bare)  # fmt: skip
             out[label].update(full_wall=full[0], full_cpu=full[1])
+            # bare with the loop's own sensor split (the same as bare without substeps)
+            n_sub = max(self.cases[label]["nsteps"])
+            lean = timed2(lambda label=label: self.replay(label, lean=True)) if n_sub > 1 else bare
+            out[label].update(lean_cpu=lean[1])
         return out
 
     def stations(self, runs: int) -> dict[str, Any]:
@@ -697,6 +727,14 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
         )  # fmt: skip
     for label, _ in ARM_RATES:
         rs = [r[label] for r in results["current"]]
+        figs[f"bare_ratio_lean_{label}"] = figure(
+            [r["lean_cpu"] / r["run_cpu"] for r in rs], f"bare_ratio_lean_{label}",
+            "measured only: bare_ratio against a replay whose physics is as lean as the "
+            "loop's (the F/T sensor's stage on each tick's last substep only, ArmEnv._split; "
+            "bare_ratio's replay computes it on every substep, as plain mj_step does): the "
+            "share of the ratio that is not the physics' own saving",
+            [r["load"] for r in rs],
+        )  # fmt: skip
         fr = [r["bare_cpu"] / r["floor_cpu"] for r in rs]
         diff = max(r["floor_diff"] for r in rs)
         same = "its physics the replay's bit for bit" if diff == 0.0 else (

@@ -18,8 +18,8 @@ SCRIPT = ROOT / "scripts" / "benchmark.py"
 
 EXPECTED_FIGURES = (
     "arm_rtf_200hz", "arm_rtf_1khz", "bare_rtf", "bare_ratio_200hz", "bare_ratio_1khz",
-    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "floor_ratio_200hz", "floor_ratio_1khz",
-    "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "floor_ctl_ratio_200hz",
+    "bare_ratio_full_200hz", "bare_ratio_full_1khz", "bare_ratio_lean_200hz",
+    "bare_ratio_lean_1khz", "floor_ratio_200hz", "floor_ratio_1khz", "floor_ik_ratio_200hz", "floor_ik_ratio_1khz", "floor_ctl_ratio_200hz",
     "floor_ctl_ratio_1khz", "rerun_ratio", "oned_suite_s", "anfis_eval_us", "anfis_train_s", "batch_jobs_per_s_1",
     "batch_jobs_per_s_2", "batch_speedup", "ray_overhead_ms", "ray_init_s", "mem_arm_run_mb",
     "mem_compare_small_mb", "mem_compare_large_mb", "mem_growth_mb", "trace_mb_per_min",

@@ -659,3 +659,55 @@ def test_row_reader_reads_the_tick_row_as_it_moves() -> None:
     np.testing.assert_array_equal(
         got, np.concatenate([data.qpos[:7:2], data.site_xpos[scene.site_tool]])
     )
+
+
+@pytest.mark.parametrize("lean", [True, False])
+def test_sensor_stage_on_the_last_substep_only_is_plain_mj_step(lean: bool, monkeypatch) -> None:
+    """ArmEnv's physics (the F/T sensor's stage off on a tick's first substeps, on for the
+    last, whose sensordata and cfrc_ext the tick reads) against plain mj_step(nstep) every
+    tick: MuJoCo's dynamics do not read the sensors, so the trajectory is the same bit for
+    bit, with faults, a stop and a stiffness change; and the run leaves the model's flags
+    as compiled (also when the run fails)."""
+    monkeypatch.setattr(arm_run, "_LEAN", lean)
+    plane = ARM["arm-plane"].replace(duration=0.8)
+    plane = plane.replace(arm=plane.arm.replace(control_dt=0.005))
+    cases = [
+        plane,
+        plane.replace(arm=plane.arm.replace(force_limit=15.0)),  # the force stop
+        ARM["arm-stiffness-change"].replace(duration=1.2),
+        ARM["arm-freeform"]
+        .replace(duration=0.6)
+        .replace(
+            arm=ARM["arm-freeform"].arm.replace(
+                faults=FaultConfig(dropout=((0.3, 0.31),), spikes=(0.45,))
+            )
+        ),
+    ]
+    for scn in cases:
+        scn = scn.replace(arm=scn.arm.replace(control_dt=0.005))  # 5 substeps a tick
+        scene = build_scene(scn)
+        flags = scene.model.opt.disableflags
+        got = simulate_arm(scn, scene=scene)
+        assert scene.model.opt.disableflags == flags
+        monkeypatch.setattr(arm_run, "_SENSORS_LAST_ONLY", False)
+        ref = simulate_arm(scn, scene=build_scene(scn))
+        monkeypatch.setattr(arm_run, "_SENSORS_LAST_ONLY", True)
+        assert _bitwise(got, ref), scn.name
+        assert np.any(got.f_meas != 0.0)
+    # MuJoCo failing inside the first substeps (the sensor stage off): the flags are
+    # restored all the same
+    real = mujoco.mj_step
+    calls = [0]
+
+    def failing(m, d, nstep=1):
+        calls[0] += 1
+        if calls[0] > 40 and m.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_SENSOR:
+            raise mujoco.FatalError("boom")
+        real(m, d, nstep)
+
+    monkeypatch.setattr(mujoco, "mj_step", failing)
+    scene = build_scene(plane)
+    flags = scene.model.opt.disableflags
+    with pytest.raises(mujoco.FatalError, match="boom"):
+        simulate_arm(plane, scene=scene)
+    assert scene.model.opt.disableflags == flags

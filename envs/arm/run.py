@@ -87,6 +87,11 @@ def loop_mass(cfg: ImpedanceConfig, k_e: float, dt: float, bandwidth: float = ma
     return hi
 
 
+_NO_SENSOR = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+_SENSORS_LAST_ONLY = True
+"""ArmEnv's physics: the sensor stage on a tick's last substep only (False: every substep,
+as plain ``mj_step(nstep)``; the same trajectory)."""
+
 GUARD_PERIOD = 0.01
 """Time between two probes of the collision guard [s] (:class:`ArmEnv`)."""
 GUARD_MARGIN = 0.05
@@ -761,6 +766,17 @@ class ArmEnv:
             arm.sensor_timeout, model, data, self.n_sub, data.qpos, data.warning.number, dt,
             self._clock, mujoco.mj_step if scene.proxy is None else scene.proxy.step,
         )  # fmt: skip
+        # the F/T sensor's stage only on a tick's last substep, the one whose values the
+        # tick reads (sensordata, cfrc_ext): the other substeps with mjDSBL_SENSOR, which
+        # skips mj_sensorPos/Vel/Acc and the mj_rnePostConstraint the force sensor needs,
+        # nothing the dynamics use (the same trajectory bit for bit: tests/test_fastpaths.py)
+        opt = model.opt
+        # (the compiled flags, kept with the scene: restored by _simulate whatever happens)
+        self._flags = scene.cache.setdefault("disableflags", opt.disableflags)
+        opt.disableflags = self._flags
+        self._split = (opt, self._flags, self._flags | _NO_SENSOR) if (
+            _SENSORS_LAST_ONLY and self.n_sub > 1 and scene.proxy is None and model.nsensor
+        ) else None  # fmt: skip
         self.t_phys = self.t_sens = self.t_surf = self.t_cont = self.t_ik = 0.0
         self.tick = 0
         self._done = False
@@ -934,7 +950,15 @@ class ArmEnv:
         if i >= self._guard_next:  # the collision guard (class docstring)
             self._guard(t)
         # 5. physics
-        phys(model, data, nstep=n_sub)
+        split = self._split
+        if split is None:
+            phys(model, data, n_sub)
+        else:
+            opt, f_on, f_off = split
+            opt.disableflags = f_off
+            phys(model, data, n_sub - 1)
+            opt.disableflags = f_on
+            phys(model, data, 1)
         bad = not math.isfinite(qpos[0]) or any(warn.tolist())
         self.t_phys += clock() - c5
         if bad:
@@ -1063,8 +1087,11 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
     obs_every = max(1, round(0.1 / (dt * every)))
     loop = _loop_lean if _LEAN else _loop_env
     t_start = clock()
-    stop, ticks, t_ctl, t_rec, last_obs = loop(env, controller, rec, observer, trace, get_ctl,
-                                               obs_every, every, profile is not None)  # fmt: skip
+    try:
+        stop, ticks, t_ctl, t_rec, last_obs = loop(env, controller, rec, observer, trace,
+                                                   get_ctl, obs_every, every, profile is not None)  # fmt: skip
+    finally:
+        env.model.opt.disableflags = env._flags  # (ArmEnv._split)
     j = rec.flush()
     if stop:
         trace = _truncate(trace, j, stop)
@@ -1176,6 +1203,8 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     g_dot = g_W.dot
     nonzero = np.count_nonzero
     guard_every = env._guard_every
+    split = env._split
+    opt, f_on, f_off = split if split is not None else (None, 0, 0)
     # the sensor's short path (no filter, no delay, no faults) inline on local variables:
     # FTSensor.update_row's operations in its order, its state handed back at the end
     s_inline = sensor.direct and sensor_faults is None
@@ -1278,8 +1307,14 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             elif env.clearance > GUARD_MARGIN:  # every pair beyond the margin (its cap)
                 env.clearance = GUARD_MARGIN
             guard_next = i + guard_every
-        # 5. physics
-        phys(model, data, n_sub)
+        # 5. physics (ArmEnv._split: the sensor's stage on the last substep only)
+        if split is None:
+            phys(model, data, n_sub)
+        else:
+            opt.disableflags = f_off
+            phys(model, data, n_sub - 1)
+            opt.disableflags = f_on
+            phys(model, data, 1)
         i1 = i + 1
         row = raw_rows[jb] if i1 % every == 0 else vbuf
         take(idx, None, row)
