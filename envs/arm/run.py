@@ -1204,7 +1204,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     nonzero = np.count_nonzero
     guard_every = env._guard_every
     split = env._split
-    opt, f_on, f_off = split if split is not None else (None, 0, 0)
+    opt, f_on, f_off = split if split is not None else (env.model.opt, 0, 0)
     # the sensor's short path (no filter, no delay, no faults) inline on local variables:
     # FTSensor.update_row's operations in its order, its state handed back at the end
     s_inline = sensor.direct and sensor_faults is None
