@@ -118,6 +118,19 @@ MODULES: dict[str, list[str]] = {
         "tests/test_faults_unit.py",
         "tests/test_faults.py::test_sensor_faults_pure",
     ],
+    # the IK: its closed forms and finite differences, the lean DLS against the SVD, the
+    # fast step against the general one and against the lockstep rows
+    "envs/arm/ik.py": [
+        "tests/test_kinematics.py",
+        "tests/test_fastpaths.py::test_lean_dls_equals_the_svd_formulation",
+        "tests/test_fastpaths.py::test_lean_dls_rows_equals_the_svd_formulation",
+        "tests/test_fastpaths.py::test_diffik_servo_command_is_servo_ctrl",
+        "tests/test_fastpaths.py::test_diffik_one_call_kinematics_equals_the_three_calls",
+        "tests/test_fastpaths.py::test_diffik_measured_base_posture_is_the_command_reset_to_it",
+        "tests/test_fastpaths.py::test_diffik_skipped_clamps_are_the_clamps",
+        "tests/test_fastpaths.py::test_diffik_fast_step_equals_step",
+        "tests/test_lockstep.py::test_ik_rows_equal_diffik_including_near_singular_postures",
+    ],
     "envs/arm/sensor.py": [
         "tests/test_sensor.py",
         "tests/test_sensor_model.py",

@@ -7,6 +7,7 @@ it is reordered (the damped least squares by Cholesky instead of SVD, the scalar
 
 from __future__ import annotations
 
+import itertools
 import math
 import pickle
 
@@ -258,6 +259,32 @@ def test_diffik_one_call_kinematics_equals_the_three_calls() -> None:
         np.testing.assert_allclose(a.error, b.error, rtol=0, atol=1e-13)
 
 
+def test_diffik_measured_base_posture_is_the_command_reset_to_it() -> None:
+    """use_measured: the step starts from the measured q (the posture step by mju_addScl,
+    the clamp every step) against the default IK reset to that q before each step (the
+    posture step from the command buffer): the same law on the same numbers, near the
+    joint limits too (the clamp acts)."""
+    kin = ArmKinematics()
+    a = DiffIK(kin, DiffIKConfig(use_measured=True))
+    b = DiffIK(ArmKinematics())
+    rng = np.random.default_rng(4)
+    p0, _ = kin.tool_pose(kin.q_home)
+    clamped = 0
+    for k in range(200):
+        q = kin.q_home + rng.normal(0.0, 0.05, 7)
+        j = k % 7  # a joint a hair inside a limit
+        q[j] = b._hi[j] - 1e-6 if k % 2 else b._lo[j] + 1e-6
+        p = p0 + 0.3 * rng.normal(size=3)  # far: the speed limits bind
+        z = (0.2 * math.sin(0.1 * k), 0.1, -1.0)
+        a.step_fast(q, *p.tolist(), *z, 0.005)
+        b.reset(q)
+        b.step_fast(q, *p.tolist(), *z, 0.005)
+        # 1e-15: c q_home - c q by mju_addScl against one product (other rounding)
+        np.testing.assert_allclose(a.q_cmd, b.q_cmd, rtol=0, atol=1e-15)
+        clamped += bool(np.any((a.q_cmd == b._hi) | (a.q_cmd == b._lo)))
+    assert clamped > 10
+
+
 def test_diffik_skipped_clamps_are_the_clamps() -> None:
     """step_fast clamps to the joint limits only when a joint can have reached one
     (DiffIK._clip_free): against the same IK clamping every step, bit for bit (a skipped
@@ -269,6 +296,9 @@ def test_diffik_skipped_clamps_are_the_clamps() -> None:
     lo, hi = a._lo, a._hi
     p0, _ = kin.tool_pose(kin.q_home)
     skipped = clamped = 0
+    counted: list[tuple[int, int]] = []  # (step, what _clip_free returned)
+    count = a._clip_free
+    a._clip_free = lambda q, dq_max: counted.append((k, count(q, dq_max))) or counted[-1][1]  # type: ignore[method-assign]
     for k in range(1500):
         dt = 0.005 if k < 900 else 0.001
         if k == 1200:
@@ -287,6 +317,14 @@ def test_diffik_skipped_clamps_are_the_clamps() -> None:
         assert np.all(a.q_cmd >= lo)
         assert np.all(a.q_cmd <= hi)
     assert skipped > 300  # both regimes taken
+    # the cadence: n > 0 skips the next n clamps, -16 clamps 16 steps before counting again
+    # (a period change at step 900 and a reset at 1200 start a new count at once)
+    seen = set()
+    for (k0, n), (k1, _) in itertools.pairwise(counted):
+        if not k0 < 900 <= k1 and not k0 < 1200 <= k1:
+            assert k1 - k0 == (n + 1 if n > 0 else 17), (k0, n, k1)
+            seen.add(n > 0)
+    assert seen == {True, False}  # both kinds of count, each followed by the next
     assert clamped > 50
     # a command set from outside, or a longer period, renews the count: from far (a long
     # count) to a posture a hair inside the upper limits, then a period 50× longer
@@ -311,6 +349,8 @@ def test_diffik_skipped_clamps_are_the_clamps() -> None:
     q = 0.5 * (lo + hi)
     q[3] = hi[3] - 20.5 * 0.01
     assert ik._clip_free(q, dq_max) == 19  # floor(20.5) - 1 (one step of margin)
+    q[3] = hi[3] - 17.5 * 0.01
+    assert ik._clip_free(q, dq_max) == 16  # the fewest steps counted (_CLIP_NEAR)
     q[3] = hi[3] - 12.5 * 0.01
     assert ik._clip_free(q, dq_max) == -16  # near a limit: clamp 16 steps, then count
 
