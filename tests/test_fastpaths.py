@@ -416,6 +416,72 @@ def test_fused_1d_loop_is_bitwise_the_controller_step() -> None:
         assert getattr(c1, attr) == pytest.approx(getattr(c2, attr), rel=1e-12), attr
 
 
+def _controller_state(c) -> tuple:
+    """Every float, int and bool of a scalar controller, its NTD and filter, as bits."""
+    vals = {k: v for k, v in vars(c).items() if type(v) in (float, int, bool)}
+    if c._ntd is not None:
+        vals["ntd"] = (c._ntd.v1, c._ntd.v2)
+    vals["filter"] = (c._filter.e, c._filter.e_dot)
+    return tuple(sorted((k, repr(v), type(v).__name__) for k, v in vals.items()))
+
+
+def _force_inputs(n: int, seed: int) -> tuple[list[float], list[float]]:
+    """f_d [N]: 0, a step to 20, a ramp, a hold (the NTD comes to rest), a drop to 0;
+    f_e [N]: 0 off contact, then around f_d with noise, exact zeros and repeats."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) / n
+    f_d = np.where(t < 0.1, 0.0, 20.0) + np.clip(t - 0.4, 0.0, 0.1) * 50.0
+    f_d[t > 0.85] = 0.0
+    f_e = np.where(t < 0.15, 0.0, f_d + rng.normal(0.0, 2.0, n))
+    f_e[rng.random(n) < 0.05] = 0.0
+    f_e[200:210] = f_e[200]
+    return f_d.tolist(), f_e.tolist()
+
+
+@pytest.mark.parametrize("dt", [0.005, 0.001])
+def test_scalar_step_is_the_shared_law_bit_for_bit(dt: float) -> None:
+    """ImpedanceController.scalar_step (the arm loop's) is impedance_step on the same
+    floats: every output and the whole state after every step the same bits, for each
+    kind, without the NTD, with the speed cap binding, σ from an ANFIS and from an
+    overridden _rate_step."""
+    from avic.controllers.impedance import ImpedanceController, impedance_step
+
+    class DoubledRate(ImpedanceController):  # σ through the subclass's own _rate_step
+        def _rate_step(self, df: float, dr: float) -> float:
+            return 2.0 * self.rate(df, dr)
+
+    class OwnStep(ImpedanceController):
+        def step(self, f_d: float, f_e: float) -> float:
+            return impedance_step(self, f_d, f_e)
+
+    f_d, f_e = _force_inputs(1500, seed=7)
+    cases = [(controller_config(kind, dt), ImpedanceController)
+             for kind in ("impedance", "aic", "avic", "pid_p_avic", "pid_p_anfis_avic")]  # fmt: skip
+    pid = controller_config("pid_p_avic", dt)
+    cases += [
+        (pid.replace(ntd=pid.ntd.replace(enabled=False)), ImpedanceController),
+        (pid.replace(max_rate=0.002, derivative_cutoff=30.0), ImpedanceController),
+        (pid, DoubledRate),
+    ]
+    capped = 0
+    for cfg, cls in cases:
+        a, b = cls(cfg), cls(cfg)
+        fast = a.scalar_step()
+        assert fast is not None, cfg
+        a.reset(e0=-0.01)
+        b.reset(e0=-0.01)
+        for i, (x, y) in enumerate(zip(f_d, f_e, strict=True)):
+            ea, eb = fast(x, y), impedance_step(b, x, y)
+            assert repr(ea) == repr(eb), (cfg, i)
+            assert _controller_state(a) == _controller_state(b), (cfg, i)
+            capped += a._capped
+    assert capped > 50  # the cap case binds
+    assert OwnStep(pid).scalar_step() is None  # its own step: stepped as it is
+    wrapped = ImpedanceController(pid)
+    wrapped.step = lambda f_d, f_e: 0.0  # type: ignore[method-assign]
+    assert wrapped.scalar_step() is None
+
+
 @pytest.mark.parametrize(
     "faults", [FaultConfig(), FaultConfig(dropout=((0.3, 0.31),), spikes=(0.45,))]
 )
