@@ -38,7 +38,7 @@ low-passed (``derivative_cutoff``), which a noisy sensor needs.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -271,8 +271,6 @@ class ImpedanceController:
             if c.derivative_cutoff > 0.0
             else 1.0
         )
-        # scalar_step's σ: a ConstantRate's own float where _rate_step is this class's
-        self._plain_rate = type(self)._rate_step is ImpedanceController._rate_step
         self.reset()
 
     def reset(self, e0: float = 0.0) -> None:
@@ -309,19 +307,6 @@ class ImpedanceController:
             the law's one implementation, bound as this method).
         """
         return impedance_step(self, f_d, f_e)
-
-    def scalar_step(self) -> Callable[[float, float], float] | None:
-        """:meth:`step` for a single run's hot loop (``avic.envs.arm.run``): the same law on
-        plain floats with its slow part (:func:`adapt_law`, the NTD's ``fhan``, σ) inline
-        (:func:`scalar_step`), or ``None`` where :meth:`step` is not the law's own (a
-        subclass's, or one set on the instance)."""
-        if type(self).step is not ImpedanceController.step or "step" in vars(self):
-            return None
-        return self._step_floats
-
-    def _step_floats(self, f_d: float, f_e: float) -> float:
-        """:func:`scalar_step` (the function itself is bound below: one call a step)."""
-        return scalar_step(self, f_d, f_e)
 
     # -- N runs stepped together (avic.controllers.batch) -------------------------------
     def batch_key(self) -> Any:
@@ -574,93 +559,6 @@ def impedance_step(c: Any, f_d: Any, f_e: Any, ops: Ops = SCALAR) -> Any:
     return e_new
 
 
-_sqrt = math.sqrt
-
-
-def scalar_step(c: ImpedanceController, f_d: float, f_e: float) -> float:
-    """:func:`impedance_step` of a scalar controller with :func:`adapt_law`, the NTD's step
-    (:func:`avic.controllers.ntd.fhan` and its ``fsg``, ``sign`` as ``(x > 0) - (x < 0)``)
-    and a :class:`~avic.controllers.rate.ConstantRate`'s σ inline: no call inside (the
-    shared law makes about fifteen Python calls a step at 200 Hz, where it adapts every
-    step). The same floating-point operations in the same order on the same floats, so the
-    same ê and state bit for bit (``tests/test_fastpaths.py``); the shared law stays the
-    reference (:meth:`ImpedanceController.step`, the lockstep rows, the 1-D loop)."""
-    if c._tick == 0:  # adapt_law(c, f_d, f_e, SCALAR)
-        first = c._first
-        ntd = c._ntd
-        if ntd is not None:  # v1, v2 = ntd.step(f_d)
-            v1, v2, r, h = ntd.v1, ntd.v2, ntd.r, ntd.h
-            x1 = v1 - f_d  # fhan(x1, v2, r, h)
-            d = r * h * h
-            a0 = h * v2
-            y = x1 + a0
-            a1 = _sqrt(d * (d + 8.0 * abs(y)))
-            a2 = a0 + ((y > 0.0) - (y < 0.0)) * (a1 - d) / 2.0
-            yp, ym = y + d, y - d
-            sy = (((yp > 0.0) - (yp < 0.0)) - ((ym > 0.0) - (ym < 0.0))) / 2.0  # fsg(y, d)
-            a = (a0 + y) * sy + a2 * (1.0 - sy)
-            ap, am = a + d, a - d
-            sa = (((ap > 0.0) - (ap < 0.0)) - ((am > 0.0) - (am < 0.0))) / 2.0  # fsg(a, d)
-            fh = -r * (a / d) * sa - r * ((a > 0.0) - (a < 0.0)) * (1.0 - sa)
-            T = ntd.T
-            ntd.v1 = v1 + T * v2
-            ntd.v2 = v2 + T * fh
-            fd_s, fd_dot = v1, v2  # (a scalar controller's _ntd_on: its NTD is not None)
-        else:
-            fd_dot = 0.0 if first else (f_d - c._fd_prev) / c._T
-            c._fd_prev = f_d
-            fd_s = f_d
-        c.fd_smooth, c.fd_dot = fd_s, fd_dot
-        df = fd_s - f_e
-        df_last = c._df_last
-        c.delta_r = dr = 0.0 if first else (df - df_last) / c._T
-        step = 0.0 if c._capped else c._sigma_last * df_last
-        c._capped = False
-        c.gamma_b = gamma_b = c.gamma_b - step * c._g_b
-        c.gamma_k = gamma_k = c.gamma_k - step * c._g_k
-        c.compensation = comp = c._b * gamma_b + c._k * gamma_k
-        rate = c.rate
-        if type(rate) is ConstantRate and c._plain_rate:
-            c.sigma = c._sigma_last = rate.sigma
-        else:
-            c.sigma = c._sigma_last = c._rate_step(df, dr)
-        c._df_last = df
-        c._tick = c._n - 1
-        if first:
-            c._fe_prev = f_e
-            c._first = False
-    else:
-        c._tick -= 1
-        fd_s, fd_dot, comp = c.fd_smooth, c.fd_dot, c.compensation
-    fe_dot = c._fe_dot + c._alpha * ((f_e - c._fe_prev) * c._inv_dt - c._fe_dot)
-    c._fe_dot = fe_dot
-    c._fe_prev = f_e
-    df = fd_s - f_e
-    c.delta_f = df
-    integral = c.integral
-    u = c._kp * df + c._ki * integral + c._kd * (fd_dot - fe_dot) - comp
-    c.integral = integral + df * c._dt
-    c.u = u
-    flt = c._filter
-    e, v = flt.e, flt.e_dot
-    e_new = flt.a11 * e + flt.a12 * v + flt.b1 * u
-    v_new = flt.a21 * e + flt.a22 * v + flt.b2 * u
-    if c._vmax_on:
-        vmax, vdt = c._vmax, c._vmax_dt
-        de = e_new - e
-        cap = abs(v_new) > vmax or abs(de) > vdt
-        if c._vmax_all is not True:
-            cap = cap & c._vmax_all
-        if cap:  # the speed cap (impedance_step)
-            v_new = max(c._nvmax, min(vmax, v_new))
-            e_new = e + max(c._nvmax_dt, min(vdt, de))
-            c.integral = integral
-            c._capped = True
-    flt.e_dot = v_new
-    flt.e = e_new
-    return e_new
-
-
 # ----------------------------------------------------------------------------------------
 # N runs on (N,) rows
 
@@ -799,5 +697,3 @@ class ImpedanceBatch:
 
 ImpedanceController.step = impedance_step  # type: ignore[assignment,method-assign]
 """The controller's step is the law itself (no wrapper call on the scalar hot path)."""
-ImpedanceController._step_floats = scalar_step  # type: ignore[assignment,method-assign]
-""":meth:`ImpedanceController.scalar_step`'s bound function (one call a step)."""

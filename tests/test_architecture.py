@@ -145,3 +145,56 @@ def test_the_wheel_holds_exactly_one_top_level_package(tmp_path: Path) -> None:
     assert "avic/controllers/data/sigma_anfis.json" in names
     assert "avic/envs/arm/run.py" in names
     assert "avic/core/errors.py" in names
+
+
+@pytest.mark.parametrize("control_dt", [0.005, 0.001])
+def test_every_loop_runs_the_laws_one_implementation(
+    monkeypatch: pytest.MonkeyPatch, control_dt: float
+) -> None:
+    """One implementation of each control law (issue 15.4, docs/lockstep.md): the arm's
+    single-run loop, the 1-D loop and the lockstep rows all run the law's own functions,
+    :func:`avic.controllers.impedance.adapt_law` (the adaptive law, σ) and the NTD's
+    :func:`avic.controllers.ntd.fhan`, so that an edit of the law is an edit of every run.
+    Counted by wrapping both: one call of each per adaptation period T (one per tick at
+    200 Hz, every fifth at 1 kHz). A loop with its own copy of the law calls neither."""
+    from avic.controllers import impedance, ntd
+    from avic.envs.arm.lockstep import simulate_lockstep
+    from avic.envs.arm.run import simulate_arm
+    from avic.runner import run as run_scenario
+    from avic.scenario import arm_scenarios, paper_scenarios
+
+    calls = {"adapt_law": 0, "fhan": 0}
+
+    def counted(mod: object, name: str) -> None:
+        real = getattr(mod, name)
+
+        def wrapper(*a: object, **k: object) -> object:
+            calls[name] += 1
+            return real(*a, **k)
+
+        monkeypatch.setattr(mod, name, wrapper)
+
+    counted(impedance, "adapt_law")
+    counted(ntd, "fhan")
+    arm = arm_scenarios()["arm-plane"]
+    scn = arm.replace(duration=0.1, arm=arm.arm.replace(control_dt=control_dt))
+    assert scn.controller.KIND == "pid_p_avic"
+    assert scn.controller.ntd.enabled
+    n_ticks = round(scn.duration / control_dt)
+    per = max(1, round(scn.controller.T / control_dt))  # ticks per adaptation
+    want = -(-n_ticks // per)
+    for name, run in (("single", lambda: simulate_arm(scn)),
+                      ("lockstep", lambda: simulate_lockstep([scn, scn, scn])[0])):  # fmt: skip
+        calls.update(adapt_law=0, fhan=0)
+        tr = run()
+        assert not tr.stop_reason, (name, tr.stop_reason)
+        # (the lockstep steps its three rows in one call of each: ``want`` calls in all)
+        assert calls == {"adapt_law": want, "fhan": want}, (name, control_dt, calls)
+    one = paper_scenarios()["plane-constant"].replace(duration=0.05)  # the fused 1-D loop
+    assert one.controller.KIND == "pid_p_avic"
+    assert one.controller.ntd.enabled
+    calls.update(adapt_law=0, fhan=0)
+    run_scenario(one)
+    n_1d = round(one.duration / one.oned.dt)
+    per_1d = round(one.controller.T / one.oned.dt)
+    assert calls["adapt_law"] == calls["fhan"] == -(-n_1d // per_1d), calls

@@ -1194,10 +1194,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     # tool-surface one: the body's cfrc_ext, in the row), the function otherwise
     one_body = len(idx) == ROW_FC + 3
     shifting, faults, shift_adr = env._shifting, env.faults, env.shift_adr
-    # the controller's own fast path where it has one (ImpedanceController.scalar_step: the
-    # same law and numbers as step, fewer calls), else its step
-    fast = getattr(controller, "scalar_step", None)
-    ctl_step = (fast() if fast is not None else None) or controller.step
+    ctl_step = controller.step
     pack, cooked, rb = rec.pack, rec.cooked_bytes, rec.row_bytes  # a recorded row, packed
     jb = 0  # rows buffered in rec
     isfinite, sqrt = math.isfinite, math.sqrt
