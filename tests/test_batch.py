@@ -25,6 +25,7 @@ from avic import metrics as M
 from avic.controllers import PIDPANFISAVICConfig, build
 from avic.controllers.anfis_rate import builtin_model_path
 from avic.core.errors import AvicError, OutputError, ScenarioError
+from avic.envs.arm.faults import FaultConfig
 from avic.envs.oned import simulate
 from avic.reproduce import CellResult, controller_config
 from avic.scenario import arm_scenarios, dumps, paper_scenarios
@@ -323,6 +324,69 @@ def test_generic_table_for_other_scenarios() -> None:
     assert "| my-scn | arm | AIC | 2 | 1 stopped, 1 failed | 1.50 |" in text
     assert "## Failed runs" in text
     assert "X: y" in text
+
+
+def test_summary_marks_the_suspect_runs_and_only_them() -> None:
+    """A run whose health verdict is suspect (avic.health: contact loss, spikes, a blind
+    sensor, ...) is marked ⚠ with its checks and reason in summary.md, in the paper's tables
+    and in the generic table alike; a healthy run of the same table is not."""
+    base = {"level": "arm", "status": "ok", "seed": 0, "true_overshoot": 1.5,
+            "true_settling_time": 0.4, "true_ss_error": 0.05, "true_rmse": 0.25}  # fmt: skip
+    healthy = {"health": "healthy", "health_checks": "", "health_reasons": ""}
+    sick = {"health": "suspect", "health_checks": "contact_loss,spikes",
+            "health_reasons": "out of contact 1.2 % of the samples"}  # fmt: skip
+    rows = [{**base, "scenario": scn, "controller": ctl, **(sick if ctl == "pid_p_avic" else healthy)}
+            for scn in ("my-scn", "plane-constant") for ctl in ("aic", "pid_p_avic")]  # fmt: skip
+    text = batch.summary_markdown(rows)
+    lines = text.splitlines()
+
+    def line_of(start: str) -> str:
+        (hit,) = [ln for ln in lines if ln.startswith(start)]
+        return hit
+
+    # the generic table: the status column and the "what happened" column
+    generic_sick = line_of("| my-scn | arm | PID-P-AVIC |")
+    assert "| ok ⚠ suspect: contact_loss, spikes |" in generic_sick
+    assert "suspect: contact_loss, spikes (out of contact 1.2 % of the samples)" in generic_sick
+    assert "⚠" not in line_of("| my-scn | arm | AIC |")
+    assert "⚠: the run's health verdict is not ok" in text
+    # Table 2 (plane, constant f_d): the cell and the last column
+    paper_sick = line_of("| plane | PID-P-AVIC |")
+    assert "**1.50** ⚠" in paper_sick
+    assert "⚠ suspect — constant: contact_loss, spikes (out of contact 1.2 % of the samples)" in (
+        paper_sick
+    )
+    assert "⚠" not in line_of("| plane | AIC |")
+
+
+def test_a_blind_sensor_run_is_suspect_in_the_table_and_the_summary(tmp_path: Path) -> None:
+    """End to end: an arm run whose F/T sensor drops out for 15 ms (blind 10 ms beyond the
+    5 ms freshness limit, below the 20 ms timeout: the run goes on) comes out of a compare
+    with health "suspect" and the check named in results.csv, and marked ⚠ with its reason in
+    summary.md; the same run without the dropout is healthy and unmarked."""
+    plane = arm_scenarios()["arm-plane"].replace(duration=0.8)
+    blind = plane.replace(name="blind-plane",
+                          arm=plane.arm.replace(faults=FaultConfig(dropout=((0.6, 0.615),))))  # fmt: skip
+    (tmp_path / "clean.toml").write_text(dumps(plane.replace(name="clean-plane")))
+    (tmp_path / "blind.toml").write_text(dumps(blind))
+    (tmp_path / "suite.toml").write_text(
+        'scenarios = ["clean.toml", "blind.toml"]\ncontrollers = ["aic"]\n'
+    )
+    out = tmp_path / "out"
+    res = batch.run_suite(batch.load_suite(tmp_path / "suite.toml").jobs(), out, workers=1,
+                          plots=False, quiet=True)  # fmt: skip
+    assert res.count("ok") == 2
+    rows = {r["scenario"]: r for r in batch.read_results_csv(out / batch.RESULTS_CSV)}
+    assert rows["clean-plane"]["health"] == "healthy"
+    assert rows["blind-plane"]["health"] == "suspect"
+    assert rows["blind-plane"]["health_checks"] == "sensor_blind"
+    assert "sensor blind" in rows["blind-plane"]["health_reasons"]
+    text = (out / batch.SUMMARY_MD).read_text()
+    (sick,) = [ln for ln in text.splitlines() if ln.startswith("| blind-plane | arm | AIC |")]
+    (well,) = [ln for ln in text.splitlines() if ln.startswith("| clean-plane | arm | AIC |")]
+    assert "| ok ⚠ suspect: sensor_blind |" in sick
+    assert "sensor blind (NaN or older than 5 ms)" in sick
+    assert "⚠" not in well
 
 
 # ----------------------------------------------------------------------------------------
