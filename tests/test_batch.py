@@ -415,6 +415,67 @@ def test_local_pool_equals_in_process(reference: Path, suite4: Path, tmp_path: P
         "", (reference / "summary.md").read_text())  # fmt: skip
 
 
+class _DeadPlotWorker:
+    """A plot pool whose worker fails every plot (a worker that died, a broken install)."""
+
+    def __init__(self) -> None:
+        self.submitted: list[int] = []
+        self._done: list[tuple[int, Path | BaseException]] = []
+
+    def submit_plot(self, index: int, plot: Any) -> None:
+        self.submitted.append(index)
+        self._done.append((index, RuntimeError("the plot worker died")))
+
+    def plots_done(self) -> list[tuple[int, Path | BaseException]]:
+        out, self._done = self._done, []
+        return out
+
+    def plots_in_flight(self) -> list[int]:
+        return [k for k, _ in self._done]
+
+    def poll(self, timeout: float) -> None:
+        time.sleep(min(timeout, 0.01))
+
+    def cancel_pending(self) -> None:
+        pass
+
+    def abort(self) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def test_plots_that_fail_on_their_worker_are_drawn_here(
+    reference: Path, suite4: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:  # fmt: skip
+    """-j 2 with the overlay plots on a pool of their own whose worker fails every plot:
+    the compare says so, one line per plot, draws them in the driver, and writes the same
+    PNGs as -j 1 (no plot lost, none counted as drawn by a worker)."""
+    from avic.batch import driver
+
+    dead = _DeadPlotWorker()
+    monkeypatch.setattr(driver, "plots_apart", lambda executor, run_plots: True)
+    monkeypatch.setattr(driver, "_plot_pool", lambda *a, **k: dead)
+    res = batch.run_suite(batch.load_suite(suite4).jobs(), tmp_path, workers=2,
+                          suite_name="four", quiet=False)  # fmt: skip
+    assert res.count("ok") == 4
+    assert sorted(dead.submitted) == [0, 1]  # both plots went to the pool first
+    assert res.plots_on_workers == 0
+    err = capsys.readouterr().err
+    for name in ("plane-constant", "force-change-sine"):
+        assert (
+            f"compare: plot {name} failed on a worker (the plot worker died); drawing it here"
+            in err
+        )
+    assert [p.relative_to(tmp_path) for p in res.plots] == [
+        Path("plots/plane-constant.png"), Path("plots/force-change-sine.png")]  # fmt: skip
+    pngs = {k: v for k, v in _run_files(tmp_path).items() if k.endswith(".png")}
+    assert pngs == {k: v for k, v in _run_files(reference).items() if k.endswith(".png")}
+    assert len(pngs) == 2
+
+
 @pytest.mark.parametrize("start", ["fork", "forkserver"])
 def test_cli_pool_writes_what_in_process_does(
     start: str, reference: Path, suite4: Path, tmp_path: Path
