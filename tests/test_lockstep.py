@@ -422,6 +422,7 @@ def test_ik_rows_equal_diffik_including_near_singular_postures() -> None:
     run's IK) on random postures, a quarter with the elbow stretched and a quarter with the
     wrist near its singularity (LeanDLS's damped path, which the rows hand to LeanDLS
     itself), targets a few mm and degrees off; at 1 ms and at 20 ms (the speed limits)."""
+    import pinocchio as pin
     from avic.envs.arm.ik import DiffIK
     from avic.envs.arm.kinematics import ArmKinematics
     from avic.envs.arm.lockstep import _IKRows
@@ -437,11 +438,18 @@ def test_ik_rows_equal_diffik_including_near_singular_postures() -> None:
         rows = _IKRows(ik, dt, n)
         assert rows.fast_pin  # this Pinocchio: one computeFrameJacobian per run
         rows.fast_pin = fast  # (False: the three calls of the single run)
-        A, H = rows.kinematics(Q)
-        P = H[:, :3, 3] + rng.normal(0.0, 0.003, (n, 3))
-        Z = H[:, :3, 2] + rng.normal(0.0, 0.03, (n, 3))
+        A, X = rows.kinematics(Q)
+        # the placements (R column-major, p) of each row: Pinocchio's, computed afresh
+        ref = kin.model.createData()
+        for k in range(n):
+            pin.framesForwardKinematics(kin.model, ref, Q[k])
+            M = ref.oMf[kin.fid_tool]
+            np.testing.assert_allclose(X[k, :9], M.rotation.ravel(order="F"), rtol=0, atol=1e-14)
+            np.testing.assert_allclose(X[k, 9:], M.translation, rtol=0, atol=1e-14)
+        P = X[:, 9:] + rng.normal(0.0, 0.003, (n, 3))
+        Z = X[:, 6:9] + rng.normal(0.0, 0.03, (n, 3))
         Z /= np.linalg.norm(Z, axis=1)[:, None]
-        got = rows.advance(Q, A, H, P, Z)
+        got = rows.advance(Q, A, X, P, Z)
         damped0 = ik.lean_stats[0]
         for k in range(n):
             ik.reset(Q[k])

@@ -365,7 +365,8 @@ class _Lockstep:
         if len(robots) != 1:
             raise ConfigError("lockstep: the runs of one call share the robot", field="robot")
         ikr = _IKRows(envs[0].ik, dt, N)
-        q_cmd = self.q_start.copy()  # (N, 7)
+        q_cmd = ikr.q  # (N, 7): the rows' commands (Pinocchio's row views: updated in place)
+        q_cmd[:] = self.q_start
         ff = np.asarray(envs[0].robot.kv, dtype=float) / np.asarray(envs[0].robot.kp, dtype=float)
 
         # controllers: batches over their rows; the recorded columns are the union of the
@@ -608,7 +609,7 @@ class _Lockstep:
                 sec["stops"] += c - c_last
                 c_last = c
             # -- 4. targets on the estimated surface, IK ----------------------------------
-            J, H = ikr.kinematics(q_cmd)  # Pinocchio per run
+            J, X = ikr.kinematics(q_cmd)  # Pinocchio per run
             if profile is not None:
                 c = clock()
                 sec["pinocchio"] += c - c_last
@@ -616,13 +617,13 @@ class _Lockstep:
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
             P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
             Z = Z_chunk[ic]
-            q_new = ikr.advance(q_cmd, J, H, P, Z, Zr_chunk[ic])
+            q_new = ikr.advance(q_cmd, J, X, P, Z, Zr_chunk[ic])
             qd = q_new - q_cmd
             qd /= dt
             u = ff * qd
             u += q_new  # servo_ctrl: q + (kv/kp) qdot
             if ids is None:
-                q_cmd = q_new
+                np.copyto(q_cmd, q_new)
             else:
                 q_cmd[ids] = q_new[ids]
             if profile is not None:
@@ -735,9 +736,19 @@ class _IKRows:
         # updateFramePlacement, no second forward pass), checked by
         # kinematics.local_pass_pose (as the single run's DiffIK.step_fast); a Pinocchio
         # that does otherwise gets the three calls
+        # Pinocchio's pass per run: one computeFrameJacobian (LOCAL); its backward pass
+        # leaves the world placement of the frame in data.iMf[0], read through a live view
+        # (kinematics.local_pass_pose: no updateFramePlacement, no second forward pass, no
+        # SE3 or 4x4 made), as the single run's DiffIK.step_fast; a Pinocchio that does
+        # otherwise gets the three calls. (One Data per row, whose N views one concatenate
+        # would gather, was slower in the tick: 48 Data of ~230 kB crowd the caches.)
         self.pdata = kin.model.createData()
-        self._oMf = self.pdata.iMf[0]
-        self.fast_pin = local_pass_pose(kin.model, self.pdata, self.fid, kin.q_home) is not None
+        self._pose = local_pass_pose(kin.model, self.pdata, self.fid, kin.q_home)
+        self.fast_pin = self._pose is not None
+        self.q = np.zeros((n, kin.nq))  # the rows' joint commands (a q0 not it is copied in)
+        self._q_rows = list(self.q)  # views made once
+        self.X = np.zeros((n, 12))  # the tool placements: R column-major (9), p (3)
+        self.Rc = np.zeros((n, 3, 3))  # R, contiguous (advance)
         self.dq_max = cfg.velocity_scale * np.asarray(kin.model.velocityLimit, float) * dt
         self.min_dq = float(np.min(self.dq_max))
         self.c_post = cfg.posture_gain * dt
@@ -755,7 +766,7 @@ class _IKRows:
         self.lim_p2, self.lim_w2 = (self.lim_p**2 * (1.0 - 1e-9), self.lim_w**2 * (1.0 - 1e-9))
         nv = kin.model.nv
         self.ew = np.zeros((n, 2, 3))
-        self.J, self.H = np.zeros((n, 6, nv)), np.zeros((n, 4, 4))
+        self.J = np.zeros((n, 6, nv))
         self.Jt, self.Gp = np.zeros((n, nv, 6)), np.zeros((n, 6, 6))
         self.rhs = np.zeros((n, 2, 5, 1))
         self.mats, self.test = np.zeros((n, 2, 5, 5)), np.zeros((n, 5, 5))
@@ -764,56 +775,61 @@ class _IKRows:
     def kinematics(self, q: Arr) -> tuple[Arr, Arr]:
         """One Pinocchio pass per row of ``q`` (N, 7): the tool-frame (LOCAL) Jacobians
         (N, 6, 7) (rows 0-4 the task; buffers, :meth:`advance` writes row 5) and the tool
-        placements (N, 4, 4)."""
+        placements (N, 12): the rotation column-major (9: its columns x, y, z in world
+        axes), then the position (3) [m]."""
         pm, pdata, fid = self.pm, self.pdata, self.fid
+        n = len(q)
+        if q is not self.q:
+            self.q[:n] = q
+        qs = self._q_rows[:n] if n < len(self._q_rows) else self._q_rows
+        J, X = self.J[:n], self.X[:n]
         Js: list[Arr] = []
-        Hl: list[Arr] = []
-        add_j, add_h = Js.append, Hl.append
+        add_j = Js.append
         if self.fast_pin:
-            cfj, oMf = pin.computeFrameJacobian, self._oMf
-            for qk in q:
+            cfj, pose = pin.computeFrameJacobian, self._pose
+            for k, qk in enumerate(qs):
                 add_j(cfj(pm, pdata, qk, fid, _LOCAL))
-                add_h(oMf.homogeneous)
+                X[k] = pose  # the live view of data.iMf[0]
         else:
             cjj, gfj = pin.computeJointJacobians, pin.getFrameJacobian
             ufp = pin.updateFramePlacement
-            for qk in q:
+            for k, qk in enumerate(qs):
                 cjj(pm, pdata, qk)
                 add_j(gfj(pm, pdata, fid, _LOCAL))
-                add_h(ufp(pm, pdata, fid).homogeneous)
-        n = len(Js)
-        J, H = self.J[:n], self.H[:n]  # (a concatenate into a buffer: 1.6x np.array's speed)
+                M = ufp(pm, pdata, fid)
+                X[k, :9] = M.rotation.ravel(order="F")
+                X[k, 9:] = M.translation
+        # (a concatenate into a buffer: 1.6x np.array's speed)
         np.concatenate(Js, out=J.reshape(6 * n, -1))
-        np.concatenate(Hl, out=H.reshape(4 * n, 4))
-        return J, H
+        return J, X
 
-    def advance(self, q0: Arr, J: Arr, H: Arr, P: Arr, Z: Arr, Zr: Arr | None = None) -> Arr:
+    def advance(self, q0: Arr, J: Arr, X: Arr, P: Arr, Z: Arr, Zr: Arr | None = None) -> Arr:
         """:meth:`avic.envs.arm.ik.DiffIK.step_fast` (free heading) on rows: the new joint
         commands (N, 7) from the commands ``q0`` (N, 7), the tool-frame Jacobians ``J``
         (N, 6, 7) of :meth:`kinematics` (rows 0-4 the task; row 5, about the tool axis, is
         overwritten with the posture step, as the single run's ``LeanDLS.solve_rows``) and
-        tool placements ``H`` (N, 4, 4) at ``q0``, the targets ``P`` (N, 3) [m] and unit
-        tool axes ``Z`` (N, 3) (``Zr``: their components permuted, ``(Z_zxy, Z_yzx)`` (2, N,
-        3), if known)."""
+        tool placements ``X`` (N, 12) (:meth:`kinematics`' layout) at ``q0``, the targets
+        ``P`` (N, 3) [m] and unit tool axes ``Z`` (N, 3) (``Zr``: their components permuted,
+        ``(Z_zxy, Z_yzx)`` (2, N, 3), if known)."""
         n = len(q0)
         lim_p, lim_w, g = self.lim_p, self.lim_w, self.g
         sh_test, sh_damp = self.sh_test, self.sh_damp
-        R = H[:, :3, :3]
         # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
         ew = self.ew[:n]  # (n, 2, 3): e_p, w
         e_p, w = ew[:, 0], ew[:, 1]
-        np.subtract(P, H[:, :3, 3], out=e_p)
+        np.subtract(P, X[:, 9:], out=e_p)
         n2 = np.vecdot(e_p, e_p)
         if _any(n2 > self.lim_p2):  # (below: |e_p| < lim_p, no sqrt needed)
             n_p = np.sqrt(n2)
             if _any(n_p > lim_p):
                 e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
-        # tilt error (tilt_error): the rotation vector turning the tool axis R[:, 2] onto Z
-        zt = R[:, :, 2]
+        # tilt error (tilt_error): the rotation vector turning the tool axis (R's column z,
+        # X[:, 6:9]) onto Z
+        zt = X[:, 6:9]
         if Zr is None:
             Zr = np.stack([Z[:, _ZXY], Z[:, _YZX]])
-        ax = H[:, _YZX, 2] * Zr[0]
-        ax -= H[:, _ZXY, 2] * Zr[1]
+        ax = X[:, _YZX_Z] * Zr[0]
+        ax -= X[:, _ZXY_Z] * Zr[1]
         s = np.sqrt(np.vecdot(ax, ax))
         c = np.vecdot(zt, Z)
         small = s < 1e-12
@@ -822,7 +838,7 @@ class _IKRows:
             np.multiply(ax, kw[:, None], out=w)
             flip = small & ~(c > 0.0)
             w[small] = 0.0
-            w[flip] = math.pi * R[flip, :, 0]
+            w[flip] = math.pi * X[flip, 0:3]
         else:
             np.multiply(ax, (np.arctan2(s, c) / s)[:, None], out=w)
         n2 = np.vecdot(w, w)
@@ -830,6 +846,8 @@ class _IKRows:
             n_w = np.sqrt(n2)
             if _any(n_w > lim_w):
                 w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
+        R = self.Rc[:n]  # (n, 3, 3): R, contiguous (a matmul with a strided view costs 2x)
+        np.copyto(R, X[:, :9].reshape(n, 3, 3).transpose(0, 2, 1))
         # LeanDLS.solve_rows on rows: with Jp = [A; dq_postᵀ] (J, its row 5 the posture step
         # c (q_home - q0)), one Gram matrix Jp Jpᵀ (n, 6, 6) gives G = A Aᵀ and A dq_post;
         # x_e = (G + d² W⁻²)⁻¹ ê, x_post = G⁻¹ A dq_post where G − t² W⁻² is positive
@@ -885,6 +903,7 @@ _any = np.count_nonzero  # the number of true rows: a test "any" 4x faster than 
 _CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
+_YZX_Z, _ZXY_Z = 6 + np.array([1, 2, 0]), 6 + np.array([2, 0, 1])  # R's column z, permuted
 _DOT_PAIRS = np.array([3, 2, 2, 3])  # the partners of (FW, FC, NT, NE) in the dot products
 _ZXY = np.array([2, 0, 1])
 _uclip = (getattr(np, "_core", None) or np.core).umath.clip  # the ufunc, as avic.envs.arm.ik
