@@ -277,15 +277,18 @@ class _Pose:
         self.time = 0.0
 
 
-@pytest.mark.parametrize("fixed", [False, True])
-def test_proxies_on_rows_equal_each_runs_contact_proxy(fixed: bool) -> None:
+@pytest.mark.parametrize("fixed", [False, True, "identity"])
+def test_proxies_on_rows_equal_each_runs_contact_proxy(fixed: bool | str) -> None:
     """_ProxyRows.update against ContactProxy.update (the single run's), step by step: two
     scenes (sinusoid, complex on a slope) with moving surface bodies, tilting (or, with
-    ``fixed``, tilted once and read once by the rows, as a slide mount) and tools that sweep
-    along and across the waves, one run stopped half way."""
+    ``fixed``, tilted once and read once by the rows, as a slide mount; "identity": not
+    rotated at all, the rows' shortcut) and tools that sweep along and across the waves, one
+    run stopped half way."""
     from avic.envs.arm.lockstep import _ProxyRows
 
     def rot(step: int, k: int) -> np.ndarray:
+        if fixed == "identity":
+            return np.eye(3)
         th = 0.05 + 0.01 * k if fixed else 0.02 * np.sin(0.1 * step + k)
         return np.array([[np.cos(th), 0.0, np.sin(th)], [0.0, 1.0, 0.0],
                          [-np.sin(th), 0.0, np.cos(th)]])  # fmt: skip
@@ -298,14 +301,15 @@ def test_proxies_on_rows_equal_each_runs_contact_proxy(fixed: bool) -> None:
         for p in px:
             p.reset()
         segs.append(_FakeSeg(px, list(range(3 * len(segs), 3 * len(segs) + 3))))
-        segs[-1].fixed_parent = fixed
+        segs[-1].fixed_parent = bool(fixed)
         segs[-1].Rb[:] = [rot(0, k).reshape(9) for k in range(3)]
         singles.append([copy.copy(sc.proxy) for _ in range(3)])
     for row in singles:
         for p in row:
             p.reset()
     rows = _ProxyRows(segs)
-    assert rows.fixed == fixed
+    assert rows.fixed == bool(fixed)
+    assert rows.ident == (fixed == "identity")
     rng = np.random.default_rng(7)
     live = np.ones(6, dtype=bool)
     for step in range(60):

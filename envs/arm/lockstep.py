@@ -1264,22 +1264,30 @@ class _WaveRows:
         for j, (_, waves) in enumerate(terms):
             for w, (k, ph, a, ak) in enumerate(waves):
                 self.K[j, w], self.PH[j, w], self.A[j, w], self.AK[j, w] = k, ph, a, ak
+        # the buffers of at(): its terms (n, 2, W), their sums (n, 2) and the views of both
+        self.S, self.acc = np.zeros((n, 2, W)), np.zeros((n, 2))
+        self.S_w = [self.S[:, :, w] for w in range(W)]
+        self.S_sin, self.S_cos = self.S[:, 0], self.S[:, 1]
+        self.acc_f, self.acc_fu = self.acc[:, 0], self.acc[:, 1]
 
     def at(self, u: Arr) -> tuple[Arr, Arr]:
-        """``(f, f_u)`` (n,) at local ``u`` (n,) [m] (``f_v`` is 0 for this family)."""
-        f = self.t * u
+        """``(f, f_u)`` (n,) at local ``u`` (n,) [m] (``f_v`` is 0 for this family): views of
+        a buffer, valid until the next call."""
         if not self.W:
-            return f, self.t
+            return self.t * u, self.t
         arg = u[:, None] * self.K
         arg += self.PH
-        sa = self.A * np.sin(arg)
-        ca = self.AK * np.cos(arg)
-        fu = self.t + ca[:, 0]
-        f = f + sa[:, 0]
-        for w in range(1, self.W):
-            f = f + sa[:, w]
-            fu = fu + ca[:, w]
-        return f, fu
+        # self.S (n, 2, W): A sin(arg), A k cos(arg)
+        np.sin(arg, out=self.S_sin)
+        self.S_sin *= self.A
+        np.cos(arg, out=self.S_cos)
+        self.S_cos *= self.AK
+        acc = self.acc  # (n, 2): f = t u + Σ A sin, f_u = t + Σ A k cos, term by term
+        np.multiply(self.t, u, out=self.acc_f)
+        np.copyto(self.acc_fu, self.t)
+        for Sw in self.S_w:
+            acc += Sw
+        return self.acc_f, self.acc_fu
 
 
 class _Surfaces:
@@ -1355,38 +1363,51 @@ class _ProxyRows:
         self.normal: Arr | None = None  # (n, 3) world, after the first update
         self.pos, self.quat = np.zeros((n, 3)), np.zeros((n, 4))
         self.nl = np.zeros((n, 3))  # the local normal (n_u, n_v = 0, n_w)
-        if not self.one:
-            self.bufs = (np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 9)))
         # surface bodies that cannot turn (slide mounts): their rotations read once, now
         self.fixed = all(getattr(sg, "fixed_parent", False) for sg in segs)
         self.Rt: Arr | None = None
+        self.ident = False
         if self.fixed:
             self.Rt = np.concatenate([sg.R_parent() for sg in segs]).reshape(n, 3, 3)
             self.RtT = np.ascontiguousarray(self.Rt.transpose(0, 2, 1))
+            # unrotated bodies (the paper's scenes): R^T x and R n are x and n themselves
+            # (einsum's sums 1 x_i + 0 x_j are x_i: the same values)
+            self.ident = bool(np.array_equal(self.Rt, np.broadcast_to(np.eye(3), self.Rt.shape)))
+        self.Rb = np.zeros((n, 9))  # the rotations of bodies that can turn, each update
+        # c - p_body, (n, 3), by segment (the live views of its inputs): two buffers in turn
+        # (the last update's is kept as self.last)
+        self._D = (np.zeros((n, 3)), np.zeros((n, 3)))
+        self._diff = []
+        for D in self._D:
+            ops, a = [], 0
+            for sg in segs:
+                b = a + len(sg.rows)
+                ops.append((sg.p_tool_geom(), sg.p_parent(), D[a:b]))
+                a = b
+            self._diff.append(ops)
+        self._turn = 0
 
-    def _inputs(self) -> tuple[Arr, Arr, Arr | None]:
-        """The tool sphere centres, the surface bodies' positions and (unless fixed) their
-        rotations, (n, 3), (n, 3), (n, 9)."""
-        if self.one:
-            sg = self.segs[0]
-            return sg.p_tool_geom(), sg.p_parent(), None if self.fixed else sg.R_parent()
-        segs, (C, B, Rb) = self.segs, self.bufs
-        np.concatenate([sg.p_tool_geom() for sg in segs], out=C)
-        np.concatenate([sg.p_parent() for sg in segs], out=B)
+    def _inputs(self) -> tuple[Arr, Arr | None]:
+        """The tool sphere centres less the surface bodies' positions and (unless fixed) the
+        bodies' rotations, (n, 3), (n, 9)."""
+        self._turn ^= 1
+        for C, B, d in self._diff[self._turn]:
+            np.subtract(C, B, out=d)
+        D = self._D[self._turn]
         if self.fixed:
-            return C, B, None
-        np.concatenate([sg.R_parent() for sg in segs], out=Rb)
-        return C, B, Rb
+            return D, None
+        np.concatenate([sg.R_parent() for sg in self.segs], out=self.Rb)
+        return D, self.Rb
 
     def update(self, live: NDArray[np.bool_]) -> None:
         """Move the proxies of the rows ``live`` (n,) (the others are not stepped: their
         values are computed and ignored)."""
-        C, B, Rb = self._inputs()  # tool sphere centres, surface bodies' poses
+        D, Rb = self._inputs()  # tool sphere centres less the bodies' positions, rotations
         n = self.n
         Rt = self.Rt if Rb is None else Rb.reshape(n, 3, 3)
         assert Rt is not None
         # R^T (c - p_body): the sphere centre in the body frame (the scalar code's sums)
-        c = np.einsum("nji,nj->ni", Rt, C - B)
+        c = D if self.ident else np.einsum("nji,nj->ni", Rt, D)
         if self.first:  # no last position: no extrapolation, the foot starts under c
             self.first = False
             cx = c
@@ -1448,8 +1469,11 @@ class _ProxyRows:
         nl = self.nl
         nl[:, 0] = nu
         nl[:, 2] = inv
-        RtT = self.RtT if Rb is None else np.ascontiguousarray(Rt.transpose(0, 2, 1))
-        self.normal = np.einsum("nji,nj->ni", RtT, nl)
+        if self.ident:
+            self.normal = nl  # (its rows are rewritten by the next update only)
+        else:
+            RtT = self.RtT if Rb is None else np.ascontiguousarray(Rt.transpose(0, 2, 1))
+            self.normal = np.einsum("nji,nj->ni", RtT, nl)
         if self.one:
             self.segs[0].set_proxy(pos, quat)
             return
