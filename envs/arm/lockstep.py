@@ -358,7 +358,11 @@ class _Lockstep:
             nz = zp[..., 0] * zp[..., 0] + zp[..., 1] * zp[..., 1]
             nz += zp[..., 2] * zp[..., 2]
             Zc = zp / np.sqrt(nz)[..., None]
-            return inputs, Zc, np.stack([Zc[..., _ZXY], Zc[..., _YZX]], axis=1)  # (_CHUNK, 2, N, 3)
+            return (
+                inputs,
+                Zc,
+                np.concatenate([Zc[..., _ZXY], Zc[..., _YZX]], axis=-1),
+            )  # (_CHUNK, N, 6)
 
         # IK: one Pinocchio model (one robot per call), the rows of every run's DiffIK
         robots = {e.robot for e in envs}
@@ -765,12 +769,21 @@ class _IKRows:
         # squared norms at most these have a norm below the limit (a margin far above rounding)
         self.lim_p2, self.lim_w2 = (self.lim_p**2 * (1.0 - 1e-9), self.lim_w**2 * (1.0 - 1e-9))
         nv = kin.model.nv
+        self.lim2 = np.array([self.lim_p2, self.lim_w2])
         self.ew = np.zeros((n, 2, 3))
         self.J = np.zeros((n, 6, nv))
         self.Jt, self.Gp = np.zeros((n, nv, 6)), np.zeros((n, 6, 6))
         self.rhs = np.zeros((n, 2, 5, 1))
         self.mats, self.test = np.zeros((n, 2, 5, 5)), np.zeros((n, 5, 5))
         self.u1 = np.ones((n, 6))
+        self.X6, self.T6, self.ax = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 3))
+        self.post, self.dq = np.zeros((n, nv)), np.zeros((n, nv, 1))
+        # the constants tiled to the rows (contiguous operands of one shape)
+        self.damp_n = np.ascontiguousarray(np.broadcast_to(self.sh_damp, (n, 5, 5)))
+        self.test_n = np.ascontiguousarray(np.broadcast_to(self.sh_test, (n, 5, 5)))
+        self.cqh_n = np.ascontiguousarray(np.broadcast_to(self.c_qhome, (n, nv)))
+        self.ncp_n = np.full((n, nv), -self.c_post)
+        self._views: dict[int, tuple[Any, ...]] = {}
 
     def kinematics(self, q: Arr) -> tuple[Arr, Arr]:
         """One Pinocchio pass per row of ``q`` (N, 7): the tool-frame (LOCAL) Jacobians
@@ -803,6 +816,21 @@ class _IKRows:
         np.concatenate(Js, out=J.reshape(6 * n, -1))
         return J, X
 
+    def _bufs(self, n: int) -> tuple[Any, ...]:
+        """The scratch views of :meth:`advance` for ``n`` rows (made once per n)."""
+        v = self._views.get(n)
+        if v is None:
+            ew = self.ew[:n]
+            mats, rhs = self.mats[:n], self.rhs[:n]
+            v = (ew, ew[:, 0], ew[:, 1], self.J[:n, 5], self.Jt[:n], self.Gp[:n],
+                 self.Gp[:n, :5, :5], self.Gp[:n, :5, 5], mats, mats[:, 0], mats[:, 1],
+                 self.test[:n], rhs, rhs[:, 0, :, 0], rhs[:, 1, :, 0], self.u1[:n],
+                 self.u1[:n, :5], self.Rc[:n], self.X6[:n], self.T6[:n], self.ax[:n],
+                 self.post[:n], self.damp_n[:n], self.test_n[:n], self.cqh_n[:n],
+                 self.ncp_n[:n], self.dq[:n], self.dq[:n, :, 0])  # fmt: skip
+            self._views[n] = v
+        return v
+
     def advance(self, q0: Arr, J: Arr, X: Arr, P: Arr, Z: Arr, Zr: Arr | None = None) -> Arr:
         """:meth:`avic.envs.arm.ik.DiffIK.step_fast` (free heading) on rows: the new joint
         commands (N, 7) from the commands ``q0`` (N, 7), the tool-frame Jacobians ``J``
@@ -810,28 +838,26 @@ class _IKRows:
         overwritten with the posture step, as the single run's ``LeanDLS.solve_rows``) and
         tool placements ``X`` (N, 12) (:meth:`kinematics`' layout) at ``q0``, the targets
         ``P`` (N, 3) [m] and unit tool axes ``Z`` (N, 3) (``Zr``: their components permuted,
-        ``(Z_zxy, Z_yzx)`` (2, N, 3), if known)."""
+        ``[Z_zxy, Z_yzx]`` (N, 6), if known). The result is a buffer (the next call
+        overwrites it).
+
+        Operands are kept contiguous and of one shape where it matters (constants tiled to
+        (N, ...)): a numpy call on small strided or broadcast operands loops over its rows
+        (1-3x the call's cost at N = 48)."""
         n = len(q0)
+        (ew, e_p, w, J5, Jt, Gp, Gp55, Gp5, mats, Gd, G, test, rhs, e, rhs_post, u1, u1h, R,
+         X6, T6, ax, post, damp, tshift, cqh, ncp, dq3, dq) = self._bufs(n)  # fmt: skip
         lim_p, lim_w, g = self.lim_p, self.lim_w, self.g
-        sh_test, sh_damp = self.sh_test, self.sh_damp
-        # position error, limited to max_speed dt: e_p min(1, lim / |e_p|) (a factor 1 is exact)
-        ew = self.ew[:n]  # (n, 2, 3): e_p, w
-        e_p, w = ew[:, 0], ew[:, 1]
+        # the errors: position e_p = P - p, tilt w (tilt_error): the rotation vector turning
+        # the tool axis (R's column z, X[:, 6:9]) onto Z, w = atan2(|z x Z|, z.Z) (z x Z)/|z x Z|
         np.subtract(P, X[:, 9:], out=e_p)
-        n2 = np.vecdot(e_p, e_p)
-        if _any(n2 > self.lim_p2):  # (below: |e_p| < lim_p, no sqrt needed)
-            n_p = np.sqrt(n2)
-            if _any(n_p > lim_p):
-                e_p *= np.minimum(1.0, lim_p / np.maximum(n_p, _TINY))[:, None]
-        # tilt error (tilt_error): the rotation vector turning the tool axis (R's column z,
-        # X[:, 6:9]) onto Z
-        zt = X[:, 6:9]
         if Zr is None:
-            Zr = np.stack([Z[:, _ZXY], Z[:, _YZX]])
-        ax = X[:, _YZX_Z] * Zr[0]
-        ax -= X[:, _ZXY_Z] * Zr[1]
+            Zr = np.concatenate([Z[:, _ZXY], Z[:, _YZX]], axis=1)
+        np.take(X, _ZT6, axis=1, out=X6, mode="clip")  # [z_yzx, z_zxy] (valid: no check)
+        np.multiply(X6, Zr, out=T6)
+        np.subtract(T6[:, :3], T6[:, 3:], out=ax)  # z x Z
         s = np.sqrt(np.vecdot(ax, ax))
-        c = np.vecdot(zt, Z)
+        c = np.vecdot(X[:, 6:9], Z)
         small = s < 1e-12
         if _any(small):  # aligned (no tilt) or antiparallel (pi about the tool x axis)
             kw = np.arctan2(s, c) / np.where(small, 1.0, s)
@@ -841,48 +867,45 @@ class _IKRows:
             w[flip] = math.pi * X[flip, 0:3]
         else:
             np.multiply(ax, (np.arctan2(s, c) / s)[:, None], out=w)
-        n2 = np.vecdot(w, w)
-        if _any(n2 > self.lim_w2):
-            n_w = np.sqrt(n2)
-            if _any(n_w > lim_w):
-                w *= np.minimum(1.0, lim_w / np.maximum(n_w, _TINY))[:, None]
-        R = self.Rc[:n]  # (n, 3, 3): R, contiguous (a matmul with a strided view costs 2x)
-        np.copyto(R, X[:, :9].reshape(n, 3, 3).transpose(0, 2, 1))
+        # both limited, to max_speed dt and max_angular_speed dt: e min(1, lim / |e|) (a factor
+        # 1 is exact); squared norms below lim² (less a margin) need no square root
+        n2 = np.vecdot(ew, ew)  # (n, 2): |e_p|², |w|²
+        if _any(n2 > self.lim2):
+            for j, lim in ((0, lim_p), (1, lim_w)):
+                nj = np.sqrt(n2[:, j])
+                if _any(nj > lim):
+                    ew[:, j] *= np.minimum(1.0, lim / np.maximum(nj, _TINY))[:, None]
+        np.copyto(R, X[:, :9].reshape(n, 3, 3).transpose(0, 2, 1))  # (n, 3, 3): R, contiguous
         # LeanDLS.solve_rows on rows: with Jp = [A; dq_postᵀ] (J, its row 5 the posture step
         # c (q_home - q0)), one Gram matrix Jp Jpᵀ (n, 6, 6) gives G = A Aᵀ and A dq_post;
         # x_e = (G + d² W⁻²)⁻¹ ê, x_post = G⁻¹ A dq_post where G − t² W⁻² is positive
         # definite (the smallest singular value above t), and one product Jpᵀ [x_e − x_post; 1]
         # gives Aᵀ (x_e − x_post) + dq_post
-        np.multiply(q0, -self.c_post, out=J[:, 5])
-        J[:, 5] += self.c_qhome
-        Jt = self.Jt[:n]
+        np.multiply(q0, ncp, out=post)  # -c q0 + c q_home, contiguous, then into row 5
+        post += cqh
+        J5[...] = post
         np.copyto(Jt, J.transpose(0, 2, 1))  # (n, 7, 6): a contiguous operand (3x matmul speed)
-        Gp = np.matmul(J, Jt, out=self.Gp[:n])  # (n, 6, 6)
+        np.matmul(J, Jt, out=Gp)  # (n, 6, 6)
         # contiguous operands: numpy's linalg and ufuncs on strided 4-D views cost 1.5-3x
-        mats, rhs, test = self.mats[:n], self.rhs[:n], self.test[:n]
-        G = mats[:, 1]  # (n, 2, 5, 5): G + d² W⁻², G (contiguous: the strided Gp once)
-        np.copyto(G, Gp[:, :5, :5])
-        np.add(G, sh_damp, out=mats[:, 0])
-        np.add(G, sh_test, out=test)  # G − t² W⁻²
+        np.copyto(G, Gp55)  # (mats (n, 2, 5, 5): G + d² W⁻², G)
+        np.add(G, damp, out=Gd)
+        np.add(G, tshift, out=test)  # G − t² W⁻²
         # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
         # solve), times the gain: the right-hand side of the first solve
         et = np.matmul(ew, R)  # (n, 2, 3): R^T e_p, R^T w
-        e = rhs[:, 0, :, 0]  # (n, 5) view
-        np.multiply(et[:, 0], g, out=e[:, :3])
-        np.multiply(et[:, 1, :2], g, out=e[:, 3:])
-        rhs[:, 1, :, 0] = Gp[:, :5, 5]
+        np.multiply(et.reshape(n, 6)[:, :5], g, out=e)
+        rhs_post[...] = Gp5
         ok = _pos_def(test)
         all_ok = _any(ok) == n
-        u1 = self.u1[:n]  # (n, 6): [x_e - x_post; 1]
         if all_ok:
             x = _solve(mats, rhs)
-            np.subtract(x[:, 0, :, 0], x[:, 1, :, 0], out=u1[:, :5])
+            np.subtract(x[:, 0, :, 0], x[:, 1, :, 0], out=u1h)
         else:
-            u1[:, :5] = 0.0
+            u1h[...] = 0.0
             if _any(ok):
                 x = _solve(mats[ok], rhs[ok])
                 u1[ok, :5] = x[:, 0, :, 0] - x[:, 1, :, 0]
-        dq = np.matmul(Jt, u1[:, :, None])[:, :, 0]  # (n, 7)
+        np.matmul(Jt, u1[:, :, None], out=dq3)  # (n, 7, 1)
         if not all_ok:
             dls = self.dls
             for k in np.flatnonzero(~ok).tolist():  # near a singularity: LeanDLS itself
@@ -903,7 +926,7 @@ _any = np.count_nonzero  # the number of true rows: a test "any" 4x faster than 
 _CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
-_YZX_Z, _ZXY_Z = 6 + np.array([1, 2, 0]), 6 + np.array([2, 0, 1])  # R's column z, permuted
+_ZT6 = np.array([7, 8, 6, 8, 6, 7])  # R's column z (X[:, 6:9]) permuted: [z_yzx, z_zxy]
 _DOT_PAIRS = np.array([3, 2, 2, 3])  # the partners of (FW, FC, NT, NE) in the dot products
 _ZXY = np.array([2, 0, 1])
 _uclip = (getattr(np, "_core", None) or np.core).umath.clip  # the ufunc, as avic.envs.arm.ik
