@@ -318,8 +318,15 @@ class _Lockstep:
         mass = np.array([float(c.tool_mass or 0.0) for c in cfgs])
         grav = np.array([tuple(float(v) for v in c.gravity) for c in cfgs])  # (N, 3)
         com = np.array([tuple(float(v) for v in (c.tool_com or (0.0, 0.0, 0.0))) for c in cfgs])
-        com_yzx, com_zxy = com[:, _YZX], com[:, _ZXY]  # c × W = c_yzx W_zxy - c_zxy W_yzx
-        mass_c = mass[:, None]
+        # c × W = c_yzx W_zxy - c_zxy W_yzx: [c_yzx, c_zxy] * [W_zxy, W_yzx] (N, 6) in one product
+        com6 = np.concatenate([com[:, _YZX], com[:, _ZXY]], axis=1)
+        W6, P6 = np.zeros((N, 6)), np.zeros((N, 6))
+        mass3 = np.ascontiguousarray(np.broadcast_to(mass[:, None], (N, 3)))
+        # gravity along world z in every run (the usual case): R^T g = g_z R's row z (the
+        # einsum's sums 0 x + 0 y + g_z z are g_z z: the same values), one product
+        g_z = bool(np.all(grav[:, :2] == 0.0))
+        gz3 = np.ascontiguousarray(np.broadcast_to(grav[:, 2:], (N, 3)))
+        Wg = np.zeros((N, 3))
         bias_f = np.array([tuple(float(v) for v in c.bias_force) for c in cfgs])
         bias_t = np.array([tuple(float(v) for v in c.bias_torque) for c in cfgs])
         up = np.array([0.0, 0.0, 1.0])
@@ -408,6 +415,10 @@ class _Lockstep:
         W = 29 + nf
         rec = np.empty((N, int(m_rec.max()), W))
         buf = np.empty((_CHUNK, N, W))
+        # each slot's column views (made once: a view costs a call)
+        slots = [(b, b[:, :2], b[:, 2], b[:, 3], b[:, 4], b[:, 5], b[:, 6:13], b[:, 13:16],
+                  b[:, 16:19], b[:, 19:22], b[:, 22:25], b[:, 25], b[:, 26:29], b[:, 29:])
+                 for b in buf]  # fmt: skip
         due_buf = np.zeros((_CHUNK, N), dtype=bool)
         c_fill = 0  # ticks in buf
         chunk_all = True  # every run recorded at every tick of buf
@@ -477,14 +488,19 @@ class _Lockstep:
             if simple:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
-                    W = np.einsum("nji,nj->ni", Rm, grav)  # m Rᵀg, sensor axes
-                    W *= mass_c
-                    w_f = F + W
+                    if g_z:  # m Rᵀg, sensor axes
+                        np.multiply(Rm[:, 2], gz3, out=Wg)
+                    else:
+                        np.einsum("nji,nj->ni", Rm, grav, out=Wg)
+                    Wg *= mass3
+                    w_f = F + Wg
                     if any_bias_f:  # (+ 0.0 changes nothing)
                         w_f += bias_f
-                    w_t = com_yzx * W[:, _ZXY]  # τ + c × W + bias, the scalar's order
-                    w_t += TAU
-                    w_t -= com_zxy * W[:, _YZX]
+                    # τ + c × W + bias, the scalar's order: (c_yzx W_zxy + τ) - c_zxy W_yzx
+                    np.take(Wg, _ZXY_YZX, axis=1, out=W6, mode="clip")
+                    np.multiply(com6, W6, out=P6)
+                    w_t = np.add(P6[:, :3], TAU)
+                    w_t -= P6[:, 3:]
                     if any_bias_t:
                         w_t += bias_t
                     k_last = k_now
@@ -556,23 +572,25 @@ class _Lockstep:
                 due = active & (i % every == 0) & fin
             age: Arr | None = None
             if due is not None and _any(due):
-                block = buf[c_fill]  # (N, W): the rows of tick i
-                block[:, :2] = f2  # f_meas, f_true
-                np.subtract(z_tool0, h, out=block[:, 2])
-                np.subtract(z_tool0, zest, out=block[:, 3])
-                block[:, 4] = e_hat
-                np.logical_and(NC > 0, f_true > 0.0, out=block[:, 5])
-                block[:, 6:13] = Q7
-                block[:, 13:16] = PT
-                block[:, 16:19] = NE
-                block[:, 19:22] = FW
-                np.einsum("nji,nj->ni", RmT, w_t, out=block[:, 22:25])  # torque, world axes
-                age = np.subtract(t, t_fresh, out=block[:, 25])
-                block[:, 26:29] = FC
+                # (N, W): the rows of tick i, and its columns
+                (_, b_f2, b_xe, b_xr, b_e, b_c, b_q, b_pt, b_ne, b_fw, b_tw, b_age, b_fc,
+                 b_ctl) = slots[c_fill]  # fmt: skip
+                b_f2[...] = f2  # f_meas, f_true
+                np.subtract(z_tool0, h, out=b_xe)
+                np.subtract(z_tool0, zest, out=b_xr)
+                b_e[...] = e_hat
+                np.logical_and(NC > 0, f_true > 0.0, out=b_c)
+                b_q[...] = Q7
+                b_pt[...] = PT
+                b_ne[...] = NE
+                b_fw[...] = FW
+                np.einsum("nji,nj->ni", RmT, w_t, out=b_tw)  # torque, world axes
+                age = np.subtract(t, t_fresh, out=b_age)
+                b_fc[...] = FC
                 if nf and rec_into is not None:
-                    rec_into(block[:, 29:])
+                    rec_into(b_ctl)
                 elif nf:
-                    block[:, 29:] = ctl_rec
+                    b_ctl[...] = ctl_rec
                 due_buf[c_fill] = due
                 if chunk_all and _any(due) != N:
                     chunk_all = False
@@ -926,6 +944,7 @@ _any = np.count_nonzero  # the number of true rows: a test "any" 4x faster than 
 _CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
+_ZXY_YZX = np.array([2, 0, 1, 1, 2, 0])  # [x_zxy, x_yzx] of an (N, 3)
 _ZT6 = np.array([7, 8, 6, 8, 6, 7])  # R's column z (X[:, 6:9]) permuted: [z_yzx, z_zxy]
 _DOT_PAIRS = np.array([3, 2, 2, 3])  # the partners of (FW, FC, NT, NE) in the dot products
 _ZXY = np.array([2, 0, 1])
@@ -1339,8 +1358,8 @@ class _Surfaces:
             n[:] = hn[:, 1:]
             return hn[:, 0]
         d = p[:, :2] - self.cxy  # (n, 2): x - c_x, y - c_y
-        u = self.c * d[:, 0]
-        u += self.s * d[:, 1]
+        d *= self.cs  # (c (x - c_x), s (y - c_y))
+        u = d[:, 0] + d[:, 1]
         f, fu = wr.at(u)
         g = self.cs * fu[:, None]  # (n, 2): c f_u - s f_v, s f_u + c f_v with f_v = 0
         g2 = g * g
