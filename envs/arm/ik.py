@@ -36,8 +36,9 @@ about 15 µs instead of about 60 µs.
 from __future__ import annotations
 
 import math
+import struct
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal, cast
 
 import mujoco
 import numpy as np
@@ -263,8 +264,12 @@ class LeanDLS:
         self._Gp = self._buf.reshape(m + 1, m + 1)
         self._Gp_G = self._Gp[:m, :m]
         self._rhs_p = self._buf[m * m - m : m * m + 2 * m]
-        self._rhs_p_head = self._rhs_p[: 2 * m]
         self._zeros = (0.0,) * m
+        # [0; ê] written by one C call (a numpy slice assignment from a tuple: 0.5 against
+        # 0.2 µs), at the right-hand side's byte offset in the buffer
+        self._pack_rhs = struct.Struct(f"{2 * m}d").pack_into
+        self._buf_bytes = memoryview(cast(Any, self._buf)).cast("B")
+        self._rhs_off = (m * m - m) * self._buf.itemsize
         self._u1 = np.ones(m + 1)  # [u; 1]: Jpᵀ [u; 1] = Âᵀ u + dq_post
         self._u1_head = self._u1[:m]
         self.damped = 0
@@ -286,7 +291,7 @@ class LeanDLS:
         """
         mujoco.mju_mulMatMatT(self._Gp, Jp, Jp)
         np.add(self._Gp_G, self._shift, self._blocks)  # diag(G - t² W⁻², G + d² W⁻², G)
-        self._rhs_p_head[:] = self._zeros + e_hat  # [0; ê]; b follows in place
+        self._pack_rhs(self._buf_bytes, self._rhs_off, *self._zeros, *e_hat)  # [0; ê]; b follows
         m = self.m
         if mujoco.mju_cholFactor(self._M, _MINDIAG) != 3 * m:  # near a singularity
             return self.solve(Jp[:m], e_hat, Jp[m].copy())
