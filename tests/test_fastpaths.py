@@ -472,6 +472,15 @@ def _bitwise(a, b) -> bool:
     return True
 
 
+def _controller_state(c) -> tuple:
+    """Every float, int and bool of a scalar controller, its NTD and filter, as bits."""
+    vals = {k: v for k, v in vars(c).items() if type(v) in (float, int, bool)}
+    if c._ntd is not None:
+        vals["ntd"] = (c._ntd.v1, c._ntd.v2)
+    vals["filter"] = (c._filter.e, c._filter.e_dot)
+    return tuple(sorted((k, repr(v), type(v).__name__) for k, v in vals.items()))
+
+
 def _lean_cases():
     plane = ARM["arm-plane"].replace(duration=0.5)
     yield "freeform-faults", ARM["arm-freeform"].replace(duration=0.6).replace(
@@ -497,6 +506,12 @@ def _lean_cases():
     yield "filtered", plane.replace(arm=plane.arm.replace(sensor=plane.arm.sensor.replace(
         filter_coefficient=0.4, delay_samples=2)))  # fmt: skip
     yield "plane-z0-3cm", plane.replace(surface=plane.surface.replace(z0=0.03))
+    # the controller's per-dt part inline (_inline_law): the speed cap binding on the
+    # approach, the other kinds (no NTD; σ from the ANFIS), adapting every fifth tick
+    yield "capped", plane.replace(controller=plane.controller.replace(max_rate=0.004))
+    yield "aic-1khz", plane.with_controller("aic").replace(
+        duration=0.3, arm=plane.arm.replace(control_dt=0.001))  # fmt: skip
+    yield "anfis", plane.with_controller("pid_p_anfis_avic")
 
 
 @pytest.mark.parametrize(
@@ -505,7 +520,7 @@ def _lean_cases():
 def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
     """simulate_arm's fused loop against the loop over ArmEnv._tick: the same operations in
     the same order, so bit for bit: the trace, what the observer is given, the stop, the
-    profile's tick count, the scene and the sensor as the run leaves them."""
+    profile's tick count, the scene, the sensor and the controller as the run leaves them."""
     sensors: list[FTSensor] = []
 
     class Sensor(FTSensor):
@@ -535,8 +550,10 @@ def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
 
         scene = build_scene(scn)
         prof = LoopProfile()
-        tr = simulate_arm(scn, observer=Obs(), scene=scene, profile=prof)
-        state = (scene.data.qpos.copy(), scene.model.geom_contype.copy())
+        ctl = build(arm_run.arm_controller_config(scn))
+        assert arm_run._inline_law(ctl)  # the lean loop's inline controller is what is tested
+        tr = simulate_arm(scn, ctl, observer=Obs(), scene=scene, profile=prof)
+        state = (scene.data.qpos.copy(), scene.model.geom_contype.copy(), _controller_state(ctl))
         if lean and not tr.stop_reason:  # the env loop senses the end too (its last Obs)
             take, idx, _ = arm_run.scene_row_reader(scene)
             row = np.empty(len(idx))
@@ -553,6 +570,9 @@ def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
     assert got_ticks == ref_ticks
     np.testing.assert_array_equal(got_state[0], ref_state[0])
     np.testing.assert_array_equal(got_state[1], ref_state[1])
+    assert got_state[2] == ref_state[2]
+    if name == "capped":  # (the case binds: the cap held the filter at some tick)
+        assert np.any(np.abs(np.diff(got.e_hat)) >= 0.004 * scn.arm.control_dt * (1 - 1e-9))
     if name.endswith("stop"):
         assert got.stop_reason
         assert got.stop_reason == ref.stop_reason
