@@ -1198,6 +1198,9 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     # an ImpedanceController's per-dt part inline on local variables (its slow part, the
     # adaptive law and the NTD, through its own adapt_law: _inline_law), else its step
     law = _inline_law(controller)
+    # its recorded fields (rec.fields, _Rows) in _LAW_FIELDS' order: packed from the locals,
+    # σ, Γ and the delta_b / delta_k properties (no attrgetter, no sync of the others)
+    law_rec = law and rec.fd_mode == "field" and rec.fields == _LAW_FIELDS
     if law:
         ctl = controller
         flt = ctl._filter
@@ -1298,11 +1301,17 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             c4 = clock()
             t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            if law:  # the recorded fields read the controller
-                ctl.delta_f, ctl.integral, ctl.u = c_df, c_int, c_u
-                flt.e, flt.e_dot = c_e, c_v
-            pack(cooked, rb * jb, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref, in_contact,
-                 nex, ney, nez, age, fcx, fcy, fcz, e_hat, *get_ctl(controller))  # fmt: skip
+            if law_rec:  # RECORD_FIELDS: the locals, the adapted terms and the properties
+                flt.e, flt.e_dot = c_e, c_v  # (delta_b and delta_k read the filter)
+                pack(cooked, rb * jb, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref,
+                     in_contact, nex, ney, nez, age, fcx, fcy, fcz, e_hat, c_fds, c_fdd, c_df,
+                     ctl.sigma, ctl.gamma_b, ctl.gamma_k, ctl.delta_b, ctl.delta_k, c_int, c_u)  # fmt: skip
+            else:
+                if law:  # the recorded fields read the controller
+                    ctl.delta_f, ctl.integral, ctl.u = c_df, c_int, c_u
+                    flt.e, flt.e_dot = c_e, c_v
+                pack(cooked, rb * jb, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref,
+                     in_contact, nex, ney, nez, age, fcx, fcy, fcz, e_hat, *get_ctl(controller))  # fmt: skip
             j += 1
             jb += 1
             if jb >= _CHUNK:
@@ -1502,6 +1511,13 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     env._guard_next = guard_next
     env.t_phys, env.t_sens, env.t_surf, env.t_cont, env.t_ik = t_phys, t_sens, t_surf, t_cont, t_ik
     return stop, ticks, t_ctl, t_rec, last_obs
+
+
+_LAW_FIELDS = ("fd_smooth", "fd_dot", "delta_f", "sigma", "gamma_b", "gamma_k", "delta_b",
+               "delta_k", "integral", "u")  # fmt: skip
+"""ImpedanceController.RECORD_FIELDS in the order :func:`_loop_lean` packs them with the law
+inline (a controller recording other fields, or these in another order, is packed by its
+getter)."""
 
 
 def _inline_law(controller) -> bool:
