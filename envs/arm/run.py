@@ -1221,8 +1221,9 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     # the guard's pre-check (ArmEnv._guard: its exact part only when a pair needs it)
     g_W, g_b, _pairs, g_x = env._guard_pre
     g_dot = g_W.dot
-    nonzero, less = np.count_nonzero, np.less
-    # the pre-check's rows and mask into buffers (W x < b by operator: 1.5 against 0.85 µs)
+    less = np.less
+    # the pre-check's rows and mask into buffers (W x < b by operator: 1.5 against 0.85 µs),
+    # any of the mask by its list (count_nonzero: 0.36 against 0.20 µs)
     g_out, g_need = np.empty(len(g_b)), np.empty(len(g_b), dtype=bool)
     guard_every = env._guard_every
     split = env._split
@@ -1362,7 +1363,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
         if i >= guard_next:  # the collision guard (ArmEnv's docstring)
             g_dot(g_x, g_out)
             less(g_out, g_b, g_need)
-            if nonzero(g_need):  # a pair the pre-check cannot place far: measure
+            if True in g_need.tolist():  # a pair the pre-check cannot place far: measure
                 env.tick = i
                 env._guard(t, g_need)
             elif env.clearance > GUARD_MARGIN:  # every pair beyond the margin (its cap)
