@@ -131,6 +131,14 @@ MODULES: dict[str, list[str]] = {
         "tests/test_fastpaths.py::test_diffik_fast_step_equals_step",
         "tests/test_lockstep.py::test_ik_rows_equal_diffik_including_near_singular_postures",
     ],
+    # the health verdict of every run: its checks by hand-made traces, the arm clearance
+    # and the stiffness switch on real runs, the compare's marks end to end
+    "workbench/health.py": [
+        "tests/test_health.py",
+        "tests/test_arm_tick.py::test_health_flags_an_arm_link_near_the_surface",
+        "tests/test_stiffness_switch.py",
+        "tests/test_batch.py::test_a_blind_sensor_run_is_suspect_in_the_table_and_the_summary",
+    ],
     "envs/arm/sensor.py": [
         "tests/test_sensor.py",
         "tests/test_sensor_model.py",

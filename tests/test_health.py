@@ -12,6 +12,7 @@ from avic.envs.arm.faults import FaultConfig
 from avic.health import (
     CHECKS,
     LEVEL_CHECKS,
+    Finding,
     HealthConfig,
     assess,
     moving_median,
@@ -231,3 +232,262 @@ def test_verdict_text_for_the_viewer_matches_the_runner() -> None:
     res = run(scn)
     assert verdict_text(res.trace, to_dict(scn)) == res.health.line()
     assert res.health.line().startswith("health: suspect: sensor blind")
+
+
+# ----------------------------------------------------------------------------------------
+# every figure as a run reports it: value, threshold, unit and line, by hand
+
+
+def _finding(tr: Trace, level: str, check: str) -> Finding:
+    return {x.check: x for x in assess(tr, level).findings}[check]
+
+
+def test_each_finding_is_recorded_as_computed_by_hand() -> None:
+    """Each check on a trace with one known defect: the figure, its threshold and unit, the
+    verdict and the line `avic run`, metrics.json and summary.md show (what a user reads)."""
+    tr = _trace()
+    c, f = tr.contact.copy(), tr.f_true.copy()
+    c[1000:1089], f[1000:1089] = False, 0.0  # 89 of the 1780 samples after the impact window
+    x = _finding(_f(tr, contact=c, f_true=f), "1d", "contact_loss")
+    assert (x.value, x.limit, x.unit, x.suspect) == (pytest.approx(0.05), 0.001, "fraction", True)
+    assert x.text == "contact lost 5.00 % of the time after first contact (> 0.1 %)"
+    f = tr.f_true.copy()
+    f[1000] += 5.0
+    x = _finding(_f(tr, f_true=f), "arm", "spikes")
+    assert (x.value, x.limit, x.unit, x.suspect) == (1.0, 0.0, "samples", True)
+    assert x.text == ("1 force spike samples (largest departure 5.0 N from the 20 ms moving "
+                      "median, threshold max(2 N, 10 % of f_d))")  # fmt: skip
+    meas = tr.f_meas.copy()
+    meas[800:807] = np.nan
+    x = _finding(_f(tr, f_meas=meas), "arm", "sensor_blind")
+    assert (x.value, x.limit, x.unit, x.suspect) == (pytest.approx(0.007), 0.005, "s", True)
+    assert x.text == "sensor blind (NaN or older than 5 ms) for 7 ms (> 5 ms)"
+    ref = tr.p_ref.copy()
+    ref[1200:1300, 0] += 0.003
+    x = _finding(_f(tr, p_ref=ref), "arm", "saturation")
+    assert (x.value, x.limit, x.unit, x.suspect) == (pytest.approx(0.003), 0.002, "m", True)
+    assert x.text == ("IK or servo saturation: the tool was 3.0 mm from its target along the "
+                      "surface (> 2 mm)")  # fmt: skip
+    x = _finding(_f(tr, arm_clearance=0.003), "arm", "arm_clearance")
+    assert (x.value, x.limit, x.unit, x.suspect) == (0.003, 0.005, "m", True)
+    assert x.text == ("an arm link came within 3.0 mm of the surface (< 5 mm; the tool's force "
+                      "is not all the surface carried)")  # fmt: skip
+    f = tr.f_true.copy()
+    f[300:340] = 20.0 + 13.0 * np.sin(np.linspace(0, np.pi, 40))
+    x = _finding(_f(tr, f_true=f), "1d", "peak")
+    assert (x.unit, x.limit, x.suspect) == ("f_d", 1.6, True)
+    assert (
+        x.text
+        == f"peak true force {f.max():.1f} N is {f.max() / 20:.2f} x the largest f_d 20 N (> 1.6 x)"
+    )
+    assert x.text.startswith("peak true force 33.0 N is 1.65 x")
+    g = tr.f_true + 1.0 * np.sin(2 * np.pi * 100.0 * tr.t) * tr.contact
+    x = _finding(_f(tr, f_true=g), "1d", "chatter")
+    assert (x.limit, x.unit, x.suspect) == (0.5, "N", True)  # max(0.5 N, 2.5 % of 20 N)
+    assert x.text == f"chatter: {x.value:.2f} N RMS of the force above ~50 Hz (> 0.5 N)"
+
+
+def test_each_check_at_its_threshold_is_healthy_and_just_beyond_it_is_not() -> None:
+    """The thresholds are strict (a figure equal to its limit passes), built so that the
+    figure equals the limit exactly in floating point."""
+    # contact loss: 1000 samples after the impact window, 1 of them out: 0.001 = the limit
+    tr = _trace(n=1220)
+    c = tr.contact.copy()
+    c[700] = False
+    assert _finding(_f(tr, contact=c), "1d", "contact_loss").suspect is False
+    c[701] = False
+    assert _finding(_f(tr, contact=c), "1d", "contact_loss").suspect is True
+    tr = _trace()
+    # a departure of exactly max(2 N, 10 % of 20 N) = 2 N is no spike; 2.5 N is
+    f = tr.f_true.copy()
+    f[1000] = 22.0
+    assert _finding(_f(tr, f_true=f), "arm", "spikes").value == 0.0
+    # 5 ms blind is the limit; 6 ms is beyond it
+    meas = tr.f_meas.copy()
+    meas[800:805] = np.nan
+    assert _finding(_f(tr, f_meas=meas), "arm", "sensor_blind").suspect is False
+    meas[805] = np.nan
+    assert _finding(_f(tr, f_meas=meas), "arm", "sensor_blind").suspect is True
+    # the tool exactly 2 mm from its target along the surface (an exact 0.002)
+    p = np.zeros((len(tr), 3))
+    ref = p.copy()
+    ref[1200:1300, 0] = 0.002
+    x = _finding(_f(tr, p_tool=p, p_ref=ref), "arm", "saturation")
+    assert (x.value, x.suspect) == (0.002, False)
+    ref[1200, 0] = 0.0021
+    assert _finding(_f(tr, p_tool=p, p_ref=ref), "arm", "saturation").suspect is True
+    # an error within the first 50 ms (tracking_skip: the start-up) is not saturation
+    ref = p.copy()
+    ref[10:40, 0] = 0.01
+    assert _finding(_f(tr, p_tool=p, p_ref=ref), "arm", "saturation").value == 0.0
+    # a link exactly at the 5 mm clearance passes
+    assert _finding(_f(tr, arm_clearance=0.005), "arm", "arm_clearance").suspect is False
+    assert _finding(_f(tr, arm_clearance=0.0049), "arm", "arm_clearance").suspect is True
+    # a peak of exactly 1.6 x f_d (32 N over 20 N) passes; 32.1 N does not
+    f = tr.f_true.copy()
+    f[500] = 32.0
+    x = _finding(_f(tr, f_true=f), "1d", "peak")
+    assert (x.value, x.suspect) == (1.6, False)
+    f[500] = 32.1
+    assert _finding(_f(tr, f_true=f), "1d", "peak").suspect is True
+
+
+def test_checks_without_a_figure_say_so() -> None:
+    """A run that never touches, a zero f_d, an arm trace without tool poses: the figure is
+    NaN (not measurable) and not suspect, not a made-up 0 or a false alarm; a small but
+    positive f_d is a figure."""
+    never = _trace(contact=np.zeros(2000, dtype=bool), f_true=np.zeros(2000))
+    x = _finding(never, "1d", "contact_loss")
+    assert np.isnan(x.value) and x.suspect is False  # noqa: PT018
+    zero = _trace(f_d=0.0)
+    x = _finding(zero, "1d", "peak")
+    assert (np.isnan(x.value), x.limit, x.unit, x.suspect, x.text) == (True, 1.6, "f_d", False, "")
+    small = _trace(f_d=0.5)  # 0.5 N: the peak is 1 x f_d
+    assert _finding(small, "1d", "peak").value == 1.0
+    bare = _trace(arm=False)
+    x = _finding(bare, "arm", "saturation")
+    assert (np.isnan(x.value), x.limit, x.unit, x.suspect, x.text) == (True, 0.002, "m", False, "")
+    x = _finding(bare, "arm", "arm_clearance")  # not measured
+    assert np.isnan(x.value) and x.suspect is False  # noqa: PT018
+
+
+def test_the_verdict_line_and_record() -> None:
+    """`avic run`'s line and metrics.json's record of a healthy and a suspect run."""
+    tr = _trace()
+    h = assess(tr, "arm")
+    assert h.line() == "health: healthy"
+    assert h.as_dict()["verdict"] == "healthy"
+    assert h.as_dict()["reasons"] == []
+    meas = tr.f_meas.copy()
+    meas[800:807] = np.nan
+    h = assess(_f(tr, f_meas=meas, arm_clearance=0.003), "arm")
+    lines = ["sensor blind (NaN or older than 5 ms) for 7 ms (> 5 ms)",
+             "an arm link came within 3.0 mm of the surface (< 5 mm; the tool's force is not "
+             "all the surface carried)"]  # fmt: skip
+    assert h.line() == "health: suspect: " + "; ".join(lines)
+    rec = h.as_dict()
+    assert rec["verdict"] == "suspect"
+    assert rec["reasons"] == lines
+    assert rec["figures"]["arm_clearance"] == {
+        "check": "arm_clearance", "value": 0.003, "limit": 0.005, "unit": "m", "suspect": True,
+        "text": lines[1]}  # fmt: skip
+
+
+def test_verdict_text_uses_the_runners_stale_bound_for_a_slow_sensor() -> None:
+    """The viewer's verdict (from the scenario as plain data) is the runner's: a 100 Hz
+    sensor holds a reading 10 ms, so a reading counts stale only past 10 + 1 ms (one sensor
+    and one control period), not past the default 5 ms. A 20 ms dropout (ages 0..19 ms) is
+    then blind 8 ms; the defaults when the plain data leave the rates out are 1 kHz and 1 ms."""
+    from avic.core.config import to_dict
+    from avic.health import verdict_text
+    from avic.runner import health_of
+
+    tr = _trace()
+    age = (np.arange(len(tr)) % 10) * DT  # a 100 Hz sensor's hold: 0..9 ms
+    age[900:920] = np.arange(20) * DT
+    tr = _f(tr, sensor_age=age)
+    arm = arm_scenarios()["arm-plane"]
+    slow = arm.replace(arm=arm.arm.replace(sensor=arm.arm.sensor.replace(rate_hz=100.0)))
+    want = "health: suspect: sensor blind (NaN or older than 11 ms) for 8 ms (> 5 ms)"
+    assert health_of(slow, tr).line() == want
+    assert verdict_text(tr, to_dict(slow)) == want
+    # the defaults (1 kHz, 1 ms): stale past 5 ms, so the 100 Hz hold itself is blind
+    assert verdict_text(tr, {"level": "arm", "arm": {}}).startswith(
+        "health: suspect: sensor blind (NaN or older than 5 ms) for "
+    )
+    assert verdict_text(tr, {"level": "arm"}) == verdict_text(tr, {"level": "arm", "arm": {}})
+    # a 1-D run has no sensor check at all; "1d" is the default level
+    assert verdict_text(_trace(arm=False), {}) == "health: healthy"
+    one = _trace(arm=False, contact=np.r_[np.zeros(200, bool), np.ones(1800, bool)])
+    c = one.contact.copy()
+    c[1000:1089] = False
+    assert verdict_text(_f(one, contact=c), {}).startswith("health: suspect: contact lost")
+
+
+def test_the_array_helpers_by_hand() -> None:
+    from avic.health import _odd_window, moving_average
+
+    # an odd window of at least one sample
+    assert [_odd_window(w, 0.001) for w in (0.0001, 0.002, 0.0205, 0.021)] == [1, 3, 21, 21]
+    # empty input, a one-sample window
+    assert moving_median(np.array([]), 5).size == 0
+    assert moving_average(np.array([]), 5).size == 0
+    f = np.array([1.0, 2.0, 4.0, 8.0, 16.0])
+    np.testing.assert_array_equal(moving_average(f, 1), f)
+    # centred 3-sample mean with the edges padded: (1+1+2)/3, (1+2+4)/3, ...
+    np.testing.assert_allclose(moving_average(f, 3), [4 / 3, 7 / 3, 14 / 3, 28 / 3, 40 / 3])
+    # segments (times from 1 s, every 0.5 s; a sample belongs to the segment after a
+    # switch when it comes more than half a step after it): a switch at 1.65 s cuts before
+    # sample 2 (2.0 s), one at 1.8 s before sample 3, one at the first sample's time before
+    # sample 1; each segment's 3-sample median padded at its own edges
+    t = 1.0 + np.arange(6) * 0.5
+    g = np.array([0.0, 9.0, 0.0, 9.0, 9.0, 0.0])
+    np.testing.assert_array_equal(segment_median(g, t, (), 3), [0, 0, 9, 9, 9, 0])
+    np.testing.assert_array_equal(segment_median(g, t, (1.65,), 3), [0, 9, 0, 9, 9, 0])
+    np.testing.assert_array_equal(segment_median(g, t, (1.8,), 3), [0, 0, 0, 9, 9, 0])
+    np.testing.assert_array_equal(segment_median(g, t, (1.0,), 3), [0, 9, 9, 9, 9, 0])
+
+
+def test_assess_short_traces_and_a_late_start() -> None:
+    """One sample: no figures; two: every check runs; a trace whose time starts at 10 s
+    (a recorded tail) measures its step from the samples, not from zero."""
+    tr = _trace()
+    assert assess(_f(tr, **{k: v[:1] for k, v in _cols(tr).items()}), "arm").findings == ()
+    two = assess(_f(tr, **{k: v[:2] for k, v in _cols(tr).items()}), "arm")
+    assert [x.check for x in two.findings] == list(LEVEL_CHECKS["arm"])
+    late = _f(tr, t=tr.t + 10.0)
+    meas = late.f_meas.copy()
+    meas[800:807] = np.nan
+    x = _finding(_f(late, f_meas=meas), "arm", "sensor_blind")
+    assert x.value == pytest.approx(0.007)
+
+
+def _cols(tr: Trace) -> dict[str, np.ndarray]:
+    import dataclasses
+
+    return {f.name: getattr(tr, f.name) for f in dataclasses.fields(tr)
+            if isinstance(getattr(tr, f.name), np.ndarray)}  # fmt: skip
+
+
+def test_spike_thresholds_and_the_touch_down_window() -> None:
+    """The spike threshold is max(2 N, 10 % of |f_d|): at f_d = 40 N a 3 N departure is
+    within 4 N; a departure inside the 20 ms touch-down window is the impact's, not a spike;
+    one after it is."""
+    tr = _trace(f_d=40.0)
+    f = tr.f_true.copy()
+    f[1000] += 3.0
+    assert _finding(_f(tr, f_true=f), "arm", "spikes").value == 0.0
+    f[1000] += 1.5  # 4.5 N
+    assert _finding(_f(tr, f_true=f), "arm", "spikes").value == 1.0
+    g = _trace().f_true.copy()
+    g[210] = 0.0  # 10 ms after first contact (sample 200)
+    assert _finding(_f(_trace(), f_true=g), "arm", "spikes").value == 0.0
+    g[225] = 0.0  # 25 ms after
+    assert _finding(_f(_trace(), f_true=g), "arm", "spikes").value == 1.0
+
+
+def test_saturation_needs_every_pose_column() -> None:
+    tr = _trace()
+    for missing in ("p_tool", "p_ref", "n_est"):
+        x = _finding(_f(tr, **{missing: None}), "arm", "saturation")
+        assert np.isnan(x.value), missing
+        assert x.suspect is False
+
+
+def test_verdict_text_reads_the_control_period() -> None:
+    """With a 5 ms control period the stale bound of a 100 Hz sensor is 10 + 5 = 15 ms: a
+    25 ms dropout (ages 0..24 ms) is blind 9 ms; the runner says the same."""
+    from avic.core.config import to_dict
+    from avic.health import verdict_text
+    from avic.runner import health_of
+
+    tr = _trace()
+    age = (np.arange(len(tr)) % 10) * DT
+    age[900:925] = np.arange(25) * DT
+    tr = _f(tr, sensor_age=age)
+    arm = arm_scenarios()["arm-plane"]
+    scn = arm.replace(arm=arm.arm.replace(control_dt=0.005,
+                                          sensor=arm.arm.sensor.replace(rate_hz=100.0)))  # fmt: skip
+    want = "health: suspect: sensor blind (NaN or older than 15 ms) for 9 ms (> 5 ms)"
+    assert health_of(scn, tr).line() == want
+    assert verdict_text(tr, to_dict(scn)) == want

@@ -153,16 +153,6 @@ class Health:
             "figures": {f.check: f.as_dict() for f in self.findings},
         }
 
-    def columns(self) -> dict[str, Any]:
-        """Flat columns for ``results.csv``: verdict, reasons (``; ``-joined), figures."""
-        out: dict[str, Any] = {
-            "health": self.verdict,
-            "health_checks": ",".join(self.suspect_checks),
-            "health_reasons": "; ".join(self.reasons),
-        }
-        out.update({f"health_{f.check}": f.value for f in self.findings})
-        return out
-
     def line(self) -> str:
         """One line for ``avic run``."""
         if not self.reasons:
