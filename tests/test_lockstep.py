@@ -385,14 +385,18 @@ def test_executor_equals_the_process_executor_on_every_paper_scenario(tmp_path) 
 def test_the_guard_equals_measuring_every_pair() -> None:
     """The guard skips the link-surface pairs the single run's pre-check places beyond the
     margin (its bounds: tests/test_guard_precheck.py): on postures from the start to links on
-    the surface its clearance and collision switch equal measuring every pair."""
+    the surface its clearance and collision switch equal measuring every pair; a stopped run
+    (from the seventh trial, the one measuring would bring nearest) is not measured."""
     import mujoco
     from avic.envs.arm.lockstep import GUARD_MARGIN, _build_controllers, _Lockstep
 
-    scns = [_paper("plane-constant", "aic", 0.1), _paper("complex-constant", "avic", 0.1)]
-    eng = _Lockstep(scns, _build_controllers(scns), [build_scene(s) for s in scns], 1)
+    scns = [_paper("plane-constant", "aic", 0.1), _paper("plane-constant", "avic", 0.1),
+            _paper("complex-constant", "avic", 0.1), _paper("complex-constant", "aic", 0.1)]  # fmt: skip
+    plane, cplx = build_scene(scns[0]), build_scene(scns[2])
+    eng = _Lockstep(scns, _build_controllers(scns), [plane, plane, cplx, cplx], 1)
+    assert [len(sg.rows) for sg in eng.segments] == [2, 2]
     rng = np.random.default_rng(11)
-    seen_near = seen_far = 0
+    seen_near = seen_far = seen_stopped = 0
     for sg in eng.segments:
         home = sg.qpos[0, :7].copy()
         model = sg._gmodel
@@ -401,7 +405,7 @@ def test_the_guard_equals_measuring_every_pair() -> None:
             spread = 0.15 * trial  # from the start posture to links far down
             sg.qpos[:, :7] = home + rng.normal(0.0, spread, (n, 7))
             sg.batch.forward()
-            want_clear, want_on = [], []
+            nears = []
             for k in range(n):
                 d = mujoco.MjData(model)
                 d.qpos[:] = sg.qpos[k]
@@ -410,15 +414,28 @@ def test_the_guard_equals_measuring_every_pair() -> None:
                 for g in sg.link_geoms:
                     for s in sg.guard_geoms:
                         near = min(near, mujoco.mj_geomDistance(model, d, g, s, GUARD_MARGIN, None))
+                nears.append(near)
+            active = np.ones(eng.N, dtype=bool)
+            if trial >= 6:  # the run that measuring would bring nearest has stopped
+                k_stop = int(np.argmin(np.array(nears) - sg.clearance))
+                active[sg.a + k_stop] = False
+                seen_stopped += nears[k_stop] < sg.clearance[k_stop]
+            want_clear, want_on = [], []
+            for k, near in enumerate(nears):
+                if not active[sg.a + k]:  # stopped: not measured, as it was
+                    want_clear.append(float(sg.clearance[k]))
+                    want_on.append(bool(sg.links_on[k]))
+                    continue
                 seen_near += near < GUARD_MARGIN
                 seen_far += near == GUARD_MARGIN
                 want_clear.append(min(float(sg.clearance[k]), near))
                 want_on.append(bool(sg.links_on[k]) or near < GUARD_MARGIN)
-            sg.guard(np.ones(eng.N, dtype=bool), 0.0)
+            sg.guard(active, 0.0)
             np.testing.assert_array_equal(sg.clearance, want_clear)
             assert sg.links_on.tolist() == want_on
     assert seen_near  # both branches
     assert seen_far
+    assert seen_stopped  # a stopped run that measuring would have changed
 
 
 def test_ik_rows_equal_diffik_including_near_singular_postures() -> None:

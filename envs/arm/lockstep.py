@@ -35,6 +35,7 @@ import contextlib
 import copy
 import dataclasses
 import inspect
+import itertools
 import math
 import time
 from collections.abc import Sequence
@@ -346,11 +347,15 @@ class _Lockstep:
         # the inputs of the ticks [i0, i0 + _CHUNK), (_CHUNK, N, 11): f_d, k_e, the tip target
         # at ê = 0, the estimated normal and the planned tool axis at i + 1 (ArmEnv's, after
         # its reset), and the planned tool axes made unit (DiffIK.step_fast's normalisation,
-        # its sums), (_CHUNK, N, 3); a chunk at a time, not all n_max ticks at once (fresh
-        # memory costs a page fault per 4 KiB, ~25 µs each on this kind of VM); new arrays
-        # per chunk: a controller may keep the f_d row it was given
-        def fill_inputs(i0: int) -> tuple[Arr, Arr, Arr]:
-            inputs = np.empty((_CHUNK, N, 11))
+        # its sums), (_CHUNK, N, 3), and their permutations [Z_zxy, Z_yzx] (_CHUNK, N, 6); a
+        # chunk at a time, not all n_max ticks at once, into buffers made once (fresh memory
+        # costs a page fault per 4 KiB, ~25 µs each on this kind of VM); the controllers are
+        # given a copy of f_d (a controller may keep the row it was given)
+        inputs = np.empty((_CHUNK, N, 11))
+        Z_chunk, Zr_chunk = np.empty((_CHUNK, N, 3)), np.empty((_CHUNK, N, 6))
+        nz = np.empty((_CHUNK, N, 1))
+
+        def fill_inputs(i0: int) -> None:
             for k, e in enumerate(envs):
                 a, b = min(i0, e.n - 1), min(i0 + _CHUNK, e.n)  # a run past its end: its last
                 dst = inputs[: b - a, k]
@@ -362,14 +367,13 @@ class _Lockstep:
                 if b - a < _CHUNK:
                     inputs[b - a :, k] = inputs[b - a - 1, k]
             zp = inputs[:, :, 8:11]
-            nz = zp[..., 0] * zp[..., 0] + zp[..., 1] * zp[..., 1]
-            nz += zp[..., 2] * zp[..., 2]
-            Zc = zp / np.sqrt(nz)[..., None]
-            return (
-                inputs,
-                Zc,
-                np.concatenate([Zc[..., _ZXY], Zc[..., _YZX]], axis=-1),
-            )  # (_CHUNK, N, 6)
+            n2 = nz[..., 0]
+            np.multiply(zp[..., 0], zp[..., 0], out=n2)
+            n2 += zp[..., 1] * zp[..., 1]
+            n2 += zp[..., 2] * zp[..., 2]
+            np.sqrt(nz, out=nz)
+            np.divide(zp, nz, out=Z_chunk)
+            np.concatenate([Z_chunk[..., _ZXY], Z_chunk[..., _YZX]], axis=-1, out=Zr_chunk)
 
         # IK: one Pinocchio model (one robot per call), the rows of every run's DiffIK
         robots = {e.robot for e in envs}
@@ -475,10 +479,10 @@ class _Lockstep:
             ticks += 1
             ic = i % _CHUNK
             if ic == 0:
-                inputs, Z_chunk, Zr_chunk = fill_inputs(i)
+                fill_inputs(i)
             # -- 1-2. sense tick i -------------------------------------------------------
             row = inputs[ic]
-            f_d, k_e = row[:, 0], row[:, 1]
+            f_d, k_e = row[:, 0].copy(), row[:, 1]
             if ke_moves[i]:  # a run's stiffness changes at this tick
                 changed = k_e != ke_prev
                 for k in np.flatnonzero(changed & active).tolist():
@@ -1161,31 +1165,43 @@ class _Segment:
             return
         n, G = len(self.rows), self._guard_G
         xpos = self.gxpos[:, :G].reshape(n, 3 * G)  # (n, 3 G)
-        need = (xpos @ self._guard_Wt < self._guard_b).reshape(
-            n, len(self.link_geoms), len(self.guard_geoms)
-        )  # (n, L, S): the pairs the pre-check cannot place beyond the margin
+        # the pairs (link li, surface geom si) the pre-check cannot place beyond the margin,
+        # as (run, li * S + si), by run
+        rk, pk = np.nonzero(xpos @ self._guard_Wt < self._guard_b)
         clear = self.clearance
         clear[act] = np.minimum(clear[act], GUARD_MARGIN)  # a run's distances are capped
-        rows = act[need[act].any(axis=(1, 2))]
-        if not len(rows):
+        if not len(rk):
             return
+        live = active[self.a : self.b]
         gd, model = self._gd, self._gmodel
         dist = mujoco.mj_geomDistance
         links, guards = self.link_geoms, self.guard_geoms
+        S = len(guards)
         gxpos, gxmat = gd.geom_xpos, gd.geom_xmat
-        for k in rows.tolist():
-            near = GUARD_MARGIN
-            gxpos[:], gxmat[:] = self.gxpos[k], self.gxmat[k]  # run k's poses (all geoms)
-            for li, si in np.argwhere(need[k]).tolist():
-                d = dist(model, gd, links[li], guards[si], GUARD_MARGIN, None)
-                if d < near:
-                    near = d
-            if near < clear[k]:
-                clear[k] = near
-            if near < GUARD_MARGIN and not self.links_on[k]:
-                assert self.contype is not None
-                self.contype[k, self.link_geoms] = self.link_contype
-                self.links_on[k] = True
+        pk_l = pk.tolist()
+        j = 0
+        for k, pairs in itertools.groupby(rk.tolist()):  # (rk is sorted)
+            j1 = j + sum(1 for _ in pairs)
+            if live[k]:
+                near = GUARD_MARGIN
+                gxpos[:], gxmat[:] = self.gxpos[k], self.gxmat[k]  # run k's poses (all geoms)
+                for pair in pk_l[j:j1]:
+                    li, si = divmod(pair, S)
+                    d = dist(model, gd, links[li], guards[si], GUARD_MARGIN, None)
+                    if d < near:
+                        near = d
+                self._guard_done(k, near)
+            j = j1
+
+    def _guard_done(self, k: int, near: float) -> None:
+        """Run k's smallest capped distance this guard tick: its clearance, and its links'
+        collisions from the first time one is nearer than the margin."""
+        if near < self.clearance[k]:
+            self.clearance[k] = near
+        if near < GUARD_MARGIN and not self.links_on[k]:
+            assert self.contype is not None
+            self.contype[k, self.link_geoms] = self.link_contype
+            self.links_on[k] = True
 
     # -- physics ----------------------------------------------------------------------------
     def command(self, u: Arr, active: NDArray[np.bool_] | None) -> None:
