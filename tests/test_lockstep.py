@@ -497,3 +497,29 @@ def test_a_second_call_on_the_cached_scenes_is_the_first_bit_for_bit() -> None:
     for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x.f_meas, y.f_meas)
         np.testing.assert_array_equal(x.q, y.q)
+
+
+def test_a_segment_reports_a_run_whose_state_went_non_finite() -> None:
+    """_Segment.check after a step: nothing while every state is finite; a run whose qpos
+    went NaN is reported (by the caller's all-segments test or by the segment's own), the
+    other run is not; a stopped (uncommanded) run is not reported."""
+    import math
+
+    from avic.envs.arm.lockstep import _build_controllers, _Lockstep
+
+    scns = [_paper("plane-constant", "aic", 0.1), _paper("plane-constant", "avic", 0.1)]
+    plane = build_scene(scns[0])
+    eng = _Lockstep(scns, _build_controllers(scns), [plane, plane], 1)
+    sg = eng.segments[0]
+    u = np.array(sg.qpos[:, :7])
+    sg.command(u, None)
+    sg.step(1)
+    assert sg.check(0.0, True) == []
+    assert sg.check(0.0) == []
+    sg.qpos[1, 0] = math.nan
+    for q_finite in (False, None):
+        out = sg.check(0.001, q_finite)
+        assert [k for k, _ in out] == [1], out
+        assert "simulation diverged at t = 0.001 s (NaN state)" in out[0][1]
+    sg.command(u, np.array([True, False]))  # run 1 stopped: no longer commanded
+    assert sg.check(0.002, False) == []

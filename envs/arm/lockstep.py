@@ -684,9 +684,6 @@ class _Lockstep:
             for sg in segs:
                 if not sg.proxy_list:
                     sg.step(n_sub)
-                for k, why in sg.check(t):
-                    stop[k] = why
-                    active[k] = False
             if profile is not None:
                 c = clock()
                 sec["physics"] += c - c_last
@@ -697,6 +694,17 @@ class _Lockstep:
                     c = clock()
                     sec["gather"] += c - c_last
                     c_last = c
+            # the runs that diverged: a non-finite qpos makes the sum of the gathered first
+            # joints non-finite (one test for all segments), then each segment's warnings
+            q_finite = math.isfinite(Q7[:, 0].sum())
+            for sg in segs:
+                for k, why in sg.check(t, q_finite):
+                    stop[k] = why
+                    active[k] = False
+            if profile is not None:
+                c = clock()
+                sec["physics"] += c - c_last
+                c_last = c
             n_act = _any(active)
             if n_act != N:
                 ids = np.flatnonzero(active)
@@ -1238,11 +1246,15 @@ class _Segment:
             for k in err.ids.tolist():  # simulations of this batch
                 self._errors.append((int(k), self.batch.error(k) or "MuJoCo error"))
 
-    def check(self, t: float) -> list[tuple[int, str]]:
-        """The commanded runs that diverged in this tick's steps (lockstep rows, reason)."""
+    def check(self, t: float, q_finite: bool | None = None) -> list[tuple[int, str]]:
+        """The commanded runs that diverged in this tick's steps (lockstep rows, reason);
+        ``q_finite``: every run's first joint is finite (the caller's test of all segments at
+        once; None: this segment's own)."""
         if self._idle:
             return []
-        if not self._errors and not _any(self._warn1) and math.isfinite(self._q0.sum()):
+        if q_finite is None:
+            q_finite = math.isfinite(self._q0.sum())
+        if not self._errors and q_finite and not _any(self._warn1):
             return []  # (a non-finite qpos makes the sum non-finite; a false alarm is sorted below)
         out = [(self.a + k, f"simulation diverged at t = {t:.3f} s ({why})")
                for k, why in self._errors]  # fmt: skip
