@@ -290,10 +290,15 @@ class _Lockstep:
             NC = np.zeros(N, dtype=np.int64)
             outs = (F, TAU, R, PT, FC, NC, Q7)
 
+            # the segments' live views by field, listed once (a segment whose contact force
+            # sums several bodies makes a new array a tick: its list is made a tick)
+            live_views = all(sg._fc_view is not None for sg in segs)
+            srcs = list(zip(*(sg.views() for sg in segs), strict=True))
+
             def gather() -> None:
-                parts = [sg.views() for sg in segs]
-                for j, out in enumerate(outs):
-                    np.concatenate([p[j] for p in parts], out=out)
+                parts = srcs if live_views else list(zip(*(sg.views() for sg in segs), strict=True))
+                for out, src in zip(outs, parts, strict=True):
+                    np.concatenate(src, out=out)
 
             gather()
         Rm = R.reshape(N, 3, 3)  # R_world_sensor per run (a view of R: live)
@@ -575,7 +580,8 @@ class _Lockstep:
             else:
                 due = active & (i % every == 0) & fin
             age: Arr | None = None
-            if due is not None and _any(due):
+            n_due = 0 if due is None else _any(due)
+            if n_due:
                 # (N, W): the rows of tick i, and its columns
                 (_, b_f2, b_xe, b_xr, b_e, b_c, b_q, b_pt, b_ne, b_fw, b_tw, b_age, b_fc,
                  b_ctl) = slots[c_fill]  # fmt: skip
@@ -596,7 +602,7 @@ class _Lockstep:
                 elif nf:
                     b_ctl[...] = ctl_rec
                 due_buf[c_fill] = due
-                if chunk_all and _any(due) != N:
+                if chunk_all and n_due != N:
                     chunk_all = False
                 c_fill += 1
                 if c_fill == _CHUNK:
