@@ -423,10 +423,12 @@ class _Lockstep:
         )
         W = 29 + nf
         rec = np.empty((N, int(m_rec.max()), W))
-        buf = np.empty((_CHUNK, N, W))
-        # each slot's column views (made once: a view costs a call)
-        slots = [(b, b[:, :2], b[:, 2], b[:, 3], b[:, 4], b[:, 5], b[:, 6:13], b[:, 13:16],
-                  b[:, 16:19], b[:, 19:22], b[:, 22:25], b[:, 25], b[:, 26:29], b[:, 29:])
+        # the buffer column by column, (_CHUNK, W, N): a tick's columns are contiguous rows
+        # of N (numpy writes an (N, 3) column group strided by W row by row), and each slot's
+        # views are made once (a view costs a call); the flush transposes
+        buf = np.empty((_CHUNK, W, N))
+        slots = [(b, b[:2].T, b[2], b[3], b[4], b[5], b[6:13].T, b[13:16].T, b[16:19].T,
+                  b[19:22].T, b[22:25].T, b[25], b[26:29].T, b[29:].T)
                  for b in buf]  # fmt: skip
         due_buf = np.zeros((_CHUNK, N), dtype=bool)
         c_fill = 0  # ticks in buf
@@ -461,7 +463,7 @@ class _Lockstep:
                 return
             if aligned and chunk_all:  # every run records rows j .. j + c_fill
                 j0 = int(j_rec[0])
-                rec[:, j0 : j0 + c_fill] = buf[:c_fill].transpose(1, 0, 2)
+                rec[:, j0 : j0 + c_fill] = buf[:c_fill].transpose(2, 0, 1)
                 j_rec[:] += c_fill
             else:  # each run its due ticks, at its own rows
                 aligned = False
@@ -469,7 +471,7 @@ class _Lockstep:
                     sel = np.flatnonzero(due_buf[:c_fill, k])
                     if len(sel):
                         j0 = int(j_rec[k])
-                        rec[k, j0 : j0 + len(sel)] = buf[sel, k]
+                        rec[k, j0 : j0 + len(sel)] = buf[sel, :, k]
                         j_rec[k] += len(sel)
             c_fill, chunk_all = 0, True
 
