@@ -275,17 +275,16 @@ class _Lockstep:
         # what the tick reads from the physics, (N, ...): live views of a single batch, or
         # gathered from the segments after every step (concatenated: their rows in order)
         one = len(segs) == 1 and len(segs[0].bodies) == 1
-        # the vectors of the normal-force dot products, (N, 4, 3): the sensor's force in world
-        # axes, the true contact force, the true normal, the estimate's normal (one product
-        # and two sums give FW·NE, FC·NT, NT·NT, NE·NE)
-        xs = np.zeros((N, 4, 3))
-        FW, NT = xs[:, 0], xs[:, 2]
+        # the vectors of the normal-force dot products, component by component (3, 4, N):
+        # the sensor's force in world axes, the true contact force, the true normal, the
+        # estimate's normal (one product and two sums of contiguous rows give FW·NE, FC·NT,
+        # NT·NT, NE·NE); FW, FC, NT, NE are (N, 3) views of it
+        xs = np.zeros((3, 4, N))
+        FW, FC, NT, NE_x = (xs[:, j].T for j in range(4))
         if one:
             F, TAU, R, PT, FC_live, NC, Q7 = segs[0].views()
-            FC = xs[:, 1]
         else:
             F, TAU, PT, Q7 = (np.zeros((N, w)) for w in (3, 3, 3, 7))
-            FC = xs[:, 1]
             R = np.zeros((N, 9))
             NC = np.zeros(N, dtype=np.int64)
             outs = (F, TAU, R, PT, FC, NC, Q7)
@@ -427,7 +426,7 @@ class _Lockstep:
         # of N (numpy writes an (N, 3) column group strided by W row by row), and each slot's
         # views are made once (a view costs a call); the flush transposes
         buf = np.empty((_CHUNK, W, N))
-        slots = [(b, b[:2].T, b[2], b[3], b[4], b[5], b[6:13].T, b[13:16].T, b[16:19].T,
+        slots = [(b, b[:2], b[2], b[3], b[4], b[5], b[6:13].T, b[13:16].T, b[16:19].T,
                   b[19:22].T, b[22:25].T, b[25], b[26:29].T, b[29:].T)
                  for b in buf]  # fmt: skip
         due_buf = np.zeros((_CHUNK, N), dtype=bool)
@@ -535,23 +534,23 @@ class _Lockstep:
                     for k, px in zip(sg.rows.tolist(), sg.proxy_list, strict=True):
                         if px.normal_world is not None:
                             NT[k] = px.normal_world
-            zest = h - offset * NT[:, 2]  # the estimate's height and normal
+            zest = h - offset * xs[2, 2]  # the estimate's height and normal
             if one:
                 np.copyto(FC, FC_live)
             if any_plane:
-                NE = xs[:, 3]
-                np.copyto(NE, NT)
+                NE = NE_x
+                np.copyto(xs[:, 3], xs[:, 2])
                 NE[plane_idx] = up
                 zest = np.where(plane_est, zest_plane, zest)
                 p = xs * xs[:, _DOT_PAIRS]  # FW·NE, FC·NT, NT·NT, NE·NE (the scalar sums)
             else:
                 NE = NT
-                p = xs[:, :3] * NT[:, None]  # FW·NT, FC·NT, NT·NT
-            dots = p[..., 0] + p[..., 1]
-            dots += p[..., 2]
-            # f_meas = -FW·NE / |NE|, f_true = -FC·NT / |NT|
-            f2 = -dots[:, :2] / np.sqrt(dots[:, 3:1:-1] if any_plane else dots[:, 2:])
-            f_meas, f_true = f2[:, 0], f2[:, 1]
+                p = xs[:, :3] * xs[:, 2:3]  # FW·NT, FC·NT, NT·NT
+            dots = p[0] + p[1]  # (4, N) or (3, N): x y z, summed in the scalar code's order
+            dots += p[2]
+            # f_meas = -FW·NE / |NE|, f_true = -FC·NT / |NT|, (2, N)
+            f2 = -dots[:2] / np.sqrt(dots[3:1:-1] if any_plane else dots[2:])
+            f_meas, f_true = f2[0], f2[1]
             valid = np.isfinite(f_meas)
             t_fresh = np.where(valid & active, sample_t, t_fresh)
             if i in end_ticks:  # runs shorter than the longest: done
@@ -587,7 +586,7 @@ class _Lockstep:
                 # (N, W): the rows of tick i, and its columns
                 (_, b_f2, b_xe, b_xr, b_e, b_c, b_q, b_pt, b_ne, b_fw, b_tw, b_age, b_fc,
                  b_ctl) = slots[c_fill]  # fmt: skip
-                b_f2[...] = f2  # f_meas, f_true
+                b_f2[...] = f2  # f_meas, f_true (2, N)
                 np.subtract(z_tool0, h, out=b_xe)
                 np.subtract(z_tool0, zest, out=b_xr)
                 b_e[...] = e_hat
