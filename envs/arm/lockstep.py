@@ -1381,7 +1381,8 @@ class _Surfaces:
             self.cxy = np.array([s.center_xy for s in surfaces], dtype=float)  # (n, 2)
             self.c = np.array([math.cos(s.yaw) for s in surfaces])
             self.s = np.array([math.sin(s.yaw) for s in surfaces])
-            self.cs = np.stack([self.c, self.s], axis=1)  # (n, 2)
+            self.cs = np.stack([self.c, self.s])  # (2, n)
+            self.cxy_c = np.ascontiguousarray(self.cxy.T)  # (2, n)
             self.z0 = np.array([float(s.config.z0) for s in surfaces])
 
     def at(self, p: Arr, n: Arr) -> Arr:
@@ -1392,17 +1393,19 @@ class _Surfaces:
             hn = np.array([f(a, b) for f, (a, b, _) in zip(self.calls, p.tolist(), strict=True)])
             n[:] = hn[:, 1:]
             return hn[:, 0]
-        d = p[:, :2] - self.cxy  # (n, 2): x - c_x, y - c_y
+        # component by component, (2, n) rows
+        d = p.T[:2] - self.cxy_c  # x - c_x, y - c_y
         d *= self.cs  # (c (x - c_x), s (y - c_y))
-        u = d[:, 0] + d[:, 1]
+        u = d[0] + d[1]
         f, fu = wr.at(u)
-        g = self.cs * fu[:, None]  # (n, 2): c f_u - s f_v, s f_u + c f_v with f_v = 0
+        g = self.cs * fu  # c f_u - s f_v, s f_u + c f_v with f_v = 0
         g2 = g * g
-        den = 1.0 + g2[:, 0]
-        den += g2[:, 1]
+        den = 1.0 + g2[0]
+        den += g2[1]
         inv = 1.0 / np.sqrt(den)
-        np.multiply(g, -inv[:, None], out=n[:, :2])  # -(g inv), exactly
-        n[:, 2] = inv
+        nT = n.T
+        np.multiply(g, -inv, out=nT[:2])  # -(g inv), exactly
+        nT[2] = inv
         return self.z0 + f
 
 
