@@ -523,3 +523,18 @@ def test_a_segment_reports_a_run_whose_state_went_non_finite() -> None:
         assert "simulation diverged at t = 0.001 s (NaN state)" in out[0][1]
     sg.command(u, np.array([True, False]))  # run 1 stopped: no longer commanded
     assert sg.check(0.002, False) == []
+
+
+def test_a_sensor_the_rows_do_not_cover_runs_its_own_ftsensor() -> None:
+    """A filtered, biased sensor (not the rows' noise-free, unfiltered kind) is each run's own
+    FTSensor: its runs equal their single runs (force and torque in world axes included)."""
+    scns = []
+    for name, kind in (("plane-constant", "aic"), ("sinusoid-constant", "pid_p_avic")):
+        s = _paper(name, kind, 0.3)
+        sensor = s.arm.sensor.replace(filter_coefficient=0.5, bias_torque=(0.0, 0.01, 0.0))
+        scns.append(s.replace(arm=s.arm.replace(sensor=sensor)))
+    for a, b in zip(simulate_lockstep(scns), [simulate_arm(s) for s in scns], strict=True):
+        assert len(a.f_meas) == len(b.f_meas)
+        np.testing.assert_allclose(a.f_meas, b.f_meas, rtol=0, atol=ATOL_FORCE)
+        np.testing.assert_allclose(a.f_sensor, b.f_sensor, rtol=0, atol=ATOL_FORCE)
+        np.testing.assert_allclose(a.tau_sensor, b.tau_sensor, rtol=0, atol=ATOL_FORCE)

@@ -324,16 +324,17 @@ class _Lockstep:
         grav = np.array([tuple(float(v) for v in c.gravity) for c in cfgs])  # (N, 3)
         com = np.array([tuple(float(v) for v in (c.tool_com or (0.0, 0.0, 0.0))) for c in cfgs])
         # c × W = c_yzx W_zxy - c_zxy W_yzx: [c_yzx, c_zxy] * [W_zxy, W_yzx] (N, 6) in one product
-        com6 = np.concatenate([com[:, _YZX], com[:, _ZXY]], axis=1)
-        W6, P6 = np.zeros((N, 6)), np.zeros((N, 6))
-        mass3 = np.ascontiguousarray(np.broadcast_to(mass[:, None], (N, 3)))
+        # (the compensation component by component: (3, N) and (6, N) rows)
+        com6 = np.ascontiguousarray(np.concatenate([com[:, _YZX], com[:, _ZXY]], axis=1).T)
+        W6, P6 = np.zeros((6, N)), np.zeros((6, N))
         # gravity along world z in every run (the usual case): R^T g = g_z R's row z (the
         # einsum's sums 0 x + 0 y + g_z z are g_z z: the same values), one product
         g_z = bool(np.all(grav[:, :2] == 0.0))
-        gz3 = np.ascontiguousarray(np.broadcast_to(grav[:, 2:], (N, 3)))
-        Wg = np.zeros((N, 3))
+        gz = np.ascontiguousarray(grav[:, 2])
+        Wg = np.zeros((3, N))
         bias_f = np.array([tuple(float(v) for v in c.bias_force) for c in cfgs])
         bias_t = np.array([tuple(float(v) for v in c.bias_torque) for c in cfgs])
+        bias_fT, bias_tT = bias_f.T.copy(), bias_t.T.copy()
         up = np.array([0.0, 0.0, 1.0])
         period = 1.0 / cfgs[0].rate_hz
         plane_est = np.array([e.est.kind == "plane" for e in envs])
@@ -439,8 +440,8 @@ class _Lockstep:
         ids: NDArray[np.intp] | None = None  # None: every run is stepping
         t_fresh = np.zeros(N)
         f_good = np.zeros(N)
-        w_f = np.zeros((N, 3))  # the held compensated force and torque, sensor axes
-        w_t = np.zeros((N, 3))
+        w_f = np.zeros((3, N))  # the held compensated force and torque, sensor axes, (3, N)
+        w_t = np.zeros((3, N))
         k_last = -1
         last_sample = math.nan
         ctl_rec = np.zeros((N, nf))
@@ -499,29 +500,29 @@ class _Lockstep:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
                     if g_z:  # m Rᵀg, sensor axes
-                        np.multiply(Rm[:, 2], gz3, out=Wg)
+                        np.multiply(Rm[:, 2].T, gz, out=Wg)
                     else:
-                        np.einsum("nji,nj->ni", Rm, grav, out=Wg)
-                    Wg *= mass3
-                    w_f = F + Wg
+                        np.einsum("nji,nj->in", Rm, grav, out=Wg)
+                    Wg *= mass
+                    w_f = F.T + Wg
                     if any_bias_f:  # (+ 0.0 changes nothing)
-                        w_f += bias_f
+                        w_f += bias_fT
                     # τ + c × W + bias, the scalar's order: (c_yzx W_zxy + τ) - c_zxy W_yzx
-                    np.take(Wg, _ZXY_YZX, axis=1, out=W6, mode="clip")
+                    np.take(Wg, _ZXY_YZX, axis=0, out=W6, mode="clip")
                     np.multiply(com6, W6, out=P6)
-                    w_t = np.add(P6[:, :3], TAU)
-                    w_t -= P6[:, 3:]
+                    w_t = np.add(P6[:3], TAU.T)
+                    w_t -= P6[3:]
                     if any_bias_t:
-                        w_t += bias_t
+                        w_t += bias_tT
                     k_last = k_now
                     last_sample = k_now * period
                 sample_t: Any = last_sample
             else:
                 ws = np.array([s.update_values(t, a, b, r) for s, a, b, r in
                                zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)])  # fmt: skip
-                w_f, w_t = ws[:, :3], ws[:, 3:]
+                w_f, w_t = ws[:, :3].T, ws[:, 3:].T
                 sample_t = np.array([s.last_sample_time for s in sens])
-            np.einsum("nji,nj->ni", RmT, w_f, out=FW)  # the sensor's force in world axes
+            np.einsum("nji,jn->ni", RmT, w_f, out=FW)  # the sensor's force in world axes
             if profile is not None:
                 c = clock()
                 sec["sensor"] += c - c_last
@@ -595,7 +596,7 @@ class _Lockstep:
                 b_pt[...] = PT
                 b_ne[...] = NE
                 b_fw[...] = FW
-                np.einsum("nji,nj->ni", RmT, w_t, out=b_tw)  # torque, world axes
+                np.einsum("nji,jn->ni", RmT, w_t, out=b_tw)  # torque, world axes
                 age = np.subtract(t, t_fresh, out=b_age)
                 b_fc[...] = FC
                 if nf and rec_into is not None:
