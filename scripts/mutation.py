@@ -139,6 +139,15 @@ MODULES: dict[str, list[str]] = {
         "tests/test_stiffness_switch.py",
         "tests/test_batch.py::test_a_blind_sensor_run_is_suspect_in_the_table_and_the_summary",
     ],
+    # the desired force and stiffness schedules, the 1-D surfaces' profiles
+    "geometry/profiles.py": [
+        "tests/test_profiles.py",
+        "tests/test_oned.py",
+        "tests/test_controllers_1d.py",
+    ],
+    # the surfaces' heights and normals (the truth the force is projected on)
+    "geometry/surfaces/base.py": ["tests/test_surfaces.py", "tests/test_surface_kinds.py"],
+    "geometry/path.py": ["tests/test_path_geometry.py", "tests/test_path_time_law.py"],
     "envs/arm/sensor.py": [
         "tests/test_sensor.py",
         "tests/test_sensor_model.py",
