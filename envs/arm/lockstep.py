@@ -388,6 +388,7 @@ class _Lockstep:
         q_cmd = ikr.q  # (N, 7): the rows' commands (Pinocchio's row views: updated in place)
         q_cmd[:] = self.q_start
         ff = np.asarray(envs[0].robot.kv, dtype=float) / np.asarray(envs[0].robot.kp, dtype=float)
+        ff = np.ascontiguousarray(np.broadcast_to(ff, (N, len(ff))))  # tiled: no broadcast
 
         # controllers: batches over their rows; the recorded columns are the union of the
         # groups' fields (and a plug-in's fd_smooth attribute, as the single loop records it)
@@ -796,6 +797,9 @@ class _IKRows:
         self.c_post = cfg.posture_gain * dt
         self.c_qhome = self.c_post * kin.q_home
         self.lo, self.hi = kin.q_lower + cfg.joint_margin, kin.q_upper - cfg.joint_margin
+        # the limits tiled to the rows (the clip's operands of one shape)
+        self.lo_n = np.ascontiguousarray(np.broadcast_to(self.lo, (n, kin.nq)))
+        self.hi_n = np.ascontiguousarray(np.broadcast_to(self.hi, (n, kin.nq)))
         w = cfg.rotation_weight
         # the solver of a run near a singularity (LeanDLS's damped path)
         self.dls = LeanDLS(5, kin.nq, cfg.damping, cfg.damping_max, cfg.singular_threshold,
@@ -957,6 +961,8 @@ class _IKRows:
             if _any(scale):
                 dq[scale] /= ratio[scale, None]
         dq += q0
+        if n == len(self.lo_n):
+            return _uclip(dq, self.lo_n, self.hi_n, out=dq)
         return _uclip(dq, self.lo, self.hi, out=dq)
 
 
