@@ -815,8 +815,10 @@ class _IKRows:
         self.ew = np.zeros((n, 2, 3))
         self.J = np.zeros((n, 6, nv))
         self.Jt, self.Gp = np.zeros((n, nv, 6)), np.zeros((n, 6, 6))
-        self.rhs = np.zeros((n, 2, 5, 1))
-        self.mats, self.test = np.zeros((n, 2, 5, 5)), np.zeros((n, 5, 5))
+        # the two systems' stacks system-major, (2, n, ...): each system's n matrices and
+        # right-hand sides contiguous (the solve gufunc solves matrix by matrix either way)
+        self.rhs = np.zeros((2, n, 5, 1))
+        self.mats, self.test = np.zeros((2, n, 5, 5)), np.zeros((n, 5, 5))
         self.u1 = np.ones((n, 6))
         self.X6, self.T6, self.ax = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 3))
         self.post, self.dq = np.zeros((n, nv)), np.zeros((n, nv, 1))
@@ -863,10 +865,10 @@ class _IKRows:
         v = self._views.get(n)
         if v is None:
             ew = self.ew[:n]
-            mats, rhs = self.mats[:n], self.rhs[:n]
+            mats, rhs = self.mats[:, :n], self.rhs[:, :n]
             v = (ew, ew[:, 0], ew[:, 1], self.J[:n, 5], self.Jt[:n], self.Gp[:n],
-                 self.Gp[:n, :5, :5], self.Gp[:n, :5, 5], mats, mats[:, 0], mats[:, 1],
-                 self.test[:n], rhs, rhs[:, 0, :, 0], rhs[:, 1, :, 0], self.u1[:n],
+                 self.Gp[:n, :5, :5], self.Gp[:n, :5, 5], mats, mats[0], mats[1],
+                 self.test[:n], rhs, rhs[0, :, :, 0], rhs[1, :, :, 0], self.u1[:n],
                  self.u1[:n, :5], self.Rc[:n], self.X6[:n], self.T6[:n], self.ax[:n],
                  self.post[:n], self.damp_n[:n], self.test_n[:n], self.cqh_n[:n],
                  self.ncp_n[:n], self.dq[:n], self.dq[:n, :, 0])  # fmt: skip
@@ -929,7 +931,7 @@ class _IKRows:
         np.copyto(Jt, J.transpose(0, 2, 1))  # (n, 7, 6): a contiguous operand (3x matmul speed)
         np.matmul(J, Jt, out=Gp)  # (n, 6, 6)
         # contiguous operands: numpy's linalg and ufuncs on strided 4-D views cost 1.5-3x
-        np.copyto(G, Gp55)  # (mats (n, 2, 5, 5): G + d² W⁻², G)
+        np.copyto(G, Gp55)  # (mats (2, n, 5, 5): G + d² W⁻², G)
         np.add(G, damp, out=Gd)
         np.add(G, tshift, out=test)  # G − t² W⁻²
         # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
@@ -941,12 +943,12 @@ class _IKRows:
         all_ok = _any(ok) == n
         if all_ok:
             x = _solve(mats, rhs)
-            np.subtract(x[:, 0, :, 0], x[:, 1, :, 0], out=u1h)
+            np.subtract(x[0, :, :, 0], x[1, :, :, 0], out=u1h)
         else:
             u1h[...] = 0.0
             if _any(ok):
-                x = _solve(mats[ok], rhs[ok])
-                u1[ok, :5] = x[:, 0, :, 0] - x[:, 1, :, 0]
+                x = _solve(mats[:, ok], rhs[:, ok])
+                u1[ok, :5] = x[0, :, :, 0] - x[1, :, :, 0]
         np.matmul(Jt, u1[:, :, None], out=dq3)  # (n, 7, 1)
         if not all_ok:
             dls = self.dls
