@@ -146,7 +146,11 @@ MODULES: dict[str, list[str]] = {
         "tests/test_controllers_1d.py",
     ],
     # the surfaces' heights and normals (the truth the force is projected on)
-    "geometry/surfaces/base.py": ["tests/test_surfaces.py", "tests/test_surface_kinds.py"],
+    "geometry/surfaces/base.py": [
+        "tests/test_surface_closed_forms.py",
+        "tests/test_surfaces.py",
+        "tests/test_surface_kinds.py",
+    ],
     "geometry/path.py": ["tests/test_path_geometry.py", "tests/test_path_time_law.py"],
     "envs/arm/sensor.py": [
         "tests/test_sensor.py",
