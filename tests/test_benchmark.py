@@ -92,3 +92,35 @@ def test_station_profile_adds_up(quick: dict) -> None:
         st = quick["stations"][name]
         assert set(st) == {*LoopProfile.STATIONS, "total"}
         assert all(v["median"] >= 0.0 for v in st.values())
+
+
+def test_trace_diff_tells_equal_runs_from_different_ones() -> None:
+    """scripts/trace_diff.py's comparison: the same arrays and stops pass; one array one ulp
+    off, a changed stop reason or a missing run each fail and are named."""
+    import numpy as np
+
+    sys.path.insert(0, str(SCRIPT.parent))
+    try:
+        import trace_diff
+    finally:
+        sys.path.remove(str(SCRIPT.parent))
+    a = {("single", "arm-plane", "200 Hz"): {"f_meas": np.array([1.0, 2.0]), "stop": ""},
+         ("lockstep", "plane-constant", "aic"): {"f_meas": np.array([3.0]), "stop": "x"}}  # fmt: skip
+    same, lines = trace_diff.compare(a, {k: dict(v) for k, v in a.items()})
+    assert same
+    assert "single    f_meas  1/1 the same bit for bit" in lines
+    b = {k: dict(v) for k, v in a.items()}
+    b["single", "arm-plane", "200 Hz"]["f_meas"] = np.array([1.0, np.nextafter(2.0, 3.0)])
+    same, lines = trace_diff.compare(a, b)
+    assert not same
+    assert "single    f_meas  0/1 the same bit for bit, largest difference 4.44e-16" in lines
+    c = {k: dict(v) for k, v in a.items()}
+    c["lockstep", "plane-constant", "aic"]["stop"] = "y"
+    same, lines = trace_diff.compare(a, c)
+    assert not same
+    assert any(ln.startswith("stop reason differs") for ln in lines)
+    same, lines = trace_diff.compare(
+        a, {("single", "arm-plane", "200 Hz"): a["single", "arm-plane", "200 Hz"]}
+    )
+    assert not same
+    assert lines[0].startswith("runs differ")
