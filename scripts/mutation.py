@@ -152,6 +152,13 @@ MODULES: dict[str, list[str]] = {
         "tests/test_surface_kinds.py",
     ],
     "geometry/path.py": ["tests/test_path_geometry.py", "tests/test_path_time_law.py"],
+    # the wrench transforms under the F/T sensor model, the surface's spring mount
+    "envs/arm/wrench.py": ["tests/test_sensor.py", "tests/test_sensor_model.py"],
+    "envs/arm/mount.py": [
+        "tests/test_mount.py",
+        "tests/test_stiffness.py",
+        "tests/test_arm_model.py",
+    ],
     "envs/arm/sensor.py": [
         "tests/test_sensor.py",
         "tests/test_sensor_model.py",
