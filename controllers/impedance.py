@@ -38,7 +38,7 @@ low-passed (``derivative_cutoff``), which a noisy sensor needs.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -424,6 +424,72 @@ class ImpedanceController:
         sync(tick, first, fe_prev, fe_dot, integral, capped, df, u, e, v)
         return j, stop
 
+    def fast_stepper(self) -> FastStepper | None:
+        """:meth:`step` for a single run's hot loop (``avic.envs.arm.run``) with its per-dt
+        part on closure variables (the fused 1-D loop's form, for a loop this class does not
+        own), or ``None`` where it may not stand in for :meth:`step`: a subclass, a ``step``
+        or ``_adapt`` of the instance's own, or rows. The slow part is the law's own
+        (:meth:`_adapt`: :func:`adapt_law`, the NTD, σ); the operations and their order are
+        :func:`impedance_step`'s (the same ê and state bit for bit:
+        ``tests/test_fastpaths.py``). The controller's attributes are the stepper's only
+        after ``sync()`` (or what ``record()`` reads)."""
+        if not (type(self) is ImpedanceController and "step" not in vars(self)
+                and "_adapt" not in vars(self) and self._vmax_all is True
+                and type(self._filter.e) is float):  # fmt: skip
+            return None
+        flt = self._filter
+        a11, a12, a21, a22, b1, b2 = flt.a11, flt.a12, flt.a21, flt.a22, flt.b1, flt.b2
+        n_T, dt, inv_dt, alpha = self._n, self._dt, self._inv_dt, self._alpha
+        kp, ki, kd = self._kp, self._ki, self._kd
+        cap_on, vmax, vdt, nvmax, nvdt = (self._vmax_on, self._vmax, self._vmax_dt, self._nvmax,
+                                          self._nvmax_dt)  # fmt: skip
+        adapt = self._adapt
+        tick, first, capped = self._tick, self._first, self._capped
+        fe_prev, fe_dot, integral = self._fe_prev, self._fe_dot, self.integral
+        fds, fdd, comp = self.fd_smooth, self.fd_dot, self.compensation
+        df, u, e, v = self.delta_f, self.u, flt.e, flt.e_dot
+
+        def step(f_d: float, f_e: float) -> float:
+            nonlocal tick, first, capped, fe_prev, fe_dot, integral, fds, fdd, comp, df, u, e, v
+            if tick == 0:  # the adaptation instant: the law's own slow part
+                self._first, self._capped = first, capped
+                adapt(f_d, f_e)
+                capped = self._capped
+                fds, fdd, comp = self.fd_smooth, self.fd_dot, self.compensation
+                tick = n_T
+                if first:
+                    fe_prev = f_e
+                    first = False
+            tick -= 1
+            fe_dot = fe_dot + alpha * ((f_e - fe_prev) * inv_dt - fe_dot)
+            fe_prev = f_e
+            df = fds - f_e
+            u = kp * df + ki * integral + kd * (fdd - fe_dot) - comp
+            int1 = integral + df * dt
+            e_new = a11 * e + a12 * v + b1 * u
+            v_new = a21 * e + a22 * v + b2 * u
+            if cap_on:
+                de = e_new - e
+                if abs(v_new) > vmax or abs(de) > vdt:  # the speed cap: the integral holds
+                    v_new = max(nvmax, min(vmax, v_new))
+                    e_new = e + max(nvdt, min(vdt, de))
+                    int1 = integral
+                    capped = True
+            integral = int1
+            e = e_new
+            v = v_new
+            return e_new
+
+        def record() -> tuple[float, ...]:
+            flt.e, flt.e_dot = e, v  # (delta_b and delta_k read the filter)
+            return (fds, fdd, df, self.sigma, self.gamma_b, self.gamma_k, self.delta_b,
+                    self.delta_k, integral, u)  # fmt: skip
+
+        def sync() -> None:
+            self._sync(tick, first, fe_prev, fe_dot, integral, capped, df, u, e, v)
+
+        return FastStepper(step, record, sync)
+
     def _sync(self, tick: int, first: bool, fe_prev: float, fe_dot: float, integral: float,
               capped: bool, df: float, u: float, e: float, v: float) -> None:  # fmt: skip
         """Write the fused loop's locals back into the controller (what ``step`` keeps)."""
@@ -464,6 +530,17 @@ class ImpedanceController:
 # ``c`` is an ImpedanceController or an avic.controllers.batch.ImpedanceBatch: the same
 # attribute names, holding floats or (N,) arrays. The operations and their order are those
 # of the scalar law; the fused 1-D loop (_run_oned) inlines the fast part with the same ones.
+
+
+@dataclass(frozen=True)
+class FastStepper:
+    """:meth:`ImpedanceController.fast_stepper`: ``step(f_d, f_e) -> ê`` as the controller's
+    own, ``record()`` its :attr:`~ImpedanceController.RECORD_FIELDS` values now, ``sync()``
+    its state written back into the controller."""
+
+    step: Callable[[float, float], float]
+    record: Callable[[], tuple[float, ...]]
+    sync: Callable[[], None]
 
 
 def reset_state(c: Any, zero: Any, no: Any) -> None:

@@ -506,7 +506,7 @@ def _lean_cases():
     yield "filtered", plane.replace(arm=plane.arm.replace(sensor=plane.arm.sensor.replace(
         filter_coefficient=0.4, delay_samples=2)))  # fmt: skip
     yield "plane-z0-3cm", plane.replace(surface=plane.surface.replace(z0=0.03))
-    # the controller's per-dt part inline (_inline_law): the speed cap binding on the
+    # the controller's fast stepper (ImpedanceController.fast_stepper): the speed cap binding on the
     # approach, the other kinds (no NTD; σ from the ANFIS), adapting every fifth tick
     yield "capped", plane.replace(controller=plane.controller.replace(max_rate=0.004))
     yield "aic-1khz", plane.with_controller("aic").replace(
@@ -551,7 +551,7 @@ def test_lean_loop_is_the_env_loop(name: str, scn, monkeypatch) -> None:
         scene = build_scene(scn)
         prof = LoopProfile()
         ctl = build(arm_run.arm_controller_config(scn))
-        assert arm_run._inline_law(ctl)  # the lean loop's inline controller is what is tested
+        assert ctl.fast_stepper() is not None  # the lean loop's fast stepper is what is tested
         tr = simulate_arm(scn, ctl, observer=Obs(), scene=scene, profile=prof)
         state = (scene.data.qpos.copy(), scene.model.geom_contype.copy(), _controller_state(ctl))
         if lean and not tr.stop_reason:  # the env loop senses the end too (its last Obs)

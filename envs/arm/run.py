@@ -1195,26 +1195,14 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     one_body = len(idx) == ROW_FC + 3
     shifting, faults, shift_adr = env._shifting, env.faults, env.shift_adr
     ctl_step = controller.step
-    # an ImpedanceController's per-dt part inline on local variables (its slow part, the
-    # adaptive law and the NTD, through its own adapt_law: _inline_law), else its step
-    law = _inline_law(controller)
-    # its recorded fields (rec.fields, _Rows) in _LAW_FIELDS' order: packed from the locals,
-    # σ, Γ and the delta_b / delta_k properties (no attrgetter, no sync of the others)
-    law_rec = law and rec.fd_mode == "field" and rec.fields == _LAW_FIELDS
-    if law:
-        ctl = controller
-        flt = ctl._filter
-        a11, a12, a21, a22, b1, b2 = flt.a11, flt.a12, flt.a21, flt.a22, flt.b1, flt.b2
-        c_e, c_v = flt.e, flt.e_dot
-        c_nT, c_dt, c_inv_dt, c_alpha = ctl._n, ctl._dt, ctl._inv_dt, ctl._alpha
-        c_kp, c_ki, c_kd = ctl._kp, ctl._ki, ctl._kd
-        c_cap_on, c_vmax, c_vdt = ctl._vmax_on, ctl._vmax, ctl._vmax_dt
-        c_nvmax, c_nvdt = ctl._nvmax, ctl._nvmax_dt
-        c_adapt = ctl._adapt
-        c_tick, c_first, c_capped = ctl._tick, ctl._first, ctl._capped
-        c_fe_prev, c_fe_dot, c_int = ctl._fe_prev, ctl._fe_dot, ctl.integral
-        c_fds, c_fdd, c_comp = ctl.fd_smooth, ctl.fd_dot, ctl.compensation
-        c_df, c_u = ctl.delta_f, ctl.u
+    # an ImpedanceController's own fast stepper (its per-dt part on closure variables, its
+    # slow part the law's own: ImpedanceController.fast_stepper), else its step
+    fast = controller.fast_stepper() if isinstance(controller, ImpedanceController) else None
+    if fast is not None:
+        ctl_step, law_sync = fast.step, fast.sync
+    # its recorded fields (rec.fields, _Rows) in RECORD_FIELDS' order: the stepper's record()
+    law_rec = fast.record if (fast is not None and rec.fd_mode == "field"
+                              and rec.fields == ImpedanceController.RECORD_FIELDS) else None  # fmt: skip
     pack, cooked, rb = rec.pack, rec.cooked_bytes, rec.row_bytes  # a recorded row, packed
     jb = 0  # rows buffered in rec
     isfinite, sqrt = math.isfinite, math.sqrt
@@ -1268,49 +1256,17 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             f_last_good = f_meas
         if prof:
             c3 = clock()
-        if law:  # impedance_step with the per-dt part inline (its operations in its order)
-            if c_tick == 0:  # the adaptation instant: the law's own slow part
-                ctl._first, ctl._capped = c_first, c_capped
-                c_adapt(f_d, f_last_good)
-                c_capped = ctl._capped
-                c_fds, c_fdd, c_comp = ctl.fd_smooth, ctl.fd_dot, ctl.compensation
-                c_tick = c_nT
-                if c_first:
-                    c_fe_prev = f_last_good
-                    c_first = False
-            c_tick -= 1
-            c_fe_dot = c_fe_dot + c_alpha * ((f_last_good - c_fe_prev) * c_inv_dt - c_fe_dot)
-            c_fe_prev = f_last_good
-            c_df = c_fds - f_last_good
-            c_u = c_kp * c_df + c_ki * c_int + c_kd * (c_fdd - c_fe_dot) - c_comp
-            c_int1 = c_int + c_df * c_dt
-            e_new = a11 * c_e + a12 * c_v + b1 * c_u
-            v_new = a21 * c_e + a22 * c_v + b2 * c_u
-            if c_cap_on:
-                de = e_new - c_e
-                if abs(v_new) > c_vmax or abs(de) > c_vdt:  # the speed cap: the integral holds
-                    v_new = max(c_nvmax, min(c_vmax, v_new))
-                    e_new = c_e + max(c_nvdt, min(c_vdt, de))
-                    c_int1 = c_int
-                    c_capped = True
-            c_int = c_int1
-            c_e = e_hat = e_new
-            c_v = v_new
-        else:
-            e_hat = ctl_step(f_d, f_last_good)
+        e_hat = ctl_step(f_d, f_last_good)
         if prof:
             c4 = clock()
             t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
-            if law_rec:  # RECORD_FIELDS: the locals, the adapted terms and the properties
-                flt.e, flt.e_dot = c_e, c_v  # (delta_b and delta_k read the filter)
+            if law_rec is not None:  # RECORD_FIELDS from the stepper
                 pack(cooked, rb * jb, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref,
-                     in_contact, nex, ney, nez, age, fcx, fcy, fcz, e_hat, c_fds, c_fdd, c_df,
-                     ctl.sigma, ctl.gamma_b, ctl.gamma_k, ctl.delta_b, ctl.delta_k, c_int, c_u)  # fmt: skip
+                     in_contact, nex, ney, nez, age, fcx, fcy, fcz, e_hat, *law_rec())  # fmt: skip
             else:
-                if law:  # the recorded fields read the controller
-                    ctl.delta_f, ctl.integral, ctl.u = c_df, c_int, c_u
-                    flt.e, flt.e_dot = c_e, c_v
+                if fast is not None:  # the recorded fields read the controller
+                    law_sync()
                 pack(cooked, rb * jb, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref,
                      in_contact, nex, ney, nez, age, fcx, fcy, fcz, e_hat, *get_ctl(controller))  # fmt: skip
             j += 1
@@ -1496,8 +1452,8 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             x_e, x_ref = z_tool0 - h - shift_now, z_tool0 - zest
         in_contact = n_con > 0 and f_true > 0.0
         age = t - t_fresh
-    if law:  # what impedance_step leaves (ImpedanceController._sync)
-        ctl._sync(c_tick, c_first, c_fe_prev, c_fe_dot, c_int, c_capped, c_df, c_u, c_e, c_v)
+    if fast is not None:  # what impedance_step leaves
+        law_sync()
     if stop:
         ticks = i + 1
     else:
@@ -1512,28 +1468,6 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     env._guard_next = guard_next
     env.t_phys, env.t_sens, env.t_surf, env.t_cont, env.t_ik = t_phys, t_sens, t_surf, t_cont, t_ik
     return stop, ticks, t_ctl, t_rec, last_obs
-
-
-_LAW_FIELDS = ("fd_smooth", "fd_dot", "delta_f", "sigma", "gamma_b", "gamma_k", "delta_b",
-               "delta_k", "integral", "u")  # fmt: skip
-"""ImpedanceController.RECORD_FIELDS in the order :func:`_loop_lean` packs them with the law
-inline (a controller recording other fields, or these in another order, is packed by its
-getter)."""
-
-
-def _inline_law(controller) -> bool:
-    """Whether :func:`_loop_lean` may run ``controller.step`` as
-    :func:`avic.controllers.impedance.impedance_step` with its per-dt part inline: an
-    :class:`ImpedanceController` itself (no subclass, no ``step`` or ``_adapt`` of the
-    instance's own), on floats, every row capped alike. Its slow part stays the law's own
-    (``_adapt``: ``adapt_law``, the NTD's ``fhan``, σ), as the fused 1-D loop does."""
-    return (
-        type(controller) is ImpedanceController
-        and "step" not in vars(controller)
-        and "_adapt" not in vars(controller)
-        and controller._vmax_all is True
-        and type(controller._filter.e) is float
-    )
 
 
 def _getter(names: tuple[str, ...]):
