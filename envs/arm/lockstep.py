@@ -1051,14 +1051,6 @@ def _getter(g: Any, names: tuple[str, ...]) -> Any:
     return get
 
 
-def _dot3(a: Arr, b: Arr) -> Arr:
-    """Row-wise dot products of (n, 3) rows, summed as the scalar code sums them."""
-    p = a * b
-    s = p[:, 0] + p[:, 1]
-    s += p[:, 2]
-    return s
-
-
 class _Segment:
     """The runs of one scene on one ``mujoco.batch.Batch`` (per-run fields expanded).
 
