@@ -105,10 +105,12 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
     ratio, rtf_l, rtf_s, n1, dev = [], [], [], [], []
     ratio_b, gain = [], []
     all_runs = [s for g in groups for s in g]
-    # warm-up: imports, every scene compiled and its caches filled, on both paths
-    simulate_lockstep([g[0] for g in groups])
+    # warm-up: imports, every scene compiled and its caches filled, on both paths; the
+    # lockstep with every run (its first call of a size takes ~4x the later calls' page
+    # faults: with 4 runs here, round 0 paid the rest, 9 568 against ~2 200 faults)
+    simulate_lockstep(all_runs)
     if base is not None:
-        base([g[0] for g in groups])
+        base(all_runs)
     for g in groups:
         simulate_arm(g[0])
     for r in range(rounds):
@@ -141,8 +143,15 @@ def bench_lockstep(quick: bool = False, rounds: int | None = None,
         first, out = r % 2, {}
         before = single(first)
         runs = {"lock": lock}
+        kept: list[Any] = []  # the baseline's traces, held to the round's end as the lockstep's
+
+        def base_call(kept: list[Any] = kept) -> float:
+            c, trs = _cpu(lambda: base(all_runs))
+            kept.append(trs)
+            return c
+
         if base is not None:
-            runs["base"] = lambda: _cpu(lambda: base(all_runs))[0]
+            runs["base"] = base_call
         for name in ["lock", "base"] if r % 2 == 0 else ["base", "lock"]:
             if name in runs:
                 out[name] = runs[name]()

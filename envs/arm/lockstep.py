@@ -416,14 +416,16 @@ class _Lockstep:
             np.array([self.col_of[n] - 29 for n in names], dtype=np.intp) for names, _ in getters
         ]
 
-        # the record: each run's rows, (N, m, 29 + nf) in the layout of avic.envs.arm.run._Rows
+        # the record: each run's rows, (m, 29 + nf) in the layout of avic.envs.arm.run._Rows
         # (its trace's columns are views of them: no copy); a tick's rows are written to
-        # a buffer of _CHUNK ticks, (_CHUNK, N, 29 + nf), moved to the record every _CHUNK
+        # a buffer of _CHUNK ticks, (_CHUNK, N, 29 + nf), moved to the record every _CHUNK.
+        # One array per run (~0.6 MB), as the single run's: malloc reuses such blocks from
+        # call to call, where one (N, m, W) block (~30 MB) is fresh memory every call
         m_rec = np.array(
             [len(range(0, int(n), int(ev))) for n, ev in zip(n_each, every, strict=True)]
         )
         W = 29 + nf
-        rec = np.empty((N, int(m_rec.max()), W))
+        rec = [np.empty((int(m), W)) for m in m_rec.tolist()]
         # the buffer column by column, (_CHUNK, W, N): a tick's columns are contiguous rows
         # of N (numpy writes an (N, 3) column group strided by W row by row), and each slot's
         # views are made once (a view costs a call); the flush transposes
@@ -463,8 +465,10 @@ class _Lockstep:
             if not c_fill:
                 return
             if aligned and chunk_all:  # every run records rows j .. j + c_fill
-                j0 = int(j_rec[0])
-                rec[:, j0 : j0 + c_fill] = buf[:c_fill].transpose(2, 0, 1)
+                j0, j1 = int(j_rec[0]), int(j_rec[0]) + c_fill
+                src = buf[:c_fill].transpose(2, 0, 1)  # (N, c_fill, W)
+                for rk, sk in zip(rec, src, strict=True):
+                    rk[j0:j1] = sk
                 j_rec[:] += c_fill
             else:  # each run its due ticks, at its own rows
                 aligned = False
@@ -472,7 +476,7 @@ class _Lockstep:
                     sel = np.flatnonzero(due_buf[:c_fill, k])
                     if len(sel):
                         j0 = int(j_rec[k])
-                        rec[k, j0 : j0 + len(sel)] = buf[sel, :, k]
+                        rec[k][j0 : j0 + len(sel)] = buf[sel, :, k]
                         j_rec[k] += len(sel)
             c_fill, chunk_all = 0, True
 
@@ -722,7 +726,7 @@ class _Lockstep:
         clearance = np.concatenate([sg.clearance for sg in segs])
         self.clearance = clearance
         flush()
-        out = [self._trace(k, rec[k, : j_rec[k]], stop[k]) for k in range(N)]
+        out = [self._trace(k, rec[k][: j_rec[k]], stop[k]) for k in range(N)]
         if profile is not None:
             for name, v in sec.items():
                 profile.seconds[name] = profile.seconds.get(name, 0.0) + v
