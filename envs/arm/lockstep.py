@@ -303,6 +303,12 @@ class _Lockstep:
         Rm = R.reshape(N, 3, 3)  # R_world_sensor per run (a view of R: live)
         if not np.shares_memory(Rm, R):
             raise ValueError("lockstep: the sensor rotations are not a view")
+        # R component by component, (9, N) (row k, column m: RT9[3 k + m]), copied a tick:
+        # R w as the single run's sums, (r_k0 w_0 + r_k1 w_1) + r_k2 w_2, in three calls on
+        # (3, 3, N) rows (two einsums "nji,jn->ni" cost ~19 us a tick, these ~7)
+        RT9 = np.zeros((9, N))
+        R33, PR = RT9.reshape(3, 3, N), np.zeros((3, 3, N))
+        FWc = xs[:, 0]  # FW, (3, N)
         surfaces = _Surfaces([sc.surface for sc in self.scenes])
         # the height-field proxies: the wave family's on rows, any other kind's each run's
         # own ContactProxy (correct, slower)
@@ -431,7 +437,7 @@ class _Lockstep:
         # views are made once (a view costs a call); the flush transposes
         buf = np.empty((_CHUNK, W, N))
         slots = [(b, b[:2], b[2], b[3], b[4], b[5], b[6:13].T, b[13:16].T, b[16:19].T,
-                  b[19:22].T, b[22:25].T, b[25], b[26:29].T, b[29:].T)
+                  b[19:22].T, b[22:25], b[25], b[26:29].T, b[29:].T)
                  for b in buf]  # fmt: skip
         due_buf = np.zeros((_CHUNK, N), dtype=bool)
         c_fill = 0  # ticks in buf
@@ -500,12 +506,12 @@ class _Lockstep:
                 for k in np.flatnonzero(changed & active).tolist():
                     set_stiffness(models[k], mounts[k], float(k_e[k]))
                 ke_prev = np.where(active, k_e, ke_prev)
-            RmT = np.ascontiguousarray(Rm.transpose(0, 2, 1))  # R x as the scalar sums
+            np.copyto(RT9, R.T)
             if simple:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
                     if g_z:  # m Rᵀg, sensor axes
-                        np.multiply(Rm[:, 2].T, gz, out=Wg)
+                        np.multiply(RT9[6:9], gz, out=Wg)
                     else:
                         np.einsum("nji,nj->in", Rm, grav, out=Wg)
                     Wg *= mass
@@ -513,7 +519,7 @@ class _Lockstep:
                     if any_bias_f:  # (+ 0.0 changes nothing)
                         w_f += bias_fT
                     # τ + c × W + bias, the scalar's order: (c_yzx W_zxy + τ) - c_zxy W_yzx
-                    np.take(Wg, _ZXY_YZX, axis=0, out=W6, mode="clip")
+                    Wg.take(_ZXY_YZX, axis=0, out=W6, mode="clip")  # (the method: 1.2 us less)
                     np.multiply(com6, W6, out=P6)
                     w_t = np.add(P6[:3], TAU.T)
                     w_t -= P6[3:]
@@ -527,7 +533,9 @@ class _Lockstep:
                                zip(sens, F.tolist(), TAU.tolist(), R.tolist(), strict=True)])  # fmt: skip
                 w_f, w_t = ws[:, :3].T, ws[:, 3:].T
                 sample_t = np.array([s.last_sample_time for s in sens])
-            np.einsum("nji,jn->ni", RmT, w_f, out=FW)  # the sensor's force in world axes
+            np.multiply(R33, w_f, out=PR)  # the sensor's force in world axes, R w_f
+            np.add(PR[:, 0], PR[:, 1], out=FWc)
+            FWc += PR[:, 2]
             if profile is not None:
                 c = clock()
                 sec["sensor"] += c - c_last
@@ -601,7 +609,9 @@ class _Lockstep:
                 b_pt[...] = PT
                 b_ne[...] = NE
                 b_fw[...] = FW
-                np.einsum("nji,jn->ni", RmT, w_t, out=b_tw)  # torque, world axes
+                np.multiply(R33, w_t, out=PR)  # torque, world axes, R w_t (b_tw: (3, N))
+                np.add(PR[:, 0], PR[:, 1], out=b_tw)
+                b_tw += PR[:, 2]
                 age = np.subtract(t, t_fresh, out=b_age)
                 b_fc[...] = FC
                 if nf and rec_into is not None:
@@ -709,7 +719,7 @@ class _Lockstep:
                     c_last = c
             # the runs that diverged: a non-finite qpos makes the sum of the gathered first
             # joints non-finite (one test for all segments), then each segment's warnings
-            q_finite = math.isfinite(Q7[:, 0].sum())
+            q_finite = math.isfinite(_sum(Q7[:, 0]))
             for sg in segs:
                 for k, why in sg.check(t, q_finite):
                     stop[k] = why
@@ -821,7 +831,7 @@ class _IKRows:
         self.Jt, self.Gp = np.zeros((n, nv, 6)), np.zeros((n, 6, 6))
         # the two systems' stacks system-major, (2, n, ...): each system's n matrices and
         # right-hand sides contiguous (the solve gufunc solves matrix by matrix either way)
-        self.rhs = np.zeros((2, n, 5, 1))
+        self.rhs = np.zeros((2, n, 5))  # (vectors: the solve1 gufunc, ~4 us a tick below solve's)
         self.mats, self.test = np.zeros((2, n, 5, 5)), np.zeros((n, 5, 5))
         self.u1 = np.ones((n, 6))
         self.X6, self.T6, self.ax = np.zeros((n, 6)), np.zeros((n, 6)), np.zeros((n, 3))
@@ -872,7 +882,7 @@ class _IKRows:
             mats, rhs = self.mats[:, :n], self.rhs[:, :n]
             v = (ew, ew[:, 0], ew[:, 1], self.J[:n, 5], self.Jt[:n], self.Gp[:n],
                  self.Gp[:n, :5, :5], self.Gp[:n, :5, 5], mats, mats[0], mats[1],
-                 self.test[:n], rhs, rhs[0, :, :, 0], rhs[1, :, :, 0], self.u1[:n],
+                 self.test[:n], rhs, rhs[0], rhs[1], self.u1[:n],
                  self.u1[:n, :5], self.Rc[:n], self.X6[:n], self.T6[:n], self.ax[:n],
                  self.post[:n], self.damp_n[:n], self.test_n[:n], self.cqh_n[:n],
                  self.ncp_n[:n], self.dq[:n], self.dq[:n, :, 0])  # fmt: skip
@@ -901,7 +911,7 @@ class _IKRows:
         np.subtract(P, X[:, 9:], out=e_p)
         if Zr is None:
             Zr = np.concatenate([Z[:, _ZXY], Z[:, _YZX]], axis=1)
-        np.take(X, _ZT6, axis=1, out=X6, mode="clip")  # [z_yzx, z_zxy] (valid: no check)
+        X.take(_ZT6, axis=1, out=X6, mode="clip")  # [z_yzx, z_zxy] (valid: no check)
         np.multiply(X6, Zr, out=T6)
         np.subtract(T6[:, :3], T6[:, 3:], out=ax)  # z x Z
         s = np.sqrt(np.vecdot(ax, ax))
@@ -947,12 +957,12 @@ class _IKRows:
         all_ok = _any(ok) == n
         if all_ok:
             x = _solve(mats, rhs)
-            np.subtract(x[0, :, :, 0], x[1, :, :, 0], out=u1h)
+            np.subtract(x[0], x[1], out=u1h)
         else:
             u1h[...] = 0.0
             if _any(ok):
                 x = _solve(mats[:, ok], rhs[:, ok])
-                u1[ok, :5] = x[0, :, :, 0] - x[1, :, :, 0]
+                u1[ok, :5] = x[0] - x[1]
         np.matmul(Jt, u1[:, :, None], out=dq3)  # (n, 7, 1)
         if not all_ok:
             dls = self.dls
@@ -972,7 +982,10 @@ class _IKRows:
         return _uclip(dq, self.lo, self.hi, out=dq)
 
 
-_any = np.count_nonzero  # the number of true rows: a test "any" 4x faster than .any()
+# the number of true rows: a test "any" 4x faster than .any(); numpy's C function without
+# its Python wrapper where it has it (0.06 against 0.23 us, ~15 calls a tick)
+_any = getattr(getattr(np, "_core", None), "_multiarray_umath", np).count_nonzero
+_sum = np.add.reduce  # (the ufunc's reduce: 0.6 against 1.5 us for .sum() on 48 values)
 _CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
@@ -1005,19 +1018,20 @@ def _pos_def(M: Arr) -> NDArray[np.bool_]:
 
 
 def _solve(a: Arr, b: Arr) -> Arr:
-    """``numpy.linalg.solve`` of stacked systems (the gufunc itself where numpy has it: its
-    wrapper's checks cost more than the 48 solves' share of a tick)."""
-    if _SOLVE is not None:
-        x: Arr = _SOLVE(a, b)
+    """``numpy.linalg.solve`` of stacked systems ``a`` (..., m, m), ``b`` (..., m) vectors
+    (the gufunc itself where numpy has it: its wrapper's checks cost more than the 48
+    solves' share of a tick)."""
+    if _SOLVE1 is not None:
+        x: Arr = _SOLVE1(a, b)
         return x
-    return np.asarray(np.linalg.solve(a, b), dtype=np.float64)
+    return np.asarray(np.linalg.solve(a, b[..., None])[..., 0], dtype=np.float64)
 
 
 # numpy's linalg gufuncs (private; the wrappers are the fallback): the Cholesky test of every
 # row in one call without the wrapper's exception, and the solve without its checks
 _ULA = getattr(np.linalg, "_umath_linalg", None)
 _CHOL = getattr(_ULA, "cholesky_lo", None)
-_SOLVE = getattr(_ULA, "solve", None)
+_SOLVE1 = getattr(_ULA, "solve1", None)
 
 
 def _into(get: Any) -> Any:
