@@ -245,6 +245,13 @@ class LeanDLS:
         )
         w2 = self._winv2
         self._shift = np.stack([-(threshold**2) * w2, damping**2 * w2, 0.0 * w2])
+        # the shifts are diagonal (W⁻² is): the blocks are G where they are off the diagonal
+        # (G + ±0.0 is G: a Gram entry is never -0.0) and G + the shift on it, so G is copied
+        # into the three blocks (one assignment) and the first 2m of _M's diagonal (a 1-D
+        # view, stride 3m + 1) get the shifts: 0.18 + 0.26 µs against 0.92 µs for the 3-D
+        # broadcast add (its iterator over non-contiguous views); the same floats
+        self._diag2 = as_strided(self._M, shape=(2 * m,), strides=((3 * m + 1) * d,))
+        self._shift2 = np.concatenate([np.diagonal(self._shift[0]), np.diagonal(self._shift[1])])
         self._M2 = np.zeros((2 * m, 2 * m))
         self._blocks2 = as_strided(
             self._M2, shape=(2, m, m), strides=((2 * m + 1) * m * d, 2 * m * d, d)
@@ -264,10 +271,10 @@ class LeanDLS:
         self._Gp = self._buf.reshape(m + 1, m + 1)
         self._Gp_G = self._Gp[:m, :m]
         self._rhs_p = self._buf[m * m - m : m * m + 2 * m]
-        self._zeros = (0.0,) * m
         # [0; ê] written by one C call (a numpy slice assignment from a tuple: 0.5 against
-        # 0.2 µs), at the right-hand side's byte offset in the buffer
-        self._pack_rhs = struct.Struct(f"{2 * m}d").pack_into
+        # 0.2 µs), at the right-hand side's byte offset in the buffer; the zeros as pad bytes
+        # (0.0 is all zero bytes; struct writes pads as zeros: no tuple of zeros joined to ê)
+        self._pack_rhs = struct.Struct(f"{8 * m}x{m}d").pack_into
         self._buf_bytes = memoryview(cast(Any, self._buf)).cast("B")
         self._rhs_off = (m * m - m) * self._buf.itemsize
         self._u1 = np.ones(m + 1)  # [u; 1]: Jpᵀ [u; 1] = Âᵀ u + dq_post
@@ -290,8 +297,9 @@ class LeanDLS:
             A scratch buffer (n,), overwritten by the next call.
         """
         mujoco.mju_mulMatMatT(self._Gp, Jp, Jp)
-        np.add(self._Gp_G, self._shift, self._blocks)  # diag(G - t² W⁻², G + d² W⁻², G)
-        self._pack_rhs(self._buf_bytes, self._rhs_off, *self._zeros, *e_hat)  # [0; ê]; b follows
+        self._blocks[...] = self._Gp_G  # diag(G - t² W⁻², G + d² W⁻², G): G, then the shifts
+        np.add(self._diag2, self._shift2, self._diag2)
+        self._pack_rhs(self._buf_bytes, self._rhs_off, *e_hat)  # [0; ê]; b follows
         m = self.m
         if mujoco.mju_cholFactor(self._M, _MINDIAG) != 3 * m:  # near a singularity
             return self.solve(Jp[:m], e_hat, Jp[m].copy())
@@ -317,7 +325,8 @@ class LeanDLS:
         rhs = self._rhs
         self._rhs_e[:] = e_hat
         mujoco.mju_mulMatVec(self._rhs_post, A_hat, dq_post)
-        np.add(G, self._shift, out=self._blocks)  # diag(G - t² W⁻², G + damping² W⁻², G)
+        self._blocks[...] = G  # diag(G - t² W⁻², G + damping² W⁻², G): G, then the shifts
+        np.add(self._diag2, self._shift2, self._diag2)
         x = self._x
         if mujoco.mju_cholFactor(self._M, _MINDIAG) == 3 * m:
             mujoco.mju_cholSolve(x, self._M, rhs)  # first block: x = 0
