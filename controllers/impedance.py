@@ -38,6 +38,7 @@ low-passed (``derivative_cutoff``), which a noisy sensor needs.
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -443,7 +444,6 @@ class ImpedanceController:
         kp, ki, kd = self._kp, self._ki, self._kd
         cap_on, vmax, vdt, nvmax, nvdt = (self._vmax_on, self._vmax, self._vmax_dt, self._nvmax,
                                           self._nvmax_dt)  # fmt: skip
-        adapt = self._adapt
         tick, first, capped = self._tick, self._first, self._capped
         fe_prev, fe_dot, integral = self._fe_prev, self._fe_dot, self.integral
         fds, fdd, comp = self.fd_smooth, self.fd_dot, self.compensation
@@ -453,7 +453,8 @@ class ImpedanceController:
             nonlocal tick, first, capped, fe_prev, fe_dot, integral, fds, fdd, comp, df, u, e, v
             if tick == 0:  # the adaptation instant: the law's own slow part
                 self._first, self._capped = first, capped
-                adapt(f_d, f_e)
+                # the class's own _adapt (checked above) without its frame (0.07 µs a call)
+                adapt_law(self, f_d, f_e, SCALAR)
                 capped = self._capped
                 fds, fdd, comp = self.fd_smooth, self.fd_dot, self.compensation
                 tick = n_T
@@ -480,15 +481,19 @@ class ImpedanceController:
             v = v_new
             return e_new
 
-        def record() -> tuple[float, ...]:
+        # RECORD_FIELDS' values as C doubles by one call (record_into): the caller's row
+        # without a tuple of them unpacked into its own pack (0.45 against 0.58 µs a row)
+        pack_fields = struct.Struct(f"{len(self.RECORD_FIELDS)}d").pack_into
+
+        def record_into(buf: Any, offset: int) -> None:
             flt.e, flt.e_dot = e, v  # (delta_b and delta_k read the filter)
-            return (fds, fdd, df, self.sigma, self.gamma_b, self.gamma_k, self.delta_b,
-                    self.delta_k, integral, u)  # fmt: skip
+            pack_fields(buf, offset, fds, fdd, df, self.sigma, self.gamma_b, self.gamma_k,
+                        self.delta_b, self.delta_k, integral, u)  # fmt: skip
 
         def sync() -> None:
             self._sync(tick, first, fe_prev, fe_dot, integral, capped, df, u, e, v)
 
-        return FastStepper(step, record, sync)
+        return FastStepper(step, record_into, sync)
 
     def _sync(self, tick: int, first: bool, fe_prev: float, fe_dot: float, integral: float,
               capped: bool, df: float, u: float, e: float, v: float) -> None:  # fmt: skip
@@ -535,11 +540,12 @@ class ImpedanceController:
 @dataclass(frozen=True)
 class FastStepper:
     """:meth:`ImpedanceController.fast_stepper`: ``step(f_d, f_e) -> ê`` as the controller's
-    own, ``record()`` its :attr:`~ImpedanceController.RECORD_FIELDS` values now, ``sync()``
-    its state written back into the controller."""
+    own, ``record_into(buf, offset)`` its :attr:`~ImpedanceController.RECORD_FIELDS` values
+    now, written as C doubles into the writable buffer ``buf`` from byte ``offset`` on,
+    ``sync()`` its state written back into the controller."""
 
     step: Callable[[float, float], float]
-    record: Callable[[], tuple[float, ...]]
+    record_into: Callable[[Any, int], None]
     sync: Callable[[], None]
 
 

@@ -651,11 +651,47 @@ def test_trace_file_float32_roundtrip(tmp_path) -> None:
 
 
 def test_warning_counters_are_a_live_view() -> None:
-    """The loop checks MuJoCo's warnings through a view taken once."""
+    """The loop checks MuJoCo's warnings through a view taken once (``warning_bytes``): it
+    flags each counter alone, as ``any`` of the counters does, and nothing after a reset."""
     scene = build_scene(ARM["arm-plane"])
-    view = scene.data.warning.number
-    scene.data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number = 3
-    assert any(view.tolist())
+    data = scene.data
+    view, clear = arm_run.warning_bytes(data)
+    number = data.warning.number
+    assert len(number) == len(mujoco.mjtWarning.__members__) - 1  # (mjNWARNING) every counter
+    for k in range(len(number)):
+        mujoco.mj_resetData(scene.model, data)
+        assert not any(number.tolist())
+        assert view.tobytes() == clear
+        data.warning[k].number = 3
+        assert any(number.tolist())
+        assert view.tobytes() != clear, mujoco.mjtWarning(k).name
+
+
+def test_lean_loop_stops_on_a_mujoco_warning(monkeypatch) -> None:
+    """A MuJoCo warning raised in the middle of a run (its counter set after a step, as
+    ``mj_warning`` does) stops both loops after that tick's physics, with the same trace and
+    the warning named."""
+    scn = ARM["arm-plane"].replace(duration=0.3)
+    real = mujoco.mj_step
+
+    def run(lean: bool):
+        monkeypatch.setattr(arm_run, "_LEAN", lean)
+        calls = [0]
+
+        def step(m, d, nstep=1):
+            real(m, d, nstep)
+            calls[0] += 1
+            if calls[0] == 50:
+                d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number += 1
+
+        monkeypatch.setattr(mujoco, "mj_step", step)
+        return simulate_arm(scn, scene=build_scene(scn))
+
+    ref, got = run(False), run(True)
+    assert "diverged" in got.stop_reason
+    assert "mjWARN_BADQACC" in got.stop_reason
+    assert 0 < len(got) < round(scn.duration / scn.arm.control_dt)
+    assert got.equals(ref)
 
 
 def test_contact_list_is_a_live_view() -> None:

@@ -473,8 +473,14 @@ class _Plan:
     tip_all: np.ndarray  # (n+1, 3) tip targets at ê = 0 [m]
     p_start: np.ndarray  # (3,) the start tip position [m]
     # row i is what tick i needs: f_d, k_e, the tip target at ê = 0, the estimated normal
-    # and the planned tool axis at i + 1 (n, 11)
+    # and the planned tool axis at i + 1 (n, 11), C-contiguous (read by _INPUTS_ROW)
     inputs: np.ndarray
+
+
+_INPUTS_ROW = struct.Struct("11d").unpack_from
+"""``_INPUTS_ROW(plan.inputs, 88 * i)``: row i of the run's inputs as 11 floats, read from the
+array's bytes by one call (0.15 µs a tick, against 0.25 for a slice of a chunk's ``tolist``
+and that ``tolist`` itself)."""
 
 
 _PLANS_MAX = 8  # plans remembered per scene (oldest dropped first)
@@ -523,7 +529,9 @@ def _make_plan(scn, scene: ArmScene) -> _Plan:
     n_true0 = np.asarray(truth.normal(x0, y0), dtype=float).reshape(3)
     p_start = tip_targets(np.array([x0, y0, z_true0]) + arm.gap * n_true0, n_true0, z_all[0],
                           robot.tool_radius)  # fmt: skip
-    inputs = np.column_stack([fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], z_all[1:]])
+    inputs = np.ascontiguousarray(
+        np.column_stack([fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], z_all[1:]])
+    )
     arrays = (t_ctl, fd_all, ke_all, p_s_all, n_s_all, z_all, tip_all, p_start, inputs)
     for a in arrays:
         a.setflags(write=False)
@@ -555,12 +563,14 @@ q (7), then ``cfrc_ext[b, 3:6]`` of each surface body (3 each)."""
 
 
 def row_reader(parts: tuple[np.ndarray, ...]) -> tuple[Callable[..., np.ndarray], np.ndarray]:
-    """``(take, idx)``: ``take(idx, None, out)`` writes the current values of ``parts``
-    (float64 views of one ``MjData``'s arrays) one after the other into ``out`` (n,), in
-    one call. ``take`` is that of a flat view starting at the lowest of the parts
+    """``(take, idx)``: ``take(idx, None, out, "clip")`` writes the current values of
+    ``parts`` (float64 views of one ``MjData``'s arrays) one after the other into ``out``
+    (n,), in one call. ``take`` is that of a flat view starting at the lowest of the parts
     (MuJoCo's arrays do not move while the data lives; ``idx`` reads exactly the parts'
     elements: checked here), or, where the parts do not allow it (not contiguous, not 8-byte
-    apart), of their concatenation made per call."""
+    apart), of their concatenation made per call. ``idx`` is within the view, so the mode
+    changes nothing but the cost: ``"clip"`` writes into ``out`` directly, the default
+    ``"raise"`` through a temporary copy (0.17 against 0.59 µs for a tick's 28 floats)."""
     addr = [p.__array_interface__["data"][0] for p in parts]
     lo = min(addr)
     ok = all(p.dtype == np.float64 and p.ndim == 1 and p.flags.c_contiguous for p in parts)
@@ -574,11 +584,15 @@ def row_reader(parts: tuple[np.ndarray, ...]) -> tuple[Callable[..., np.ndarray]
     else:
         idx = np.arange(sum(p.size for p in parts))
 
-        def take(idx: np.ndarray, axis: None = None, out: np.ndarray | None = None) -> np.ndarray:
-            return np.concatenate([np.ravel(p) for p in parts]).take(idx, axis, out)
+        def take(idx: np.ndarray, axis: None = None, out: np.ndarray | None = None,
+                 mode: Literal["raise", "wrap", "clip"] = "raise") -> np.ndarray:  # fmt: skip
+            flat = np.concatenate([np.ravel(p) for p in parts])
+            return (
+                flat.take(idx, axis, mode=mode) if out is None else flat.take(idx, axis, out, mode)
+            )
 
     got = np.empty(len(idx))
-    take(idx, None, got)
+    take(idx, None, got, "clip")
     if not np.array_equal(got, np.concatenate([np.ravel(p) for p in parts]), equal_nan=True):
         raise RuntimeError("row_reader: the view does not read the parts")
     return take, idx
@@ -728,9 +742,7 @@ class ArmEnv:
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
 
-        self._inputs = plan.inputs
-        self._blk: list[float] = []  # rows _blk0 .. _blk_end of _inputs, flat
-        self._blk0 = self._blk_end = 0
+        self._inputs: Any = plan.inputs  # (a buffer for _INPUTS_ROW)
 
         # what every tick needs, unpacked in one go (plain floats: docs/performance.md)
         sd = data.sensordata
@@ -763,7 +775,7 @@ class ArmEnv:
         self._clock = time.perf_counter if self.profile is not None else _no_clock
         self._s = (
             ik, ik.step_fast, data.qpos[:7], data.ctrl[:7], ff, arm.force_limit,
-            arm.sensor_timeout, model, data, self.n_sub, data.qpos, data.warning.number, dt,
+            arm.sensor_timeout, model, data, self.n_sub, data.qpos, warning_bytes(data), dt,
             self._clock, mujoco.mj_step if scene.proxy is None else scene.proxy.step,
         )  # fmt: skip
         # the F/T sensor's stage only on a tick's last substep, the one whose values the
@@ -797,12 +809,7 @@ class ArmEnv:
         clock = self._clock
         t = i * self.dt
         if i < self.n:
-            if i == self._blk_end:  # the per-tick inputs as floats, a chunk at a time, flat
-                blk = self._inputs[i : i + 1024]  # (one list: nothing for the GC to traverse)
-                self._blk = blk.ravel().tolist()
-                self._blk0, self._blk_end = i, i + blk.shape[0]
-            o = 11 * (i - self._blk0)
-            row = self._blk[o : o + 11]
+            row = _INPUTS_ROW(self._inputs, 88 * i)  # the per-tick inputs as floats
             self._row = row
             f_d, k_e = row[0], row[1]
         else:  # the end of the run: the last observation
@@ -818,7 +825,7 @@ class ArmEnv:
         shift_now = self._shift_now
         # 1. sensor -> measured normal force along the estimate's normal
         c0 = clock()
-        self._take(self._idx, None, self._vbuf)
+        self._take(self._idx, None, self._vbuf, "clip")  # (row_reader: "clip" is the cheap mode)
         v = self._vbuf.tolist()  # R (9), f, τ, tool tip, q (7), contact force (ROW_*)
         w = update(t, v)
         fresh = True
@@ -959,7 +966,7 @@ class ArmEnv:
             phys(model, data, n_sub - 1)
             opt.disableflags = f_on
             phys(model, data, 1)
-        bad = not math.isfinite(qpos[0]) or any(warn.tolist())
+        bad = not math.isfinite(qpos[0]) or warn[0].tobytes() != warn[1]  # (warning_bytes)
         self.t_phys += clock() - c5
         if bad:
             return self._stop(_diverged(data, t))
@@ -1184,8 +1191,10 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     (_ik, ik_step, qpos7, ctrl7, ff, force_limit, sensor_timeout, _m, _d, n_sub, _qpos, warn, dt,
      _clock, phys) = env._s  # fmt: skip
     clock = time.perf_counter
+    w_view, w_clear = warn  # MuJoCo's warning counters: warning_bytes
     n = env.n
     proxy, mount, inputs = env._proxy, env._mount, env._inputs
+    read_inputs = _INPUTS_ROW  # the per-tick inputs as floats
     take, idx = env._take, env._idx  # the row read from MuJoCo (ROW_*)
     vbuf = env._vbuf  # where a tick that is not recorded reads it
     raw_rows = rec.raw_rows  # where a recorded one does
@@ -1200,10 +1209,13 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     fast = controller.fast_stepper() if isinstance(controller, ImpedanceController) else None
     if fast is not None:
         ctl_step, law_sync = fast.step, fast.sync
-    # its recorded fields (rec.fields, _Rows) in RECORD_FIELDS' order: the stepper's record()
-    law_rec = fast.record if (fast is not None and rec.fd_mode == "field"
+    # its recorded fields (rec.fields, _Rows) in RECORD_FIELDS' order: the stepper writes them
+    # into the row after the loop's own floats (FastStepper.record_into)
+    law_rec = fast.record_into if (fast is not None and rec.fd_mode == "field"
                               and rec.fields == ImpedanceController.RECORD_FIELDS) else None  # fmt: skip
     pack, cooked, rb = rec.pack, rec.cooked_bytes, rec.row_bytes  # a recorded row, packed
+    # (with the stepper's fields: its first _HEAD floats, then FastStepper.record_into)
+    pack_head, head_bytes = _PACK_HEAD, 8 * _HEAD
     jb = 0  # rows buffered in rec
     isfinite, sqrt = math.isfinite, math.sqrt
     # the guard's pre-check (ArmEnv._guard: its exact part only when a pair needs it)
@@ -1238,7 +1250,6 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
      fcz) = env._tail  # fmt: skip
     f_true, t_fresh, k_prev, shift_now = env._f_true, env._t_fresh, env._k_prev, env._shift_now
     f_d, k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = env._row
-    blk, blk0, blk_end = env._blk, env._blk0, env._blk_end
     # x_e and x_ref constant: a level plane, a plane estimate and no surface shift
     xs_const = hn_const is not None and plane_est and not shifting
     guard_next = env._guard_next
@@ -1262,8 +1273,10 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             t_ctl += c4 - c3
         if i % every == 0 and isfinite(e_hat):
             if law_rec is not None:  # RECORD_FIELDS from the stepper
-                pack(cooked, rb * jb, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref,
-                     in_contact, nex, ney, nez, age, fcx, fcy, fcz, e_hat, *law_rec())  # fmt: skip
+                o = rb * jb
+                pack_head(cooked, o, w0, w1, w2, w3, w4, w5, f_meas, f_true, x_e, x_ref,
+                          in_contact, nex, ney, nez, age, fcx, fcy, fcz, e_hat)  # fmt: skip
+                law_rec(cooked, o + head_bytes)
             else:
                 if fast is not None:  # the recorded fields read the controller
                     law_sync()
@@ -1335,9 +1348,9 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             phys(model, data, 1)
         i1 = i + 1
         row = raw_rows[jb] if i1 % every == 0 else vbuf
-        take(idx, None, row)
+        take(idx, None, row, "clip")  # (row_reader: "clip" writes into row directly)
         v = row.tolist()  # R (9), f, τ, tool tip, q (7), contact force (ROW_*)
-        bad = not isfinite(v[ROW_Q]) or any(warn.tolist())
+        bad = not isfinite(v[ROW_Q]) or w_view.tobytes() != w_clear  # (warning_bytes)
         if prof:
             t_phys += clock() - c5
         if bad:
@@ -1348,12 +1361,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             break
         # 1-2 of tick i + 1 (ArmEnv._sense)
         t = i1 * dt
-        if i1 == blk_end:  # the per-tick inputs as floats, a chunk at a time, flat
-            b = inputs[i1 : i1 + 1024]
-            blk = b.ravel().tolist()
-            blk0, blk_end = i1, i1 + b.shape[0]
-        o = 11 * (i1 - blk0)
-        f_d, k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = blk[o : o + 11]
+        f_d, k_e, tx, ty, tz, nsx, nsy, nsz, pzx, pzy, pzz = read_inputs(inputs, 88 * i1)
         if k_e != k_prev:
             set_stiffness(model, mount, k_e)
             k_prev = k_e
@@ -1481,6 +1489,8 @@ def _getter(names: tuple[str, ...]):
 
 
 _CHUNK = 1024  # recorded rows buffered before they are written to the trace arrays
+_HEAD = 19  # the floats of a recorded row before the controller's fields (_Rows)
+_PACK_HEAD = struct.Struct(f"{_HEAD}d").pack_into  # (a row's first _HEAD floats, as pack)
 
 
 class _Rows:
@@ -1505,7 +1515,7 @@ class _Rows:
         self.trace, self.fields, self.fd_mode, self.every = trace, fields, fd_mode, every
         self.t_ctl, self.fd_all, self.ke_all = t_ctl, fd_all, ke_all
         self.p_s_all, self.n_s_all, self.z_tool0 = p_s_all, n_s_all, z_tool0
-        self.width = width = 19 + len(fields) + (fd_mode == "attr")  # the other floats a row
+        self.width = width = _HEAD + len(fields) + (fd_mode == "attr")  # the other floats a row
         # raw: the rows read from MuJoCo (raw_rows: its rows' views); cooked: the other
         # floats, row j at j width; ``pack(cooked_bytes, row_bytes * j, *floats)`` writes
         # row j of ``cooked`` (C doubles, one call)
@@ -1550,7 +1560,7 @@ class _Rows:
             P = Rm * w  # (3, 3, n): r_km w_m
             dst[j0:j1] = (P[:, 0] + P[:, 1] + P[:, 2]).T
         for k, name in enumerate(self.fields):
-            tr.controller[name][j0:j1] = C[19 + k]
+            tr.controller[name][j0:j1] = C[_HEAD + k]
         tr.t[j0:j1] = self.t_ctl[tick]
         tr.fd_raw[j0:j1] = self.fd_all[tick]
         tr.k_e[j0:j1] = self.ke_all[tick]
@@ -1587,6 +1597,25 @@ def _arm(a: np.ndarray | None) -> np.ndarray:
     if a is None:
         raise TypeError("an arm trace array is missing")
     return a
+
+
+def warning_bytes(data: mujoco.MjData) -> tuple[memoryview, bytes]:
+    """``(view, clear)``: ``view.tobytes() != clear`` exactly when a counter of
+    ``data.warning`` is not zero (``any(data.warning.number.tolist())``), one C call and a
+    bytes comparison (0.04 against 0.12 µs). ``view`` holds the bytes from the first
+    counter to the last: MuJoCo's ``mjWarningStat`` is ``{int lastinfo; int number;}``, so
+    the ``lastinfo`` fields between the counters come along, which MuJoCo sets only where
+    it counts a warning (``mj_warning``; ``mj_resetData`` clears both). Where the counters
+    are not 4-byte ints 8 bytes apart, ``view`` is the counters' own (a copy per call)."""
+    number = data.warning.number
+    n = len(number)
+    if number.dtype.itemsize == 4 and number.strides == (8,) and n > 0:
+        span = np.lib.stride_tricks.as_strided(number, shape=(2 * n - 1,), strides=(4,),
+                                               writeable=False)  # fmt: skip
+        view = memoryview(cast(Any, span))
+    else:
+        view = memoryview(cast(Any, number))
+    return view, bytes(view.nbytes)
 
 
 def _diverged(data: mujoco.MjData, t: float) -> str:
