@@ -18,6 +18,11 @@ machine disturb far less than wall time), interleaved:
 * lockstep: all 48 runs through one ``simulate_lockstep`` (one scene build per scene, 48
   resets, the batched loop: one physics batch per scene), ``nthread = 1``.
 
+Warm-up: every scene compiled on both paths and one full lockstep call (and the
+baseline's); each round's traces are held to the round's end on every path. The spread of
+the rounds is mostly the host's speed drifting by ~±15 % on the time scale of one call
+(docs/lockstep.md, session 2026-12-17): more rounds steady the median, not the min–max.
+
 Figures (median and min–max over the rounds): ``lockstep_ratio`` = the aggregate
 throughput per core (simulated run-seconds per CPU-second) of lockstep over single
 (target >= 1.8); the two throughputs as real-time factors per core; ``lockstep_n1_cost``
