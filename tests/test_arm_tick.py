@@ -7,8 +7,11 @@ freshly built scene gives, the start posture remembered is the one computed.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+from avic.core.errors import ConfigError
 from avic.envs.arm import run as arm_run
 from avic.envs.arm.faults import FaultConfig
 from avic.envs.arm.ik import DiffIK
@@ -200,3 +203,21 @@ def test_run_plan_and_configs_are_remembered_per_scenario() -> None:
     stiff = scn.replace(arm=scn.arm.replace(control_dt=0.005))
     assert arm_run.arm_controller_config(stiff) == arm_run._arm_controller_config(stiff)
     assert arm_run.arm_controller_config(stiff) != arm_run.arm_controller_config(scn)
+
+
+def test_unit_axes_are_step_fasts_normalisation() -> None:
+    """The planned axes made unit once per plan (``ik.unit_axes``, passed with
+    ``unit_axis=True``) are the floats ``step_fast`` makes of each axis, bit for bit: its
+    formula on Python floats, row by row, over axes of every scale and sign."""
+    from avic.envs.arm.ik import unit_axes
+
+    rng = np.random.default_rng(7)
+    z = rng.standard_normal((4000, 3)) * 10.0 ** rng.uniform(-5, 5, (4000, 1))
+    got = unit_axes(z).tolist()
+    for (zx, zy, zz), row in zip(z.tolist(), got, strict=True):
+        nz = math.sqrt(zx * zx + zy * zy + zz * zz)
+        assert row == [zx / nz, zy / nz, zz / nz]
+    with pytest.raises(ConfigError):
+        unit_axes([[0.0, 0.0, 0.0]])
+    with pytest.raises(ConfigError):
+        unit_axes([[1.0, math.nan, 0.0]])

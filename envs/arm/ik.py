@@ -164,6 +164,23 @@ def frame_from_axis(z_axis: Vec, x_hint: Vec) -> Mat:
     return np.column_stack([x, cross3(z, x), z])
 
 
+def unit_axes(z: ArrayLike) -> Vec:
+    """The tool axes ``z`` (n, 3) normalised as :meth:`DiffIK.step_fast` normalises its axis
+    (``z / sqrt((zx zx + zy zy) + zz zz)``, the same operations element-wise: the same
+    floats), to be passed with ``unit_axis=True``: the arm loop's planned axes, once per plan
+    instead of every step (0.11 µs a step).
+
+    Raises:
+        ConfigError: a row is zero or not finite.
+    """
+    a = np.asarray(z, dtype=float).reshape(-1, 3)
+    x, y, w = a[:, 0], a[:, 1], a[:, 2]
+    nz = np.sqrt(x * x + y * y + w * w)
+    if not (np.all(np.isfinite(nz)) and np.all(nz >= 1e-12)):
+        raise ConfigError("must be finite non-zero 3-vectors", field="z_target")
+    return a / nz[:, None]
+
+
 def clip_norm(v: Vec, limit: float) -> Vec:
     """``v`` scaled down to norm ``limit`` if longer."""
     n = norm3(v)
@@ -466,7 +483,7 @@ class DiffIK:
         if cfg.heading == "free":
             px, py, pz = np.asarray(p_target, dtype=float).reshape(3).tolist()
             zx, zy, zz = z_t.tolist()
-            self.step_fast(np.asarray(q, dtype=float), px, py, pz, zx, zy, zz, dt, _unit=True)
+            self.step_fast(np.asarray(q, dtype=float), px, py, pz, zx, zy, zz, dt, unit_axis=True)
             qdot = self.qdot_cmd
             self.q_cmd = self.q_cmd.copy()
             self.qdot_cmd = qdot
@@ -489,7 +506,7 @@ class DiffIK:
 
     def step_fast(
         self, q: Vec, px: float, py: float, pz: float, zx: float, zy: float, zz: float,
-        dt: float, ctrl: Vec | None = None, ff: Vec | None = None, _unit: bool = False,
+        dt: float, ctrl: Vec | None = None, ff: Vec | None = None, unit_axis: bool = False,
     ) -> None:  # fmt: skip
         """:meth:`step` for the control loop: the target as plain floats, no copies, and
         optionally the servo command.
@@ -508,7 +525,8 @@ class DiffIK:
                 (ff/dt) q_prev`` in one product: rounding differs by ~1e-15 rad).
             ff: the servo's velocity feed-forward gains ``kv / kp`` (7,), with ``ctrl``;
                 read once per (``dt``, array object): do not modify it in place.
-            _unit: the axis is unit already (:meth:`step`: not normalised again).
+            unit_axis: the axis is unit already (:meth:`step`'s, :func:`unit_axes`'): not
+                normalised again (free heading; ``heading="hold"`` normalises in :meth:`step`).
         """
         if not self._free:
             self.step(q, np.array([px, py, pz]), np.array([zx, zy, zz]), dt)
@@ -522,7 +540,7 @@ class DiffIK:
         if per_dt[0] != dt:  # the constants of this IK period
             per_dt = self._per_dt = self._period_constants(dt)
             self._noclip = 0
-        if not _unit:
+        if not unit_axis:
             nz = math.sqrt(zx * zx + zy * zy + zz * zz)
             if not math.isfinite(nz) or nz < 1e-12:
                 raise ConfigError(f"must be a finite non-zero 3-vector, got {(zx, zy, zz)!r}",

@@ -42,7 +42,7 @@ from avic.core.errors import AvicError, ConfigError, SimulationError
 from avic.core.trace import Trace
 from avic.envs.arm.contact import contact_force_total
 from avic.envs.arm.faults import SensorFaults, surface_shift_at
-from avic.envs.arm.ik import DiffIK
+from avic.envs.arm.ik import DiffIK, unit_axes
 from avic.envs.arm.kinematics import ArmKinematics
 from avic.envs.arm.mount import MountHandle, set_stiffness
 from avic.envs.arm.sensor import FTSensor, FTSensorConfig
@@ -473,7 +473,8 @@ class _Plan:
     tip_all: np.ndarray  # (n+1, 3) tip targets at ê = 0 [m]
     p_start: np.ndarray  # (3,) the start tip position [m]
     # row i is what tick i needs: f_d, k_e, the tip target at ê = 0, the estimated normal
-    # and the planned tool axis at i + 1 (n, 11), C-contiguous (read by _INPUTS_ROW)
+    # and the planned tool axis at i + 1, unit as the IK makes it (ik.unit_axes) (n, 11),
+    # C-contiguous (read by _INPUTS_ROW)
     inputs: np.ndarray
 
 
@@ -530,7 +531,7 @@ def _make_plan(scn, scene: ArmScene) -> _Plan:
     p_start = tip_targets(np.array([x0, y0, z_true0]) + arm.gap * n_true0, n_true0, z_all[0],
                           robot.tool_radius)  # fmt: skip
     inputs = np.ascontiguousarray(
-        np.column_stack([fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], z_all[1:]])
+        np.column_stack([fd_all[:n], ke_all[:n], tip_all[1:], n_s_all[1:], unit_axes(z_all[1:])])
     )
     arrays = (t_ctl, fd_all, ke_all, p_s_all, n_s_all, z_all, tip_all, p_start, inputs)
     for a in arrays:
@@ -929,14 +930,18 @@ class ArmEnv:
                 return self._stop(f"the controller returned {e_hat!r} at t = {t:.3f} s")
             # 4. target for the next period: path point on the estimated surface, ê along −n̂
             ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
-            zx, zy, zz = pzx, pzy, pzz  # the planned tool axis
+            zx, zy, zz = pzx, pzy, pzz  # the planned tool axis (unit: _Plan.inputs)
+            axis_unit = True
         else:  # a ToolTarget (normal_offset refuses anything else)
             target = cast(ToolTarget, action)
             ptgx, ptgy, ptgz = (float(v) for v in target.position)  # type: ignore[union-attr]
             zx, zy, zz = (pzx, pzy, pzz) if target.axis is None else (float(v) for v in target.axis)
+            axis_unit = target.axis is None
             if not all(map(math.isfinite, (ptgx, ptgy, ptgz, zx, zy, zz))):
                 return self._stop(f"the tool target is not finite at t = {t:.3f} s")
-        ik_step(qpos7, ptgx, ptgy, ptgz, zx, zy, zz, dt, ctrl7, ff)  # and the servo command
+        ik_step(
+            qpos7, ptgx, ptgy, ptgz, zx, zy, zz, dt, ctrl7, ff, axis_unit
+        )  # and the servo command
         c5 = clock()
         self.t_ik += c5 - c4
         # safety: bounded true force and a seeing sensor, or retract and stop
@@ -1308,7 +1313,8 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
             stop = env._stop(f"the controller returned {e_hat!r} at t = {t:.3f} s").stop_reason
             break
         ptgx, ptgy, ptgz = tx - e_hat * nsx, ty - e_hat * nsy, tz - e_hat * nsz
-        ik_step(qpos7, ptgx, ptgy, ptgz, pzx, pzy, pzz, dt, ctrl7, ff)  # and the servo command
+        # (the planned axis is unit already: _Plan.inputs) and the servo command
+        ik_step(qpos7, ptgx, ptgy, ptgz, pzx, pzy, pzz, dt, ctrl7, ff, True)
         if prof:
             c5 = clock()
             t_ik += c5 - c4
