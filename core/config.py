@@ -321,17 +321,25 @@ def _convert(name: str, value: Any, tp: Any) -> Any:
         members = _union_members(tp)
         if value is None and type(None) in get_args(tp):
             return None
+        if members and isinstance(value, tuple(members)):
+            return value  # built already
+        others = [a for a in get_args(tp) if a is not type(None)]
+        if len(others) == 1:  # an optional value: as its type (a table needs no kind key)
+            return _convert(name, value, others[0])
         if members:
             return _by_kind(name, value, {getattr(m, "KIND", ""): m for m in members})
-        others = [a for a in get_args(tp) if a is not type(None)]
-        return _convert(name, value, others[0]) if len(others) == 1 else value
+        return value
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
             raise ConfigError(f"expected a list, got {value!r}", field=name)
         args = get_args(tp)
         if len(args) == 2 and args[1] is Ellipsis:
             return tuple(_convert(f"{name}[{i}]", v, args[0]) for i, v in enumerate(value))
-        return tuple(value)
+        if len(value) != len(args):  # the validation says how many are expected
+            return tuple(value)
+        # element by element, as a variadic tuple: [0, 0, -9.81] is (0.0, 0.0, -9.81), the
+        # same scenario (and key) as one written with floats
+        return tuple(_convert(f"{name}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
