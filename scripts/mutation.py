@@ -164,6 +164,15 @@ MODULES: dict[str, list[str]] = {
         "tests/test_sensor_model.py",
         "tests/test_fastpaths.py::test_sensor_update_values_equals_update",
     ],
+    "core/config.py": [  # the validation every configuration dataclass inherits
+        "tests/test_config.py",
+        "tests/test_bad_inputs.py",
+        "tests/test_controllers_unit.py",
+        "tests/test_registry.py",
+        "tests/test_health.py",
+        "tests/test_sensor.py",
+    ],
+    "core/io.py": ["tests/test_io.py"],  # the end-to-end cases: test_robustness, test_batch
     # the whole report (tests/test_reproduce.py) takes a minute: its parts on short runs
     "workbench/reproduce.py": [
         "tests/test_reproduce_parts.py",

@@ -40,7 +40,7 @@ class Gains(Config):
     ki: float = param(0.5, lo=0.0, lo_open=True, unit="1/s", doc="integral rate")
     kd: float = param(0.0, lo=-1.0, hi=1.0, hi_open=True)
     steps: int = param(3, lo=1, hi=2**63 - 1)
-    on: bool = param(True)
+    on: bool = param(True, doc="X axis on")
     mode: str = param("fast", choices=("fast", "slow"), doc="speed")
     timeout: float = param(math.inf, lo=0.0, allow_inf=True, unit="s")
     order: int = param(2, choices=(1, 2, 4), doc="X order")
@@ -57,6 +57,7 @@ class Shapes(Config):
     side: Literal["left", "right"] = param("left")
     level: int | str = param(0)
     tag: tuple[int, str] = param((1, "a"))  # a fixed tuple of two types
+    scale: tuple[str, float] = param(("m", 1.0))
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -389,6 +390,8 @@ class Odd(Config):
     planes: tuple[Plane, ...] = param(())
     extra: Gains | None = param(None)
     fixed: PLaw = param(default_factory=PLaw)
+    ends: tuple[Plane, Plane] = param((Plane(), Plane()))
+    amount: float | str = param(0.0)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -401,6 +404,8 @@ def test_from_dict_converts_lists_of_tables_and_optional_tables():
                         "extra": {"kp": 3}})  # fmt: skip
     assert o.planes == (Plane(height=1.0), Plane(height=2.5))
     assert o.extra == Gains(kp=3.0)
+    assert from_dict(Odd, {"amount": 2}).amount == 2  # a union of scalars takes TOML's int
+    assert from_dict(Odd, {"amount": "all"}).amount == "all"
     assert from_dict(Odd, {"extra": None}).extra is None
     xyz = from_dict(Shapes, {"xyz": [1, 0.5, 0]}).xyz
     assert xyz == (1.0, 0.5, 0.0)
@@ -408,6 +413,9 @@ def test_from_dict_converts_lists_of_tables_and_optional_tables():
     tag = from_dict(Shapes, {"tag": [3, "b"]}).tag
     assert tag == (3, "b")
     assert type(tag[0]) is int  # an int field stays int
+    scale = from_dict(Shapes, {"scale": ["s", 2]}).scale
+    assert scale == ("s", 2.0)
+    assert type(scale[1]) is float  # each element as its own type
     assert from_dict(Shapes, {"weights": [2, 3]}).weights == (2.0, 3.0)
     assert type(from_dict(Shapes, {"weights": [2]}).weights[0]) is float
 
@@ -426,6 +434,8 @@ def test_from_dict_converts_lists_of_tables_and_optional_tables():
         (Shapes, {"xyz": [1, 2]}, "xyz: expected 3 values, got 2"),
         (Shapes, {"tag": [1, 2]}, "tag[1]: expected a string, got 2"),
         (Empty, {"x": 1}, "x: unknown key; allowed keys: (none)"),
+        (Odd, {"ends": [{"height": 1}, 5]}, "ends[1]: expected a table, got 5"),
+        (Odd, {"ends": [{"height": "x"}, {}]}, "ends[0].height: expected a number, got 'x'"),
     ],
 )  # fmt: skip
 def test_from_dict_names_the_element_at_fault(cls, data, message):
@@ -496,7 +506,7 @@ def test_describe_rows():
     assert rows["ki"] == ("a number", "0.5", "(0, inf) 1/s. integral rate")
     assert rows["kd"] == ("a number", "0.0", "[-1, 1)")
     assert rows["steps"] == ("an integer", "3", "[1, 9223372036854775807]")
-    assert rows["on"] == ("true or false", "True", "")  # no range for a flag
+    assert rows["on"] == ("true or false", "True", "X axis on")  # no range for a flag
     assert rows["mode"] == ("a string", "'fast'", "one of 'fast', 'slow'. speed")
     assert rows["order"] == ("an integer", "2", "one of 1, 2, 4. X order")  # no X stripped
     setup = {r[0]: r[1:] for r in describe(Setup)}
@@ -516,6 +526,7 @@ def test_describe_rows():
     assert odd["bare"] == ("a number", "1.0", "[0, inf)")  # metadata without a doc
     assert odd["either"][0] == "a table or 'plane' table"  # not every member has a kind
     assert odd["notes"][0] == "dict[str, float]"  # a type the names do not cover
+    assert odd["extra"] == ("a table or NoneType", "None", "")  # not numeric: no range
 
 
 def test_a_scenario_written_with_integers_is_the_one_written_with_floats():

@@ -53,6 +53,15 @@ def _interrupted_in(cm, body, exc: BaseException) -> None:
         raise exc
 
 
+def _failing(err: OSError):
+    """A stand-in for an os function that fails with ``err``."""
+
+    def fail(*args, **kwargs):
+        raise err
+
+    return fail
+
+
 def _host() -> str:
     return "".join(c for c in socket.gethostname() if c.isalnum())[:20] or "host"
 
@@ -621,3 +630,58 @@ def test_a_live_writers_temporary_is_kept_and_its_writer_left_alone(tmp_path, mo
     finally:
         child.kill()
         child.wait()
+
+
+def test_a_failed_first_publish_is_one_error_and_leaves_nothing(tmp_path, monkeypatch):
+    dest = tmp_path / "new-run"  # nothing there yet: no old folder to put back
+
+    def rename(src, dst):
+        raise OSError(errno.EXDEV, "Invalid cross-device link")
+
+    monkeypatch.setattr(os, "rename", rename)
+
+    def publish() -> None:
+        with io.staged_dir(dest) as stage:
+            (stage / "x").write_text("x")
+
+    e = _raises(OutputError, publish)
+    assert str(e) == f"{dest}: cannot publish the folder: Invalid cross-device link"
+    monkeypatch.undo()
+    assert os.listdir(tmp_path) == []
+
+
+def test_a_failed_probe_keeps_the_empty_folders_that_were_there(tmp_path, monkeypatch):
+    empty = tmp_path / "empty"  # exists and is empty: not this call's to remove
+    empty.mkdir()
+    monkeypatch.setattr(os, "write", _failing(OSError(errno.EIO, "I/O error")))
+    e = _raises(OutputFault, io.ensure_writable_dir, empty / "b" / "c")
+    assert str(e) == f"{empty / 'b' / 'c'}: --out: cannot write into the folder: I/O error"
+    monkeypatch.undo()
+    assert empty.is_dir()
+    assert os.listdir(empty) == []
+
+
+def test_the_probe_is_a_tagged_file_in_the_folder_itself(tmp_path, monkeypatch):
+    import tempfile
+
+    seen = []
+    real = tempfile.mkstemp
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(tempfile, "mkstemp", spy)
+    d = tmp_path / "out"
+    io.ensure_writable_dir(d)
+    assert len(seen) == 1
+    assert Path(seen[0]["dir"]) == d  # this folder is proved writable, not /tmp
+    assert io.TMP_TAG in seen[0]["prefix"]  # a killed process's probe is swept
+
+
+def test_a_read_error_is_one_line(tmp_path, monkeypatch):
+    f = tmp_path / "s.toml"
+    f.write_text("x = 1\n")
+    monkeypatch.setattr(os, "read", _failing(OSError(errno.EIO, "Input/output error")))
+    e = _raises(ScenarioError, io.read_input_text, f)
+    assert str(e) == f"{f}: cannot read it (Input/output error)"

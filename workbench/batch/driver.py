@@ -252,12 +252,14 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                                                                 len(todo)) > 1  # fmt: skip
     if apart:  # (started by `avic compare` already: then this does nothing)
         start_forkserver(PLOT_WORKER_PRELOAD)
-    ex = (_executor(executor, workers, out, run_plots, address, len(todo),
-                    worker_preload(levels, (plots and not apart) or run_plots))
-          if todo else None)  # fmt: skip
+    with timed("driver", "pool"):
+        ex = (_executor(executor, workers, out, run_plots, address, len(todo),
+                        worker_preload(levels, (plots and not apart) or run_plots))
+              if todo else None)  # fmt: skip
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
-    plotter = _Plots(jobs, out, ex if plots and not apart else None,
-                     _plot_pool(ex, workers, out, jobs, apart) if plots else None)  # fmt: skip
+    with timed("driver", "plot pool"):
+        plotter = _Plots(jobs, out, ex if plots and not apart else None,
+                         _plot_pool(ex, workers, out, jobs, apart) if plots else None)  # fmt: skip
     if plotter.ex is not None and plotter.ex is ex:  # the last plots side by side
         todo = deque(submission_order(list(todo), plotter.group_of, _parallelism(ex)))
     bar = _progress(len(jobs) + (len(plotter.members) if plots else 0), resumed, quiet)
