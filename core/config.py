@@ -339,7 +339,8 @@ def _convert(name: str, value: Any, tp: Any) -> Any:
             return tuple(value)
         # element by element, as a variadic tuple: [0, 0, -9.81] is (0.0, 0.0, -9.81), the
         # same scenario (and key) as one written with floats
-        return tuple(_convert(f"{name}[{i}]", v, a) for i, (v, a) in enumerate(zip(value, args)))
+        pairs = zip(value, args, strict=True)
+        return tuple(_convert(f"{name}[{i}]", v, a) for i, (v, a) in enumerate(pairs))
     if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):
             return value
