@@ -520,6 +520,7 @@ def test_describe_rows():
     assert shapes["side"] == ("one of 'left', 'right'", "'left'", "")
     assert shapes["level"] == ("an integer or a string", "0", "")  # a string: no range
     assert shapes["weights"] == ("a list", "(1.0,)", "[0, inf)")  # a variadic tuple: numeric
+    assert shapes["tag"] == ("a list", "(1, 'a')", "")  # a tuple with a string: no range
     assert shapes["maybe"] == ("NoneType or a number", "None", "[0, inf)")
     odd = {r[0]: r[1:] for r in describe(Odd)}
     assert odd["plain"] == ("an integer", "0", "")  # no metadata at all

@@ -634,9 +634,12 @@ def test_a_live_writers_temporary_is_kept_and_its_writer_left_alone(tmp_path, mo
 
 def test_a_failed_first_publish_is_one_error_and_leaves_nothing(tmp_path, monkeypatch):
     dest = tmp_path / "new-run"  # nothing there yet: no old folder to put back
+    real = os.rename
 
     def rename(src, dst):
-        raise OSError(errno.EXDEV, "Invalid cross-device link")
+        if io.STAGE_TAG in os.fspath(src):
+            raise OSError(errno.EXDEV, "Invalid cross-device link")
+        real(src, dst)  # anything else (there is nothing else to rename)
 
     monkeypatch.setattr(os, "rename", rename)
 
