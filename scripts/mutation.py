@@ -173,6 +173,13 @@ MODULES: dict[str, list[str]] = {
         "tests/test_sensor.py",
     ],
     "core/io.py": ["tests/test_io.py"],  # the end-to-end cases: test_robustness, test_batch
+    "envs/scenario.py": [  # the schema and its preflight (what a user's mistake meets first)
+        "tests/test_bad_inputs.py",
+        "tests/test_robustness.py",
+        "tests/test_config.py",
+        "tests/test_arm_defaults.py",
+        "tests/test_surfaces.py",
+    ],
     # the whole report (tests/test_reproduce.py) takes a minute: its parts on short runs
     "workbench/reproduce.py": [
         "tests/test_reproduce_parts.py",
@@ -283,12 +290,15 @@ def stage(source: str, tests: list[str], fresh: bool = False) -> Path:
     if (where / "tests").exists():
         shutil.rmtree(where / "tests")
     shutil.copytree(ROOT / "tests", where / "tests", ignore=_ignore)
+    # docs/ too: tests that read it (test_robustness.py's count of cases per class)
+    shutil.copytree(ROOT / "docs", where / "docs", ignore=_ignore, dirs_exist_ok=True)
     pyproject = (ROOT / "pyproject.toml").read_text()
     mutated = _import_path(source)
     only = mutated + ("/*" if (ROOT / source).is_dir() else "")
     pyproject += (
         "\n[tool.mutmut]\n"
         'source_paths = ["src/avic"]\n'
+        'also_copy = ["docs"]\n'
         f"only_mutate = [{only!r}]\n"
         f"pytest_add_cli_args_test_selection = {tests!r}\n"
         # -p no:cacheprovider: no .pytest_cache inside the copies; -x: first failure kills

@@ -475,26 +475,31 @@ def test_an_existing_folder_is_proved_writable_again(tmp_path):
     assert os.listdir(d) == ["results.csv"]
 
 
-def test_a_failed_publish_puts_the_old_folder_back(tmp_path, monkeypatch):
-    dest = tmp_path / "run"
-    dest.mkdir()
-    (dest / "old.txt").write_text("old")
+def _publish_failing(dest: Path, monkeypatch) -> OutputError:
+    """Publish a staged folder onto ``dest`` while renaming the stage fails (EXDEV: another
+    device); the error it raises."""
     real = os.rename
 
     def rename(src, dst):
-        if io.STAGE_TAG in os.fspath(src):  # the stage onto dest: fails (another device)
+        if io.STAGE_TAG in os.fspath(src):
             raise OSError(errno.EXDEV, "Invalid cross-device link")
-        real(src, dst)
-
-    monkeypatch.setattr(os, "rename", rename)
+        real(src, dst)  # the old folder aside and back
 
     def publish() -> None:
         with io.staged_dir(dest) as stage:
             (stage / "new.txt").write_text("new")
 
-    e = _raises(OutputError, publish)
+    with monkeypatch.context() as m:
+        m.setattr(os, "rename", rename)
+        return _raises(OutputError, publish)
+
+
+def test_a_failed_publish_puts_the_old_folder_back(tmp_path, monkeypatch):
+    dest = tmp_path / "run"
+    dest.mkdir()
+    (dest / "old.txt").write_text("old")
+    e = _publish_failing(dest, monkeypatch)
     assert str(e) == f"{dest}: cannot publish the folder: Invalid cross-device link"
-    monkeypatch.undo()
     assert os.listdir(dest) == ["old.txt"]
     assert _leftovers(tmp_path) == []
 
@@ -634,22 +639,8 @@ def test_a_live_writers_temporary_is_kept_and_its_writer_left_alone(tmp_path, mo
 
 def test_a_failed_first_publish_is_one_error_and_leaves_nothing(tmp_path, monkeypatch):
     dest = tmp_path / "new-run"  # nothing there yet: no old folder to put back
-    real = os.rename
-
-    def rename(src, dst):
-        if io.STAGE_TAG in os.fspath(src):
-            raise OSError(errno.EXDEV, "Invalid cross-device link")
-        real(src, dst)  # anything else (there is nothing else to rename)
-
-    monkeypatch.setattr(os, "rename", rename)
-
-    def publish() -> None:
-        with io.staged_dir(dest) as stage:
-            (stage / "x").write_text("x")
-
-    e = _raises(OutputError, publish)
+    e = _publish_failing(dest, monkeypatch)
     assert str(e) == f"{dest}: cannot publish the folder: Invalid cross-device link"
-    monkeypatch.undo()
     assert os.listdir(tmp_path) == []
 
 
