@@ -179,6 +179,7 @@ MODULES: dict[str, list[str]] = {
         "tests/test_config.py",
         "tests/test_arm_defaults.py",
         "tests/test_surfaces.py",
+        "tests/test_scenario_costs.py",
     ],
     # the whole report (tests/test_reproduce.py) takes a minute: its parts on short runs
     "workbench/reproduce.py": [
