@@ -313,10 +313,15 @@ def test_signals_deferred_delivers_a_ctrl_c_after_the_block():
             done.append("the block went on")
         done.append("not reached")
 
-    with pytest.raises(KeyboardInterrupt):
-        block()
+    # Python's own Ctrl-C handler in place (an earlier test or library may leave another)
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            block()
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # restored
+    finally:
+        signal.signal(signal.SIGINT, previous)
     assert done == ["the block went on"]
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
 
 
 # ----------------------------------------------------------------------------------------
