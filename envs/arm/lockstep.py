@@ -364,26 +364,16 @@ class _Lockstep:
         # given a copy of f_d (a controller may keep the row it was given)
         inputs = np.empty((_CHUNK, N, 11))
         Z_chunk, Zr_chunk = np.empty((_CHUNK, N, 3)), np.empty((_CHUNK, N, 6))
-        nz = np.empty((_CHUNK, N, 1))
 
         def fill_inputs(i0: int) -> None:
             for k, e in enumerate(envs):
                 a, b = min(i0, e.n - 1), min(i0 + _CHUNK, e.n)  # a run past its end: its last
-                dst = inputs[: b - a, k]
-                dst[:, 0] = e.fd_all[a:b]
-                dst[:, 1] = e.ke_all[a:b]
-                dst[:, 2:5] = e.tip_all[a + 1 : b + 1]
-                dst[:, 5:8] = e.n_s_all[a + 1 : b + 1]
-                dst[:, 8:11] = e.z_all[a + 1 : b + 1]
+                # the single run's own rows (ArmEnv.inputs: f_d, k_e, tip target, estimated
+                # normal and the planned axis made unit once per plan, ik.unit_axes)
+                inputs[: b - a, k] = e.inputs[a:b]
                 if b - a < _CHUNK:
                     inputs[b - a :, k] = inputs[b - a - 1, k]
-            zp = inputs[:, :, 8:11]
-            n2 = nz[..., 0]
-            np.multiply(zp[..., 0], zp[..., 0], out=n2)
-            n2 += zp[..., 1] * zp[..., 1]
-            n2 += zp[..., 2] * zp[..., 2]
-            np.sqrt(nz, out=nz)
-            np.divide(zp, nz, out=Z_chunk)
+            Z_chunk[...] = inputs[:, :, 8:11]
             np.concatenate([Z_chunk[..., _ZXY], Z_chunk[..., _YZX]], axis=-1, out=Zr_chunk)
 
         # IK: one Pinocchio model (one robot per call), the rows of every run's DiffIK

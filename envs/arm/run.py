@@ -743,7 +743,8 @@ class ArmEnv:
         set_stiffness(model, scene.mount, float(ke_all[0]))
         self.z_tool0 = float(p_start[2])
 
-        self._inputs: Any = plan.inputs  # (a buffer for _INPUTS_ROW)
+        # (n, 11) row i what tick i needs (_Plan.inputs; a buffer for _INPUTS_ROW)
+        self.inputs: Any = plan.inputs
 
         # what every tick needs, unpacked in one go (plain floats: docs/performance.md)
         sd = data.sensordata
@@ -810,7 +811,7 @@ class ArmEnv:
         clock = self._clock
         t = i * self.dt
         if i < self.n:
-            row = _INPUTS_ROW(self._inputs, 88 * i)  # the per-tick inputs as floats
+            row = _INPUTS_ROW(self.inputs, 88 * i)  # the per-tick inputs as floats
             self._row = row
             f_d, k_e = row[0], row[1]
         else:  # the end of the run: the last observation
@@ -1198,7 +1199,7 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     clock = time.perf_counter
     w_view, w_clear = warn  # MuJoCo's warning counters: warning_bytes
     n = env.n
-    proxy, mount, inputs = env._proxy, env._mount, env._inputs
+    proxy, mount, inputs = env._proxy, env._mount, env.inputs
     read_inputs = _INPUTS_ROW  # the per-tick inputs as floats
     take, idx = env._take, env._idx  # the row read from MuJoCo (ROW_*)
     vbuf = env._vbuf  # where a tick that is not recorded reads it
