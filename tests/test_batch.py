@@ -482,9 +482,9 @@ def test_cli_pool_writes_what_in_process_does(
 ) -> None:
     """The console script's -j 2 forks its workers from the driver (once the simulation
     modules are imported; AVIC_POOL_START=forkserver: from the fork server; forked, the
-    overlay plots are drawn by a pool of their own, from a fork server of the plot
-    modules) and writes, byte for byte, what -j 1 does; its last line is printed although
-    it ends without the interpreter's teardown (exit status 0)."""
+    overlay plots are drawn by one plot process of their own, also forked from the driver)
+    and writes, byte for byte, what -j 1 does; its last line is printed although it ends
+    without the interpreter's teardown (exit status 0)."""
     from avic.batch.executors import POOL_START_ENV, TIMELINE_ENV
 
     out, timeline = tmp_path / "out", tmp_path / "timeline.jsonl"
@@ -504,9 +504,73 @@ def test_cli_pool_writes_what_in_process_does(
     assert plotters
     assert not {p for p, _ in workers | plotters} & driver
     assert ({pp for _, pp in workers} == driver) == (start == "fork")
-    if start == "fork":  # the plots apart: neither the job workers nor forked from the driver
+    if start == "fork":  # the plots apart: one process, not a job worker, the driver's child
+        assert len(plotters) == 1
         assert not {p for p, _ in plotters} & {p for p, _ in workers}
-        assert not {pp for _, pp in plotters} & driver
+        assert {pp for _, pp in plotters} == driver
+    else:  # the job workers draw the plots (from the fork server, as they are)
+        assert {p for p, _ in plotters} <= {p for p, _ in workers}
+
+
+_PLOT_PROCESS_SCRIPT = """
+import json, sys, time
+from pathlib import Path
+from avic.batch import executors as E
+
+proc = E.prestart_plot_process()  # first thing, as `avic compare` does
+assert proc is not None, "a fresh interpreter may fork"
+import mujoco, pinocchio  # then this process goes on importing the simulator
+from avic import batch
+from avic.batch.jobs import verify_run
+from avic.batch.summary import overlay_plots
+
+out = Path(sys.argv[2])
+rows = [verify_run(job, out)[0] for job in batch.load_suite(Path(sys.argv[1])).jobs()]
+plots = overlay_plots(rows)
+taken = E.take_plot_process(out)
+for k, plot in enumerate(plots):
+    taken.submit_plot(k, plot)
+done = []
+t0 = time.monotonic()
+while taken.plots_in_flight() and time.monotonic() - t0 < 120:
+    taken.poll(0.2)
+    done += taken.plots_done()
+maps = {pid: Path(f"/proc/{pid}/maps").read_text() for pid in (taken.pid, E.os.getpid())}
+taken.close()
+print(json.dumps({"same": taken is proc, "pid": taken.pid, "alive": taken._proc.is_alive(),
+                  "done": [[k, str(r)] for k, r in sorted(done)],
+                  "maps": {str(p): m for p, m in maps.items()}}))
+"""
+
+
+@pytest.mark.skipif(not Path("/proc/self/maps").exists(), reason="reads /proc/PID/maps")
+def test_the_prestarted_plot_process_holds_only_the_plots(
+    reference: Path, suite4: Path, tmp_path: Path
+) -> None:
+    """The plot process ``avic compare`` starts first thing draws the overlay plots that
+    -j 1 draws, byte for byte, and has mapped matplotlib's renderer but neither MuJoCo nor
+    Pinocchio, which the driver imported after it (so the tree holds no second copy of the
+    simulator, nor an idle fork server); closed, it is gone."""
+    out = tmp_path / "out"
+    shutil.copytree(reference, out)
+    for png in (out / "plots").glob("*.png"):
+        png.unlink()
+    proc = subprocess.run([sys.executable, "-c", _PLOT_PROCESS_SCRIPT, str(suite4), str(out)],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    res = json.loads(proc.stdout.splitlines()[-1])
+    assert res["same"]
+    assert res["done"] == [[0, str(out / "plots/plane-constant.png")],
+                           [1, str(out / "plots/force-change-sine.png")]]  # fmt: skip
+    for name in ("plane-constant.png", "force-change-sine.png"):
+        assert (out / "plots" / name).read_bytes() == (reference / "plots" / name).read_bytes()
+    plotter = res["maps"].pop(str(res["pid"]))
+    (driver,) = res["maps"].values()
+    for lib in ("mujoco", "pinocchio"):
+        assert lib in driver
+        assert lib not in plotter
+    assert "_backend_agg" in plotter
+    assert not res["alive"]
 
 
 def test_plots_of_a_non_drawing_executor_go_to_a_pool(

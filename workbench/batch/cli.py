@@ -246,23 +246,41 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if many and kind in ("local", "lockstep"):
         # the pool's fork server imports what the workers need while this process imports
         # and checks the suite (the levels: --level, a built-in suite's, else both). The
-        # lockstep executor's plot pool, and the plot pool beside a local pool forked from
-        # this process (which then imports no matplotlib before it forks: plots_apart),
-        # draw only the plots: their fork server imports only the plot modules, on the
-        # core this process leaves idle while it imports and checks.
+        # plots beside a local pool forked from this process (plots_apart) go to one plot
+        # process forked now, before this process imports anything heavy: it imports only
+        # the plot modules, on the core this process leaves idle while it imports and
+        # checks, and holds nothing else (no fork server of its own stays behind). The
+        # lockstep executor's plot pool comes from a fork server of the plot modules.
         from avic.batch.driver import plots_apart
-        from avic.batch.executors import PLOT_WORKER_PRELOAD, start_forkserver, worker_preload
+        from avic.batch.executors import (
+            PLOT_WORKER_PRELOAD,
+            prestart_plot_process,
+            start_forkserver,
+            worker_preload,
+        )
 
         builtin = {PAPER_SUITE: {"1d"}, PAPER_RAW_SUITE: {"arm"}}
         levels = {args.level} if args.level else builtin.get(args.suite, {"1d", "arm"})
         if kind == "local" and not fork_is_safe():
             start_forkserver(worker_preload(levels, args.plots or args.run_plots))
-        elif args.plots and (kind == "lockstep" or (plots_apart(kind, args.run_plots)
-                                                    and not args.resume)):  # fmt: skip
+        elif args.plots and kind == "lockstep":
+            start_forkserver(PLOT_WORKER_PRELOAD)
+        elif args.plots and plots_apart(kind, args.run_plots) and not args.resume:
             # (--resume reads traces, which imports pyarrow: the pool's workers may then
             # come from a fork server, which must import what they need; the driver
             # decides once it has verified the runs)
-            start_forkserver(PLOT_WORKER_PRELOAD)
+            prestart_plot_process()
+    try:
+        return _compare(args)
+    finally:
+        from avic.batch.executors import discard_plot_process
+
+        discard_plot_process()  # started above, and not taken by the compare
+
+
+def _compare(args: argparse.Namespace) -> int:
+    import os
+
     try:
         suite = resolve_suite(args.suite)
         seeds = None

@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from avic.batch.executors import (
     PLOT_WORKER_PRELOAD,
@@ -28,8 +28,9 @@ from avic.batch.executors import (
     RayExecutor,
     _one_blas_thread,
     available_cpus,
+    discard_plot_process,
     fork_is_safe,
-    start_forkserver,
+    take_plot_process,
     timed,
     worker_preload,
 )
@@ -53,7 +54,6 @@ if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic -
 
 
 TABLE_EVERY_JOB_MAX = 20  # beyond this many rows the table is rewritten at most once a second
-PLOT_WORKERS_APART = 1  # the plots beside a forked pool: one process, every figure kept
 
 # ----------------------------------------------------------------------------------------
 # the driver
@@ -247,19 +247,29 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
     interrupted = False
     aborted: list[int] = []
     levels = {jobs[i].scenario.level for i in todo}
-    # the overlay plots on a pool of their own beside a pool forked from here (plots_apart)
+    # the overlay plots on a process of their own beside a pool forked from here
+    # (plots_apart), taken (or forked now, before the pool's threads) ahead of that pool
     apart = plots and plots_apart(executor, run_plots) and min(workers or available_cpus(),
                                                                 len(todo)) > 1  # fmt: skip
-    if apart:  # (started by `avic compare` already: then this does nothing)
-        start_forkserver(PLOT_WORKER_PRELOAD)
-    with timed("driver", "pool"):
-        ex = (_executor(executor, workers, out, run_plots, address, len(todo),
-                        worker_preload(levels, (plots and not apart) or run_plots))
-              if todo else None)  # fmt: skip
+    apart_pool: PlotPool | None = None
+    if apart:
+        with timed("driver", "plot pool"):
+            apart_pool = _plot_pool(None, workers, out, jobs, apart=True)
+    discard_plot_process()  # one prestarted by `avic compare` that this compare does not use
+    try:
+        with timed("driver", "pool"):
+            ex = (_executor(executor, workers, out, run_plots, address, len(todo),
+                            worker_preload(levels, (plots and not apart) or run_plots))
+                  if todo else None)  # fmt: skip
+    except BaseException:
+        if apart_pool is not None:
+            apart_pool.close()
+        raise
     blas = _one_blas_thread()  # for the in-process jobs; restored at the end
     with timed("driver", "plot pool"):
         plotter = _Plots(jobs, out, ex if plots and not apart else None,
-                         _plot_pool(ex, workers, out, jobs, apart) if plots else None)  # fmt: skip
+                         apart_pool if apart else
+                         _plot_pool(ex, workers, out, jobs) if plots else None)  # fmt: skip
     if plotter.ex is not None and plotter.ex is ex:  # the last plots side by side
         todo = deque(submission_order(list(todo), plotter.group_of, _parallelism(ex)))
     bar = _progress(len(jobs) + (len(plotter.members) if plots else 0), resumed, quiet)
@@ -409,19 +419,35 @@ def plots_apart(executor: str, run_plots: bool) -> bool:
 
 
 def _plot_pool(ex: Executor | None, workers: int | None, out: Path, jobs: Sequence[Job],
-               apart: bool = False) -> LocalPool | None:  # fmt: skip
-    """A local pool that draws only the overlay plots, for an executor that does not draw
-    them (the lockstep one; every job resumed; one job left) when more than one worker is
-    asked for and there is more than one plot: they are drawn side by side there, not one
-    after another in this process; with ``apart`` (:func:`plots_apart`) one worker beside
-    the local pool. None otherwise."""
+               apart: bool = False) -> PlotPool | None:  # fmt: skip
+    """A pool that draws only the overlay plots, for an executor that does not draw them
+    (the lockstep one; every job resumed; one job left) when more than one worker is asked
+    for and there is more than one plot: a local pool from the fork server, where they are
+    drawn side by side, not one after another in this process. With ``apart``
+    (:func:`plots_apart`) the one :class:`PlotProcess` beside the local pool (the one
+    ``avic compare`` started first thing, else one forked now). None otherwise."""
     if isinstance(ex, DrawsPlots) and not apart:
         return None
     n_plots = len({(j.scenario.name, j.scenario.level) for j in jobs})
     n = min(workers or available_cpus(), n_plots)
     if n <= 1:
         return None
-    return LocalPool(PLOT_WORKERS_APART if apart else n, out, False, PLOT_WORKER_PRELOAD)
+    if apart:
+        return take_plot_process(out)
+    return LocalPool(n, out, False, PLOT_WORKER_PRELOAD)
+
+
+class PlotPool(DrawsPlots, Protocol):
+    """What draws the overlay plots beside the executor: a :class:`LocalPool` or the
+    :class:`PlotProcess` (collected by ``poll``)."""
+
+    def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]: ...
+
+    def cancel_pending(self) -> None: ...
+
+    def abort(self) -> None: ...
+
+    def close(self) -> None: ...
 
 
 class _Plots:
@@ -432,7 +458,7 @@ class _Plots:
     makes of the rows."""
 
     def __init__(self, jobs: Sequence[Job], out: Path, ex: Executor | None,
-                 pool: LocalPool | None = None) -> None:  # fmt: skip
+                 pool: PlotPool | None = None) -> None:  # fmt: skip
         self.out = out
         self.ex: DrawsPlots | None = ex if isinstance(ex, DrawsPlots) else pool
         self._pool = pool if self.ex is pool else None

@@ -7,6 +7,7 @@ import json
 import os
 import signal
 import time
+import weakref
 from collections import deque
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -240,6 +241,199 @@ def _pool_plot(plot: OverlayPlot, out_root: Path) -> Path:
         os._exit(128 + signal.SIGTERM)
     finally:
         _IN_JOB = False
+
+
+# ----------------------------------------------------------------------------------------
+# the plot process: the overlay plots beside a pool forked from the driver (plots_apart)
+
+PLOTS_IN_FLIGHT = 2
+"""Plots sent to the :class:`PlotProcess` at once: one drawing, one waiting in the pipe, so
+that it never waits for the driver's next poll; the rest wait here, where
+:meth:`PlotProcess.cancel_pending` can drop them."""
+
+_PLOT_PROCESSES: weakref.WeakSet[PlotProcess] = weakref.WeakSet()
+_PRESTARTED: list[PlotProcess] = []  # started by `avic compare` first thing, not taken yet
+
+
+def _close_plot_pipes_in_child() -> None:
+    """After any fork of this process: the child closes its copies of the driver's ends of
+    the plot processes' pipes, so that a plot process sees end-of-file when the driver is
+    gone (a forked job worker would otherwise hold its pipe open)."""
+    for proc in list(_PLOT_PROCESSES):
+        with contextlib.suppress(OSError):
+            proc._conn.close()
+    _PLOT_PROCESSES.clear()
+    _PRESTARTED.clear()
+
+
+os.register_at_fork(after_in_child=_close_plot_pipes_in_child)
+
+
+def _plot_server(conn: Any, parent_end: Any) -> None:
+    """The plot process: ``(index, plot, out_root)`` in, ``(index, PNG path or the
+    exception)`` out, one after another, until ``None`` or end-of-file (the driver is gone)."""
+    parent_end.close()
+    _worker_init(tuple(PLOT_WORKER_PRELOAD))
+    while True:
+        try:
+            msg = conn.recv()
+        except (EOFError, OSError):
+            return
+        if msg is None:
+            return
+        index, plot, out_root = msg
+        res: Path | BaseException
+        try:
+            res = _pool_plot(plot, out_root)
+        except Exception as e:  # reported to the driver, which draws the plot itself
+            res = e
+        try:
+            conn.send((index, res))
+        except (EOFError, OSError):
+            return
+        except Exception:  # an exception that does not pickle: its text
+            conn.send((index, AvicError(f"{type(res).__name__}: {res}")))
+
+
+class PlotProcess:
+    """One process that draws the overlay plots (:func:`_pool_plot`), forked from this
+    process and fed over a pipe (no threads here, no fork server, no resource tracker).
+
+    ``avic compare`` starts it first thing (:func:`prestart_plot_process`), before it
+    imports the simulation modules: the process then holds only what drawing needs
+    (:data:`PLOT_WORKER_PRELOAD`, imported there while the driver imports and checks the
+    suite), and the job workers forked later do not carry matplotlib. It keeps one figure
+    per layout for all the plots, as ``-j 1`` does. The same methods as a
+    :class:`LocalPool` that only draws plots (:class:`DrawsPlots`, ``poll``,
+    ``cancel_pending``, ``abort``, ``close``); it draws into :attr:`out_root`."""
+
+    def __init__(self) -> None:
+        import multiprocessing as mp
+
+        ctx = mp.get_context("fork")
+        conn, child = ctx.Pipe()
+        try:
+            old: Any = signal.signal(signal.SIGINT, signal.SIG_IGN)  # ignored from its start
+        except ValueError:  # not the main thread
+            old = None
+        try:
+            self._proc = ctx.Process(target=_plot_server, args=(child, conn), daemon=True,
+                                     name="avic-plots")  # fmt: skip
+            self._proc.start()
+        finally:
+            if old is not None:
+                signal.signal(signal.SIGINT, old)
+            child.close()
+        self._conn = conn
+        _PLOT_PROCESSES.add(self)
+        self.pid = self._proc.pid
+        self.out_root: Path | None = None
+        self.closed = False
+        self._dead = False
+        self._pending: deque[tuple[int, OverlayPlot]] = deque()
+        self._sent: list[int] = []
+        self._done: list[tuple[int, Path | BaseException]] = []
+
+    def _died(self) -> None:
+        self._dead = True
+        err = AvicError("the plot worker died")
+        self._done += [(k, err) for k in self._sent] + [(k, err) for k, _ in self._pending]
+        self._sent.clear()
+        self._pending.clear()
+
+    def _pump(self) -> None:
+        while self._pending and len(self._sent) < PLOTS_IN_FLIGHT and not self._dead:
+            k, plot = self._pending[0]
+            try:
+                self._conn.send((k, plot, self.out_root))
+            except (EOFError, OSError):
+                self._died()
+                return
+            self._pending.popleft()
+            self._sent.append(k)
+
+    def submit_plot(self, index: int, plot: OverlayPlot) -> None:
+        if self.out_root is None:
+            raise AvicError("PlotProcess.submit_plot: no out_root set")
+        self._pending.append((index, plot))
+        if self._dead:
+            self._died()
+        self._pump()
+
+    def plots_done(self) -> list[tuple[int, Path | BaseException]]:
+        out, self._done = self._done, []
+        return out
+
+    def plots_in_flight(self) -> list[int]:
+        return self._sent + [k for k, _ in self._pending]
+
+    def poll(self, timeout: float) -> list[tuple[int, dict[str, Any]]]:
+        """Collect the plots drawn, waiting up to ``timeout`` s for one; it runs no jobs."""
+        if not self._sent:
+            return []
+        try:
+            ready = self._conn.poll(timeout)
+            while ready:
+                k, res = self._conn.recv()
+                self._sent.remove(k)
+                self._done.append((k, res))
+                ready = self._conn.poll(0)
+        except (EOFError, OSError):
+            self._died()
+        self._pump()
+        return []
+
+    def cancel_pending(self) -> None:
+        self._pending.clear()  # (the plots already sent are drawn)
+
+    def abort(self) -> None:
+        self.closed = True
+        self._pending.clear()
+        self._sent.clear()
+        self._proc.terminate()
+        self._proc.join(timeout=10)
+        if self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join(timeout=10)
+        self._conn.close()
+
+    def close(self) -> None:
+        """Let the process finish what it was sent and end (the results not collected)."""
+        if self.closed:
+            return
+        self.closed = True
+        self._pending.clear()
+        with contextlib.suppress(OSError):
+            self._conn.send(None)
+        self._proc.join()
+        self._conn.close()
+
+
+def prestart_plot_process() -> PlotProcess | None:
+    """Start the :class:`PlotProcess` now, for :func:`take_plot_process` to hand to the
+    compare (``avic compare`` calls this first thing, before the suite's imports); None
+    where this process may not fork (:func:`fork_is_safe`)."""
+    if _PRESTARTED:
+        return _PRESTARTED[0]
+    if not fork_is_safe():
+        return None
+    _PRESTARTED.append(PlotProcess())
+    return _PRESTARTED[0]
+
+
+def take_plot_process(out_root: Path) -> PlotProcess:
+    """The prestarted :class:`PlotProcess` if there is one, else one started now (forked
+    from this process as it is: call it before any pool whose threads rule a fork out),
+    drawing into ``out_root``."""
+    proc = _PRESTARTED.pop() if _PRESTARTED else PlotProcess()
+    proc.out_root = out_root
+    return proc
+
+
+def discard_plot_process() -> None:
+    """End a prestarted :class:`PlotProcess` that no compare took."""
+    while _PRESTARTED:
+        _PRESTARTED.pop().close()
 
 
 POOL_START_ENV = "AVIC_POOL_START"
