@@ -4,7 +4,7 @@ suite, 48 arm runs, with its plots) on 1 and 2 local workers, and its memory.
 Usage::
 
     python scripts/bench_batch.py [--quick] [--rounds N] [--before REV,...] [--as-is]
-                                   [--only compare|memory|phases|timeline]
+                                   [--only compare|memory|phases|timeline|scaling]
 
 Prints every figure with its target, reached / NOT reached and the load average while it
 was measured. ``scripts/benchmark.py`` runs the same :data:`SECTIONS` (its ``TARGETS`` are
@@ -37,6 +37,12 @@ Figures:
 * ``compare_arm_rss_sum_mb``: the same tree's peak summed RSS, which counts every shared
   page (the libraries, the modules the workers inherit from the fork server) once per
   process: an upper bound, reported beside it;
+* ``scaling_arm_*``, ``scaling_python_*`` (``--only scaling``; informational): what this
+  machine gives two processes at once: the same warm arm runs (8 per process, every kind
+  of the paper suite) in one process alone and in each of two started together, and a
+  pure-Python loop that stays in the caches; ``slowdown`` = two at once over alone,
+  ``speedup`` = 2 / slowdown, the ceiling of any ``-j 1`` / ``-j 2`` ratio of that work
+  before the compare's own start-up and tail;
 * ``compare_phase_*`` (``--only phases``; informational): where the time of ``-j 1``
   goes, measured in this process: the checks of the suite (``make_jobs``), the runs, writing
   their files, the overlay plots, per phase in total.
@@ -53,6 +59,7 @@ then not comparable to the targets).
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
 import subprocess
@@ -87,6 +94,12 @@ TIMELINE_TARGETS: dict[str, tuple[str, str, float | None]] = {
     f"timeline_j{j}_{k}": ("s", "", None) for j in (1, 2) for k in TIMELINE_KEYS
 }
 TARGETS.update(TIMELINE_TARGETS)
+SCALING_TARGETS: dict[str, tuple[str, str, float | None]] = {
+    f"scaling_{w}_{k}": (u, "", None)
+    for w in ("arm", "python")
+    for k, u in (("slowdown", "×"), ("speedup", "×"))
+}
+TARGETS.update(SCALING_TARGETS)
 
 SAMPLE_EVERY = 0.02  # [s] sampling period of the process tree
 
@@ -506,6 +519,87 @@ def bench_timeline(opts: Any = None) -> dict[str, Any]:
     return out
 
 
+# ----------------------------------------------------------------------------------------
+# the machine's own two-process scaling (the ceiling of the -j 1 / -j 2 ratio)
+
+_SCALING_CHILD = r"""
+import json, sys, time
+what, n = sys.argv[1], int(sys.argv[2])
+if what == "arm":
+    from avic import runner
+    from avic.batch.suite import PAPER_RAW_SUITE, make_jobs, resolve_suite
+    jobs = make_jobs(resolve_suite(PAPER_RAW_SUITE).override(level="arm"))
+    work = [jobs[(7 * k) % len(jobs)].scenario for k in range(n)]  # 7: every kind of run
+    def one(k):
+        runner.run(work[k], check=False)
+    one(0)  # warm: the scene compiled, the model built, the code paths taken once
+else:
+    def one(k):  # pure Python, in the caches: the CPU alone
+        x = 0
+        for i in range(300_000):
+            x = (x * 1103515245 + i) & 0xFFFFFFFF
+print("ready", flush=True)
+sys.stdin.readline()  # go: the processes of a round start together
+w0, c0 = time.perf_counter(), time.thread_time()
+for k in range(n):
+    one(k)
+print(json.dumps({"wall": time.perf_counter() - w0, "cpu": time.thread_time() - c0}))
+"""
+
+
+def _scaling_round(what: str, n: int, procs: int) -> list[dict[str, float]]:
+    """``procs`` processes, each doing the same ``n`` pieces of ``what``, started together."""
+    ps = [subprocess.Popen([sys.executable, "-c", _SCALING_CHILD, what, str(n)],
+                           stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+          for _ in range(procs)]  # fmt: skip
+    for p in ps:
+        assert p.stdout is not None
+        if p.stdout.readline().strip() != "ready":
+            raise RuntimeError(f"scaling child ({what}) did not start")
+    for p in ps:
+        assert p.stdin is not None
+        p.stdin.write("go\n")
+        p.stdin.flush()
+    out = []
+    for p in ps:
+        stdout, _ = p.communicate(timeout=600)
+        if p.returncode != 0:
+            raise RuntimeError(f"scaling child ({what}) failed")
+        out.append(json.loads(stdout.splitlines()[-1]))
+    return out
+
+
+def bench_scaling(opts: Any = None) -> dict[str, Any]:
+    """What this machine gives two processes doing the compare's own work at once, against
+    one alone: the same arm runs (every kind of the paper suite, warm) in one process, and
+    in each of two processes started together; likewise a pure-Python loop that stays in
+    the caches. Per round: ``slowdown`` = a piece's wall time in two processes over alone
+    (1 on two free cores), ``speedup`` = 2 / slowdown (what two workers can give at best).
+    A -j 1 / -j 2 ratio of the compare is bounded by ``scaling_arm_speedup`` before any
+    start-up or tail of its own. The rounds alternate which case goes first."""
+    fig = _figure_of(opts)
+    rounds = max(1, int(getattr(opts, "compare_rounds", 3)))
+    n_of = {"arm": 2 if getattr(opts, "quick", False) else 8, "python": 40}
+    out: dict[str, Any] = {}
+    for what, n in n_of.items():
+        slow: list[float] = []
+        l0 = load_average()
+        for r in range(rounds):
+            wall: dict[int, float] = {}
+            for procs in (1, 2) if r % 2 == 0 else (2, 1):
+                wall[procs] = max(x["wall"] for x in _scaling_round(what, n, procs))
+            slow.append(wall[2] / wall[1])
+        loads = [l0, load_average()]
+        note = f"{n} pieces per process, {rounds} rounds"
+        out[f"scaling_{what}_slowdown"] = fig(slow, f"scaling_{what}_slowdown",
+                                              f"two processes at once / one alone; {note}",
+                                              load=loads)  # fmt: skip
+        out[f"scaling_{what}_speedup"] = fig([2.0 / s for s in slow], f"scaling_{what}_speedup",
+                                             f"2 / slowdown: the most two workers give; {note}",
+                                             load=loads)  # fmt: skip
+    return out
+
+
 SECTIONS: list[tuple[str, Callable[[Any], dict[str, Any]]]] = [
     ("compare", bench_compare),
     ("compare_memory", bench_compare_memory),
@@ -547,14 +641,14 @@ def main(argv: list[str] | None = None) -> int:
                         help="measure without compiling the trees' bytecode first (under "
                              "PYTHONDONTWRITEBYTECODE every process compiles avic from source)")  # fmt: skip
     parser.add_argument("--only", action="append",
-                        choices=("compare", "memory", "phases", "timeline"),
+                        choices=("compare", "memory", "phases", "timeline", "scaling"),
                         help="run only these sections (repeatable)")  # fmt: skip
     args = parser.parse_args(argv)
     opts = argparse.Namespace(quick=args.quick, compare_rounds=max(1, args.rounds),
                               before=tuple(r for r in args.before.split(",") if r),
                               as_is=args.as_is)  # fmt: skip
     sections = {"compare": bench_compare, "memory": bench_compare_memory, "phases": bench_phases,
-                "timeline": bench_timeline}  # fmt: skip
+                "timeline": bench_timeline, "scaling": bench_scaling}  # fmt: skip
     unwritten = bool(os.environ.get("PYTHONDONTWRITEBYTECODE"))
     cache = ("as is: every process compiles avic from source (PYTHONDONTWRITEBYTECODE)"
              if unwritten and args.as_is else
@@ -565,7 +659,7 @@ def main(argv: list[str] | None = None) -> int:
     for name, fn in sections.items():
         if args.only and name not in args.only:
             continue
-        if not args.only and name in ("phases", "timeline"):
+        if not args.only and name in ("phases", "timeline", "scaling"):
             continue
         for key, f in fn(opts).items():
             print(line(key, f), flush=True)
