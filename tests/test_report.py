@@ -137,6 +137,60 @@ def test_kept_figure_draws_the_same_png_as_a_new_one(tmp_path: Path, arm: bool) 
         assert P.force_png(traces, title) == png.read_bytes(), title
 
 
+def _decoded(png: bytes) -> tuple[np.ndarray, object]:
+    """(h, w, 4) RGBA pixels of PNG bytes, decoded by PIL (another PNG implementation than
+    ``encode_png``; it checks every chunk's CRC), and the resolution PIL reads."""
+    import io
+
+    from PIL import Image
+
+    with Image.open(io.BytesIO(png)) as im:
+        im.load()
+        return np.asarray(im.convert("RGBA")), im.info.get("dpi")
+
+
+@pytest.mark.parametrize("shape", [(1, 1), (3, 7), (64, 257)])
+def test_encode_png_decodes_to_its_pixels(shape: tuple[int, int]) -> None:
+    """Any RGBA image, translucent pixels and odd widths included, decodes to itself at its
+    resolution (a wrong row filter byte, colour type, chunk length or CRC fails it)."""
+    rgba = np.random.default_rng(7).integers(0, 256, size=(*shape, 4), dtype=np.uint8)
+    rgba[0, 0, 3] = 0
+    px, dpi = _decoded(P.encode_png(rgba, P.DPI))
+    assert np.array_equal(px, rgba)
+    assert dpi == pytest.approx((P.DPI, P.DPI), abs=0.01)  # pHYs: 4331 dots per metre
+    with pytest.raises(ValueError, match="uint8"):
+        P.encode_png(rgba[..., :3], P.DPI)
+
+
+def test_figure_png_has_the_pixels_of_savefig() -> None:
+    """``figure_png`` (Agg at ``DPI``, our encoder) draws exactly what matplotlib's own
+    ``savefig`` at ``DPI`` writes through PIL, pixel for pixel: the arm figure with an
+    inset and a stiffness schedule, and a pyplot figure made at matplotlib's default dpi."""
+    import io
+
+    import matplotlib
+
+    n = T.size
+    line = np.column_stack([0.35 + 0.2 * T, 0.001 * np.sin(T), np.zeros(n)])
+    kw = {"p_tool": line, "p_ref": line, "n_est": np.tile([0.0, 0.0, 1.0], (n, 1)),
+          "f_contact": np.column_stack([3.0 * np.ones(n), np.zeros(n), np.ones(n)])}  # fmt: skip
+    f = _step_response(T, 0.05)
+    k = np.where(T < 0.7, 1e4, 2e4)
+    traces = {"aic": _trace(f, k_e=k, **kw), "avic": _trace(1.001 * f, k_e=k, **kw)}
+    plain = P.plt.figure(figsize=(3, 2))  # dpi 100: figure_png draws it at DPI
+    plain.add_subplot().plot([0, 1], [1, 0])
+    for fig in (P.force_figure(traces, "arm, inset, k_e steps"), plain):
+        with matplotlib.rc_context(P.FIGURE_RC):
+            buf = io.BytesIO()
+            fig.savefig(buf, dpi=P.DPI, format="png")
+            ours = P.figure_png(fig)
+        ref, _ = _decoded(buf.getvalue())
+        px, _ = _decoded(ours)
+        assert px.shape == ref.shape
+        assert np.array_equal(px, ref)
+        P.plt.close(fig)
+
+
 def _text_boxes(fig) -> list[tuple[object, object]]:  # (axes, bbox in display units)
     """Every visible, non-empty text of every top-level axes (title, labels, tick labels)."""
     renderer = fig.canvas.get_renderer()

@@ -38,10 +38,61 @@ DPI = 110
 FORCE, SCHEDULE, TANGENTIAL, PATH, INSET = "force", "schedule", "tangential", "path", "inset"
 
 
-PNG_OPTIONS: dict[str, Any] = {"dpi": DPI, "format": "png",
-                               "pil_kwargs": {"compress_level": 3}}  # fmt: skip
-"""``savefig`` options of every PNG: zlib level 3 instead of 6 takes 10 % off a figure's
-cost (its encoding) for files 2.5 % larger."""
+PNG_LEVEL = 3
+"""zlib level of the PNGs (:func:`encode_png`): 3 instead of PIL's 6 (matplotlib's
+``savefig``) took 10 % off a figure's cost when PIL still encoded them, for files 2.5 %
+larger."""
+
+
+def encode_png(rgba: np.ndarray, dpi: float, level: int = PNG_LEVEL) -> bytes:
+    """A PNG file of an (h, w, 4) uint8 RGBA image (8 bits a channel, as Agg renders it):
+    every row with filter type 0 ("None"), the pixels deflated by zlib at ``level``, the
+    resolution ``dpi`` [dots per inch] in a pHYs chunk, matplotlib's Software text.
+
+    Why not PIL, which matplotlib's ``savefig`` uses: PIL tries all five PNG row filters on
+    every row and keeps the best (libpng's heuristic), which on a figure's large flat areas
+    buys little (the 12 arm paper PNGs are 6 % larger without them) and cost two thirds of
+    the encoding (an arm figure 19 ms -> 7 ms); PIL has no option to skip them. The format
+    is the PNG specification's (ISO/IEC 15948: signature, IHDR, pHYs, tEXt, IDAT, IEND,
+    each chunk with its length and CRC-32); tests decode the files with PIL."""
+    import struct
+    import zlib
+
+    if rgba.ndim != 3 or rgba.shape[2] != 4 or rgba.dtype != np.uint8:
+        raise ValueError(
+            f"encode_png wants an (h, w, 4) uint8 image, got {rgba.shape} {rgba.dtype}"
+        )
+    h, w, _ = rgba.shape
+    rows = np.zeros((h, 1 + 4 * w), dtype=np.uint8)  # each row: its filter type (0), its pixels
+    rows[:, 1:] = rgba.reshape(h, 4 * w)
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
+
+    per_metre = round(dpi / 0.0254)
+    software = f"Matplotlib version{matplotlib.__version__}, https://matplotlib.org/"
+    return b"".join((
+        b"\x89PNG\r\n\x1a\n",
+        chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 6, 0, 0, 0)),  # 8 bits, RGBA
+        chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),  # 1: per metre
+        chunk(b"tEXt", b"Software\0" + software.encode("latin-1")),
+        chunk(b"IDAT", zlib.compress(rows.data, level)),
+        chunk(b"IEND", b""),
+    ))  # fmt: skip
+
+
+def figure_png(fig: Figure) -> bytes:
+    """``fig`` drawn by Agg at ``DPI`` as PNG bytes (:func:`encode_png`); what ``savefig``
+    at that resolution draws, without PIL's encoding. Sets the figure's dpi to ``DPI``."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if fig.dpi != DPI:
+        fig.set_dpi(DPI)
+    canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
+    canvas.draw()
+    return encode_png(np.asarray(canvas.buffer_rgba()), DPI)
 
 
 FIGURE_RC: dict[Any, Any] = {"axes.titley": 1.0, "text.hinting": "no_hinting"}
@@ -56,10 +107,18 @@ resolution (docs/batch.md)."""
 
 
 def save_figure(fig: Figure, path: Path) -> None:
-    """Write a PNG atomically (``FIGURE_RC``) and close the figure."""
+    """Write ``fig`` as a PNG (:func:`figure_png`, ``FIGURE_RC``) atomically and close it."""
     with matplotlib.rc_context(FIGURE_RC):
-        write_with(path, lambda tmp: fig.savefig(tmp, **PNG_OPTIONS))
+        data = figure_png(fig)
+    _write_png(path, data)
     plt.close(fig)
+
+
+def _write_png(path: Path, data: bytes) -> None:
+    def write(tmp: str) -> None:
+        Path(tmp).write_bytes(data)
+
+    write_with(path, write)
 
 
 def paper_figure_title(case: str, force_kind: str, level: str) -> str:
@@ -321,7 +380,7 @@ def force_figure(traces: Mapping[str, Trace], title: str, use: str = "f_true",
     A new figure (pyplot's); save it with :func:`save_figure` (``FIGURE_RC``)."""
     with matplotlib.rc_context(FIGURE_RC):
         layout = _layout_of(traces)
-        panels = _new_panels(layout, plt.figure(figsize=_figure_size(layout)))
+        panels = _new_panels(layout, plt.figure(figsize=_figure_size(layout), dpi=DPI))
         _draw_force(panels, layout, traces, title, use, desired_label)
         return panels.fig
 
@@ -333,27 +392,23 @@ def force_png(traces: Mapping[str, Trace], title: str, use: str = "f_true") -> b
     cheaper than a new figure each time (the 12 arm figures 3.28 -> 2.70 s, the inset kept
     too 3.10 -> 2.88 s; docs/batch.md), and the same bytes as :func:`force_figure` saved
     with :func:`save_figure` (tested)."""
-    import io
-
     with matplotlib.rc_context(FIGURE_RC):
         layout = _layout_of(traces)
         panels = _KEPT.get(layout)
         if panels is None:
             from matplotlib.backends.backend_agg import FigureCanvasAgg
 
-            fig = Figure(figsize=_figure_size(layout))
+            fig = Figure(figsize=_figure_size(layout), dpi=DPI)
             FigureCanvasAgg(fig)
             panels = _KEPT[layout] = _new_panels(layout, fig)
         else:
             panels.clear()
         try:
             _draw_force(panels, layout, traces, title, use, "desired f_d")
-            buf = io.BytesIO()
-            panels.fig.savefig(buf, **PNG_OPTIONS)
+            return figure_png(panels.fig)
         except BaseException:
             del _KEPT[layout]  # half drawn: the next figure of this layout starts anew
             raise
-        return buf.getvalue()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -534,12 +589,7 @@ def _draw_force(panels: _Panels, layout: _Layout, traces: Mapping[str, Trace], t
 def plot_force_overlay(traces: Mapping[str, Trace], title: str, path: Path,
                        use: str = "f_true") -> Path:  # fmt: skip
     """Write :func:`force_figure` as a PNG (drawn by :func:`force_png`); return its path."""
-    data = force_png(traces, title, use)
-
-    def write(tmp: str) -> None:
-        Path(tmp).write_bytes(data)
-
-    write_with(path, write)
+    _write_png(path, force_png(traces, title, use))
     return path
 
 
