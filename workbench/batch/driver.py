@@ -342,9 +342,10 @@ def _run_locked(jobs: Sequence[Job], out: Path, *, workers: int | None, executor
                     ex.abort()
                 plotter.abort()
             finally:
-                if ex is not None:
-                    ex.close()
-                plotter.close()
+                with timed("driver", "close"):
+                    if ex is not None:
+                        ex.close()
+                    plotter.close()
             for i in aborted:  # a job may have finished its files while being aborted
                 sweep_stale([runs])
                 if rows[i] is None:
