@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import functools
 import importlib.util
 import json
 import os
@@ -204,6 +205,28 @@ class Options:
 # the arm tick: the loop and bare MuJoCo replaying it, interleaved round by round
 
 
+@functools.cache
+def _timer_slot() -> Any:
+    """libmujoco's ``mjcb_time`` (the bindings' clock, read ~30 times a ``mj_step``) as a
+    ``ctypes.c_void_p``, or ``None``: ``avic.envs.arm.run.mujoco_timer_slot``'s lookup, kept
+    here for the older revisions' workers."""
+    import ctypes
+    import glob
+
+    import mujoco
+
+    noload = getattr(os, "RTLD_NOLOAD", None)
+    if noload is None:
+        return None
+    for path in sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*"))):
+        try:
+            lib = ctypes.CDLL(path, mode=noload | getattr(os, "RTLD_LOCAL", 0))
+            return ctypes.c_void_p.in_dll(lib, "mjcb_time")
+        except (OSError, ValueError):
+            continue
+    return None
+
+
 class ArmWorkload:
     """The arm runs of one code version (in a worker process): per control rate a compiled
     scene, the scenario, and the recorded controls of its run for the bare replay."""
@@ -291,8 +314,10 @@ class ArmWorkload:
     def replay_of(self, case: dict[str, Any], full: bool = False, lean: bool = False) -> None:
         """Bare MuJoCo: the recorded run again, controls and ``mj_step`` only, on the model
         as the run had it (the arm's links out of collisions) or, ``full``, as compiled.
-        ``lean``: each call's steps but its last with the F/T sensor's stage off (as the
-        loop steps a tick: ``ArmEnv._split``), the physics as lean as the loop's."""
+        ``lean``: the physics as lean as the loop's: MuJoCo's profiling timer off
+        (``mjcb_time`` NULL, as ``simulate_arm`` runs: ``_timer_slot``) and each call's steps
+        but its last with the F/T sensor's stage off (as the loop steps a tick:
+        ``ArmEnv._split``)."""
         import mujoco
 
         scene = case["scene"]
@@ -300,6 +325,22 @@ class ArmWorkload:
         if case.get("links_off"):
             scene.set_link_collision(full)
         mujoco.mj_setState(m, d, case["start"], self.spec)
+        timer = _timer_slot() if lean else None
+        clock = timer.value if timer is not None else None
+        if timer is not None:
+            timer.value = None
+        try:
+            self._replay_steps(case, lean)
+        finally:
+            if timer is not None:
+                timer.value = clock
+        if case.get("links_off"):
+            scene.set_link_collision(True)
+
+    def _replay_steps(self, case: dict[str, Any], lean: bool) -> None:
+        import mujoco
+
+        m, d = case["scene"].model, case["scene"].data
         ctrl = d.ctrl
         step = mujoco.mj_step
         if lean:
@@ -319,8 +360,6 @@ class ArmWorkload:
             for c, k in zip(case["ctrls"], case["nsteps"], strict=True):
                 ctrl[:] = c
                 step(m, d, k)
-        if case.get("links_off"):
-            scene.set_link_collision(True)
 
     def replay(self, label: str, full: bool = False, lean: bool = False) -> None:
         self.replay_of(self.cases[label], full, lean)
@@ -522,9 +561,8 @@ class ArmWorkload:
             full = (timed2(lambda label=label: self.replay(label, full=True))
                     if self.cases[label]["links_off"] else bare)  # fmt: skip
             out[label].update(full_wall=full[0], full_cpu=full[1])
-            # bare with the loop's own sensor split (the same as bare without substeps)
-            n_sub = max(self.cases[label]["nsteps"])
-            lean = timed2(lambda label=label: self.replay(label, lean=True)) if n_sub > 1 else bare
+            # bare as lean as the loop's physics (its timer off, its sensor split)
+            lean = timed2(lambda label=label: self.replay(label, lean=True))
             out[label].update(lean_cpu=lean[1])
         return out
 
@@ -730,8 +768,9 @@ def bench_arm(opts: Options) -> tuple[dict[str, Any], dict[str, Any]]:
         figs[f"bare_ratio_lean_{label}"] = figure(
             [r["lean_cpu"] / r["run_cpu"] for r in rs], f"bare_ratio_lean_{label}",
             "measured only: bare_ratio against a replay whose physics is as lean as the "
-            "loop's (the F/T sensor's stage on each tick's last substep only, ArmEnv._split; "
-            "bare_ratio's replay computes it on every substep, as plain mj_step does): the "
+            "loop's (MuJoCo's profiling timer off, mjcb_time NULL, and the F/T sensor's stage "
+            "on each tick's last substep only, ArmEnv._split; bare_ratio's replay reads the "
+            "clock and computes the sensors on every substep, as plain mj_step does): the "
             "share of the ratio that is not the physics' own saving",
             [r["load"] for r in rs],
         )  # fmt: skip

@@ -807,3 +807,44 @@ def test_sensor_stage_on_the_last_substep_only_is_plain_mj_step(lean: bool, monk
     with pytest.raises(mujoco.FatalError, match="boom"):
         simulate_arm(plane, scene=scene)
     assert scene.model.opt.disableflags == flags
+
+
+def test_runs_with_mujoco_s_timer_off_and_put_back(monkeypatch) -> None:
+    """simulate_arm turns MuJoCo's profiling clock (``mjcb_time``, which the bindings set)
+    off for the run and puts it back whatever happens: the run's ``MjData.timer`` durations
+    stay 0 while their counts follow the steps (a run with the clock on fills them), a
+    plain ``mj_step`` after the run is timed again, the trajectory is the one with the clock
+    on bit for bit, and a failing run puts the clock back too."""
+    slot = arm_run.mujoco_timer_slot()
+    assert slot is not None  # (Linux: the library the bindings loaded)
+    clock = slot.value
+    assert clock  # the bindings' clock, or the test would not see the switch
+    scn = ARM["arm-plane"].replace(duration=0.1)
+    scn = scn.replace(arm=scn.arm.replace(control_dt=0.005))
+    step = mujoco.mjtTimer.mjTIMER_STEP
+    scene = build_scene(scn)
+    got = simulate_arm(scn, scene=scene)
+    assert slot.value == clock
+    assert scene.data.timer[step].number == 100  # 20 ticks of 5 substeps
+    assert scene.data.timer[step].duration == 0.0
+    mujoco.mj_step(scene.model, scene.data)
+    assert scene.data.timer[step].duration > 0.0
+    monkeypatch.setattr(arm_run, "_TIMERS_OFF", False)
+    ref = simulate_arm(scn, scene=build_scene(scn))
+    assert _bitwise(got, ref)
+    monkeypatch.setattr(arm_run, "_TIMERS_OFF", True)
+
+    def failing(m, d, nstep=1):
+        assert slot.value is None  # off inside the run
+        raise mujoco.FatalError("boom")
+
+    monkeypatch.setattr(mujoco, "mj_step", failing)
+    with pytest.raises(mujoco.FatalError, match="boom"):
+        simulate_arm(scn, scene=scene)
+    assert slot.value == clock
+    monkeypatch.undo()
+    from avic.envs.arm.lockstep import simulate_lockstep
+
+    (tr,) = simulate_lockstep([scn])  # (its batch steps with the clock off too)
+    assert not tr.stop_reason
+    assert slot.value == clock

@@ -61,6 +61,7 @@ from avic.envs.arm.run import (
     _truncate,
     arm_controller_config,
     build_scene,
+    mujoco_timer_off,
     scene_guard_bounds,
 )
 from avic.geometry.surfaces import Surface
@@ -150,7 +151,8 @@ def simulate_lockstep(
     order = sorted(range(len(scns)), key=lambda j: (first[keys[j]], j))
     eng = _Lockstep([scns[j] for j in order], [controllers[j] for j in order],
                     [scenes[keys[j]] for j in order], nthread)  # fmt: skip
-    traces = eng.run(profile)
+    with mujoco_timer_off():  # MuJoCo's profiling clock off, as simulate_arm runs
+        traces = eng.run(profile)
     if own:  # the scenes for the next call
         for key, sc in scenes.items():
             free = _SCENES.setdefault(key, [])

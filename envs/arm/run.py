@@ -29,7 +29,7 @@ import math
 import operator
 import struct
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Literal, cast
 
@@ -91,6 +91,54 @@ _NO_SENSOR = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 _SENSORS_LAST_ONLY = True
 """ArmEnv's physics: the sensor stage on a tick's last substep only (False: every substep,
 as plain ``mj_step(nstep)``; the same trajectory)."""
+
+_TIMERS_OFF = True
+"""simulate_arm runs with MuJoCo's profiling timer off (:func:`mujoco_timer_slot`; False:
+as the bindings leave it; the same trajectory: the timer only fills ``MjData.timer``)."""
+
+
+@functools.cache
+def mujoco_timer_slot() -> Any:
+    """libmujoco's timer callback ``mjcb_time`` (a public C global, ``mujoco.h``) as a
+    ``ctypes.c_void_p`` bound to it, or ``None`` where it cannot be reached safely.
+
+    The Python bindings install a clock there at import and ``set_mjcb_time(None)`` puts
+    it back, so every ``mj_step`` reads the clock ~30 times (its stage timers, what
+    ``MjData.timer`` reports): 3.8 µs of a 34.7 µs 200 Hz tick of bare stepping on
+    ``arm-plane`` (docs/performance.md). NULL is MuJoCo's own "no profiling" value
+    (``TM_START``/``TM_END`` skip the clock), nothing the dynamics read. Only the library the
+    bindings already loaded is opened (``RTLD_NOLOAD``: never a second copy of MuJoCo)."""
+    import ctypes
+    import glob
+    import os
+
+    noload = getattr(os, "RTLD_NOLOAD", None)
+    if noload is None:  # (Windows: no way to open only a loaded library)
+        return None
+    for path in sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco*"))):
+        try:
+            lib = ctypes.CDLL(path, mode=noload | getattr(os, "RTLD_LOCAL", 0))
+            return ctypes.c_void_p.in_dll(lib, "mjcb_time")
+        except (OSError, ValueError):
+            continue
+    return None
+
+
+@contextlib.contextmanager
+def mujoco_timer_off() -> Iterator[None]:
+    """MuJoCo's profiling clock off inside (``mjcb_time`` NULL: :func:`mujoco_timer_slot`;
+    with ``_TIMERS_OFF`` only), put back on leaving whatever happens."""
+    timer = mujoco_timer_slot() if _TIMERS_OFF else None
+    if timer is None:
+        yield
+        return
+    clock = timer.value
+    timer.value = None
+    try:
+        yield
+    finally:
+        timer.value = clock
+
 
 GUARD_PERIOD = 0.01
 """Time between two probes of the collision guard [s] (:class:`ArmEnv`)."""
@@ -1101,8 +1149,9 @@ def _simulate(scn, controller, observer, scene: ArmScene, profile: LoopProfile |
     loop = _loop_lean if _LEAN else _loop_env
     t_start = clock()
     try:
-        stop, ticks, t_ctl, t_rec, last_obs = loop(env, controller, rec, observer, trace,
-                                                   get_ctl, obs_every, every, profile is not None)  # fmt: skip
+        with mujoco_timer_off():  # MuJoCo's profiling clock off (3.8 µs a 200 Hz tick)
+            stop, ticks, t_ctl, t_rec, last_obs = loop(env, controller, rec, observer, trace, get_ctl,
+                                                       obs_every, every, profile is not None)  # fmt: skip
     finally:
         env.model.opt.disableflags = env._flags  # (ArmEnv._split)
     j = rec.flush()
