@@ -9,6 +9,7 @@ The arm fields are ``None`` in the 1-D model.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import IO
@@ -140,17 +141,26 @@ class Trace:
         return True
 
 
-def read_trace_columns(path: Path | IO[bytes]) -> dict[str, np.ndarray]:
+def read_trace_columns(path: Path | IO[bytes],
+                       columns: Sequence[str] | None = None) -> dict[str, np.ndarray]:  # fmt: skip
     """Columns of a written trace file (``trace.parquet``, :func:`avic.runner.write_trace`),
-    or of its bytes in a file object (float columns as float64, whatever the file holds).
+    or of its bytes in a file object (float columns as float64, whatever the file holds):
+    every column, or those of ``columns`` that the file has (the others are not read).
 
     Here, not in :mod:`avic.runner`, so that a process that only draws plots reads traces
     without importing the controllers and the simulators; one file read as one
-    ``ParquetFile`` (``pq.read_table`` would import ``pyarrow.dataset``: 0.05 s a process)."""
+    ``ParquetFile`` (``pq.read_table`` would import ``pyarrow.dataset``: 0.05 s a process),
+    in this thread: pyarrow's thread pool cost more CPU than it saved on a run's file (an arm
+    trace, 47 columns of 2000 rows: 2.9-4.6 ms of process CPU a file with it, 2.5 ms
+    without; the 17 columns a figure reads 1.2 ms), and the workers share the cores."""
     import pyarrow.parquet as pq
 
     with pq.ParquetFile(path) as f:
-        t = f.read()
+        names = None
+        if columns is not None:
+            have = set(f.schema_arrow.names)
+            names = [c for c in dict.fromkeys(columns) if c in have]
+        t = f.read(columns=names, use_threads=False)
     out = {}
     for name in t.column_names:
         a = t.column(name).to_numpy()

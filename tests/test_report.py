@@ -191,6 +191,49 @@ def test_figure_png_has_the_pixels_of_savefig() -> None:
         P.plt.close(fig)
 
 
+def _arm_trace(f: np.ndarray, seed: int, k_e: np.ndarray | float = 1e4) -> Trace:
+    """An arm trace with every field a run writes (joints, sensor, controller fields too)."""
+    n = f.size
+    rng = np.random.default_rng(seed)
+    path = np.column_stack([0.35 + 0.2 * T, 1e-4 * rng.standard_normal(n), np.zeros(n)])
+    tr = _trace(f, k_e=k_e, p_tool=path, p_ref=path, n_est=np.tile([0.0, 0.0, 1.0], (n, 1)),
+                f_contact=np.column_stack([0.3 * f, 0.1 * f, f]), q=rng.standard_normal((n, 7)),
+                f_sensor=rng.standard_normal((n, 3)), tau_sensor=rng.standard_normal((n, 3)),
+                sensor_age=np.zeros(n))  # fmt: skip
+    return Trace(**{**{fl: getattr(tr, fl) for fl in tr.__dataclass_fields__},
+                    "controller": {"sigma": rng.random(n)}})  # fmt: skip
+
+
+def test_overlay_reads_only_the_figures_columns_and_draws_the_same_png(tmp_path: Path) -> None:
+    """``draw_overlay`` reads only :func:`figure_columns` of each trace file (17 of the arm's
+    47): its PNG is byte for byte the figure of the traces read whole (a figure that used a
+    column not read, NaN then, would differ), and the reader returns exactly the asked
+    columns the file has, with the whole file's values."""
+    from avic.batch.summary import OverlayPlot, draw_overlay, draw_overlay_png
+    from avic.core.trace import read_trace_columns
+    from avic.runner import write_trace
+
+    f = _step_response(T, 0.05)
+    k = np.where(T < 0.7, 1e4, 2e4)
+    traces = {"aic": _arm_trace(f, 1, k), "avic": _arm_trace(1.001 * f, 2, k)}
+    for ctl, tr in traces.items():
+        (tmp_path / ctl).mkdir()
+        write_trace(tmp_path / ctl / "trace.parquet", tr)
+    plot = OverlayPlot("s", "arm", "s", (("aic", "aic"), ("avic", "avic")))
+    png = draw_overlay(plot, tmp_path).read_bytes()
+    whole = {c: P.trace_from_columns(read_trace_columns(tmp_path / c / "trace.parquet"))
+             for c in traces}  # fmt: skip
+    assert png == P.force_png(whole, plot.title())
+    data = {c: (tmp_path / c / "trace.parquet").read_bytes() for c in traces}
+    assert draw_overlay_png(plot, data) == png  # the Ray path: from the files' bytes
+    full = read_trace_columns(tmp_path / "aic" / "trace.parquet")
+    assert {"q0", "f_sensor_x", "tau_sensor_z", "sensor_age", "ctl_sigma", "e_hat"} <= set(full)
+    part = read_trace_columns(tmp_path / "aic" / "trace.parquet", [*P.figure_columns(), "nope"])
+    assert list(part) == list(P.figure_columns())  # in the asked order, "nope" skipped
+    assert all(np.array_equal(part[c], full[c]) for c in part)
+    assert np.isnan(P.trace_from_columns(part).f_meas).all()  # not read: NaN, not zeros
+
+
 def _text_boxes(fig) -> list[tuple[object, object]]:  # (axes, bbox in display units)
     """Every visible, non-empty text of every top-level axes (title, labels, tick labels)."""
     renderer = fig.canvas.get_renderer()

@@ -133,10 +133,22 @@ def paper_figure_title(case: str, force_kind: str, level: str) -> str:
     return f"{what}, Franka arm in MuJoCo (cf. Figure {n}({sub}))"
 
 
+def figure_columns(use: str = "f_true") -> tuple[str, ...]:
+    """The trace columns a force figure (:func:`force_figure`, :func:`force_png`) of the
+    force ``use`` reads: time, the raw desired force, that force, the stiffness (the
+    schedule panel), contact, and on the arm the tool path, its target, the normal estimate
+    and the contact force vector (the tangential panel). What :func:`avic.batch.summary.
+    draw_overlay` reads of a trace file (17 of an arm trace's 47 columns)."""
+    vectors = ("p_tool", "p_ref", "n_est", "f_contact")
+    return ("t", "fd_raw", use, "k_e", "contact", *(f"{v}_{a}" for v in vectors for a in "xyz"))
+
+
 def trace_from_columns(cols: Mapping[str, np.ndarray]) -> Trace:
     """A Trace (what the figures use) from a trace file's columns (``runner.read_trace_columns``):
-    the core columns, and each vector field of the trace whose ``_x/_y/_z`` columns exist."""
-    kw: dict[str, Any] = {k: cols[k] for k in CORE_COLUMNS}
+    the core columns, and each vector field of the trace whose ``_x/_y/_z`` columns exist.
+    A core column that was not read (``read_trace_columns(..., figure_columns())``) is NaN."""
+    n = len(cols["t"])
+    kw: dict[str, Any] = {k: cols[k] if k in cols else np.full(n, np.nan) for k in CORE_COLUMNS}
     names = {f.name for f in dataclasses.fields(Trace)}
     for name in names - set(CORE_COLUMNS):
         if f"{name}_x" in cols:

@@ -296,9 +296,10 @@ def overlay_plots(rows: Sequence[Mapping[str, Any]],
 def draw_overlay(plot: OverlayPlot, out: Path) -> Path:
     """Draw ``plot`` from the traces in compare folder ``out`` into ``plot.path(out)``."""
     from avic.core.trace import read_trace_columns
-    from avic.plots import plot_force_overlay, trace_from_columns
+    from avic.plots import figure_columns, plot_force_overlay, trace_from_columns
 
-    traces = {ctl: trace_from_columns(read_trace_columns(out / d / "trace.parquet"))
+    cols = figure_columns()  # only what the figure reads
+    traces = {ctl: trace_from_columns(read_trace_columns(out / d / "trace.parquet", cols))
               for ctl, d in plot.runs}  # fmt: skip
     return plot_force_overlay(traces, plot.title(), plot.path(out))
 
@@ -309,9 +310,10 @@ def draw_overlay_png(plot: OverlayPlot, traces: Mapping[str, bytes]) -> bytes:
     import io
 
     from avic.core.trace import read_trace_columns
-    from avic.plots import force_png, trace_from_columns
+    from avic.plots import figure_columns, force_png, trace_from_columns
 
-    tr = {ctl: trace_from_columns(read_trace_columns(io.BytesIO(traces[ctl])))
+    cols = figure_columns()
+    tr = {ctl: trace_from_columns(read_trace_columns(io.BytesIO(traces[ctl]), cols))
           for ctl, _ in plot.runs}  # fmt: skip
     return force_png(tr, plot.title())
 
