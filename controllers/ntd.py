@@ -17,9 +17,14 @@ from avic.core.config import Config, param
 def fsg(x: Any, d: Any, ops: Ops = SCALAR) -> Any:
     """(sign(x + d) - sign(x - d)) / 2: 1 inside (-d, d), 1/2 on its edge, 0 outside.
 
-    Floats, or (N,) arrays with ``ops = avic.controllers.arith.ROWS``."""
-    sign = ops.sign
-    return (sign(x + d) - sign(x - d)) / 2.0
+    Floats, or (N,) arrays with ``ops = avic.controllers.arith.ROWS``. Written as
+    ``([|x| < d] + [|x| <= d]) / 2`` (``ops`` unused): for d > 0 the same values (x + d
+    rounds to 0 only where x = -d, so sign(x + d) is x against -d, sign(x - d) x against d),
+    0 for x = NaN (sign's NaN gives 0 in floats; in rows it gave NaN, which the NaN in a and
+    y carries into fhan all the same) and for |x| = inf; no sign call (2 × 55 ns of a 200 Hz
+    tick, where fhan runs every tick)."""
+    ax = abs(x)
+    return (ax < d) * 0.5 + (ax <= d) * 0.5
 
 
 def fhan(x1: Any, x2: Any, r: Any, h: Any, ops: Ops = SCALAR) -> Any:
