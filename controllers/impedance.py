@@ -58,6 +58,16 @@ from numpy.typing import NDArray
 LAMBDA = 1e-8  # λ of Eq. 5: keeps the Δb, Δk denominators off zero (logging only)
 
 
+def delta_b_of(b: Any, gamma_b: Any, e_dot: Any) -> Any:
+    """Δb = b Γ_b / (ê̇ + λ) [N s/m], as the paper defines it (floats or arrays)."""
+    return b * gamma_b / (e_dot + LAMBDA)
+
+
+def delta_k_of(k: Any, gamma_k: Any, e: Any) -> Any:
+    """Δk = k Γ_k / (ê + λ) [N/m] (floats or arrays)."""
+    return k * gamma_k / (e + LAMBDA)
+
+
 @dataclass(frozen=True, kw_only=True)
 class ImpedanceConfig(ControllerConfig):
     """Fixed position-based impedance: m ê̈ + b ê̇ + k ê = k_p Δf (Table 1 impedance)."""
@@ -285,12 +295,12 @@ class ImpedanceController:
     @property
     def delta_b(self) -> float:
         """Δb = b Γ_b / (ê̇ + λ) [N s/m], as the paper defines it (spikes where ê̇ ~ 0)."""
-        return self._b * self.gamma_b / (self._filter.e_dot + LAMBDA)
+        return delta_b_of(self._b, self.gamma_b, self._filter.e_dot)
 
     @property
     def delta_k(self) -> float:
         """Δk = k Γ_k / (ê + λ) [N/m]."""
-        return self._k * self.gamma_k / (self._filter.e + LAMBDA)
+        return delta_k_of(self._k, self.gamma_k, self._filter.e)
 
     # -- the law (one implementation: impedance_step, adapt_law, loop_law) ---------------
     def _adapt(self, f_d: float, f_e: float) -> None:
@@ -482,18 +492,30 @@ class ImpedanceController:
             return e_new
 
         # RECORD_FIELDS' values as C doubles by one call (record_into): the caller's row
-        # without a tuple of them unpacked into its own pack (0.45 against 0.58 µs a row)
+        # without a tuple of them unpacked into its own pack (0.45 against 0.58 µs a row);
+        # Δb and Δk not per row but per block of rows (derive_rows: two properties and the
+        # filter's two stores a row less, ~0.2 µs a 200 Hz tick): ê̇ in Δb's place, 0 in Δk's
         pack_fields = struct.Struct(f"{len(self.RECORD_FIELDS)}d").pack_into
+        names = self.RECORD_FIELDS
+        i_b, i_k = names.index("delta_b"), names.index("delta_k")
+        i_gb, i_gk = names.index("gamma_b"), names.index("gamma_k")
+        b_imp, k_imp = self._b, self._k
 
         def record_into(buf: Any, offset: int) -> None:
-            flt.e, flt.e_dot = e, v  # (delta_b and delta_k read the filter)
             pack_fields(buf, offset, fds, fdd, df, self.sigma, self.gamma_b, self.gamma_k,
-                        self.delta_b, self.delta_k, integral, u)  # fmt: skip
+                        v, 0.0, integral, u)  # fmt: skip
+
+        def derive_rows(cols: Any, e_hat: Any) -> None:
+            # the block's Δb and Δk columns from its Γ columns, the ê̇ in Δb's and the
+            # returned ê (the filter's ê when the row was recorded): delta_b_of and
+            # delta_k_of, the properties' own functions, element by element (the same floats)
+            cols[i_b] = delta_b_of(b_imp, cols[i_gb], cols[i_b])
+            cols[i_k] = delta_k_of(k_imp, cols[i_gk], e_hat)
 
         def sync() -> None:
             self._sync(tick, first, fe_prev, fe_dot, integral, capped, df, u, e, v)
 
-        return FastStepper(step, record_into, sync)
+        return FastStepper(step, record_into, sync, derive_rows)
 
     def _sync(self, tick: int, first: bool, fe_prev: float, fe_dot: float, integral: float,
               capped: bool, df: float, u: float, e: float, v: float) -> None:  # fmt: skip
@@ -541,12 +563,16 @@ class ImpedanceController:
 class FastStepper:
     """:meth:`ImpedanceController.fast_stepper`: ``step(f_d, f_e) -> ê`` as the controller's
     own, ``record_into(buf, offset)`` its :attr:`~ImpedanceController.RECORD_FIELDS` values
-    now, written as C doubles into the writable buffer ``buf`` from byte ``offset`` on,
-    ``sync()`` its state written back into the controller."""
+    now, written as C doubles into the writable buffer ``buf`` from byte ``offset`` on, but
+    ê̇ [m/s] for ``delta_b`` and 0 for ``delta_k``, which ``derive_rows(cols, e_hat)`` then
+    computes for a block of recorded rows (``cols``: (len(RECORD_FIELDS), n), one field a
+    row, in place; ``e_hat``: the n ê that ``step`` returned), and ``sync()`` its state
+    written back into the controller."""
 
     step: Callable[[float, float], float]
     record_into: Callable[[Any, int], None]
     sync: Callable[[], None]
+    derive_rows: Callable[[Any, Any], None]
 
 
 def reset_state(c: Any, zero: Any, no: Any) -> None:
@@ -764,11 +790,11 @@ class ImpedanceBatch:
 
     @property
     def delta_b(self) -> NDArray[np.float64]:
-        return self._b * self.gamma_b / (self._filter.e_dot + LAMBDA)
+        return delta_b_of(self._b, self.gamma_b, self._filter.e_dot)
 
     @property
     def delta_k(self) -> NDArray[np.float64]:
-        return self._k * self.gamma_k / (self._filter.e + LAMBDA)
+        return delta_k_of(self._k, self.gamma_k, self._filter.e)
 
     def record(self, out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         if out is None:

@@ -9,7 +9,8 @@ Runs every arm built-in at 200 Hz and 1 kHz control (``--duration`` s, default 1
 ``simulate_arm``, and the 48 arm paper runs (``--lockstep-duration`` s, default 0.5) through
 ``simulate_lockstep``, once in a process on this tree and once in a process on ``REV``'s
 (assembled from ``git archive`` as ``scripts/benchmark.py --before`` does), and prints for
-each recorded field (f_meas, f_true, e_hat, q) how many arrays are the same bit for bit and
+each recorded field (f_meas, f_true, e_hat, q; ``ctl``: a single run's controller fields,
+Δb, Δk, Γ, σ, ...) how many arrays are the same bit for bit and
 the largest difference of the others, and whether every stop reason is the same. Exit
 status 0 when every array and stop reason is the same bit for bit, 1 otherwise.
 
@@ -48,6 +49,9 @@ def collect(duration: float, lock_duration: float) -> dict[tuple[str, str, str],
             scn = s.replace(duration=duration, arm=s.arm.replace(control_dt=dt))
             tr = simulate_arm(scn)
             rec = {k: np.asarray(getattr(tr, k)).copy() for k in FIELDS_SINGLE}
+            # the controller's recorded fields (Δb, Δk, Γ, σ, ...), one array of them a run
+            ctl = tr.controller
+            rec["ctl"] = np.stack([ctl[k] for k in sorted(ctl)]) if ctl else np.zeros(0)
             out[("single", name, f"{1 / dt:.0f} Hz")] = {**rec, "stop": tr.stop_reason}
     jobs = [j.scenario.replace(duration=lock_duration)
             for j in make_jobs(paper_suite().override(level="arm"))]  # fmt: skip

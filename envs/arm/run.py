@@ -1268,6 +1268,8 @@ def _loop_lean(env: ArmEnv, controller, rec: _Rows, observer, trace: Trace, get_
     # into the row after the loop's own floats (FastStepper.record_into)
     law_rec = fast.record_into if (fast is not None and rec.fd_mode == "field"
                               and rec.fields == ImpedanceController.RECORD_FIELDS) else None  # fmt: skip
+    if fast is not None and law_rec is not None:  # (Δb, Δk per block: FastStepper.derive_rows)
+        rec.derive = fast.derive_rows
     pack, cooked, rb = rec.pack, rec.cooked_bytes, rec.row_bytes  # a recorded row, packed
     # (with the stepper's fields: its first _HEAD floats, then FastStepper.record_into)
     pack_head, head_bytes = _PACK_HEAD, 8 * _HEAD
@@ -1579,6 +1581,8 @@ class _Rows:
             cache, n_v, width
         )
         self.row_bytes = 8 * width
+        # the controller's fields a block of rows derives at the flush (FastStepper.derive_rows)
+        self.derive: Callable[[Any, Any], None] | None = None
         self.nb = 0  # rows buffered
         self.j = 0  # rows written to the trace
 
@@ -1615,6 +1619,8 @@ class _Rows:
         for dst, w in ((_arm(tr.f_sensor), C[0:3]), (_arm(tr.tau_sensor), C[3:6])):
             P = Rm * w  # (3, 3, n): r_km w_m
             dst[j0:j1] = (P[:, 0] + P[:, 1] + P[:, 2]).T
+        if self.derive is not None:
+            self.derive(C[_HEAD : _HEAD + len(self.fields)], e_hat)
         for k, name in enumerate(self.fields):
             tr.controller[name][j0:j1] = C[_HEAD + k]
         tr.t[j0:j1] = self.t_ctl[tick]
