@@ -848,3 +848,11 @@ def test_runs_with_mujoco_s_timer_off_and_put_back(monkeypatch) -> None:
     (tr,) = simulate_lockstep([scn])  # (its batch steps with the clock off too)
     assert not tr.stop_reason
     assert slot.value == clock
+    # overlapping runs (threads, nesting): the last one out puts the clock back
+    a, b = arm_run.mujoco_timer_off(), arm_run.mujoco_timer_off()
+    a.__enter__()
+    b.__enter__()
+    a.__exit__(None, None, None)
+    assert slot.value is None  # b still inside
+    b.__exit__(None, None, None)
+    assert slot.value == clock

@@ -28,6 +28,7 @@ import functools
 import math
 import operator
 import struct
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -124,20 +125,37 @@ def mujoco_timer_slot() -> Any:
     return None
 
 
+class _TimerUsers:
+    """The runs inside :func:`mujoco_timer_off` (threads and nesting): the first one in
+    keeps the clock and turns it off, the last one out puts it back (``mjcb_time`` is one
+    global of the process)."""
+
+    lock = threading.Lock()
+    count = 0
+    clock: int | None = None
+
+
 @contextlib.contextmanager
 def mujoco_timer_off() -> Iterator[None]:
     """MuJoCo's profiling clock off inside (``mjcb_time`` NULL: :func:`mujoco_timer_slot`;
-    with ``_TIMERS_OFF`` only), put back on leaving whatever happens."""
+    with ``_TIMERS_OFF`` only), put back when the last run inside leaves, whatever happens."""
     timer = mujoco_timer_slot() if _TIMERS_OFF else None
     if timer is None:
         yield
         return
-    clock = timer.value
-    timer.value = None
+    users = _TimerUsers
+    with users.lock:
+        if users.count == 0:
+            users.clock = timer.value
+            timer.value = None
+        users.count += 1
     try:
         yield
     finally:
-        timer.value = clock
+        with users.lock:
+            users.count -= 1
+            if users.count == 0:
+                timer.value = users.clock
 
 
 GUARD_PERIOD = 0.01
