@@ -97,7 +97,7 @@ TARGETS.update(TIMELINE_TARGETS)
 SCALING_TARGETS: dict[str, tuple[str, str, float | None]] = {
     f"scaling_{w}_{k}": (u, "", None)
     for w in ("arm", "python")
-    for k, u in (("slowdown", "×"), ("speedup", "×"))
+    for k, u in (("slowdown", "×"), ("cpu_slowdown", "×"), ("speedup", "×"))
 }
 TARGETS.update(SCALING_TARGETS)
 
@@ -574,7 +574,9 @@ def bench_scaling(opts: Any = None) -> dict[str, Any]:
     one alone: the same arm runs (every kind of the paper suite, warm) in one process, and
     in each of two processes started together; likewise a pure-Python loop that stays in
     the caches. Per round: ``slowdown`` = a piece's wall time in two processes over alone
-    (1 on two free cores), ``speedup`` = 2 / slowdown (what two workers can give at best).
+    (1 on two free cores), ``cpu_slowdown`` the same in thread CPU (what running beside
+    another costs a process's own work), ``speedup`` = 2 / slowdown (what two workers can
+    give at best).
     A -j 1 / -j 2 ratio of the compare is bounded by ``scaling_arm_speedup`` before any
     start-up or tail of its own. The rounds alternate which case goes first."""
     fig = _figure_of(opts)
@@ -583,17 +585,26 @@ def bench_scaling(opts: Any = None) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for what, n in n_of.items():
         slow: list[float] = []
+        cpu_slow: list[float] = []
         l0 = load_average()
         for r in range(rounds):
             wall: dict[int, float] = {}
+            cpu: dict[int, float] = {}
             for procs in (1, 2) if r % 2 == 0 else (2, 1):
-                wall[procs] = max(x["wall"] for x in _scaling_round(what, n, procs))
+                res = _scaling_round(what, n, procs)
+                wall[procs] = max(x["wall"] for x in res)
+                cpu[procs] = statistics.mean(x["cpu"] for x in res)
             slow.append(wall[2] / wall[1])
+            cpu_slow.append(cpu[2] / cpu[1])
         loads = [l0, load_average()]
         note = f"{n} pieces per process, {rounds} rounds"
         out[f"scaling_{what}_slowdown"] = fig(slow, f"scaling_{what}_slowdown",
                                               f"two processes at once / one alone; {note}",
                                               load=loads)  # fmt: skip
+        out[f"scaling_{what}_cpu_slowdown"] = fig(
+            cpu_slow, f"scaling_{what}_cpu_slowdown",
+            f"the same in thread CPU: what sharing the machine costs each process's own "
+            f"work (caches, memory, the host), not the waiting; {note}", load=loads)  # fmt: skip
         out[f"scaling_{what}_speedup"] = fig([2.0 / s for s in slow], f"scaling_{what}_speedup",
                                              f"2 / slowdown: the most two workers give; {note}",
                                              load=loads)  # fmt: skip
