@@ -119,10 +119,16 @@ def bell_grads(
 def _segments(x: FloatArray, v: FloatArray) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
     """Segment index ``k`` (x in [v_k, v_{k+1}]), position s ∈ [0, 1] in it, its width h."""
     m = v.shape[0]
-    k = np.clip(np.searchsorted(v, x, side="right") - 1, 0, m - 2)
-    h = v[k + 1] - v[k]
-    s = np.clip((x - v[k]) / h, 0.0, 1.0)
+    # (np.clip's ufunc without its wrapper: the same call, ~2 us less each on a few rows,
+    # which the lockstep engine's σ rows evaluate every adaptation)
+    k = _clip(np.searchsorted(v, x, side="right") - 1, 0, m - 2)
+    vk = v[k]
+    h = v[k + 1] - vk
+    s = _clip((x - vk) / h, 0.0, 1.0)
     return k, s, h
+
+
+_clip = (getattr(np, "_core", None) or np.core).umath.clip  # what np.clip calls here
 
 
 def ruspini(x: ArrayLike, v: ArrayLike) -> FloatArray:
@@ -133,10 +139,14 @@ def ruspini(x: ArrayLike, v: ArrayLike) -> FloatArray:
     x = np.asarray(x, dtype=float).reshape(-1)
     v = np.asarray(v, dtype=float)
     k, s, _ = _segments(x, v)
-    mu = np.zeros((x.shape[0], v.shape[0]))
-    rows = np.arange(x.shape[0])
-    mu[rows, k] = 1.0 - s
-    mu[rows, k + 1] += s
+    n, m = x.shape[0], v.shape[0]
+    mu = np.zeros((n, m))
+    flat = mu.reshape(-1)  # (a view: flat indices cost less than (row, column) pairs)
+    at = np.arange(0, n * m, m)
+    at += k
+    flat[at] = 1.0 - s
+    at += 1
+    flat[at] += s
     return mu
 
 

@@ -96,6 +96,7 @@ class AnfisRate:
         bounds = model.output_bounds
         b_lo, b_hi = bounds if bounds is not None else (-math.inf, math.inf)
         eps = SUM_EPS
+        add_rows = np.add.reduce
 
         def sigma(delta_f: Rows, delta_r: Rows) -> Rows:
             f = np.minimum(np.maximum(delta_f, f_lo), f_hi)
@@ -106,9 +107,9 @@ class AnfisRate:
             h = G[:, 0] * f[:, None]
             h += G[:, 1] * r[:, None]
             h += G[:, 2]
-            s1 = np.maximum(mu1.sum(axis=1), eps)
-            s2 = np.maximum(mu2.sum(axis=1), eps)
-            y = (mu1 * h).sum(axis=1) / (s1 * s2)
+            s1 = np.maximum(add_rows(mu1, 1), eps)  # (.sum(axis=1) without its wrapper)
+            s2 = np.maximum(add_rows(mu2, 1), eps)
+            y = add_rows(mu1 * h, 1) / (s1 * s2)
             y = np.minimum(np.maximum(y, b_lo), b_hi)
             return np.minimum(np.maximum(y, lo), hi)
 

@@ -38,6 +38,7 @@ low-passed (``derivative_cutoff``), which a noisy sensor needs.
 from __future__ import annotations
 
 import math
+import operator
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -760,6 +761,7 @@ class ImpedanceBatch:
         few = len(self._var_rates) < _SIGMA_ROWS_MIN
         rows_of = getattr(kinds.pop(), "rows", None) if len(kinds) == 1 and not few else None
         self._var_rows = rows_of(self._var_rates) if rows_of is not None else None
+        self._zero_row = np.zeros(len(ctl))  # record_cols' Δk until derive_cols
         self.reset(np.zeros(len(ctl)))
 
     def reset(self, e0: NDArray[np.float64]) -> None:
@@ -802,6 +804,35 @@ class ImpedanceBatch:
         for j, name in enumerate(self.RECORD_FIELDS):
             out[:, j] = getattr(self, name)  # a float (the first steps) broadcasts
         return out
+
+    def record_cols(self, out: NDArray[np.float64]) -> None:
+        """The :attr:`RECORD_FIELDS` after the last step into ``out`` (len(RECORD_FIELDS)
+        × n,), field-major (one field's n rows after the other), by one call, but ê̇ [m/s]
+        in Δb's place and 0 in Δk's, which :meth:`derive_cols` computes for a block of
+        recorded steps (as the single run's :class:`FastStepper`: ``record_into`` and
+        ``derive_rows``)."""
+        vals = self._rec_get(self)
+        try:
+            np.concatenate(vals, out=out)
+        except ValueError:  # a float (the first steps) broadcasts
+            n = len(self.controllers)
+            for j, v in enumerate(vals):
+                out[j * n : (j + 1) * n] = v
+
+    def derive_cols(self, cols: NDArray[np.float64], e_hat: NDArray[np.float64]) -> None:
+        """Δb and Δk of a block of :meth:`record_cols` records ``cols`` (m, len(RECORD_FIELDS),
+        n), in place, from its Γ's, the ê̇ in Δb's place and ``e_hat`` (m, n), the ê that
+        :meth:`step` returned (the filter's ê): :func:`delta_b_of` and :func:`delta_k_of`,
+        the properties' own functions, element by element (the same floats)."""
+        i_b, i_k, i_gb, i_gk = self._rec_idx
+        cols[:, i_b] = delta_b_of(self._b, cols[:, i_gb], cols[:, i_b])
+        cols[:, i_k] = delta_k_of(self._k, cols[:, i_gk], e_hat)
+
+    # record_cols' sources: RECORD_FIELDS with ê̇ for Δb and a zero row for Δk
+    _rec_get = operator.attrgetter(*(
+        {"delta_b": "_filter.e_dot", "delta_k": "_zero_row"}.get(k, k) for k in RECORD_FIELDS
+    ))  # fmt: skip
+    _rec_idx = tuple(map(RECORD_FIELDS.index, ("delta_b", "delta_k", "gamma_b", "gamma_k")))
 
 
 ImpedanceController.step = impedance_step  # type: ignore[assignment,method-assign]

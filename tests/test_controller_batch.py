@@ -230,3 +230,35 @@ def test_a_batch_evaluates_its_anfis_rows_at_once_from_three_on() -> None:
     assert isinstance(two, ImpedanceBatch)
     assert three._var_rows is not None  # one numpy evaluation of the ANFIS every T
     assert two._var_rows is None  # two scalar calls cost less
+
+
+@pytest.mark.parametrize("ntd_off", [False, True])
+def test_record_cols_and_derive_cols_give_the_record_of_every_step(ntd_off: bool) -> None:
+    """The lockstep's record by one call a step (ê̇ and 0 in Δb's and Δk's places) and Δb,
+    Δk per block give what ``record`` gives at each step, including the first steps (with
+    every NTD off, ḟ_d is the float 0.0 at the first: it broadcasts); a block that skips
+    derive_cols differs in Δb and Δk."""
+    cfgs = _configs()
+    if ntd_off:
+        cfgs = [c.replace(ntd=c.ntd.replace(enabled=False)) for c in cfgs]
+    (g,) = stack([build(c) for c in cfgs])
+    n, nf = len(cfgs), len(g.RECORD_FIELDS)
+    g.reset(np.linspace(-0.01, -0.005, n))
+    m = 40
+    block = np.empty((m, nf, n))
+    e_hat = np.empty((m, n))
+    want = np.empty((m, nf, n))
+    fe = np.zeros(n)
+    for i in range(m):
+        e = g.step(20.0 + 0.1 * np.arange(n), fe)
+        e_hat[i] = e
+        g.record_cols(block[i].reshape(-1))
+        want[i] = g.record().T
+        fe = np.maximum(0.0, 1e4 * (e + 0.006)) + 0.1 * np.sin(i + np.arange(n))
+    raw = block.copy()
+    g.derive_cols(block, e_hat)
+    # the same functions (delta_b_of, delta_k_of) on the same floats, element by element
+    np.testing.assert_allclose(block, want, rtol=1e-15, atol=0.0)
+    i_b, i_k = g.RECORD_FIELDS.index("delta_b"), g.RECORD_FIELDS.index("delta_k")
+    assert np.any(raw[:, i_b] != want[:, i_b])
+    assert np.any(raw[:, i_k] != want[:, i_k])

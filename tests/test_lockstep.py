@@ -525,6 +525,35 @@ def test_a_segment_reports_a_run_whose_state_went_non_finite() -> None:
     assert sg.check(0.002, False) == []
 
 
+def test_a_failed_simulation_of_the_raw_batch_step_is_reported() -> None:
+    """_Segment.step calls Batch.step's C function itself: its failure count and the batch's
+    status give the failed runs (what Batch.step's wrapper raises), among the commanded ones
+    only, reported by check; the call steps the commanded runs (ids as int32)."""
+    from avic.envs.arm.lockstep import _build_controllers, _Lockstep
+
+    scns = [_paper("plane-constant", "aic", 0.1) for _ in range(3)]
+    plane = build_scene(scns[0])
+    eng = _Lockstep(scns, _build_controllers(scns), [plane] * 3, 1)
+    sg = eng.segments[0]
+    assert sg._raw_step is not None  # the pinned bindings have it
+    calls = []
+
+    def fake(ids, nstep, stage):
+        calls.append((None if ids is None else (ids.dtype, ids.tolist()), nstep, stage))
+        return 1
+
+    sg._raw_step, sg._status = fake, np.array([0, 0, 2], dtype=np.int32)
+    u = np.array(sg.qpos[:, :7])
+    sg.command(u, None)
+    sg.step(1)
+    assert sg.check(0.003, True) == [(2, "simulation diverged at t = 0.003 s (MuJoCo error)")]
+    sg.command(u, np.array([True, False, True]))
+    sg._status[:] = (0, 2, 0)  # a failure outside the commanded runs is not theirs
+    sg.step(2)
+    assert sg.check(0.004, True) == []
+    assert calls == [(None, 1, 0), ((np.dtype(np.int32), [0, 2]), 2, 0)]
+
+
 def test_a_sensor_the_rows_do_not_cover_runs_its_own_ftsensor() -> None:
     """A filtered, biased sensor (not the rows' noise-free, unfiltered kind) is each run's own
     FTSensor: its runs equal their single runs (force and torque in world axes included)."""

@@ -409,6 +409,12 @@ class _Lockstep:
             getters.append((names, _getter(g, names)))
         self.col_of = {n: 29 + j for j, n in enumerate(names_all)}
         rec_into = _into(getters[0][1]) if whole else None  # the group's fields into a block
+        # ... by one call, Δb and Δk per flushed block (ImpedanceBatch.record_cols) where the
+        # group offers it
+        rec_cols = getattr(groups[0], "record_cols", None) if whole else None
+        derive_cols = getattr(groups[0], "derive_cols", None) if rec_cols is not None else None
+        if derive_cols is None:
+            rec_cols = None
         nf = len(names_all)
         cols_g = [
             np.array([self.col_of[n] - 29 for n in names], dtype=np.intp) for names, _ in getters
@@ -429,7 +435,7 @@ class _Lockstep:
         # views are made once (a view costs a call); the flush transposes
         buf = np.empty((_CHUNK, W, N))
         slots = [(b, b[:2], b[2], b[3], b[4], b[5], b[6:13].T, b[13:16].T, b[16:19].T,
-                  b[19:22].T, b[22:25], b[25], b[26:29].T, b[29:].T)
+                  b[19:22].T, b[22:25], b[25], b[26:29].T, b[29:].T, b[29:].reshape(-1))
                  for b in buf]  # fmt: skip
         due_buf = np.zeros((_CHUNK, N), dtype=bool)
         c_fill = 0  # ticks in buf
@@ -462,6 +468,8 @@ class _Lockstep:
             nonlocal c_fill, chunk_all, aligned
             if not c_fill:
                 return
+            if rec_cols is not None and derive_cols is not None and nf:  # Δb, Δk of the block
+                derive_cols(buf[:c_fill, 29:], buf[:c_fill, 4])
             if aligned and chunk_all:  # every run records rows j .. j + c_fill
                 j0, j1 = int(j_rec[0]), int(j_rec[0]) + c_fill
                 src = buf[:c_fill].transpose(2, 0, 1)  # (N, c_fill, W)
@@ -591,7 +599,7 @@ class _Lockstep:
             if n_due:
                 # (N, W): the rows of tick i, and its columns
                 (_, b_f2, b_xe, b_xr, b_e, b_c, b_q, b_pt, b_ne, b_fw, b_tw, b_age, b_fc,
-                 b_ctl) = slots[c_fill]  # fmt: skip
+                 b_ctl, b_ctl_flat) = slots[c_fill]  # fmt: skip
                 b_f2[...] = f2  # f_meas, f_true (2, N)
                 np.subtract(z_tool0, h, out=b_xe)
                 np.subtract(z_tool0, zest, out=b_xr)
@@ -606,7 +614,9 @@ class _Lockstep:
                 b_tw += PR[:, 2]
                 age = np.subtract(t, t_fresh, out=b_age)
                 b_fc[...] = FC
-                if nf and rec_into is not None:
+                if nf and rec_cols is not None:
+                    rec_cols(b_ctl_flat)
+                elif nf and rec_into is not None:
                     rec_into(b_ctl)
                 elif nf:
                     b_ctl[...] = ctl_rec
@@ -1078,6 +1088,15 @@ class _Segment:
         n = len(rows)
         sc = scene
         batch = self.batch = mujoco.batch.Batch(sc.model, n, nthread=nthread)
+        # Batch.step's C call without its Python wrapper (the ids' checks, the nsim property:
+        # ~1.5 us a call, a call per segment and step), where the bindings have it as
+        # pinned (mujoco 4.1: ``_b.step(ids, nstep, stage) -> failures``, ``status`` live)
+        raw = getattr(batch, "_b", None)
+        self._raw_step = getattr(raw, "step", None)
+        status = getattr(batch, "status", None)
+        self._status: Arr = status if isinstance(status, np.ndarray) else np.zeros(0)
+        if not isinstance(status, np.ndarray):
+            self._raw_step = None
         batch.state[:] = np.array(states)
         # per-run model fields (expanded): the spring, and the contact proxy's pose
         stiff, damp = batch.expand("jnt_stiffness"), batch.expand("dof_damping")
@@ -1257,6 +1276,14 @@ class _Segment:
         """``nstep`` physics steps of the commanded runs (a run that fails is reported by
         :meth:`check`)."""
         if self._idle:
+            return
+        raw = self._raw_step
+        if raw is not None:  # the C call itself: ids sorted, unique, in range (flatnonzero)
+            ids = self._ids
+            if raw(None if ids is None else ids.astype(np.int32), nstep, 0):
+                sel = np.arange(len(self.rows)) if ids is None else ids  # the wrapper's _check
+                for k in sel[self._status[sel] != 0].tolist():
+                    self._errors.append((int(k), self.batch.error(k) or "MuJoCo error"))
             return
         try:
             self.batch.step(self._ids, nstep=nstep)
