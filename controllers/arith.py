@@ -47,8 +47,12 @@ class ScalarOps:
 
 
 def _any_rows(x: Any) -> bool:
-    # the number of true rows (np.any's dispatch costs 4x the count)
-    return bool(np.count_nonzero(x))
+    # the number of true rows (np.any's dispatch costs 4x the count; the C function without
+    # np.count_nonzero's Python wrapper where numpy has it)
+    return bool(_count_nonzero(x))
+
+
+_count_nonzero = getattr(getattr(np, "_core", None), "_multiarray_umath", np).count_nonzero
 
 
 _clip_ufunc = (getattr(np, "_core", None) or np.core).umath.clip  # np.clip without its wrapper
@@ -60,7 +64,7 @@ class RowOps:
 
     __slots__ = ()
 
-    where = staticmethod(np.where)
+    where = staticmethod(getattr(np.where, "_implementation", np.where))  # (no dispatch)
     clip = staticmethod(_clip_ufunc)  # min(max(x, lo), hi), as np.clip
     sqrt = staticmethod(np.sqrt)
     sign = staticmethod(np.sign)

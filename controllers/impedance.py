@@ -780,7 +780,12 @@ class ImpedanceBatch:
         var = self._var
         out = self._sigma_rows.copy()
         if self._var_rows is not None:
-            out[var] = self._var_rows(df[var], np.broadcast_to(dr, df.shape)[var])
+            # (dr is a row but at the first adaptation, 0.0: broadcast_to, a Python function
+            # of several us, only then)
+            dr_rows = dr if isinstance(dr, np.ndarray) and dr.shape == df.shape else None
+            if dr_rows is None:
+                dr_rows = np.broadcast_to(dr, df.shape)
+            out[var] = self._var_rows(df[var], dr_rows[var])
             return out
         dr_var = np.broadcast_to(dr, df.shape)[var].tolist()
         out[var] = [rt(a, b) for rt, a, b in zip(self._var_rates, df[var].tolist(), dr_var,

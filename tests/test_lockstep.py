@@ -567,3 +567,41 @@ def test_a_sensor_the_rows_do_not_cover_runs_its_own_ftsensor() -> None:
         np.testing.assert_allclose(a.f_meas, b.f_meas, rtol=0, atol=ATOL_FORCE)
         np.testing.assert_allclose(a.f_sensor, b.f_sensor, rtol=0, atol=ATOL_FORCE)
         np.testing.assert_allclose(a.tau_sensor, b.tau_sensor, rtol=0, atol=ATOL_FORCE)
+
+
+@pytest.mark.parametrize("scenes", [1, 2])
+def test_a_sensor_gravity_off_the_world_z_axis_equals_the_single_run(scenes: int) -> None:
+    """The compensation's general path (m Rᵀg by an einsum on the rotations, not the z-row
+    product): a tilted gravity vector in the sensor's config, on one segment (the batch's
+    live rotations) and on two (the gathered ones): each run equals its single run."""
+    names = ["plane-constant", "slope-constant"][:scenes]
+    scns = []
+    for name in names:
+        s = _paper(name, "pid_p_avic", 0.3)
+        sensor = s.arm.sensor.replace(tool_mass=0.4, gravity=(0.5, -0.3, -9.8))
+        scns.append(s.replace(arm=s.arm.replace(sensor=sensor)))
+    for a, b in zip(simulate_lockstep(scns), [simulate_arm(s) for s in scns], strict=True):
+        np.testing.assert_allclose(a.f_sensor, b.f_sensor, rtol=0, atol=ATOL_FORCE)
+        np.testing.assert_allclose(a.tau_sensor, b.tau_sensor, rtol=0, atol=ATOL_FORCE)
+        np.testing.assert_allclose(a.f_meas, b.f_meas, rtol=0, atol=ATOL_FORCE)
+        assert np.ptp(a.f_sensor[:, 0]) > 0.0  # the readings move (a live comparison)
+
+
+def test_force_and_torque_gathered_apart_give_the_same_runs() -> None:
+    """Where the torque reading does not follow the force in sensordata, the engine gathers
+    the two apart (each segment's ``FT`` None): the same traces as the one gather."""
+    from avic.envs.arm.lockstep import _build_controllers, _Lockstep
+
+    scns = [_paper("plane-constant", "aic", 0.2), _paper("slope-constant", "pid_p_avic", 0.2)]
+    out = []
+    for apart in (False, True):
+        eng = _Lockstep(scns, _build_controllers(scns), [build_scene(s) for s in scns], 1)
+        assert all(sg.FT is not None for sg in eng.segments)  # this robot's sensor order
+        if apart:
+            for sg in eng.segments:
+                sg.FT = None
+        out.append(eng.run())
+    for a, b in zip(*out, strict=True):
+        np.testing.assert_array_equal(a.f_sensor, b.f_sensor)  # the same copies, other calls
+        np.testing.assert_array_equal(a.tau_sensor, b.tau_sensor)
+        np.testing.assert_array_equal(a.f_meas, b.f_meas)

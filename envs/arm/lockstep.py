@@ -283,32 +283,43 @@ class _Lockstep:
         # NT·NT, NE·NE); FW, FC, NT, NE are (N, 3) views of it
         xs = np.zeros((3, 4, N))
         FW, FC, NT, NE_x = (xs[:, j].T for j in range(4))
+        # R component by component, (9, N) (row k, column m: RT9[3 k + m]): R w as the single
+        # run's sums, (r_k0 w_0 + r_k1 w_1) + r_k2 w_2, in three calls on (3, 3, N) rows (two
+        # einsums "nji,jn->ni" cost ~19 us a tick, these ~7); copied from R a tick, or R's
+        # gather writes it (R its (N, 9) view)
+        RT9 = np.zeros((9, N))
+        HZ = np.zeros((2, N))  # the true surface's height under the tools, the estimate's
+        QP: Arr | None = None
         if one:
             F, TAU, R, PT, FC_live, NC, Q7 = segs[0].views()
         else:
-            F, TAU, PT, Q7 = (np.zeros((N, w)) for w in (3, 3, 3, 7))
-            R = np.zeros((N, 9))
+            # gathered component by component, (w, N), the (N, w) rows views of them (the
+            # sensor, the surface and the record read contiguous rows of N); the force and
+            # torque readings by one call where they are adjacent in every segment
+            # (the joints and the tool tip adjacent, as in the record's rows: one copy there)
+            FT6, QP = np.zeros((6, N)), np.zeros((10, N))
+            F, TAU, R, Q7, PT = FT6[:3].T, FT6[3:].T, RT9.T, QP[:7].T, QP[7:].T
             NC = np.zeros(N, dtype=np.int64)
-            outs = (F, TAU, R, PT, FC, NC, Q7)
+            ft_one = all(sg.FT is not None for sg in segs)
+            outs = ((FT6.T,) if ft_one else (F, TAU)) + (R, PT, FC, NC, Q7)
 
-            # the segments' live views by field, listed once (a segment whose contact force
-            # sums several bodies makes a new array a tick: its list is made a tick)
+            def views() -> list[tuple[Arr, ...]]:  # the segments' views by field
+                vs = [sg.views() for sg in segs]
+                if ft_one:
+                    vs = [(_ft(sg), *v[2:]) for sg, v in zip(segs, vs, strict=True)]
+                return list(zip(*vs, strict=True))
+
+            # the segments' live views, listed once (a segment whose contact force sums
+            # several bodies makes a new array a tick: its list is made a tick)
             live_views = all(sg._fc_view is not None for sg in segs)
-            srcs = list(zip(*(sg.views() for sg in segs), strict=True))
+            srcs = views()
 
             def gather() -> None:
-                parts = srcs if live_views else list(zip(*(sg.views() for sg in segs), strict=True))
+                parts = srcs if live_views else views()
                 for out, src in zip(outs, parts, strict=True):
-                    np.concatenate(src, out=out)
+                    _concat(src, out=out)
 
             gather()
-        Rm = R.reshape(N, 3, 3)  # R_world_sensor per run (a view of R: live)
-        if not np.shares_memory(Rm, R):
-            raise ValueError("lockstep: the sensor rotations are not a view")
-        # R component by component, (9, N) (row k, column m: RT9[3 k + m]), copied a tick:
-        # R w as the single run's sums, (r_k0 w_0 + r_k1 w_1) + r_k2 w_2, in three calls on
-        # (3, 3, N) rows (two einsums "nji,jn->ni" cost ~19 us a tick, these ~7)
-        RT9 = np.zeros((9, N))
         R33, PR = RT9.reshape(3, 3, N), np.zeros((3, 3, N))
         FWc = xs[:, 0]  # FW, (3, N)
         surfaces = _Surfaces([sc.surface for sc in self.scenes])
@@ -318,7 +329,7 @@ class _Lockstep:
         wave_segs = [sg for sg in prox_segs if _wave_terms(sg.proxy_list[0].surface) is not None]
         own_segs = [sg for sg in prox_segs if sg not in wave_segs]
         prox = _ProxyRows(wave_segs) if wave_segs else None
-        prox_rows: Any = np.concatenate([sg.rows for sg in wave_segs]) if wave_segs else None
+        prox_rows: Any = _concat([sg.rows for sg in wave_segs]) if wave_segs else None
         if prox_rows is not None and np.array_equal(
             prox_rows, np.arange(prox_rows[0], prox_rows[0] + len(prox_rows))
         ):  # consecutive (the usual case): a slice, a view instead of a gather
@@ -333,7 +344,7 @@ class _Lockstep:
         com = np.array([tuple(float(v) for v in (c.tool_com or (0.0, 0.0, 0.0))) for c in cfgs])
         # c × W = c_yzx W_zxy - c_zxy W_yzx: [c_yzx, c_zxy] * [W_zxy, W_yzx] (N, 6) in one product
         # (the compensation component by component: (3, N) and (6, N) rows)
-        com6 = np.ascontiguousarray(np.concatenate([com[:, _YZX], com[:, _ZXY]], axis=1).T)
+        com6 = np.ascontiguousarray(_concat([com[:, _YZX], com[:, _ZXY]], axis=1).T)
         W6, P6 = np.zeros((6, N)), np.zeros((6, N))
         # gravity along world z in every run (the usual case): R^T g = g_z R's row z (the
         # einsum's sums 0 x + 0 y + g_z z are g_z z: the same values), one product
@@ -366,6 +377,9 @@ class _Lockstep:
         # given a copy of f_d (a controller may keep the row it was given)
         inputs = np.empty((_CHUNK, N, 11))
         Z_chunk, Zr_chunk = np.empty((_CHUNK, N, 3)), np.empty((_CHUNK, N, 6))
+        # the tip targets and estimated normals contiguous too (the IK's target a tick: two
+        # calls on contiguous rows, half the cost on the inputs' strided columns)
+        tip_chunk, ns_chunk = np.empty((_CHUNK, N, 3)), np.empty((_CHUNK, N, 3))
 
         def fill_inputs(i0: int) -> None:
             for k, e in enumerate(envs):
@@ -376,7 +390,9 @@ class _Lockstep:
                 if b - a < _CHUNK:
                     inputs[b - a :, k] = inputs[b - a - 1, k]
             Z_chunk[...] = inputs[:, :, 8:11]
-            np.concatenate([Z_chunk[..., _ZXY], Z_chunk[..., _YZX]], axis=-1, out=Zr_chunk)
+            tip_chunk[...] = inputs[:, :, 2:5]
+            ns_chunk[...] = inputs[:, :, 5:8]
+            inputs.take(_ZR, axis=2, out=Zr_chunk, mode="clip")  # [Z_zxy, Z_yzx] (valid)
 
         # IK: one Pinocchio model (one robot per call), the rows of every run's DiffIK
         robots = {e.robot for e in envs}
@@ -434,9 +450,9 @@ class _Lockstep:
         # of N (numpy writes an (N, 3) column group strided by W row by row), and each slot's
         # views are made once (a view costs a call); the flush transposes
         buf = np.empty((_CHUNK, W, N))
-        slots = [(b, b[:2], b[2], b[3], b[4], b[5], b[6:13].T, b[13:16].T, b[16:19].T,
-                  b[19:22].T, b[22:25], b[25], b[26:29].T, b[29:].T, b[29:].reshape(-1))
-                 for b in buf]  # fmt: skip
+        slots = [(b, b[:2], b[2:4], b[4], b[5], b[6:13].T, b[13:16].T, b[16:19].T,
+                  b[19:22].T, b[22:25], b[25], b[26:29].T, b[29:].T, b[29:].reshape(-1),
+                  b[6:16]) for b in buf]  # fmt: skip
         due_buf = np.zeros((_CHUNK, N), dtype=bool)
         c_fill = 0  # ticks in buf
         chunk_all = True  # every run recorded at every tick of buf
@@ -505,15 +521,16 @@ class _Lockstep:
                 changed = k_e != ke_prev
                 for k in np.flatnonzero(changed & active).tolist():
                     set_stiffness(models[k], mounts[k], float(k_e[k]))
-                ke_prev = np.where(active, k_e, ke_prev)
-            np.copyto(RT9, R.T)
+                ke_prev = _where(active, k_e, ke_prev)
+            if one:  # (else the gather wrote it)
+                _copyto(RT9, R.T)
             if simple:
                 k_now = 0 if k_last < 0 else math.floor(t / period + 1e-6)
                 if k_now > k_last:  # a new sample: the compensated reading (FTSensor.update_values)
                     if g_z:  # m Rᵀg, sensor axes
                         np.multiply(RT9[6:9], gz, out=Wg)
                     else:
-                        np.einsum("nji,nj->in", Rm, grav, out=Wg)
+                        np.einsum("nji,nj->in", R.reshape(N, 3, 3), grav, out=Wg)
                     Wg *= mass
                     w_f = F.T + Wg
                     if any_bias_f:  # (+ 0.0 changes nothing)
@@ -540,7 +557,7 @@ class _Lockstep:
                 c = clock()
                 sec["sensor"] += c - c_last
                 c_last = c
-            h = surfaces.at(PT, NT)  # the true height and normal under the tool
+            h = surfaces.at(PT, NT, HZ[0])  # the true height and normal under the tool
             if prox is not None and prox.normal is not None:  # the normal at the contact
                 NT[prox_rows] = prox.normal
             if own_segs:
@@ -548,14 +565,15 @@ class _Lockstep:
                     for k, px in zip(sg.rows.tolist(), sg.proxy_list, strict=True):
                         if px.normal_world is not None:
                             NT[k] = px.normal_world
-            zest = h - offset * xs[2, 2]  # the estimate's height and normal
+            # the estimate's height (beside h: one subtraction for the record) and normal
+            zest = np.subtract(h, np.multiply(offset, xs[2, 2]), out=HZ[1])
             if one:
-                np.copyto(FC, FC_live)
+                _copyto(FC, FC_live)
             if any_plane:
                 NE = NE_x
-                np.copyto(xs[:, 3], xs[:, 2])
+                _copyto(xs[:, 3], xs[:, 2])
                 NE[plane_idx] = up
-                zest = np.where(plane_est, zest_plane, zest)
+                _copyto(zest, zest_plane, where=plane_est)
                 p = xs * xs[:, _DOT_PAIRS]  # FW·NE, FC·NT, NT·NT, NE·NE (the scalar sums)
             else:
                 NE = NT
@@ -563,10 +581,12 @@ class _Lockstep:
             dots = p[0] + p[1]  # (4, N) or (3, N): x y z, summed in the scalar code's order
             dots += p[2]
             # f_meas = -FW·NE / |NE|, f_true = -FC·NT / |NT|, (2, N)
-            f2 = -dots[:2] / np.sqrt(dots[3:1:-1] if any_plane else dots[2:])
+            # (into the record's next slot: a tick not recorded leaves it to the next one)
+            f2 = np.divide(-dots[:2], np.sqrt(dots[3:1:-1] if any_plane else dots[2:]),
+                           out=slots[c_fill][1])  # fmt: skip
             f_meas, f_true = f2[0], f2[1]
             valid = np.isfinite(f_meas)
-            t_fresh = np.where(valid & active, sample_t, t_fresh)
+            t_fresh = _where(valid & active, sample_t, t_fresh)
             if i in end_ticks:  # runs shorter than the longest: done
                 active &= ~(n_each <= i)
                 ids = np.flatnonzero(active)
@@ -575,7 +595,7 @@ class _Lockstep:
                 sec["surface"] += c - c_last
                 c_last = c
             # -- 3. controllers (a NaN reading is never passed on) ------------------------
-            f_good = np.where(valid, f_meas, f_good)
+            f_good = _where(valid, f_meas, f_good)
             if whole:  # (its recorded fields are read into the record's block below)
                 e_hat = groups[0].step(f_d, f_good)
             else:
@@ -598,15 +618,17 @@ class _Lockstep:
             n_due = 0 if due is None else _any(due)
             if n_due:
                 # (N, W): the rows of tick i, and its columns
-                (_, b_f2, b_xe, b_xr, b_e, b_c, b_q, b_pt, b_ne, b_fw, b_tw, b_age, b_fc,
-                 b_ctl, b_ctl_flat) = slots[c_fill]  # fmt: skip
-                b_f2[...] = f2  # f_meas, f_true (2, N)
-                np.subtract(z_tool0, h, out=b_xe)
-                np.subtract(z_tool0, zest, out=b_xr)
+                (_, _f2, b_xx, b_e, b_c, b_q, b_pt, b_ne, b_fw, b_tw, b_age, b_fc,
+                 b_ctl, b_ctl_flat, b_qp) = slots[c_fill]  # fmt: skip
+                # (its f_meas, f_true: written there above)
+                np.subtract(z_tool0, HZ, out=b_xx)  # x_e, x_ref
                 b_e[...] = e_hat
                 np.logical_and(NC > 0, f_true > 0.0, out=b_c)
-                b_q[...] = Q7
-                b_pt[...] = PT
+                if QP is not None:  # the joints and the tool tip, adjacent: one copy
+                    b_qp[...] = QP
+                else:
+                    b_q[...] = Q7
+                    b_pt[...] = PT
                 b_ne[...] = NE
                 b_fw[...] = FW
                 np.multiply(R33, w_t, out=PR)  # torque, world axes, R w_t (b_tw: (3, N))
@@ -654,7 +676,7 @@ class _Lockstep:
             if not _any(active):
                 break
             if ids is not None:  # stopped runs hold still (a finite target for the row IK)
-                e_hat = np.where(active, e_hat, 0.0)
+                e_hat = _where(active, e_hat, 0.0)
             if profile is not None:
                 c = clock()
                 sec["stops"] += c - c_last
@@ -666,7 +688,7 @@ class _Lockstep:
                 sec["pinocchio"] += c - c_last
                 c_last = c
             # the tip target at ê = 0 moved ê along −n̂, the planned tool axis (unit)
-            P = row[:, 2:5] - e_hat[:, None] * row[:, 5:8]
+            P = tip_chunk[ic] - e_hat[:, None] * ns_chunk[ic]
             Z = Z_chunk[ic]
             q_new = ikr.advance(q_cmd, J, X, P, Z, Zr_chunk[ic])
             qd = q_new - q_cmd
@@ -674,7 +696,7 @@ class _Lockstep:
             u = ff * qd
             u += q_new  # servo_ctrl: q + (kv/kp) qdot
             if ids is None:
-                np.copyto(q_cmd, q_new)
+                _copyto(q_cmd, q_new)
             else:
                 q_cmd[ids] = q_new[ids]
             if profile is not None:
@@ -735,7 +757,7 @@ class _Lockstep:
                 ids = np.flatnonzero(active)
             if not n_act:
                 break
-        clearance = np.concatenate([sg.clearance for sg in segs])
+        clearance = _concat([sg.clearance for sg in segs])
         self.clearance = clearance
         flush()
         out = [self._trace(k, rec[k][: j_rec[k]], stop[k]) for k in range(N)]
@@ -873,7 +895,7 @@ class _IKRows:
                 X[k, :9] = M.rotation.ravel(order="F")
                 X[k, 9:] = M.translation
         # (a concatenate into a buffer: 1.6x np.array's speed)
-        np.concatenate(Js, out=J.reshape(6 * n, -1))
+        _concat(Js, out=J.reshape(6 * n, -1))
         return J, X
 
     def _bufs(self, n: int) -> tuple[Any, ...]:
@@ -906,13 +928,13 @@ class _IKRows:
         (1-3x the call's cost at N = 48)."""
         n = len(q0)
         (ew, e_p, w, J5, Jt, Gp, Gp55, Gp5, mats, Gd, G, test, rhs, e, rhs_post, u1, u1h, R,
-         X6, T6, ax, post, damp, tshift, cqh, ncp, dq3, dq) = self._bufs(n)  # fmt: skip
+         X6, T6, ax, _post, damp, tshift, cqh, ncp, dq3, dq) = self._bufs(n)  # fmt: skip
         lim_p, lim_w, g = self.lim_p, self.lim_w, self.g
         # the errors: position e_p = P - p, tilt w (tilt_error): the rotation vector turning
         # the tool axis (R's column z, X[:, 6:9]) onto Z, w = atan2(|z x Z|, z.Z) (z x Z)/|z x Z|
         np.subtract(P, X[:, 9:], out=e_p)
         if Zr is None:
-            Zr = np.concatenate([Z[:, _ZXY], Z[:, _YZX]], axis=1)
+            Zr = _concat([Z[:, _ZXY], Z[:, _YZX]], axis=1)
         X.take(_ZT6, axis=1, out=X6, mode="clip")  # [z_yzx, z_zxy] (valid: no check)
         np.multiply(X6, Zr, out=T6)
         np.subtract(T6[:, :3], T6[:, 3:], out=ax)  # z x Z
@@ -920,7 +942,7 @@ class _IKRows:
         c = np.vecdot(X[:, 6:9], Z)
         small = s < 1e-12
         if _any(small):  # aligned (no tilt) or antiparallel (pi about the tool x axis)
-            kw = np.arctan2(s, c) / np.where(small, 1.0, s)
+            kw = np.arctan2(s, c) / _where(small, 1.0, s)
             np.multiply(ax, kw[:, None], out=w)
             flip = small & ~(c > 0.0)
             w[small] = 0.0
@@ -935,19 +957,18 @@ class _IKRows:
                 nj = np.sqrt(n2[:, j])
                 if _any(nj > lim):
                     ew[:, j] *= np.minimum(1.0, lim / np.maximum(nj, _TINY))[:, None]
-        np.copyto(R, X[:, :9].reshape(n, 3, 3).transpose(0, 2, 1))  # (n, 3, 3): R, contiguous
+        _copyto(R, X[:, :9].reshape(n, 3, 3).transpose(0, 2, 1))  # (n, 3, 3): R, contiguous
         # LeanDLS.solve_rows on rows: with Jp = [A; dq_postᵀ] (J, its row 5 the posture step
         # c (q_home - q0)), one Gram matrix Jp Jpᵀ (n, 6, 6) gives G = A Aᵀ and A dq_post;
         # x_e = (G + d² W⁻²)⁻¹ ê, x_post = G⁻¹ A dq_post where G − t² W⁻² is positive
         # definite (the smallest singular value above t), and one product Jpᵀ [x_e − x_post; 1]
         # gives Aᵀ (x_e − x_post) + dq_post
-        np.multiply(q0, ncp, out=post)  # -c q0 + c q_home, contiguous, then into row 5
-        post += cqh
-        J5[...] = post
-        np.copyto(Jt, J.transpose(0, 2, 1))  # (n, 7, 6): a contiguous operand (3x matmul speed)
+        np.multiply(q0, ncp, out=J5)  # -c q0 + c q_home into row 5
+        J5 += cqh
+        _copyto(Jt, J.transpose(0, 2, 1))  # (n, 7, 6): a contiguous operand (3x matmul speed)
         np.matmul(J, Jt, out=Gp)  # (n, 6, 6)
         # contiguous operands: numpy's linalg and ufuncs on strided 4-D views cost 1.5-3x
-        np.copyto(G, Gp55)  # (mats (2, n, 5, 5): G + d² W⁻², G)
+        _copyto(G, Gp55)  # (mats (2, n, 5, 5): G + d² W⁻², G)
         np.add(G, damp, out=Gd)
         np.add(G, tshift, out=test)  # G − t² W⁻²
         # the errors in tool axes: R^T e_p, and the tilt about x and y (the weight is in the
@@ -973,7 +994,7 @@ class _IKRows:
         # joint speed limits (uniform scaling by the largest |dq_i| / dq_max_i above 1), then
         # the joint limits; a row whose |dq| are all below min(dq_max) has a ratio <= 1
         a = np.abs(dq)
-        if _any(a > self.min_dq):
+        if _max(a, axis=None) > self.min_dq:  # (any |dq_i| above: NaN is neither)
             ratio = np.maximum.reduce(a / self.dq_max, axis=1)
             scale = ~(ratio <= 1.0)
             if _any(scale):
@@ -988,6 +1009,7 @@ class _IKRows:
 # its Python wrapper where it has it (0.06 against 0.23 us, ~15 calls a tick)
 _any = getattr(getattr(np, "_core", None), "_multiarray_umath", np).count_nonzero
 _sum = np.add.reduce  # (the ufunc's reduce: 0.6 against 1.5 us for .sum() on 48 values)
+_max = np.maximum.reduce
 _CHUNK = 64  # ticks per chunk of the inputs and of the record buffer
 _TINY = 1e-300  # |e| floor in a limit's ratio (any |e| below the limit gives the factor 1)
 _YZX = np.array([1, 2, 0])
@@ -996,6 +1018,12 @@ _ZT6 = np.array([7, 8, 6, 8, 6, 7])  # R's column z (X[:, 6:9]) permuted: [z_yzx
 _DOT_PAIRS = np.array([3, 2, 2, 3])  # the partners of (FW, FC, NT, NE) in the dot products
 _ZXY = np.array([2, 0, 1])
 _uclip = (getattr(np, "_core", None) or np.core).umath.clip  # the ufunc, as avic.envs.arm.ik
+# numpy's functions without their __array_function__ dispatch (~0.15-0.3 us a call: ~20 calls
+# a tick), where numpy has them so (NEP 18's ``_implementation``: the same C function)
+_concat = getattr(np.concatenate, "_implementation", np.concatenate)
+_copyto = getattr(np.copyto, "_implementation", np.copyto)
+_where = getattr(np.where, "_implementation", np.where)
+_ZR = np.array([10, 8, 9, 9, 10, 8])  # the inputs' planned axis (columns 8-10): [Z_zxy, Z_yzx]
 
 
 def _pos_def(M: Arr) -> NDArray[np.bool_]:
@@ -1150,6 +1178,9 @@ class _Segment:
         )  # fmt: skip
         self.F = sd[:, sc.adr_force : sc.adr_force + 3]
         self.TAU = sd[:, sc.adr_torque : sc.adr_torque + 3]
+        # both as one view where the torque follows the force (the usual sensor order)
+        adjacent = sc.adr_torque == sc.adr_force + 3
+        self.FT: Arr | None = sd[:, sc.adr_force : sc.adr_force + 6] if adjacent else None
         self.R = xmat[:, sc.site_ft]
         self.PT = xpos[:, sc.site_tool]
         bodies = sorted({int(sc.model.geom_bodyid[g]) for g in sc.surface_geoms})
@@ -1336,6 +1367,13 @@ class _TimeRow:
         return float(self._time[self._k])
 
 
+def _ft(sg: _Segment) -> Arr:
+    """A segment's force and torque readings as one (n, 6) view (adjacent in sensordata)."""
+    if sg.FT is None:
+        raise ValueError("lockstep: the force and torque readings are not adjacent")
+    return sg.FT
+
+
 def _no_clock() -> float:
     return 0.0
 
@@ -1383,6 +1421,7 @@ class _WaveRows:
         self.S, self.acc = np.zeros((n, 2, W)), np.zeros((n, 2))
         self.S_w = [self.S[:, :, w] for w in range(W)]
         self.S_sin, self.S_cos = self.S[:, 0], self.S[:, 1]
+        self.AAK = np.stack([self.A, self.AK], axis=1)  # (n, 2, W), as S
         self.acc_f, self.acc_fu = self.acc[:, 0], self.acc[:, 1]
 
     def at(self, u: Arr) -> tuple[Arr, Arr]:
@@ -1394,12 +1433,11 @@ class _WaveRows:
         arg += self.PH
         # self.S (n, 2, W): A sin(arg), A k cos(arg)
         np.sin(arg, out=self.S_sin)
-        self.S_sin *= self.A
         np.cos(arg, out=self.S_cos)
-        self.S_cos *= self.AK
+        np.multiply(self.S, self.AAK, out=self.S)  # [A sin; A k cos]: both in one call
         acc = self.acc  # (n, 2): f = t u + Σ A sin, f_u = t + Σ A k cos, term by term
         np.multiply(self.t, u, out=self.acc_f)
-        np.copyto(self.acc_fu, self.t)
+        _copyto(self.acc_fu, self.t)
         for Sw in self.S_w:
             acc += Sw
         return self.acc_f, self.acc_fu
@@ -1423,14 +1461,17 @@ class _Surfaces:
             self.cxy_c = np.ascontiguousarray(self.cxy.T)  # (2, n)
             self.z0 = np.array([float(s.config.z0) for s in surfaces])
 
-    def at(self, p: Arr, n: Arr) -> Arr:
-        """Height (n,) [m] under the world points ``p`` (n, 3) [m] (their x and y); the unit
-        outward normals into ``n`` (n, 3)."""
+    def at(self, p: Arr, n: Arr, out: Arr | None = None) -> Arr:
+        """Height (n,) [m] under the world points ``p`` (n, 3) [m] (their x and y), into
+        ``out`` (n,) if given, and returned; the unit outward normals into ``n`` (n, 3)."""
+        if out is None:
+            out = np.empty(len(p))
         wr = self.rows
         if wr is None:
             hn = np.array([f(a, b) for f, (a, b, _) in zip(self.calls, p.tolist(), strict=True)])
             n[:] = hn[:, 1:]
-            return hn[:, 0]
+            out[:] = hn[:, 0]
+            return out
         # component by component, (2, n) rows
         d = p.T[:2] - self.cxy_c  # x - c_x, y - c_y
         d *= self.cs  # (c (x - c_x), s (y - c_y))
@@ -1444,7 +1485,7 @@ class _Surfaces:
         nT = n.T
         np.multiply(g, -inv, out=nT[:2])  # -(g inv), exactly
         nT[2] = inv
-        return self.z0 + f
+        return np.add(self.z0, f, out=out)
 
 
 class _ProxyRows:
@@ -1473,6 +1514,8 @@ class _ProxyRows:
         self.max_iter = iters.pop()
         self.one = len(segs) == 1
         self.nhu, self.nhv = -self.hu, -self.hv
+        if not (np.all(self.hu > 0.0) and np.all(self.hv > 0.0)):
+            raise ConfigError("lockstep: a height field of zero size", field="surface")
         # the state of ContactProxy.reset: no last position (the first update neither
         # extrapolates nor warm-starts), foot at the origin
         self.first = True
@@ -1486,7 +1529,7 @@ class _ProxyRows:
         self.Rt: Arr | None = None
         self.ident = False
         if self.fixed:
-            self.Rt = np.concatenate([sg.R_parent() for sg in segs]).reshape(n, 3, 3)
+            self.Rt = _concat([sg.R_parent() for sg in segs]).reshape(n, 3, 3)
             self.RtT = np.ascontiguousarray(self.Rt.transpose(0, 2, 1))
             # unrotated bodies (the paper's scenes): R^T x and R n are x and n themselves
             # (einsum's sums 1 x_i + 0 x_j are x_i: the same values)
@@ -1514,7 +1557,7 @@ class _ProxyRows:
         D = self._D[self._turn]
         if self.fixed:
             return D, None
-        np.concatenate([sg.R_parent() for sg in self.segs], out=self.Rb)
+        _concat([sg.R_parent() for sg in self.segs], out=self.Rb)
         return D, self.Rb
 
     def update(self, live: NDArray[np.bool_]) -> None:
@@ -1544,9 +1587,11 @@ class _ProxyRows:
         hu, hv, nhu, nhv, far, tol = self.hu, self.hv, self.nhu, self.nhv, self.far, self.tol
         # f_v = 0 for this family: n_v = -0, the next v is c_v and only |c_v - v| enters the
         # test (the first iteration's v is the warm start, clipped; later ones c_v, clipped)
-        v = v1 = np.minimum(np.maximum(v, nhv), hv)  # min(hv, max(-hv, v))
+        # min(hv, max(-hv, v)) by the clip ufunc: min(max(x, lo), hi), NaN kept, as the two
+        # calls (the bounds are nonzero: no signed zero to choose; one call less each)
+        v = v1 = _uclip(v, nhv, hv)
         dv = np.abs(cv - v)
-        u = np.minimum(np.maximum(u, nhu), hu)
+        u = _uclip(u, nhu, hu)
         done = ~live
         done0: NDArray[np.bool_] | None = None
         last_it = self.max_iter - 1
@@ -1564,16 +1609,16 @@ class _ProxyRows:
             if _any(done) == n:
                 break
             if it == last_it:  # the scalar loop ran out: the last (u, v), unclipped
-                u = np.where(done, u, un)
-                v = np.where(done, v, cv)
+                u = _where(done, u, un)
+                v = _where(done, v, cv)
                 break
             if it == 0:
                 done0 = done
-                v = np.minimum(np.maximum(cv, nhv), hv)
+                v = _uclip(cv, nhv, hv)
                 dv = np.abs(cv - v)
-            u = np.minimum(np.maximum(np.where(done, u, un), nhu), hu)
+            u = _uclip(_where(done, u, un), nhu, hu)
         if done0 is not None:  # rows done in the first iteration keep its v
-            v = np.where(done0, v1, v)
+            v = _where(done0, v1, v)
         self.fl_u, self.fl_v = u, v
         t = self.thick
         pos, quat = self.pos, self.quat
