@@ -87,6 +87,16 @@ def write_json(path: str | os.PathLike[str], data: Any, *, sync: bool = True) ->
     write_text(path, json.dumps(_nan_to_none(data), indent=2, sort_keys=False) + "\n", sync=sync)
 
 
+def write_bytes(path: str | os.PathLike[str], data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (:func:`write_with`: a temporary, then a
+    rename; a PNG, a run's file that a worker returned as bytes)."""
+
+    def writer(tmp: str) -> None:
+        Path(tmp).write_bytes(data)
+
+    write_with(path, writer)
+
+
 def write_with(path: str | os.PathLike[str], writer: Callable[[str], None]) -> None:
     """Let ``writer(tmp_path)`` write a file by name, then rename it to ``path``.
 

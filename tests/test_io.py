@@ -153,6 +153,21 @@ def test_write_with_hands_the_writer_a_name_with_the_targets_suffix(tmp_path):
     assert _leftovers(f.parent) == []
 
 
+def test_write_bytes_replaces_the_file_by_a_rename(tmp_path):
+    """The bytes exactly (a PNG's, not text: no newline or encoding touched), a new folder
+    made, an older file replaced by a rename (its inode is not written into), no temporary
+    left."""
+    f = tmp_path / "plots" / "fig.png"
+    data = bytes(range(256)) + b"\r\n\x00"
+    io.write_bytes(f, data)
+    assert f.read_bytes() == data
+    old_inode = f.stat().st_ino
+    io.write_bytes(f, b"second")
+    assert f.read_bytes() == b"second"
+    assert f.stat().st_ino != old_inode
+    assert _leftovers(f.parent) == []
+
+
 def test_a_failed_write_with_keeps_the_old_file(tmp_path):
     f = tmp_path / "fig.png"
     f.write_bytes(b"old")

@@ -22,7 +22,7 @@ import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-from avic.core.io import write_with
+from avic.core.io import write_bytes
 from avic.core.trace import CORE_COLUMNS, Trace
 from avic.report import DESIRED_COLOUR, colour_of, display_name
 from matplotlib.axes import Axes
@@ -110,15 +110,8 @@ def save_figure(fig: Figure, path: Path) -> None:
     """Write ``fig`` as a PNG (:func:`figure_png`, ``FIGURE_RC``) atomically and close it."""
     with matplotlib.rc_context(FIGURE_RC):
         data = figure_png(fig)
-    _write_png(path, data)
+    write_bytes(path, data)
     plt.close(fig)
-
-
-def _write_png(path: Path, data: bytes) -> None:
-    def write(tmp: str) -> None:
-        Path(tmp).write_bytes(data)
-
-    write_with(path, write)
 
 
 def paper_figure_title(case: str, force_kind: str, level: str) -> str:
@@ -601,7 +594,7 @@ def _draw_force(panels: _Panels, layout: _Layout, traces: Mapping[str, Trace], t
 def plot_force_overlay(traces: Mapping[str, Trace], title: str, path: Path,
                        use: str = "f_true") -> Path:  # fmt: skip
     """Write :func:`force_figure` as a PNG (drawn by :func:`force_png`); return its path."""
-    _write_png(path, force_png(traces, title, use))
+    write_bytes(path, force_png(traces, title, use))
     return path
 
 

@@ -18,6 +18,7 @@ from avic.batch.jobs import failed_row, run_job, run_job_detached, store_job_out
 from avic.batch.suite import Job
 from avic.batch.summary import OverlayPlot, draw_overlay, draw_overlay_png
 from avic.core.errors import AvicError
+from avic.core.io import write_bytes
 
 if TYPE_CHECKING:  # the heavy modules are imported where they are used: `avic --help` stays fast
     pass
@@ -618,16 +619,6 @@ class LocalPool:
 
 def _ray_plot(plot: OverlayPlot, traces: dict[str, bytes]) -> bytes:
     return draw_overlay_png(plot, traces)
-
-
-def write_bytes(path: Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (``avic.core.io.write_with``)."""
-    from avic.core.io import write_with
-
-    def writer(tmp: str) -> None:
-        Path(tmp).write_bytes(data)
-
-    write_with(path, writer)
 
 
 class RayExecutor:
